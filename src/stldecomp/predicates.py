@@ -1,0 +1,376 @@
+"""Predicates μ with concave predicate functions h (paper eq. 2-4, Def. 1, Prop. 1-3).
+
+A predicate is true at a point z when h(z) >= 0; its super-level set is
+B = {z | h(z) >= 0} (eq. 4). Every predicate here is convex (h concave, Assumption 2),
+vectorised over many points: ``h`` takes an array of shape ``(..., n)`` and returns
+shape ``(...)``.
+
+Three kinds are provided:
+
+* :class:`Ball`     -- h(z) = r - ||z - c||_2
+* :class:`Box`      -- the hyper-rectangle H(p, nu) of Def. 1,
+  h(z) = min_k (nu[k]/2 - |z[k] - p[k]|)  (eq. 9a)
+* :class:`Polytope` -- {z | A z <= b}, h(z) = min(b - A z); may be unbounded.
+
+Examples
+--------
+>>> import numpy as np
+>>> from stldecomp.predicates import Ball, Box
+>>> ball = Ball(center=(0.0, 0.0), radius=2.0)
+>>> float(ball.h(np.array([1.0, 0.0])))
+1.0
+>>> ball.contains_box(Box(center=(0.0, 0.0), size=(2.0, 2.0)))
+True
+>>> ball.flip().center
+(-0.0, -0.0)
+"""
+
+from __future__ import annotations
+
+import itertools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Predicate",
+    "Ball",
+    "Box",
+    "Polytope",
+    "box_vertices",
+    "CONTAINMENT_TOL",
+]
+
+#: Tolerance used by :meth:`Predicate.contains_box` and friends when no tolerance is given.
+#: Zero: the check of Prop. 3 is exact in floating point.
+CONTAINMENT_TOL: float = 0.0
+
+
+def _vector(values: ArrayLike, name: str) -> tuple[float, ...]:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+def box_vertices(center: ArrayLike, size: ArrayLike) -> NDArray[np.float64]:
+    """Return the 2^n vertices P(p, nu) of the hyper-rectangle H(p, nu) (Prop. 1).
+
+    ``center`` and ``size`` may carry leading batch dimensions: shapes ``(..., n)`` give
+    vertices of shape ``(..., 2**n, n)``.
+
+    >>> box_vertices([0.0, 0.0], [2.0, 4.0]).tolist()
+    [[-1.0, -2.0], [-1.0, 2.0], [1.0, -2.0], [1.0, 2.0]]
+    """
+    p = np.asarray(center, dtype=float)
+    nu = np.asarray(size, dtype=float)
+    n = p.shape[-1]
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))  # (2^n, n)
+    return p[..., None, :] + signs * (nu[..., None, :] / 2.0)
+
+
+class Predicate(ABC):
+    """A convex predicate μ: true where the concave predicate function h is >= 0."""
+
+    @property
+    @abstractmethod
+    def dim(self) -> int:
+        """The dimension n of the space the predicate lives in."""
+
+    @abstractmethod
+    def h(self, z: ArrayLike) -> NDArray[np.float64]:
+        """Evaluate the predicate function h at points ``z`` of shape ``(..., n)``."""
+
+    @abstractmethod
+    def flip(self) -> Predicate:
+        """Return the predicate of the reverse edge direction: h'(z) = h(-z), set -B."""
+
+    @abstractmethod
+    def vertices(self) -> NDArray[np.float64] | None:
+        """Return the vertices of B as an ``(m, n)`` array, or None if B has none."""
+
+    @property
+    @abstractmethod
+    def is_bounded(self) -> bool:
+        """Whether the super-level set B is bounded."""
+
+    @property
+    @abstractmethod
+    def kind(self) -> str:
+        """The name used for this predicate in scenario files (``ball``, ``box``, ...)."""
+
+    def robustness(self, z: ArrayLike) -> NDArray[np.float64]:
+        """Robustness ρ^μ of the predicate at points ``z``: the value of h (paper Sec. II-A)."""
+        return self.h(z)
+
+    def contains(self, z: ArrayLike, tol: float = CONTAINMENT_TOL) -> NDArray[np.bool_]:
+        """Whether points ``z`` lie in B, that is h(z) >= -tol."""
+        return self.h(z) >= -tol
+
+    def contains_box(self, box: Box, tol: float = CONTAINMENT_TOL) -> bool:
+        """Whether the hyper-rectangle ``box`` lies inside B (Prop. 3: check its 2^n vertices).
+
+        Exact for concave h: a box lies in B iff all of its vertices do.
+        """
+        self._check_dim(box.dim)
+        return bool(np.all(self.h(box.vertices()) >= -tol))
+
+    def _check_dim(self, n: int) -> None:
+        if n != self.dim:
+            raise ValueError(f"dimension mismatch: predicate has n={self.dim}, got n={n}")
+
+
+@dataclass(frozen=True)
+class Ball(Predicate):
+    """The Euclidean ball {z | ||z - c||_2 <= r}, with h(z) = r - ||z - c||_2.
+
+    >>> Ball((1.0, 2.0), 3.0).contains([1.0, 4.0]).item()
+    True
+    """
+
+    center: tuple[float, ...]
+    radius: float
+
+    def __init__(self, center: ArrayLike, radius: float) -> None:
+        object.__setattr__(self, "center", _vector(center, "ball center"))
+        r = float(radius)
+        if not np.isfinite(r) or r <= 0:
+            raise ValueError(f"ball radius must be a finite number > 0, got {radius}")
+        object.__setattr__(self, "radius", r)
+
+    @property
+    def dim(self) -> int:
+        return len(self.center)
+
+    @property
+    def kind(self) -> str:
+        return "ball"
+
+    @cached_property
+    def _c(self) -> NDArray[np.float64]:
+        return np.asarray(self.center)
+
+    def h(self, z: ArrayLike) -> NDArray[np.float64]:
+        z = np.asarray(z, dtype=float)
+        return self.radius - np.linalg.norm(z - self._c, axis=-1)
+
+    def flip(self) -> Ball:
+        return Ball(tuple(-c for c in self.center), self.radius)
+
+    def vertices(self) -> None:
+        return None
+
+    @property
+    def is_bounded(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True)
+class Box(Predicate):
+    """The axis-aligned hyper-rectangle H(p, nu) = prod_k [p_k - nu_k/2, p_k + nu_k/2] (Def. 1).
+
+    Its predicate function is eq. 9a, h(z) = min_k (nu_k/2 - |z_k - p_k|), and its
+    volume is prod_k nu_k.
+
+    >>> Box((0.0, 0.0), (2.0, 1.0)).volume
+    2.0
+    """
+
+    center: tuple[float, ...]
+    size: tuple[float, ...]
+
+    def __init__(self, center: ArrayLike, size: ArrayLike) -> None:
+        c = _vector(center, "box center")
+        s = _vector(size, "box size")
+        if len(c) != len(s):
+            raise ValueError(f"box center has {len(c)} entries but size has {len(s)}")
+        if any(v <= 0 for v in s):
+            raise ValueError(f"box sizes must be > 0, got {list(s)}")
+        object.__setattr__(self, "center", c)
+        object.__setattr__(self, "size", s)
+
+    @property
+    def dim(self) -> int:
+        return len(self.center)
+
+    @property
+    def kind(self) -> str:
+        return "box"
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(self.size))
+
+    @cached_property
+    def _p(self) -> NDArray[np.float64]:
+        return np.asarray(self.center)
+
+    @cached_property
+    def _half(self) -> NDArray[np.float64]:
+        return np.asarray(self.size) / 2.0
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        return self._p - self._half
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        return self._p + self._half
+
+    def h(self, z: ArrayLike) -> NDArray[np.float64]:
+        z = np.asarray(z, dtype=float)
+        return np.min(self._half - np.abs(z - self._p), axis=-1)
+
+    def flip(self) -> Box:
+        return Box(tuple(-c for c in self.center), self.size)
+
+    def vertices(self) -> NDArray[np.float64]:
+        return box_vertices(self._p, np.asarray(self.size))
+
+    @property
+    def is_bounded(self) -> bool:
+        return True
+
+    def halfspaces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return (A, b) with H(p, nu) = {z | A z <= b}, A = [I; -I] (Def. 1)."""
+        n = self.dim
+        A = np.vstack([np.eye(n), -np.eye(n)])
+        b = np.concatenate([self.upper, -self.lower])
+        return A, b
+
+    def minkowski_sum(self, other: Box) -> Box:
+        """The Minkowski sum of two boxes: centres add and sizes add (Prop. 2)."""
+        self._check_dim(other.dim)
+        return Box(self._p + other._p, np.asarray(self.size) + np.asarray(other.size))
+
+
+@dataclass(frozen=True)
+class Polytope(Predicate):
+    """The polyhedron {z | A z <= b} with h(z) = min(b - A z); it may be unbounded.
+
+    A half-plane such as x >= 5 is ``Polytope(A=[[-1, 0]], b=[-5])``.
+
+    >>> Polytope([[-1.0, 0.0]], [-5.0]).contains([6.0, 100.0]).item()
+    True
+    """
+
+    A: tuple[tuple[float, ...], ...]
+    b: tuple[float, ...]
+
+    def __init__(self, A: ArrayLike, b: ArrayLike) -> None:
+        a = np.asarray(A, dtype=float)
+        if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
+            raise ValueError(f"polytope A must be a non-empty matrix, got shape {a.shape}")
+        bb = np.asarray(b, dtype=float).reshape(-1)
+        if bb.shape[0] != a.shape[0]:
+            raise ValueError(f"polytope A has {a.shape[0]} rows but b has {bb.shape[0]} entries")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(bb))):
+            raise ValueError("polytope A and b must be finite")
+        if np.any(np.all(a == 0.0, axis=1)):
+            raise ValueError("polytope A has a zero row")
+        object.__setattr__(self, "A", tuple(tuple(float(v) for v in row) for row in a))
+        object.__setattr__(self, "b", tuple(float(v) for v in bb))
+        # Chebyshev centre: an interior point, and the proof that the interior is non-empty.
+        centre, radius = _chebyshev(a, bb)
+        if radius is None:
+            raise ValueError("polytope A z <= b is empty")
+        if radius <= _INTERIOR_TOL * max(1.0, float(np.max(np.abs(bb)))):
+            raise ValueError("polytope A z <= b has an empty interior")
+        object.__setattr__(self, "_interior_point", centre)
+
+    @property
+    def dim(self) -> int:
+        return len(self.A[0])
+
+    @property
+    def kind(self) -> str:
+        return "halfspaces"
+
+    @cached_property
+    def _A(self) -> NDArray[np.float64]:
+        return np.asarray(self.A)
+
+    @cached_property
+    def _b(self) -> NDArray[np.float64]:
+        return np.asarray(self.b)
+
+    def halfspaces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Return (A, b) of {z | A z <= b}."""
+        return self._A, self._b
+
+    def h(self, z: ArrayLike) -> NDArray[np.float64]:
+        z = np.asarray(z, dtype=float)
+        return np.min(self._b - z @ self._A.T, axis=-1)
+
+    def flip(self) -> Polytope:
+        return Polytope(-self._A, self._b)
+
+    @cached_property
+    def is_bounded(self) -> bool:  # type: ignore[override]
+        return _is_bounded(self._A)
+
+    def vertices(self) -> NDArray[np.float64] | None:
+        """The vertices of a bounded polytope (None when unbounded)."""
+        if not self.is_bounded:
+            return None
+        return self._vertices
+
+    @cached_property
+    def _vertices(self) -> NDArray[np.float64]:
+        from scipy.spatial import HalfspaceIntersection
+
+        halfspaces = np.hstack([self._A, -self._b[:, None]])
+        hs = HalfspaceIntersection(halfspaces, np.asarray(self._interior_point))
+        pts = hs.intersections
+        # HalfspaceIntersection repeats vertices where more than n facets meet.
+        return np.unique(np.round(pts, 12), axis=0)
+
+    @property
+    def interior_point(self) -> NDArray[np.float64]:
+        """A point strictly inside the polytope (its Chebyshev centre, possibly capped)."""
+        return np.asarray(self._interior_point)
+
+
+#: A polytope whose largest inscribed ball has radius below this (relative to |b|) is
+#: treated as having an empty interior.
+_INTERIOR_TOL: float = 1e-9
+
+#: Radius cap for the Chebyshev-centre LP, so that unbounded polytopes give a finite answer.
+_CHEBYSHEV_CAP: float = 1.0
+
+
+def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[float, ...], float | None]:
+    """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap. None radius: empty."""
+    from scipy.optimize import linprog
+
+    m, n = A.shape
+    norms = np.linalg.norm(A, axis=1)
+    scale = max(1.0, float(np.max(np.abs(b))))
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    A_ub = np.hstack([A, norms[:, None]])
+    bounds = [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP * scale)]
+    res = linprog(cost, A_ub=A_ub, b_ub=b, bounds=bounds, method="highs")
+    if res.status != 0:
+        return tuple([0.0] * n), None
+    return tuple(float(v) for v in res.x[:n]), float(res.x[-1])
+
+
+def _is_bounded(A: NDArray[np.float64]) -> bool:
+    """{z | A z <= b} (non-empty) is bounded iff its recession cone {d | A d <= 0} is {0}."""
+    from scipy.optimize import linprog
+
+    m, n = A.shape
+    for k in range(n):
+        for sign in (1.0, -1.0):
+            cost = np.zeros(n)
+            cost[k] = -sign
+            res = linprog(cost, A_ub=A, b_ub=np.zeros(m), bounds=[(-1.0, 1.0)] * n, method="highs")
+            if res.status == 0 and -res.fun > 1e-9:
+                return False
+    return True

@@ -1,0 +1,235 @@
+"""A scenario: agents with initial states, the communication graph G_c and the global task ψ.
+
+ψ is the conjunction of the scenario's tasks (eq. 5). A scenario is built in Python or loaded
+from a YAML file (:func:`load_scenario`); :meth:`Scenario.save` writes the same schema back, and
+loading what was saved gives an equal scenario. The schema is documented in ``docs/scenario.md``.
+
+Examples
+--------
+>>> from stldecomp import Scenario, Task, Always, Ball
+>>> s = Scenario(
+...     name="two",
+...     dim=2,
+...     agents={1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)},
+...     communication=((1, 2), (2, 3)),
+...     tasks=(Task(Always(0, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),),
+... )
+>>> s.tasks[0].id
+'phi_1_3'
+>>> [t.id for t in s.tasks_to_decompose()]
+['phi_1_3']
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+from .tasks import AgentId, Task
+
+__all__ = ["Scenario", "load_scenario", "edge_key"]
+
+
+def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
+    """The undirected edge {i, j}."""
+    return frozenset((i, j))
+
+
+def _task_where(position: int, task: Task) -> str:
+    return f"tasks[{position}] (id {task.id})" if task.id else f"tasks[{position}]"
+
+
+@dataclass(frozen=True, eq=True)
+class Scenario:
+    """Agents V with initial states, communication edges E_c and tasks (ψ of eq. 5).
+
+    Parameters
+    ----------
+    name : a label.
+    dim : the state dimension n of every agent.
+    agents : agent id -> initial state x_i(0), in the order the agents are listed.
+    communication : undirected edges of G_c (every agent talks to itself already).
+    tasks : the conjuncts of ψ; missing ids get a default ``phi_<i>_<j>`` / ``phi_<i>``.
+    max_distance : optional bound D on every component of a sub-task box made by a
+        decomposition, |p_k| + ν_k / 2 <= D; it makes eq. 12 bounded when a task to
+        decompose has an unbounded set (a real team has a largest inter-agent distance).
+    max_speed : optional bound on each agent's input, ||u_i||_inf <= max_speed.
+    decomposition : metadata written by :func:`stldecomp.decompose` (status, objective,
+        solver, timings); None for a scenario that is not a decomposition output.
+    """
+
+    name: str
+    dim: int
+    agents: Mapping[AgentId, tuple[float, ...]]
+    communication: tuple[tuple[AgentId, AgentId], ...] = ()
+    tasks: tuple[Task, ...] = ()
+    max_distance: float | None = None
+    max_speed: float | None = None
+    decomposition: Mapping[str, Any] | None = field(default=None, compare=False)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.dim, int) or isinstance(self.dim, bool) or self.dim < 1:
+            raise ScenarioError(f"expected a positive integer, got {self.dim!r}", "dim")
+        agents: dict[AgentId, tuple[float, ...]] = {}
+        for agent, state in dict(self.agents).items():
+            values = tuple(float(v) for v in state)
+            if len(values) != self.dim:
+                raise ScenarioError(
+                    f"expected {self.dim} numbers (dim), got {len(values)}", f"agents.{agent}"
+                )
+            if not all(math.isfinite(v) for v in values):
+                raise ScenarioError("initial state must be finite", f"agents.{agent}")
+            agents[agent] = values
+        if not agents:
+            raise ScenarioError("a scenario needs at least one agent", "agents")
+        object.__setattr__(self, "agents", agents)
+        object.__setattr__(self, "communication", self._checked_edges(agents))
+        object.__setattr__(self, "tasks", self._checked_tasks(agents))
+        for name in ("max_distance", "max_speed"):
+            value = getattr(self, name)
+            if value is not None:
+                value = float(value)
+                if not (math.isfinite(value) and value > 0):
+                    raise ScenarioError(f"expected a finite number > 0, got {value}", name)
+                object.__setattr__(self, name, value)
+
+    def _checked_edges(self, agents: Mapping[AgentId, Any]) -> tuple[tuple[AgentId, AgentId], ...]:
+        seen: set[frozenset[AgentId]] = set()
+        edges = []
+        for k, edge in enumerate(self.communication):
+            edge = tuple(edge)
+            where = f"communication[{k}]"
+            if len(edge) != 2:
+                raise ScenarioError(f"an edge joins two agents, got {list(edge)}", where)
+            for agent in edge:
+                if agent not in agents:
+                    raise ScenarioError(f"unknown agent {agent!r}", where)
+            if edge[0] == edge[1]:
+                raise ScenarioError(
+                    f"self-loop [{edge[0]}, {edge[1]}]: every agent talks to itself already", where
+                )
+            key = edge_key(*edge)
+            if key in seen:
+                raise ScenarioError(f"edge [{edge[0]}, {edge[1]}] is listed twice", where)
+            seen.add(key)
+            edges.append((edge[0], edge[1]))
+        return tuple(edges)
+
+    def _checked_tasks(self, agents: Mapping[AgentId, Any]) -> tuple[Task, ...]:
+        comm = {edge_key(*e) for e in self.communication}
+        ids = [t.id for t in self.tasks if t.id]
+        taken = set()
+        for position, task in enumerate(self.tasks):
+            if task.id and task.id in taken:
+                raise ScenarioError(f"duplicate task id {task.id!r}", f"tasks[{position}].id")
+            taken.add(task.id)
+        result = []
+        for position, task in enumerate(self.tasks):
+            where = _task_where(position, task)
+            for agent in task.agents:
+                if agent not in agents:
+                    field_name = "edge" if task.is_collaborative else "agent"
+                    raise ScenarioError(f"unknown agent {agent!r}", f"{where}.{field_name}")
+            if task.predicate.dim != self.dim:
+                raise ScenarioError(
+                    f"predicate has dimension {task.predicate.dim}, expected {self.dim} (dim)",
+                    f"{where}.{task.predicate.kind}",
+                )
+            if task.path is not None:
+                self._check_path(task, comm, agents, f"{where}.path")
+            if not task.id:
+                task = replace(task, id=_default_id(task, set(ids)))
+                ids.append(task.id)
+            result.append(task)
+        return tuple(result)
+
+    @staticmethod
+    def _check_path(
+        task: Task, comm: set[frozenset[AgentId]], agents: Mapping[AgentId, Any], where: str
+    ) -> None:
+        path = task.path or ()
+        if task.edge is None:
+            raise ScenarioError("only collaborative tasks (edge) have a path", where)
+        if len(path) < 2 or path[0] != task.edge[0] or path[-1] != task.edge[1]:
+            raise ScenarioError(
+                f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, got {list(path)}",
+                where,
+            )
+        if len(set(path)) != len(path):
+            raise ScenarioError(f"a path must not repeat agents, got {list(path)}", where)
+        for r, s in zip(path, path[1:]):
+            if r not in agents or s not in agents:
+                raise ScenarioError(f"unknown agent in path {list(path)}", where)
+            if edge_key(r, s) not in comm:
+                raise ScenarioError(
+                    f"path step [{r}, {s}] is not a communication edge", where
+                )
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def agent_ids(self) -> tuple[AgentId, ...]:
+        return tuple(self.agents)
+
+    def communicates(self, i: AgentId, j: AgentId) -> bool:
+        """Whether (i, j) is in E_c, or i == j (every agent talks to itself)."""
+        return i == j or edge_key(i, j) in self._comm_keys
+
+    @property
+    def _comm_keys(self) -> frozenset[frozenset[AgentId]]:
+        return frozenset(edge_key(*e) for e in self.communication)
+
+    def tasks_to_decompose(self) -> tuple[Task, ...]:
+        """Collaborative tasks on edges (i, j) not in E_c: the set E_ψ \\ E_c of Problem 1."""
+        keys = self._comm_keys
+        return tuple(t for t in self.tasks if t.edge is not None and edge_key(*t.edge) not in keys)
+
+    def task(self, task_id: str) -> Task:
+        """The task with id ``task_id``."""
+        for t in self.tasks:
+            if t.id == task_id:
+                return t
+        raise KeyError(task_id)
+
+    @property
+    def horizon(self) -> float:
+        """The latest interval end point of ψ (0 when there are no tasks)."""
+        return max((t.interval[1] for t in self.tasks), default=0.0)
+
+    def with_tasks(self, tasks: Iterable[Task], **changes: Any) -> Scenario:
+        """A copy of this scenario with other tasks (and other fields in ``changes``)."""
+        return replace(self, tasks=tuple(tasks), **changes)
+
+    # ---------------------------------------------------------------------- I/O
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as plain data in the file schema (see ``docs/scenario.md``)."""
+        from .schema import scenario_to_dict
+
+        return scenario_to_dict(self)
+
+    def save(self, path: str | Path) -> None:
+        """Write the scenario as YAML; :func:`load_scenario` reads it back equal."""
+        from .schema import save_scenario
+
+        save_scenario(self, path)
+
+
+def _default_id(task: Task, taken: set[str]) -> str:
+    base = "phi_" + "_".join(str(a) for a in task.agents)
+    candidate, k = base, 2
+    while candidate in taken:
+        candidate = f"{base}_{k}"
+        k += 1
+    return candidate
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file; a :class:`ScenarioError` names file, field and fault."""
+    from .schema import load_scenario_file
+
+    return load_scenario_file(path)
