@@ -1,0 +1,227 @@
+"""A small builder of conic programs solved directly by Clarabel.
+
+The programs of this package (eq. 12 with its conflict constraints, the largest inscribed box
+of Remark 4, set intersection tests) are assembled here row block by row block, vectorised
+with numpy, and handed to Clarabel in its standard form
+
+    minimise q^T x   subject to   A x + s = b,  s in K
+
+without a modelling layer in between: building the problem this way costs microseconds per
+row where building it from scalar expressions costs milliseconds (see ``docs/performance.md``).
+
+Constraints are added as affine expressions ``M x + c`` given by COO triplets with block-local
+row numbers: :meth:`ConicProgram.add_le` for ``M x <= d``, :meth:`ConicProgram.add_eq` for
+``M x = d``, :meth:`ConicProgram.add_soc` for ``(M x + c) in SOC`` and
+:meth:`ConicProgram.add_power` for Clarabel's generalised power cone.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ConicProgram", "ConicSolution", "SOLVER_TOL"]
+
+#: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
+SOLVER_TOL: float = 1e-8
+
+
+@dataclass
+class _Block:
+    rows: NDArray[np.int64]
+    cols: NDArray[np.int64]
+    vals: NDArray[np.float64]
+    b: NDArray[np.float64]
+    cone: str  # "zero", "nonneg", "soc", "power"
+    dims: tuple[int, ...]  # cone dimensions for soc/power, one per cone
+    alpha: tuple[float, ...] = ()
+    tag: str = ""
+
+
+@dataclass(frozen=True)
+class ConicSolution:
+    """What Clarabel returned: status, primal point, objective and its certificate."""
+
+    status: str
+    x: NDArray[np.float64]
+    objective: float
+    dual_objective: float
+    iterations: int
+    solve_time: float
+    build_time: float
+    z: NDArray[np.float64] = field(repr=False)
+
+    @property
+    def solved(self) -> bool:
+        return self.status in ("Solved", "AlmostSolved")
+
+    @property
+    def duality_gap(self) -> float:
+        """|primal - dual objective| relative to max(1, |primal|)."""
+        return abs(self.objective - self.dual_objective) / max(1.0, abs(self.objective))
+
+
+class ConicProgram:
+    """Accumulates variables, a linear objective and conic constraints; solves with Clarabel."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._blocks: list[_Block] = []
+        self._q: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = []
+        self._t0 = time.perf_counter()
+
+    # ------------------------------------------------------------------ variables
+    def variables(self, *shape: int) -> NDArray[np.int64]:
+        """Allocate ``prod(shape)`` new variables and return their indices in that shape."""
+        count = int(np.prod(shape)) if shape else 1
+        idx = np.arange(self.n, self.n + count, dtype=np.int64).reshape(shape)
+        self.n += count
+        return idx
+
+    def minimise(self, cols: ArrayLike, vals: ArrayLike) -> None:
+        """Add ``sum(vals * x[cols])`` to the objective."""
+        c = np.asarray(cols, dtype=np.int64).reshape(-1)
+        v = np.broadcast_to(np.asarray(vals, dtype=float), c.shape).copy()
+        self._q.append((c, v))
+
+    # ---------------------------------------------------------------- constraints
+    def add_le(self, rows: ArrayLike, cols: ArrayLike, vals: ArrayLike, d: ArrayLike, tag: str = "") -> int:
+        """Add ``M x <= d`` (M from COO triplets with rows 0..len(d)-1).
+
+        Every ``add_*`` method returns the number of the block it added."""
+        return self._add(rows, cols, vals, d, "nonneg", (), sign=1.0, tag=tag)
+
+    def add_eq(self, rows: ArrayLike, cols: ArrayLike, vals: ArrayLike, d: ArrayLike, tag: str = "") -> int:
+        """Add ``M x = d``."""
+        return self._add(rows, cols, vals, d, "zero", (), sign=1.0, tag=tag)
+
+    def add_soc(
+        self, rows: ArrayLike, cols: ArrayLike, vals: ArrayLike, c: ArrayLike, dim: int, tag: str = ""
+    ) -> int:
+        """Add ``M x + c`` in a product of second-order cones of dimension ``dim`` each.
+
+        Each consecutive group of ``dim`` rows (u_0, u_1..) must satisfy u_0 >= ||u_1..||_2.
+        """
+        c = np.asarray(c, dtype=float).reshape(-1)
+        if c.size % dim:
+            raise ValueError("SOC rows must be a multiple of the cone dimension")
+        return self._add(rows, cols, vals, c, "soc", (dim,) * (c.size // dim), sign=-1.0, tag=tag)
+
+    def add_power(
+        self,
+        rows: ArrayLike,
+        cols: ArrayLike,
+        vals: ArrayLike,
+        c: ArrayLike,
+        alpha: tuple[float, ...],
+        count: int,
+        tag: str = "",
+    ) -> int:
+        """Add ``count`` generalised power cones: for u = M x + c in groups of len(alpha)+1,
+        prod_k u_k^alpha_k >= |u_last| with u_k >= 0 (Clarabel's GenPowerConeT, dim2 = 1)."""
+        dim = len(alpha) + 1
+        return self._add(rows, cols, vals, c, "power", (dim,) * count, sign=-1.0, alpha=alpha, tag=tag)
+
+    def _add(
+        self,
+        rows: ArrayLike,
+        cols: ArrayLike,
+        vals: ArrayLike,
+        rhs: ArrayLike,
+        cone: str,
+        dims: tuple[int, ...],
+        sign: float,
+        alpha: tuple[float, ...] = (),
+        tag: str = "",
+    ) -> int:
+        r = np.asarray(rows, dtype=np.int64).reshape(-1)
+        c = np.asarray(cols, dtype=np.int64).reshape(-1)
+        v = np.broadcast_to(np.asarray(vals, dtype=float), r.shape).reshape(-1) * sign
+        b = np.asarray(rhs, dtype=float).reshape(-1)
+        if not (r.shape == c.shape == v.shape):
+            raise ValueError("rows, cols and vals must have one shape")
+        if r.size and (r.max() >= b.size or r.min() < 0):
+            raise ValueError("row index out of range of the right-hand side")
+        self._blocks.append(_Block(r, c, v, b, cone, dims, alpha, tag))
+        return len(self._blocks) - 1
+
+    @property
+    def num_rows(self) -> int:
+        return sum(block.b.size for block in self._blocks)
+
+    # ---------------------------------------------------------------------- solve
+    def solve(self, max_iter: int = 200, tol: float = SOLVER_TOL, time_limit: float = float("inf")) -> ConicSolution:
+        """Assemble the standard form and run Clarabel."""
+        import clarabel
+        import scipy.sparse as sp
+
+        order = {"zero": 0, "nonneg": 1, "soc": 2, "power": 3}
+        blocks = sorted(self._blocks, key=lambda blk: order[blk.cone])  # stable within a kind
+        row_parts, col_parts, val_parts, b_parts, cones = [], [], [], [], []
+        offset = 0
+        pending: tuple[str, int] | None = None
+        for blk in blocks:
+            row_parts.append(blk.rows + offset)
+            col_parts.append(blk.cols)
+            val_parts.append(blk.vals)
+            b_parts.append(blk.b)
+            m = blk.b.size
+            offset += m
+            if blk.cone in ("zero", "nonneg"):
+                if pending is not None and pending[0] == blk.cone:
+                    pending = (blk.cone, pending[1] + m)
+                else:
+                    if pending is not None:
+                        cones.append(_linear_cone(clarabel, *pending))
+                    pending = (blk.cone, m)
+                continue
+            if pending is not None:
+                cones.append(_linear_cone(clarabel, *pending))
+                pending = None
+            if blk.cone == "soc":
+                cones.extend(clarabel.SecondOrderConeT(d) for d in blk.dims)
+            else:
+                cones.extend(clarabel.GenPowerConeT(list(blk.alpha), 1) for _ in blk.dims)
+        if pending is not None and pending[1] > 0:
+            cones.append(_linear_cone(clarabel, *pending))
+        cones = [cone for cone in cones if cone is not None]
+        A = sp.csc_matrix(
+            (np.concatenate(val_parts) if val_parts else np.zeros(0),
+             (np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
+              np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64))),
+            shape=(offset, self.n),
+        )
+        b = np.concatenate(b_parts) if b_parts else np.zeros(0)
+        q = np.zeros(self.n)
+        for cols, vals in self._q:
+            np.add.at(q, cols, vals)
+        P = sp.csc_matrix((self.n, self.n))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_iter = max_iter
+        settings.tol_feas = tol
+        settings.tol_gap_abs = tol
+        settings.tol_gap_rel = tol
+        if np.isfinite(time_limit):
+            settings.time_limit = time_limit
+        build_time = time.perf_counter() - self._t0
+        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+        return ConicSolution(
+            status=str(solution.status),
+            x=np.asarray(solution.x, dtype=float),
+            objective=float(solution.obj_val),
+            dual_objective=float(solution.obj_val_dual),
+            iterations=int(solution.iterations),
+            solve_time=float(solution.solve_time),
+            build_time=build_time,
+            z=np.asarray(solution.z, dtype=float),
+        )
+
+
+def _linear_cone(clarabel: object, kind: str, m: int) -> object | None:
+    if m == 0:
+        return None
+    return clarabel.ZeroConeT(m) if kind == "zero" else clarabel.NonnegativeConeT(m)  # type: ignore[attr-defined]
