@@ -196,8 +196,8 @@ def add_box_in(
         W = Aff.var(w)
         c = np.asarray(pred.center)
         # P - c <= w and c - P <= w
-        add_le_aff(prog, center + (-W), -c, tag=tag)
-        add_le_aff(prog, -center + (-W), c, tag=tag)
+        add_le_aff(prog, center + (-W), c, tag=tag)
+        add_le_aff(prog, -center + (-W), -c, tag=tag)
         add_point_in(prog, Ball(np.zeros(n), pred.radius), W + size.scaled(0.5),
                      margin=margin, margin_var=margin_var, tag=tag)
         return
@@ -234,8 +234,8 @@ def add_set_in_box(prog: ConicProgram, pred: Predicate, center: Aff, size: Aff, 
         raise ValueError("an unbounded set lies in no box")
     lo, hi = bb
     half = size.scaled(0.5)
-    add_le_aff(prog, -center + half.scaled(-1.0), -lo, tag=tag)  # P - S/2 <= lo
-    add_le_aff(prog, center + half.scaled(-1.0), -hi, tag=tag)   # hi <= P + S/2
+    add_le_aff(prog, center + half.scaled(-1.0), lo, tag=tag)  # P - S/2 <= lo
+    add_le_aff(prog, -center + half.scaled(-1.0), -hi, tag=tag)  # hi <= P + S/2
 
 
 def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[float, NDArray[np.float64]]:

@@ -156,9 +156,18 @@ class Scenario:
         path = task.path or ()
         if task.edge is None:
             raise ScenarioError("only collaborative tasks (edge) have a path", where)
-        if len(path) < 2 or path[0] != task.edge[0] or path[-1] != task.edge[1]:
+        if task.parent is None:
+            # A user-fixed path π_i^j for the task to decompose.
+            if len(path) < 2 or path[0] != task.edge[0] or path[-1] != task.edge[1]:
+                raise ScenarioError(
+                    f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, "
+                    f"got {list(path)}",
+                    where,
+                )
+        elif not any(step == task.edge for step in zip(path, path[1:])):
+            # A sub-task: its edge (r, s) is one step of its parent's path.
             raise ScenarioError(
-                f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, got {list(path)}",
+                f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path {list(path)}",
                 where,
             )
         if len(set(path)) != len(path):

@@ -1,0 +1,185 @@
+"""Decomposition of ψ into ψ̄ (Problem 1, Lemma 1, Thm. 1): paths, the program, a verified result.
+
+>>> from stldecomp import Scenario, Task, Always, Ball, decompose
+>>> s = Scenario(name="line", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (2, 0)},
+...              communication=((1, 2), (2, 3)),
+...              tasks=(Task(Always(0, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),))
+>>> d = decompose(s)
+>>> [t.id for t in d.scenario.tasks]
+['phi_1_3/1-2', 'phi_1_3/2-3']
+>>> d.verdict.ok
+True
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+
+from ..errors import DecompositionError, InfeasibleError, UnboundedError
+from ..graphs import communication_graph, task_paths
+from ..predicates import Box
+from ..scenario import Scenario
+from ..tasks import Task
+from ..verify import verify
+from .problem import Problem, SubTask, build_problem
+from .result import Decomposition
+
+__all__ = ["decompose", "Decomposition", "Backend", "SHRINK_STEP", "SHRINK_TRIES"]
+
+Backend = Literal["clarabel", "cvxpy", "ipopt"]
+
+#: First relative shrink applied to a path's box sizes when the solver's answer misses the
+#: exact containment check by its tolerance; doubled on every further try.
+SHRINK_STEP: float = 1e-9
+#: How many times the shrink is doubled before the decomposition is declared failed
+#: (the last try shrinks by SHRINK_STEP * 2**(SHRINK_TRIES - 1), about 5e-4).
+SHRINK_TRIES: int = 20
+
+
+def _solve(problem: Problem, backend: Backend) -> tuple[np.ndarray, dict[str, object]]:
+    if backend == "clarabel":
+        from .clarabel_backend import solve_clarabel
+
+        x, sol = solve_clarabel(problem)
+        info = {"status": sol.status, "objective": sol.objective, "dual_objective": sol.dual_objective,
+                "duality_gap": sol.duality_gap, "iterations": sol.iterations,
+                "solver_time": sol.solve_time, "solved": sol.solved}
+        return x, info
+    if backend == "cvxpy":
+        from .cvxpy_backend import solve_cvxpy
+
+        return solve_cvxpy(problem)
+    if backend == "ipopt":
+        from .ipopt_backend import solve_ipopt
+
+        return solve_ipopt(problem)
+    raise ValueError(f"unknown backend {backend!r}: expected 'clarabel', 'cvxpy' or 'ipopt'")
+
+
+def _boxes(problem: Problem, x: np.ndarray) -> dict[str, Box]:
+    boxes = {}
+    for st in problem.subtasks:
+        p = x[st.p]
+        nu = np.maximum(x[st.nu], 0.0)
+        boxes[st.id] = _safe_box(p, nu)
+    return boxes
+
+
+def _safe_box(p: np.ndarray, nu: np.ndarray) -> Box:
+    return Box(p, np.maximum(nu, np.finfo(float).tiny))
+
+
+def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
+    """Shrink each path's boxes until their Minkowski sum passes the exact check (Prop. 3)."""
+    notes = []
+    scenario = problem.scenario
+    for parent in problem.paths:
+        task = scenario.task(parent)
+        chain = problem.chain(parent)
+        factor = 0.0
+        for attempt in range(SHRINK_TRIES + 1):
+            sized = {st.id: Box(boxes[st.id].center, np.asarray(boxes[st.id].size) * (1.0 - factor))
+                     for st in chain}
+            total = sized[chain[0].id]
+            for st in chain[1:]:
+                total = total.minkowski_sum(sized[st.id])
+            if task.predicate.contains_box(total):
+                boxes.update(sized)
+                if factor:
+                    notes.append(f"{parent}: boxes shrunk by a factor {factor:.1e} to pass the exact check")
+                break
+            factor = SHRINK_STEP * 2.0**attempt
+        else:
+            raise DecompositionError(
+                f"the solver's boxes for task {parent} leave its set and shrinking did not help",
+                (parent,),
+            )
+    return notes
+
+
+def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box], meta: dict) -> Scenario:
+    """ψ̄ of eq. 6: kept tasks as they are, each decomposed task replaced by its chain."""
+    chains: dict[str, list[SubTask]] = {}
+    for st in problem.subtasks:
+        chains.setdefault(st.parent, []).append(st)
+    tasks: list[Task] = []
+    for task in scenario.tasks:
+        if task.id not in chains:
+            tasks.append(task)
+            continue
+        for st in chains[task.id]:
+            tasks.append(Task(st.operator, boxes[st.id], edge=st.edge, id=st.id, parent=st.parent,
+                              path=st.path))
+    return scenario.with_tasks(tasks, name=f"{scenario.name}-decomposed", decomposition=meta)
+
+
+def decompose(
+    scenario: Scenario,
+    backend: Backend = "clarabel",
+) -> Decomposition:
+    """Decompose every task on an edge that cannot communicate (Problem 1, eq. 6-12).
+
+    Returns a :class:`Decomposition` whose ``scenario`` is ψ̄; it has passed
+    :func:`stldecomp.verify` before it is returned. Raises :class:`DisconnectedError`
+    (no path), :class:`UnboundedError` (a task to decompose has an unbounded set and the
+    scenario sets no ``max_distance``), :class:`InfeasibleError` or
+    :class:`DecompositionError` (the solver failed, or the result did not verify).
+    """
+    t0 = time.perf_counter()
+    paths = task_paths(scenario, communication_graph(scenario))
+    for task_id in paths:
+        task = scenario.task(task_id)
+        if not task.predicate.is_bounded and scenario.max_distance is None:
+            raise UnboundedError(
+                f"task {task_id} has an unbounded set ({task.predicate.kind}), so eq. 12 is "
+                f"unbounded: set 'max_distance' in the scenario to bound the sub-task boxes",
+                (task_id,),
+            )
+    problem = build_problem(scenario, paths)
+    t_build = time.perf_counter()
+    if problem.subtasks:
+        x, info = _solve(problem, backend)
+    else:
+        x, info = np.zeros(0), {"status": "Solved", "objective": 0.0, "dual_objective": 0.0,
+                                "duality_gap": 0.0, "iterations": 0, "solver_time": 0.0, "solved": True}
+    t_solve = time.perf_counter()
+    if not info["solved"]:
+        names = tuple(paths)
+        status = info["status"]
+        if "Infeasible" in str(status):
+            raise InfeasibleError(f"the decomposition program is infeasible ({status}); tasks "
+                                  f"involved: {', '.join(names)}", names)
+        raise DecompositionError(f"the solver failed ({status}); tasks involved: {', '.join(names)}", names)
+    boxes = _boxes(problem, x)
+    notes = _shrink_into_sets(problem, boxes)
+    volumes = {}
+    for parent in paths:
+        volumes[parent] = {st.id: boxes[st.id].volume for st in problem.chain(parent)}
+    objective = float(sum(1.0 / b.volume for b in boxes.values()))
+    meta: dict[str, object] = {
+        "status": str(info["status"]),
+        "solver": backend,
+        "objective": objective,
+        "solver_objective": float(info["objective"]),  # type: ignore[arg-type]
+        "duality_gap": float(info["duality_gap"]),  # type: ignore[arg-type]
+        "iterations": int(info["iterations"]),  # type: ignore[call-overload]
+        "paths": {k: list(v) for k, v in paths.items()},
+        "volumes": volumes,
+        "notes": notes,
+    }
+    result_scenario = _psi_bar(scenario, problem, boxes, meta)
+    t_result = time.perf_counter()
+    verdict = verify(scenario, result_scenario)
+    t_verify = time.perf_counter()
+    if not verdict.ok:
+        raise DecompositionError("the decomposition failed independent verification: "
+                                 + "; ".join(verdict.reasons))
+    timings = {"build": t_build - t0, "solve": t_solve - t_build, "result": t_result - t_solve,
+               "verify": t_verify - t_result, "total": t_verify - t0,
+               "solver": float(info["solver_time"])}  # type: ignore[arg-type]
+    meta["timings"] = timings
+    return Decomposition(original=scenario, scenario=result_scenario, paths=paths, verdict=verdict,
+                         info=meta)

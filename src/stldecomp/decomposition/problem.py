@@ -1,0 +1,193 @@
+"""The decomposition program of eq. 12, written once and independently of any solver.
+
+For every task φ_ij on (i, j) ∉ E_c with path π_i^j (Sec. IV-A) and every edge (r, s) of the
+path there is one parametric sub-task (eq. 8-10) whose set is the box H(p_rs, ν_rs) on
+e_rs = x_s - x_r. The program (eq. 12) is
+
+    minimise   Σ_(i,j) Σ_(r,s) (Π_k ν_rs[k])^-1
+    subject to ⊕_(r,s) H(p_rs, ν_rs) = H(Σ p_rs, Σ ν_rs) ⊆ B_ij   for every decomposed task
+
+(Prop. 2 for the Minkowski sum, Prop. 3 for the inclusion). All variables live in one vector
+x; each constraint is a :class:`Relation` between affine expressions (:class:`~stldecomp.
+geometry.Aff`) of x and a predicate set. A backend (Clarabel, cvxpy, CasADi/IPOPT) turns the
+relations into its own constraints; :mod:`stldecomp.decomposition.conflicts` and
+:mod:`stldecomp.decomposition.witness` add more relations for conflict-free results (Sec. V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import Aff
+from ..predicates import Box, Predicate
+from ..scenario import Scenario
+from ..tasks import AgentId, Always, Eventually, Task, TemporalOperator
+
+__all__ = [
+    "SubTask",
+    "BoxInSet",
+    "SetInBox",
+    "PointInSet",
+    "PointInBox",
+    "Relation",
+    "Problem",
+    "build_problem",
+    "SOUNDNESS_MARGIN",
+]
+
+#: Room, relative to the size of each original set, that the Minkowski sum of a path's boxes
+#: keeps to the set's boundary in the program. Solvers meet constraints only up to their
+#: tolerance (about 1e-8); this margin lets the exact floating-point check of the result hold
+#: without shrinking in practice, and costs a negligible 1e-7 of volume.
+SOUNDNESS_MARGIN: float = 1e-7
+
+
+@dataclass(frozen=True)
+class SubTask:
+    """A parametric sub-task φ̄^{π_i^j}_rs (eq. 9-10): a box on e_rs with variables p, ν."""
+
+    id: str
+    parent: str
+    edge: tuple[AgentId, AgentId]
+    path: tuple[AgentId, ...]
+    operator: TemporalOperator
+    p: NDArray[np.int64]  # variable indices of the centre p_rs
+    nu: NDArray[np.int64]  # variable indices of the side lengths ν_rs
+
+
+@dataclass(frozen=True)
+class BoxInSet:
+    """H(center, size) ⊆ {h_pred >= margin} (Prop. 3)."""
+
+    pred: Predicate
+    center: Aff
+    size: Aff
+    margin: float
+    tag: str
+    tasks: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class SetInBox:
+    """B_pred ⊆ H(center, size)."""
+
+    pred: Predicate
+    center: Aff
+    size: Aff
+    tag: str
+    tasks: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class PointInSet:
+    """h_pred(z) >= margin."""
+
+    pred: Predicate
+    z: Aff
+    margin: float
+    tag: str
+    tasks: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class PointInBox:
+    """|z - center| <= (1 - fraction) size / 2 component-wise: z inside the box with room."""
+
+    z: Aff
+    center: Aff
+    size: Aff
+    fraction: float
+    tag: str
+    tasks: tuple[str, ...] = ()
+
+
+Relation = BoxInSet | SetInBox | PointInSet | PointInBox
+
+
+@dataclass
+class Problem:
+    """Eq. 12 (plus any conflict relations) over one variable vector of length ``num_vars``."""
+
+    scenario: Scenario
+    paths: dict[str, tuple[AgentId, ...]]
+    subtasks: list[SubTask]
+    relations: list[Relation] = field(default_factory=list)
+    num_vars: int = 0
+    lower_bounds: dict[int, float] = field(default_factory=dict)  # ν >= 0
+    notes: list[str] = field(default_factory=list)
+
+    def new_vars(self, *shape: int) -> NDArray[np.int64]:
+        count = int(np.prod(shape))
+        idx = np.arange(self.num_vars, self.num_vars + count, dtype=np.int64).reshape(shape)
+        self.num_vars += count
+        return idx
+
+    @property
+    def nu_indices(self) -> NDArray[np.int64]:
+        """(K, n) indices of every sub-task's ν: the objective Σ_k (Π ν_k)^-1."""
+        if not self.subtasks:
+            return np.zeros((0, self.scenario.dim), np.int64)
+        return np.stack([st.nu for st in self.subtasks])
+
+    def chain(self, parent: str) -> list[SubTask]:
+        return [st for st in self.subtasks if st.parent == parent]
+
+
+def subtask_operator(task: Task) -> TemporalOperator:
+    """Eq. 10: G_[a,b] keeps [a, b]; F_[a,b] becomes F_[t̄,t̄] with t̄ = the task's target."""
+    op = task.operator
+    if isinstance(op, Eventually):
+        t = op.target
+        return Eventually(t, t, at=t)
+    return Always(op.a, op.b)
+
+
+def subtask_id(parent: str, r: AgentId, s: AgentId) -> str:
+    """The id of the sub-task of ``parent`` on path edge (r, s)."""
+    return f"{parent}/{r}-{s}"
+
+
+def set_scale(pred: Predicate) -> float:
+    """A length that measures the size of a set, for relative margins."""
+    from ..geometry import bounding_box
+
+    bb = bounding_box(pred)
+    if bb is None:
+        return 1.0
+    lo, hi = bb
+    return max(float(np.max(hi - lo)), 1e-12)
+
+
+def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> Problem:
+    """Variables and constraints of eq. 12 for every task in ``paths`` (id -> π_i^j)."""
+    n = scenario.dim
+    problem = Problem(scenario=scenario, paths=paths, subtasks=[])
+    for task in scenario.tasks:
+        path = paths.get(task.id)
+        if path is None:
+            continue
+        op = subtask_operator(task)
+        chain = []
+        for r, s in zip(path, path[1:]):
+            p = problem.new_vars(n)
+            nu = problem.new_vars(n)
+            for k in nu:
+                problem.lower_bounds[int(k)] = 0.0
+            chain.append(SubTask(subtask_id(task.id, r, s), task.id, (r, s), path, op, p, nu))
+        problem.subtasks.extend(chain)
+        center = Aff.sum_of(np.stack([st.p for st in chain]))
+        size = Aff.sum_of(np.stack([st.nu for st in chain]))
+        problem.relations.append(
+            BoxInSet(task.predicate, center, size, SOUNDNESS_MARGIN * set_scale(task.predicate),
+                     f"inclusion {task.id}", (task.id,))
+        )
+        if scenario.max_distance is not None:
+            bound = Box(np.zeros(n), np.full(n, 2.0 * scenario.max_distance))
+            for st in chain:
+                problem.relations.append(
+                    BoxInSet(bound, Aff.var(st.p), Aff.var(st.nu), 0.0, f"max_distance {st.id}", (task.id,))
+                )
+    return problem

@@ -1,0 +1,126 @@
+"""Communication and task graphs, and the paths π_i^j of Sec. IV-A.
+
+* G_c = (V, E_c): who can talk to whom (:func:`communication_graph`).
+* G_ψ = (V, E_ψ): which pairs share a collaborative task; independent tasks are self-loops
+  (:func:`task_graph`).
+* π_i^j: a path from i to j in G_c for every collaborative task on (i, j) ∉ E_c
+  (:func:`shortest_path`, :func:`task_paths`).
+
+Paths are shortest paths with a deterministic tie rule: among all shortest paths the one
+whose sequence of agents is smallest, comparing agents by their position in the scenario
+(so the result does not depend on hash order or on the order edges were listed).
+
+>>> from stldecomp import Scenario
+>>> s = Scenario(name="square", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (1, 1), 4: (0, 1)},
+...              communication=((1, 2), (2, 3), (3, 4), (4, 1)))
+>>> shortest_path(communication_graph(s), 1, 3, s.agent_ids)
+[1, 2, 3]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import networkx as nx
+
+from .errors import DisconnectedError
+from .scenario import Scenario
+from .tasks import AgentId, Task
+
+__all__ = ["communication_graph", "task_graph", "shortest_path", "task_paths", "is_connected"]
+
+
+def communication_graph(scenario: Scenario) -> nx.Graph:
+    """G_c: one node per agent (in scenario order), one edge per communication edge."""
+    g = nx.Graph(name="G_c")
+    g.add_nodes_from(scenario.agent_ids)
+    g.add_edges_from(scenario.communication)
+    return g
+
+
+def task_graph(scenario: Scenario) -> nx.Graph:
+    """G_ψ: an edge (i, j) per pair with collaborative tasks, a self-loop per agent with
+    independent tasks; the edge attribute ``tasks`` lists the task ids on it."""
+    g = nx.Graph(name="G_psi")
+    g.add_nodes_from(scenario.agent_ids)
+    for task in scenario.tasks:
+        u, v = (task.agent, task.agent) if task.edge is None else task.edge
+        if g.has_edge(u, v):
+            g.edges[u, v]["tasks"].append(task.id)
+        else:
+            g.add_edge(u, v, tasks=[task.id])
+    return g
+
+
+def is_connected(graph: nx.Graph) -> bool:
+    """Whether G is connected (Assumption 1); a graph of one node is."""
+    return graph.number_of_nodes() > 0 and nx.is_connected(graph)
+
+
+def shortest_path(
+    graph: nx.Graph, i: AgentId, j: AgentId, order: Sequence[AgentId]
+) -> list[AgentId] | None:
+    """The shortest path from i to j, ties broken by agent order; None if there is none.
+
+    A breadth-first search from j stops at the level of i; then the path is walked from i,
+    each step to the first neighbour (in ``order``) one level closer to j. The search
+    touches only the ball of radius dist(i, j) around j, so it stays cheap in large
+    graphs when tasks join agents a few hops apart.
+    """
+    if i == j:
+        return [i]
+    rank = {a: k for k, a in enumerate(order)}
+    dist = {j: 0}
+    frontier = [j]
+    found = False
+    while frontier and not found:
+        nxt = []
+        for u in frontier:
+            for v in graph.adj[u]:
+                if v not in dist:
+                    dist[v] = dist[u] + 1
+                    nxt.append(v)
+                    if v == i:
+                        found = True
+        frontier = nxt
+    if not found:
+        return None
+    path = [i]
+    u = i
+    while u != j:
+        u = min((v for v in graph.adj[u] if dist.get(v, -1) == dist[u] - 1), key=rank.__getitem__)
+        path.append(u)
+    return path
+
+
+def task_paths(scenario: Scenario, graph: nx.Graph | None = None) -> dict[str, tuple[AgentId, ...]]:
+    """π_i^j for every task to decompose (on (i, j) ∉ E_c), keyed by task id.
+
+    A task's own ``path`` (validated by :class:`Scenario`) is used when given; otherwise the
+    deterministic shortest path. Raises :class:`DisconnectedError` (exit code 2) naming the
+    task and both agents when no path exists.
+    """
+    g = communication_graph(scenario) if graph is None else graph
+    paths: dict[str, tuple[AgentId, ...]] = {}
+    to_decompose = {t.id for t in scenario.tasks_to_decompose()}
+    for position, task in enumerate(scenario.tasks):
+        if task.id not in to_decompose:
+            continue
+        paths[task.id] = _path_for(task, g, scenario, position)
+    return paths
+
+
+def _path_for(task: Task, g: nx.Graph, scenario: Scenario, position: int) -> tuple[AgentId, ...]:
+    assert task.edge is not None
+    if task.path is not None:
+        return tuple(task.path)
+    i, j = task.edge
+    path = shortest_path(g, i, j, scenario.agent_ids)
+    if path is None:
+        raise DisconnectedError(
+            f"task {task.id} joins agents {i} and {j}, but no path of communication edges "
+            f"connects them (G_c is not connected, Assumption 1)",
+            f"tasks[{position}] (id {task.id}).edge",
+        )
+    return tuple(path)
+

@@ -1,0 +1,209 @@
+"""Independent verification that a decomposed task ψ̄ implies the original ψ (Lemma 1, Thm. 1).
+
+:func:`verify` shares no code with the decomposition program: it reads the two scenarios,
+and checks in plain floating point (no solver) that
+
+1. both scenarios have the same agents and the same communication graph G_c;
+2. every task of ψ̄ lies on one agent or on a communication edge (N_ψ̄(i) ⊆ N_c(i));
+3. every original task is either kept unchanged in ψ̄, or is collaborative and replaced by a
+   chain of sub-tasks (``parent`` = its id) such that (Lemma 1)
+   - the chain's edges form a path π_i^j of G_c from i to j, in order, without repeats,
+   - the intervals follow eq. 10: G_[a,b] -> G_[a,b]; F_[a,b] -> F_[t̄,t̄] with one t̄ in
+     [a, b] shared along the path,
+   - every sub-task predicate is a box and the Minkowski sum of the boxes (Prop. 2) lies in
+     the original set B_ij, checked exactly at its 2^n vertices (Prop. 3).
+
+Further checks (conflicts of Sec. V, joint satisfiability) add their findings through
+``extra_checks``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .predicates import Box
+from .scenario import Scenario, edge_key
+from .tasks import Always, Eventually, Task
+
+__all__ = ["Verdict", "verify", "chain_sum"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The result of :func:`verify`: ``ok`` and the reasons for any failure."""
+
+    ok: bool
+    reasons: tuple[str, ...] = ()
+    checked: tuple[str, ...] = field(default=())
+    notes: tuple[str, ...] = ()
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.ok else 1
+
+    def format(self) -> str:
+        head = "verified: ψ̄ implies ψ" if self.ok else "NOT verified"
+        lines = [head]
+        lines += [f"  ok: {c}" for c in self.checked]
+        lines += [f"  FAIL: {r}" for r in self.reasons]
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, object]:
+        return {"ok": self.ok, "reasons": list(self.reasons), "checked": list(self.checked),
+                "notes": list(self.notes)}
+
+
+def chain_sum(chain: Iterable[Task]) -> Box:
+    """The Minkowski sum of a chain's boxes (Prop. 2): centres add, sizes add."""
+    boxes = [t.predicate for t in chain]
+    total = boxes[0]
+    assert isinstance(total, Box)
+    for box in boxes[1:]:
+        assert isinstance(box, Box)
+        total = total.minkowski_sum(box)
+    return total
+
+
+def _same_task(a: Task, b: Task) -> bool:
+    return (a.operator == b.operator and a.predicate == b.predicate and a.agent == b.agent
+            and a.edge == b.edge)
+
+
+def _oriented_chain(task: Task, chain: list[Task]) -> tuple[list[Task] | None, str]:
+    """Order the chain's sub-tasks along a path from i to j (each oriented r -> s)."""
+    assert task.edge is not None
+    i, j = task.edge
+    for sub in chain:
+        if sub.edge is None:
+            return None, f"sub-task {sub.id} of {task.id} is not on an edge"
+    ordered: list[Task] = []
+    visited = {i}
+    node = i
+    used: set[str] = set()
+    while node != j:
+        nxt = next((t for t in (c for c in chain if c.id not in used) if t.edge and node in t.edge), None)
+        if nxt is None:
+            return None, f"the sub-tasks of {task.id} do not form a path from {i} to {j}"
+        oriented = nxt if nxt.edge[0] == node else nxt.reversed()  # type: ignore[index]
+        used.add(nxt.id)
+        node = oriented.edge[1]  # type: ignore[index]
+        if node in visited:
+            return None, f"the path of {task.id} visits agent {node} twice"
+        visited.add(node)
+        ordered.append(oriented)
+    if len(used) != len(chain):
+        extra = sorted(t.id for t in chain if t.id not in used)
+        return None, f"sub-tasks {extra} of {task.id} are not on its path from {i} to {j}"
+    return ordered, ""
+
+
+def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[str]:
+    reasons: list[str] = []
+    ordered, why = _oriented_chain(task, chain)
+    if ordered is None:
+        return [why]
+    for sub in ordered:
+        r, s = sub.edge  # type: ignore[misc]
+        if not decomposed.communicates(r, s):
+            reasons.append(f"sub-task {sub.id} of {task.id} is on ({r}, {s}), not a communication edge")
+        if not isinstance(sub.predicate, Box):
+            reasons.append(f"sub-task {sub.id} of {task.id} is not a box predicate (eq. 9)")
+    op = task.operator
+    if isinstance(op, Always):
+        for sub in ordered:
+            if not (isinstance(sub.operator, Always) and sub.interval == task.interval):
+                reasons.append(f"sub-task {sub.id} of {task.id} must be G{list(task.interval)} (eq. 10b)")
+    else:
+        targets = set()
+        for sub in ordered:
+            sop = sub.operator
+            if not (isinstance(sop, (Eventually, Always)) and sop.a == sop.b and op.a <= sop.a <= op.b):
+                reasons.append(f"sub-task {sub.id} of {task.id} must be F[t̄,t̄] with t̄ in "
+                               f"{list(task.interval)} (eq. 10a)")
+            targets.add(sop.a)
+        if len(targets) > 1:
+            reasons.append(f"the sub-tasks of {task.id} do not share one instant t̄: {sorted(targets)}")
+    if reasons:
+        return reasons
+    total = chain_sum(ordered)
+    if not task.predicate.contains_box(total):
+        worst = float(np.min(task.predicate.h(total.vertices())))
+        reasons.append(f"the Minkowski sum of the boxes of {task.id} leaves its set "
+                       f"(min h over the 2^n vertices = {worst:.3g} < 0, Prop. 3)")
+    return reasons
+
+
+def verify(
+    original: Scenario,
+    decomposed: Scenario,
+    extra_checks: Iterable[Callable[[Scenario, Scenario], tuple[list[str], list[str]]]] = (),
+) -> Verdict:
+    """Check independently that ``decomposed`` (ψ̄) implies ``original`` (ψ) (Thm. 1).
+
+    ``extra_checks`` are functions (original, decomposed) -> (failures, passed checks).
+    """
+    reasons: list[str] = []
+    checked: list[str] = []
+    notes: list[str] = []
+    if dict(original.agents) != dict(decomposed.agents) or original.dim != decomposed.dim:
+        reasons.append("the scenarios have different agents, initial states or dimension")
+    if {edge_key(*e) for e in original.communication} != {edge_key(*e) for e in decomposed.communication}:
+        reasons.append("the scenarios have different communication graphs")
+    if reasons:
+        return Verdict(False, tuple(reasons))
+    checked.append("same agents, initial states and communication graph")
+
+    off_graph = [t.id for t in decomposed.tasks if t.edge is not None and not original.communicates(*t.edge)]
+    if off_graph:
+        reasons.append(f"tasks {off_graph} of ψ̄ lie on edges that cannot communicate")
+    else:
+        checked.append("every task of ψ̄ lies on one agent or a communication edge")
+
+    by_id = {t.id: t for t in decomposed.tasks}
+    children: dict[str, list[Task]] = {}
+    for t in decomposed.tasks:
+        if t.parent is not None:
+            children.setdefault(t.parent, []).append(t)
+    accounted: set[str] = set()
+    for task in original.tasks:
+        kept = by_id.get(task.id)
+        if kept is not None and kept.parent is None and _same_task(kept, task):
+            accounted.add(task.id)
+            continue
+        chain = children.get(task.id)
+        if not chain:
+            reasons.append(f"original task {task.id} is neither kept nor decomposed in ψ̄")
+            continue
+        if task.edge is None:
+            reasons.append(f"independent task {task.id} must be kept, not decomposed")
+            continue
+        accounted.update(t.id for t in chain)
+        task_reasons = _check_chain(task, chain, decomposed)
+        reasons.extend(task_reasons)
+        if not task_reasons:
+            checked.append(f"{task.id}: path {'-'.join(str(a) for a in _path_of(task, chain))}, "
+                           f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
+    unknown_parents = sorted(set(children) - {t.id for t in original.tasks})
+    if unknown_parents:
+        reasons.append(f"sub-tasks name parents that ψ does not have: {unknown_parents}")
+    extra = [t.id for t in decomposed.tasks if t.id not in accounted and t.parent is None]
+    if extra:
+        notes.append(f"ψ̄ has tasks that are not in ψ (they only strengthen ψ̄): {extra}")
+    for check in extra_checks:
+        fails, passes = check(original, decomposed)
+        reasons.extend(fails)
+        checked.extend(passes)
+    return Verdict(not reasons, tuple(reasons), tuple(checked), tuple(notes))
+
+
+def _path_of(task: Task, chain: list[Task]) -> list[object]:
+    ordered, _ = _oriented_chain(task, chain)
+    assert ordered is not None
+    return [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
