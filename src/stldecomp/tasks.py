@@ -18,12 +18,16 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Union
 
 from .predicates import Predicate
 
-__all__ = ["AgentId", "Always", "Eventually", "TemporalOperator", "Task"]
+__all__ = ["AgentId", "Always", "Eventually", "TemporalOperator", "Task", "end_points", "TIME_EPS"]
+
+#: Two instants closer than this are the same instant (for interval end points).
+TIME_EPS: float = 1e-9
 
 #: Agents are named by integers or strings, as in scenario files.
 AgentId = Union[int, str]
@@ -164,6 +168,11 @@ class Task:
             return (t, t)
         return self.interval
 
+    def is_active_at(self, t: float) -> bool:
+        """Whether the predicate is required at instant t: t in [a, b] for G, t = t̄ for F."""
+        lo, hi = self.active_interval
+        return lo - TIME_EPS <= t <= hi + TIME_EPS
+
     def reversed(self) -> Task:
         """The same task seen from the other end of its edge: e_ji = -e_ij, set -B (Asm. 3)."""
         if self.edge is None:
@@ -178,3 +187,18 @@ class Task:
         if isinstance(self.operator, Eventually) and self.operator.at is not None:
             at = f" at {self.operator.at:g}"
         return f"{self.operator.symbol}[{a:g},{b:g}]{at} {self.predicate.kind} on {where}"
+
+
+def end_points(tasks: Iterable[Task]) -> list[float]:
+    """The sorted instants t_1 < ... < t_K at which some task's requirement starts or ends.
+
+    For G_[a,b] these are a and b, for F the instant t̄ it aims at (``operator.target``).
+    Between two consecutive end points the set of required G tasks does not change, which is
+    what makes the end-point test of joint satisfiability exact (see ``docs/conflicts.md``).
+    """
+    times = sorted({v for t in tasks for v in t.active_interval})
+    merged: list[float] = []
+    for v in times:
+        if not merged or v - merged[-1] > TIME_EPS:
+            merged.append(v)
+    return merged

@@ -143,11 +143,19 @@ def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[st
 def verify(
     original: Scenario,
     decomposed: Scenario,
+    conflicts: bool = True,
+    max_cycle_length: int | None = None,
+    witness: dict | None = None,
     extra_checks: Iterable[Callable[[Scenario, Scenario], tuple[list[str], list[str]]]] = (),
 ) -> Verdict:
     """Check independently that ``decomposed`` (ψ̄) implies ``original`` (ψ) (Thm. 1).
 
-    ``extra_checks`` are functions (original, decomposed) -> (failures, passed checks).
+    With ``conflicts`` (default) it also proves ψ̄ free of conflicting conjunctions of types
+    1-4 (Facts 1-4, Theorem 2) and jointly satisfiable (:mod:`stldecomp.satisfiability`);
+    without, those findings are reported as notes only. ``extra_checks`` are functions
+    (original, decomposed) -> (failures, passed checks). A ``witness`` (positions per end
+    point, as produced by the witness mode of :func:`stldecomp.decompose`) is checked exactly
+    as a certificate of satisfiability; without one, or if it fails, the convex test runs.
     """
     reasons: list[str] = []
     checked: list[str] = []
@@ -196,6 +204,12 @@ def verify(
     extra = [t.id for t in decomposed.tasks if t.id not in accounted and t.parent is None]
     if extra:
         notes.append(f"ψ̄ has tasks that are not in ψ (they only strengthen ψ̄): {extra}")
+    fails, passes = _conflict_checks(decomposed, max_cycle_length, witness)
+    if conflicts:
+        reasons.extend(fails)
+        checked.extend(passes)
+    else:
+        notes.extend(f"(not required) {f}" for f in fails)
     for check in extra_checks:
         fails, passes = check(original, decomposed)
         reasons.extend(fails)
@@ -207,3 +221,28 @@ def _path_of(task: Task, chain: list[Task]) -> list[object]:
     ordered, _ = _oriented_chain(task, chain)
     assert ordered is not None
     return [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
+
+
+def _conflict_checks(
+    decomposed: Scenario, max_cycle_length: int | None, witness: dict | None = None
+) -> tuple[list[str], list[str]]:
+    """Theorem 2's conclusion, checked directly: no conflicts of types 1-4, and satisfiable."""
+    from .conflicts import DEFAULT_MAX_CYCLE_LENGTH, find_conflicts
+    from .satisfiability import certify, joint_satisfiability
+
+    limit = DEFAULT_MAX_CYCLE_LENGTH if max_cycle_length is None else max_cycle_length
+    fails: list[str] = []
+    passes: list[str] = []
+    report = find_conflicts(decomposed, limit)
+    if report.conflicts:
+        fails.extend(f"conflict of type {c.kind}: {c.message}" for c in report.conflicts)
+    else:
+        passes.append(f"no conflicting conjunctions of types 1-4 (cycles up to length {limit})")
+    sat = certify(decomposed, witness) if witness is not None else None
+    if sat is None:
+        sat = joint_satisfiability(decomposed)
+    if sat.satisfiable:
+        passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
+    else:
+        fails.append(sat.message)
+    return fails, passes

@@ -18,7 +18,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..errors import DecompositionError, InfeasibleError, UnboundedError
+from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
 from ..graphs import communication_graph, task_paths
 from ..predicates import Box
 from ..scenario import Scenario
@@ -26,10 +26,12 @@ from ..tasks import Task
 from ..verify import verify
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition
+from .witness import WITNESS_MARGIN, add_witness_constraints
 
-__all__ = ["decompose", "Decomposition", "Backend", "SHRINK_STEP", "SHRINK_TRIES"]
+__all__ = ["decompose", "Decomposition", "Backend", "ConflictMode", "SHRINK_STEP", "SHRINK_TRIES"]
 
 Backend = Literal["clarabel", "cvxpy", "ipopt"]
+ConflictMode = Literal["witness", "lemmas", "none"]
 
 #: First relative shrink applied to a path's box sizes when the solver's answer misses the
 #: exact containment check by its tolerance; doubled on every further try.
@@ -37,6 +39,27 @@ SHRINK_STEP: float = 1e-9
 #: How many times the shrink is doubled before the decomposition is declared failed
 #: (the last try shrinks by SHRINK_STEP * 2**(SHRINK_TRIES - 1), about 5e-4).
 SHRINK_TRIES: int = 20
+
+
+def _cycle_limit(max_cycle_length: int | None) -> int:
+    from ..conflicts import DEFAULT_MAX_CYCLE_LENGTH
+
+    return DEFAULT_MAX_CYCLE_LENGTH if max_cycle_length is None else max_cycle_length
+
+
+def _check_original(scenario: Scenario, max_cycle_length: int | None) -> None:
+    """The paper assumes ψ free of conflicts (Sec. V-A): check it, and stop if it is not."""
+    from ..conflicts import find_conflicts
+    from ..satisfiability import joint_satisfiability
+
+    report = find_conflicts(scenario, _cycle_limit(max_cycle_length))
+    if report.conflicts:
+        first = report.conflicts[0]
+        raise ConflictError(f"the original task ψ has {len(report.conflicts)} conflicting "
+                            f"conjunction(s); first: {first.message}", tuple(first.tasks))
+    sat = joint_satisfiability(scenario)
+    if not sat.satisfiable:
+        raise ConflictError(f"the original task ψ is unsatisfiable: {sat.message}", sat.tasks)
 
 
 def _solve(problem: Problem, backend: Backend) -> tuple[np.ndarray, dict[str, object]]:
@@ -119,16 +142,39 @@ def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box], meta: 
 def decompose(
     scenario: Scenario,
     backend: Backend = "clarabel",
+    conflicts: ConflictMode = "witness",
+    max_cycle_length: int | None = None,
+    witness_margin: float | None = None,
 ) -> Decomposition:
     """Decompose every task on an edge that cannot communicate (Problem 1, eq. 6-12).
 
+    Parameters
+    ----------
+    scenario : the original ψ with its agents and communication graph.
+    backend : ``"clarabel"`` (default: the conic program assembled directly), ``"cvxpy"``
+        (the same program through cvxpy, written with the paper's vertex constraints) or
+        ``"ipopt"`` (CasADi + IPOPT, the paper's stack).
+    conflicts : how ψ̄ is kept free of conflicting conjunctions (Sec. V):
+        ``"witness"`` (default) adds witness positions at every end point so that ψ̄ is
+        provably satisfiable (:mod:`.witness`); ``"lemmas"`` adds the constraints of
+        Lemmas 2-5 (Theorem 2); ``"none"`` solves eq. 12 alone (Theorem 1: sound, but ψ̄
+        may contain conflicts; they are listed in the verdict's notes).
+    max_cycle_length : cycle length limit for the conflict checks and Lemmas 4-5.
+    witness_margin : room kept at the witness (default ``WITNESS_MARGIN``).
+
     Returns a :class:`Decomposition` whose ``scenario`` is ψ̄; it has passed
-    :func:`stldecomp.verify` before it is returned. Raises :class:`DisconnectedError`
-    (no path), :class:`UnboundedError` (a task to decompose has an unbounded set and the
-    scenario sets no ``max_distance``), :class:`InfeasibleError` or
+    :func:`stldecomp.verify` (soundness, and for ``"witness"``/``"lemmas"`` freedom from
+    conflicts of types 1-4 and joint satisfiability) before it is returned. Raises
+    :class:`ConflictError` (ψ itself conflicts), :class:`DisconnectedError` (no path),
+    :class:`UnboundedError` (a task to decompose has an unbounded set and the scenario sets
+    no ``max_distance``), :class:`InfeasibleError` (naming the tasks that force it) or
     :class:`DecompositionError` (the solver failed, or the result did not verify).
     """
+    if conflicts not in ("witness", "lemmas", "none"):
+        raise ValueError(f"unknown conflict mode {conflicts!r}: expected 'witness', 'lemmas' or 'none'")
     t0 = time.perf_counter()
+    if conflicts != "none":
+        _check_original(scenario, max_cycle_length)
     paths = task_paths(scenario, communication_graph(scenario))
     for task_id in paths:
         task = scenario.task(task_id)
@@ -139,6 +185,13 @@ def decompose(
                 (task_id,),
             )
     problem = build_problem(scenario, paths)
+    layout = None
+    if conflicts == "witness":
+        layout = add_witness_constraints(problem, WITNESS_MARGIN if witness_margin is None else witness_margin)
+    elif conflicts == "lemmas":
+        from .lemmas import add_lemma_constraints
+
+        problem.notes.extend(add_lemma_constraints(problem, _cycle_limit(max_cycle_length)))
     t_build = time.perf_counter()
     if problem.subtasks:
         x, info = _solve(problem, backend)
@@ -150,8 +203,13 @@ def decompose(
         names = tuple(paths)
         status = info["status"]
         if "Infeasible" in str(status):
-            raise InfeasibleError(f"the decomposition program is infeasible ({status}); tasks "
-                                  f"involved: {', '.join(names)}", names)
+            if conflicts != "none":
+                from .diagnose import diagnose_infeasibility
+
+                names = diagnose_infeasibility(problem) or names
+            raise InfeasibleError(f"the decomposition program is infeasible ({status}) with the "
+                                  f"{conflicts} conflict constraints; tasks that force it: "
+                                  f"{', '.join(names)}", names)
         raise DecompositionError(f"the solver failed ({status}); tasks involved: {', '.join(names)}", names)
     boxes = _boxes(problem, x)
     notes = _shrink_into_sets(problem, boxes)
@@ -168,11 +226,14 @@ def decompose(
         "iterations": int(info["iterations"]),  # type: ignore[call-overload]
         "paths": {k: list(v) for k, v in paths.items()},
         "volumes": volumes,
-        "notes": notes,
+        "conflicts": conflicts,
+        "notes": [*problem.notes, *notes],
     }
     result_scenario = _psi_bar(scenario, problem, boxes, meta)
     t_result = time.perf_counter()
-    verdict = verify(scenario, result_scenario)
+    witness = layout.positions(x) if layout is not None else None
+    verdict = verify(scenario, result_scenario, conflicts=conflicts != "none",
+                     max_cycle_length=max_cycle_length, witness=witness)
     t_verify = time.perf_counter()
     if not verdict.ok:
         raise DecompositionError("the decomposition failed independent verification: "
@@ -182,4 +243,4 @@ def decompose(
                "solver": float(info["solver_time"])}  # type: ignore[arg-type]
     meta["timings"] = timings
     return Decomposition(original=scenario, scenario=result_scenario, paths=paths, verdict=verdict,
-                         info=meta)
+                         info=meta, witness=witness)

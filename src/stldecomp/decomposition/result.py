@@ -24,7 +24,9 @@ class Decomposition:
     """ψ̄ (``scenario``), the paths π_i^j, the solver's report (``info``) and the verdict.
 
     ``scenario`` is an ordinary :class:`~stldecomp.Scenario`: it can be checked, verified,
-    saved and simulated. Its ``decomposition`` field holds ``info``.
+    saved and simulated. Its ``decomposition`` field holds ``info``. ``witness`` (witness
+    mode) holds positions of the agents at every end point of ψ̄ that satisfy every task:
+    the certificate that ψ̄ is satisfiable.
     """
 
     original: Scenario
@@ -32,6 +34,7 @@ class Decomposition:
     paths: Mapping[str, tuple[AgentId, ...]]
     verdict: Verdict
     info: Mapping[str, Any]
+    witness: Mapping[float, Mapping[AgentId, tuple[float, ...]]] | None = None
 
     @property
     def status(self) -> str:

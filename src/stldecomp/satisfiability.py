@@ -1,0 +1,226 @@
+"""Exact joint satisfiability of the G part of a task, tested at the interval end points.
+
+The four conflict types of Sec. V are sufficient patterns: a task can avoid all four and
+still be unsatisfiable (several cycles sharing edges, three sets on one edge that meet
+pairwise only). This test is exact for the always (G) part of the fragment:
+
+Let t_1 < ... < t_K be the end points of all tasks (a and b for G_[a,b], the aimed-at
+instant t̄ for F; :func:`stldecomp.tasks.end_points`). Any trajectory that satisfies the task
+gives, at each t_k, positions that satisfy every G task active at t_k and every F task pinned
+to t_k. Conversely, positions w_k that do so at every t_k, joined by straight lines, satisfy
+every G task on its whole interval: each set is convex, and a task active between two end
+points is active at both. So the task is satisfiable (with F tasks at their aimed-at
+instants) iff one small convex feasibility problem per end point is feasible; with
+``max_speed`` the witnesses are also linked in time by ||w_{k+1} - w_k||_inf <= v (t_{k+1} - t_k)
+starting from the initial states, which makes the problems one.
+
+Each problem maximises the common depth d = min_tasks h(relative state of the witness); the
+answer is *satisfiable* only when the solver's witness passes an exact floating-point check
+h >= 0 for every active task, so the claim never rests on solver tolerances alone.
+
+>>> from stldecomp import Scenario, Task, Always, Ball
+>>> s = Scenario(name="pair", dim=2, agents={1: (0, 0), 2: (1, 0)}, communication=((1, 2),),
+...              tasks=(Task(Always(0, 5), Ball((3, 0), 1), edge=(1, 2)),
+...                     Task(Always(4, 6), Ball((-3, 0), 1), edge=(1, 2))))
+>>> r = joint_satisfiability(s)
+>>> r.satisfiable, r.instant, r.tasks
+(False, 4.0, ('phi_1_2', 'phi_1_2_2'))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .conic import ConicProgram
+from .geometry import Aff, add_point_in
+from .scenario import Scenario
+from .tasks import AgentId, Task, end_points
+
+__all__ = ["Satisfiability", "joint_satisfiability", "certify", "SATISFIABILITY_TOL", "DEPTH_CAP"]
+
+#: A relaxation slack above this names a task as a cause of unsatisfiability.
+SATISFIABILITY_TOL: float = 1e-7
+#: Cap on the common depth d, so that problems with only unbounded sets stay bounded.
+DEPTH_CAP: float = 1e3
+
+
+@dataclass(frozen=True)
+class Satisfiability:
+    """Whether some trajectory satisfies every task (G exactly, F at its aimed-at instant)."""
+
+    satisfiable: bool
+    depth: float
+    instant: float | None = None
+    tasks: tuple[str, ...] = ()
+    message: str = ""
+    witness: dict[float, dict[AgentId, tuple[float, ...]]] = field(default_factory=dict, repr=False)
+
+
+def _witness_program(
+    tasks_at: dict[float, list[Task]],
+    scenario: Scenario,
+    relax: bool,
+) -> tuple[ConicProgram, dict[tuple[int, AgentId], np.ndarray], int | None, dict[tuple[int, str], int]]:
+    """Witness variables per (instant, agent); maximise depth d, or minimise slacks if relax."""
+    n = scenario.dim
+    prog = ConicProgram()
+    w: dict[tuple[int, AgentId], np.ndarray] = {}
+    times = sorted(tasks_at)
+    for k, t in enumerate(times):
+        for task in tasks_at[t]:
+            for agent in task.agents:
+                if (k, agent) not in w:
+                    w[(k, agent)] = prog.variables(n)
+    depth: int | None = None
+    slacks: dict[tuple[int, str], int] = {}
+    if not relax:
+        depth = int(prog.variables(1)[0])
+        prog.add_le([0], [depth], [1.0], [DEPTH_CAP])
+        prog.minimise([depth], [-1.0])
+    for k, t in enumerate(times):
+        for task in tasks_at[t]:
+            z = Aff.var(w[(k, task.agents[0])])
+            if task.edge is not None:
+                z = Aff.var(w[(k, task.edge[1])]) + (-z)
+            if relax:
+                # s = -σ <= 0: h(z) >= s, and maximising Σ s minimises the total slack Σ σ.
+                s = int(prog.variables(1)[0])
+                prog.add_le([0], [s], [1.0], [0.0])
+                prog.minimise([s], [-1.0])
+                slacks[(k, task.id)] = s
+                add_point_in(prog, task.predicate, z, margin_var=s)
+            else:
+                add_point_in(prog, task.predicate, z, margin_var=depth)
+    if scenario.max_speed is not None:
+        _link_in_time(prog, w, times, scenario)
+    return prog, w, depth, slacks
+
+
+def _link_in_time(prog: ConicProgram, w: dict, times: Sequence[float], scenario: Scenario) -> None:
+    """||w_{k+1} - w_k||_inf <= v (t_{k+1} - t_k), from x(0) at t = 0."""
+    v = float(scenario.max_speed)  # type: ignore[arg-type]
+    n = scenario.dim
+    by_agent: dict[AgentId, list[int]] = {}
+    for (k, agent) in w:
+        by_agent.setdefault(agent, []).append(k)
+    for agent, ks in by_agent.items():
+        ks.sort()
+        prev_t, prev = 0.0, Aff.constant(scenario.agents[agent])
+        for k in ks:
+            cur = Aff.var(w[(k, agent)])
+            reach = v * (times[k] - prev_t)
+            diff = cur + (-prev)
+            rows = np.repeat(np.arange(n), diff.cols.shape[1])
+            prog.add_le(rows, diff.cols.reshape(-1), diff.vals.reshape(-1), reach - diff.const)
+            prog.add_le(rows, diff.cols.reshape(-1), -diff.vals.reshape(-1), reach + diff.const)
+            prev_t, prev = times[k], cur
+
+
+def _exact_depth(tasks_at: dict[float, list[Task]], witness: dict) -> float:
+    """min over instants and active tasks of h at the witness; -inf if the witness lacks one."""
+    depth = np.inf
+    for t, tasks in tasks_at.items():
+        pos = witness.get(t)
+        if pos is None:
+            return -np.inf
+        for task in tasks:
+            if any(a not in pos for a in task.agents):
+                return -np.inf
+            z = np.asarray(pos[task.agents[0]])
+            if task.edge is not None:
+                z = np.asarray(pos[task.edge[1]]) - z
+            depth = min(depth, float(task.predicate.h(z)))
+    return float(depth)
+
+
+def _exact_check(tasks_at: dict[float, list[Task]], witness: dict) -> bool:
+    return _exact_depth(tasks_at, witness) >= 0.0
+
+
+def _speed_ok(scenario: Scenario, witness: dict) -> bool:
+    if scenario.max_speed is None:
+        return True
+    v = scenario.max_speed
+    last: dict[AgentId, tuple[float, np.ndarray]] = {a: (0.0, np.asarray(x)) for a, x in scenario.agents.items()}
+    for t in sorted(witness):
+        for agent, pos in witness[t].items():
+            t0, p0 = last[agent]
+            if np.max(np.abs(np.asarray(pos) - p0)) > v * (t - t0):
+                return False
+            last[agent] = (t, np.asarray(pos))
+    return True
+
+
+def _tasks_at(scenario: Scenario) -> dict[float, list[Task]]:
+    tasks = list(scenario.tasks)
+    at = {t: [task for task in tasks if task.is_active_at(t)] for t in end_points(tasks)}
+    return {t: ts for t, ts in at.items() if ts}
+
+
+def certify(scenario: Scenario, witness: dict[float, dict[AgentId, tuple[float, ...]]]) -> Satisfiability | None:
+    """Check a witness exactly (no solver): positions at every end point that satisfy every
+    active task (h >= 0) and the speed bound. Returns the verdict, or None if it fails."""
+    tasks_at = _tasks_at(scenario)
+    depth = _exact_depth(tasks_at, witness) if tasks_at else DEPTH_CAP
+    if depth < 0.0 or not _speed_ok(scenario, witness):
+        return None
+    return Satisfiability(True, depth, message=f"satisfiable: the witness certificate holds exactly "
+                          f"(common depth {depth:.3g})", witness=witness)
+
+
+def _solve(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[float, dict]:
+    prog, w, depth, _ = _witness_program(tasks_at, scenario, relax=False)
+    sol = prog.solve()
+    if not sol.solved:
+        return -np.inf, {}
+    times = sorted(tasks_at)
+    witness: dict[float, dict] = {t: {} for t in times}
+    for (k, agent), idx in w.items():
+        witness[times[k]][agent] = tuple(float(v) for v in sol.x[idx])
+    return float(sol.x[depth]), witness
+
+
+def _culprits(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[float | None, tuple[str, ...]]:
+    """Relax every requirement by a slack σ >= 0 (h >= -σ), minimise Σσ, name those with σ > 0."""
+    prog, w, _, slacks = _witness_program(tasks_at, scenario, relax=True)
+    sol = prog.solve()
+    if not sol.solved:
+        return None, ()
+    times = sorted(tasks_at)
+    bad = [(times[k], tid) for (k, tid), s in slacks.items() if -sol.x[s] > SATISFIABILITY_TOL]
+    if not bad:
+        return None, ()
+    first = min(t for t, _ in bad)
+    return first, tuple(sorted({tid for t, tid in bad if t == first}))
+
+
+def joint_satisfiability(scenario: Scenario) -> Satisfiability:
+    """Test exactly whether all G tasks (and F tasks at their instants) can hold together."""
+    tasks_at = _tasks_at(scenario)
+    if not tasks_at:
+        return Satisfiability(True, DEPTH_CAP, message="no task requires anything")
+    if scenario.max_speed is None:
+        groups = [{t: ts} for t, ts in tasks_at.items()]
+    else:
+        groups = [tasks_at]
+    depth = DEPTH_CAP
+    witness: dict[float, dict] = {}
+    for group in groups:
+        d, wit = _solve(group, scenario)
+        if d < -SATISFIABILITY_TOL or not wit or not _exact_check(group, wit):
+            instant, names = _culprits(group, scenario)
+            if instant is None:
+                instant = min(group)
+                names = tuple(sorted({t.id for ts in group.values() for t in ts}))
+            return Satisfiability(
+                False, d, instant, names,
+                f"no positions satisfy tasks {', '.join(names)} together at t = {instant:g}"
+                + (" (within the agents' speed bound)" if scenario.max_speed is not None else ""),
+            )
+        depth = min(depth, d)
+        witness.update(wit)
+    return Satisfiability(True, depth, message=f"satisfiable: witness positions with common depth "
+                          f"{depth:.3g} at every end point", witness=witness)
