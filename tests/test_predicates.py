@@ -1,0 +1,100 @@
+"""Predicates: h, vertices, box containment (Prop. 3), flip, Minkowski sums (Prop. 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stldecomp import Ball, Box, Polytope
+from stldecomp.predicates import box_vertices
+
+SEED = 1234
+
+
+def test_ball_h_is_radius_minus_distance() -> None:
+    ball = Ball((1.0, 2.0, 3.0), 2.0)
+    z = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 6.0]])
+    np.testing.assert_allclose(ball.h(z), [2.0, -1.0])
+    assert ball.vertices() is None and ball.is_bounded
+
+
+def test_box_h_is_eq_9a_and_has_2n_vertices() -> None:
+    box = Box((0.0, 0.0, 0.0), (2.0, 4.0, 6.0))
+    assert box.vertices().shape == (8, 3)
+    np.testing.assert_allclose(box.h(np.zeros(3)), 1.0)
+    np.testing.assert_allclose(box.h(np.array([1.0, 0.0, 0.0])), 0.0)
+    np.testing.assert_allclose(box.h(box.vertices()), 0.0)
+    assert box.volume == pytest.approx(48.0)
+
+
+def test_polytope_half_plane_is_unbounded_and_valid() -> None:
+    half = Polytope([[-1.0, 0.0]], [-5.0])  # x >= 5
+    assert not half.is_bounded and half.vertices() is None
+    assert half.contains([6.0, -100.0]) and not half.contains([4.0, 0.0])
+
+
+def test_polytope_triangle_vertices() -> None:
+    tri = Polytope([[-1, 0], [0, -1], [1, 1]], [0, 0, 1])
+    verts = sorted(map(tuple, np.round(tri.vertices(), 9)))
+    assert verts == [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0)]
+
+
+@pytest.mark.parametrize("A,b,match", [
+    ([[1, 0], [-1, 0]], [-1, -1], "empty"),          # x <= -1 and x >= 1
+    ([[1, 0], [-1, 0]], [0, 0], "empty interior"),   # x = 0
+    ([[0, 0]], [1], "zero row"),
+])
+def test_invalid_polytopes_are_rejected(A, b, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        Polytope(A, b)
+
+
+@pytest.mark.parametrize("bad", [dict(radius=0.0), dict(radius=-1.0), dict(radius=float("nan"))])
+def test_ball_radius_must_be_positive(bad) -> None:
+    with pytest.raises(ValueError):
+        Ball((0.0, 0.0), **bad)
+
+
+def test_box_sizes_must_be_positive() -> None:
+    with pytest.raises(ValueError):
+        Box((0.0, 0.0), (1.0, 0.0))
+
+
+@pytest.mark.parametrize("pred", [Ball((1.0, -2.0), 1.5), Box((1.0, -2.0), (1.0, 3.0)),
+                                  Polytope([[1, 1], [-1, 0], [0, -1]], [3, 0, 0])])
+def test_flip_is_h_of_minus_z(pred) -> None:
+    z = np.random.default_rng(SEED).normal(size=(50, 2)) * 3
+    np.testing.assert_allclose(pred.flip().h(z), pred.h(-z))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 3), st.integers(0, 10_000))
+def test_box_containment_agrees_with_dense_sampling(n: int, seed: int) -> None:
+    """Prop. 3: a box lies in a concave super-level set iff all its vertices do."""
+    rng = np.random.default_rng(seed)
+    box = Box(rng.normal(size=n), rng.uniform(0.1, 2.0, size=n))
+    ball = Ball(rng.normal(size=n) * 0.5, rng.uniform(0.5, 3.0))
+    inside = ball.contains_box(box)
+    pts = box.center + (rng.uniform(-0.5, 0.5, size=(2000, n)) * box.size)
+    if inside:
+        assert np.all(ball.h(pts) >= -1e-12)
+    else:
+        assert np.any(ball.h(box.vertices()) < 0)
+
+
+def test_minkowski_sum_of_boxes_adds_centres_and_sizes() -> None:
+    a, b = Box((1.0, 2.0), (1.0, 2.0)), Box((-3.0, 0.5), (0.5, 0.5))
+    s = a.minkowski_sum(b)
+    assert s.center == (-2.0, 2.5) and s.size == (1.5, 2.5)
+    # every sum of a point of a and a point of b lies in s
+    rng = np.random.default_rng(SEED)
+    pa = a.center + (rng.uniform(-0.5, 0.5, (500, 2)) * a.size)
+    pb = b.center + (rng.uniform(-0.5, 0.5, (500, 2)) * b.size)
+    assert np.all(s.h(pa + pb) >= -1e-12)
+
+
+def test_box_vertices_batched() -> None:
+    v = box_vertices(np.zeros((3, 2)), np.ones((3, 2)))
+    assert v.shape == (3, 4, 2)
