@@ -14,6 +14,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
+from .check import CheckReport, check
 from .errors import (
     ConflictError,
     DecompositionError,
@@ -31,8 +32,6 @@ __version__ = "0.1.0"
 
 # name -> module that defines it, imported lazily (PEP 562).
 _LAZY = {
-    "check": "stldecomp.check",
-    "CheckReport": "stldecomp.check",
     "communication_graph": "stldecomp.graphs",
     "task_graph": "stldecomp.graphs",
     "decompose": "stldecomp.decomposition",
@@ -49,6 +48,7 @@ __all__ = [
     "Always",
     "Ball",
     "Box",
+    "CheckReport",
     "ConflictError",
     "DecompositionError",
     "DisconnectedError",
@@ -61,6 +61,7 @@ __all__ = [
     "StldecompError",
     "Task",
     "UnboundedError",
+    "check",
     "load_scenario",
     *_LAZY,
 ]

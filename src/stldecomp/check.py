@@ -1,0 +1,289 @@
+"""Whether a scenario can run as it is: the report behind ``stldecomp check``.
+
+A distributed controller can run ψ as given when every task lies on one agent or on a
+communication edge (E_ψ ⊆ E_c, Problem 1) and no conjunction is plainly conflicting. The
+report lists the agents, G_c and its connectivity, the tasks, and :class:`Finding` values
+for everything that stands in the way:
+
+* ``needs_decomposition``: a collaborative task on an edge (i, j) ∉ E_c;
+* ``no_path``: such a task whose agents lie in different components of G_c, so that no path
+  π_i^j exists and it cannot be decomposed either;
+* ``conflict_type_1``: two G tasks on one edge (or one agent) with overlapping intervals and
+  disjoint sets, a conflicting conjunction of type 1 (Sec. V, Fact 1).
+
+Further checks (conflicts of types 2-4, joint feasibility) add findings with
+:meth:`CheckReport.with_findings`.
+
+Examples
+--------
+>>> from stldecomp import Always, Ball, Scenario, Task, check
+>>> s = Scenario("line", 2, {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}, ((1, 2), (2, 3)),
+...              (Task(Always(0, 5), Ball((2.0, 0.0), 1.0), edge=(1, 3), id="far"),))
+>>> report = check(s)
+>>> report.ready, report.exit_code, report.needs_decomposition
+(False, 1, ('far',))
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+from .scenario import Scenario
+from .tasks import AgentId, Task
+
+if TYPE_CHECKING:
+    import networkx as nx
+
+# networkx, the schema (pydantic) and the geometry (Clarabel) are imported where they are used:
+# ``stldecomp`` imports this module eagerly, so that ``stldecomp.check`` is always the function
+# and never this module, and ``import stldecomp`` must stay fast.
+
+__all__ = ["CheckReport", "Finding", "check"]
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One thing a check found about a scenario.
+
+    Parameters
+    ----------
+    kind : a stable machine name, e.g. ``needs_decomposition`` or ``conflict_type_1``.
+    tasks : the ids of the tasks involved.
+    where : the edge or agent concerned, e.g. ``edge [5, 8]`` or ``agent 6``.
+    message : one sentence for a user.
+    blocking : whether it keeps the scenario from being ready to run.
+    """
+
+    kind: str
+    tasks: tuple[str, ...]
+    where: str
+    message: str
+    blocking: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "tasks": list(self.tasks),
+            "where": self.where,
+            "message": self.message,
+            "blocking": self.blocking,
+        }
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """What :func:`check` found: the scenario's graphs and tasks, and the findings.
+
+    ``ready`` is True when no finding blocks; ``exit_code`` is 0 then and 1 otherwise (an
+    invalid scenario never gets this far: loading it raises a ScenarioError, exit code 2).
+    """
+
+    name: str
+    dim: int
+    agents: tuple[AgentId, ...]
+    communication: tuple[tuple[AgentId, AgentId], ...]
+    tasks: tuple[Task, ...]
+    connected: bool
+    components: tuple[tuple[AgentId, ...], ...]
+    findings: tuple[Finding, ...] = ()
+
+    @property
+    def ready(self) -> bool:
+        return not any(f.blocking for f in self.findings)
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.ready else 1
+
+    @property
+    def needs_decomposition(self) -> tuple[str, ...]:
+        """Ids of the collaborative tasks on edges that cannot communicate (E_ψ \\ E_c)."""
+        return tuple(t for f in self.of_kind("needs_decomposition") for t in f.tasks)
+
+    @property
+    def conflicts(self) -> tuple[Finding, ...]:
+        """The findings that are conflicting conjunctions (kinds ``conflict_type_*``)."""
+        return tuple(f for f in self.findings if f.kind.startswith("conflict"))
+
+    def of_kind(self, kind: str) -> tuple[Finding, ...]:
+        return tuple(f for f in self.findings if f.kind == kind)
+
+    def with_findings(self, findings: Iterable[Finding]) -> CheckReport:
+        """This report with more findings appended (for further checks)."""
+        return replace(self, findings=self.findings + tuple(findings))
+
+    def task_status(self, task: Task) -> str:
+        """``independent``, ``communication edge`` or ``needs decomposition``."""
+        if task.edge is None:
+            return "independent"
+        if task.id in self.needs_decomposition:
+            return "needs decomposition"
+        return "communication edge"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The report as JSON-ready data (``stldecomp check --json``)."""
+        from .schema import task_to_dict
+
+        return {
+            "name": self.name,
+            "dim": self.dim,
+            "agents": list(self.agents),
+            "communication": [list(e) for e in self.communication],
+            "connected": self.connected,
+            "components": [list(c) for c in self.components],
+            "tasks": [{**task_to_dict(t), "status": self.task_status(t)} for t in self.tasks],
+            "needs_decomposition": list(self.needs_decomposition),
+            "findings": [f.to_dict() for f in self.findings],
+            "ready": self.ready,
+            "exit_code": self.exit_code,
+        }
+
+    def format(self) -> str:
+        """The report as short human text (``stldecomp check``)."""
+        lines = [f"scenario {self.name} (n = {self.dim})"]
+        lines.append(f"agents ({len(self.agents)}): {', '.join(str(a) for a in self.agents)}")
+        edges = " ".join(f"[{i}, {j}]" for i, j in self.communication) or "none"
+        lines.append(f"communication edges ({len(self.communication)}): {edges}")
+        if self.connected:
+            lines.append("G_c connected: yes")
+        else:
+            parts = ", ".join("{" + ", ".join(str(a) for a in c) + "}" for c in self.components)
+            lines.append(f"G_c connected: no, components {parts}")
+        lines.append(f"tasks ({len(self.tasks)}):")
+        width = max((len(t.id) for t in self.tasks), default=0)
+        described = [t.describe() for t in self.tasks]
+        dwidth = max((len(d) for d in described), default=0)
+        for task, text in zip(self.tasks, described):
+            lines.append(f"  {task.id:<{width}}  {text:<{dwidth}}  {self.task_status(task)}")
+        if self.findings:
+            lines.append(f"findings ({len(self.findings)}):")
+            lines.extend(f"  {f.kind}: {f.message}" for f in self.findings)
+        if self.ready:
+            lines.append("ready: yes, a distributed controller can run the scenario as it is")
+        else:
+            blocking = [f for f in self.findings if f.blocking]
+            counts = ", ".join(
+                f"{sum(1 for f in blocking if f.kind == k)} {k}"
+                for k in dict.fromkeys(f.kind for f in blocking)
+            )
+            lines.append(f"ready: no (findings: {counts})")
+        return "\n".join(lines)
+
+
+def check(scenario: Scenario) -> CheckReport:
+    """Report whether ``scenario`` can run as it is under its communication constraints.
+
+    Parameters
+    ----------
+    scenario : a validated scenario.
+
+    Returns
+    -------
+    CheckReport
+        Agents, communication edges, connectivity of G_c, tasks, and the findings of
+        :data:`CHECKS` in order. ``ready`` when every task lies on one agent or a
+        communication edge and no pair of tasks is plainly conflicting.
+    """
+    graph = _communication_graph(scenario)
+    components = _components(graph, scenario.agent_ids)
+    report = CheckReport(
+        name=scenario.name,
+        dim=scenario.dim,
+        agents=scenario.agent_ids,
+        communication=scenario.communication,
+        tasks=scenario.tasks,
+        connected=len(components) <= 1,
+        components=components,
+    )
+    for find in CHECKS:
+        report = report.with_findings(find(scenario, graph))
+    return report
+
+
+def _communication_graph(scenario: Scenario) -> nx.Graph:
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(scenario.agent_ids)
+    graph.add_edges_from(scenario.communication)
+    return graph
+
+
+def _components(graph: nx.Graph, order: tuple[AgentId, ...]) -> tuple[tuple[AgentId, ...], ...]:
+    """Connected components of G_c, each in agent order, ordered by their first agent."""
+    import networkx as nx
+
+    rank = {a: k for k, a in enumerate(order)}
+    comps = [sorted(c, key=rank.__getitem__) for c in nx.connected_components(graph)]
+    comps.sort(key=lambda c: rank[c[0]])
+    return tuple(tuple(c) for c in comps)
+
+
+def _edge_name(task: Task) -> str:
+    if task.edge is None:
+        return f"agent {task.agent}"
+    return f"edge [{task.edge[0]}, {task.edge[1]}]"
+
+
+def find_needs_decomposition(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+    """Collaborative tasks on edges (i, j) ∉ E_c, and those no path of G_c can serve."""
+    import networkx as nx
+
+    for task in scenario.tasks_to_decompose():
+        i, j = task.edge  # type: ignore[misc]
+        yield Finding(
+            "needs_decomposition",
+            (task.id,),
+            _edge_name(task),
+            f"task {task.id} on edge [{i}, {j}] (not a communication edge) needs decomposition",
+        )
+        if not nx.has_path(graph, i, j):
+            yield Finding(
+                "no_path",
+                (task.id,),
+                _edge_name(task),
+                f"task {task.id}: no path of G_c joins agents {i} and {j}, "
+                "so it cannot be decomposed",
+            )
+
+
+def find_type_1_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+    """Pairs of G tasks on one edge or agent, overlapping in time, with disjoint sets (Fact 1).
+
+    Tasks on (j, i) are compared with tasks on (i, j) through their reversed form (e_ji = -e_ij).
+    Sets that merely touch are not reported: both tasks can then hold at the common point.
+    """
+    from .geometry import intersects
+
+    groups: dict[frozenset[AgentId], list[Task]] = {}
+    for task in scenario.tasks:
+        if task.is_always:
+            groups.setdefault(frozenset(task.agents), []).append(task)
+    for tasks in groups.values():
+        for first, second in itertools.combinations(tasks, 2):
+            start = max(first.interval[0], second.interval[0])
+            end = min(first.interval[1], second.interval[1])
+            if start > end:
+                continue
+            other = second if second.edge == first.edge else second.reversed()
+            if intersects(first.predicate, other.predicate):
+                continue
+            on = f"x_{first.agent}" if first.edge is None else f"e({first.edge[0]},{first.edge[1]})"
+            yield Finding(
+                "conflict_type_1",
+                (first.id, second.id),
+                _edge_name(first),
+                f"tasks {first.id} and {second.id} are both G tasks active during "
+                f"[{start:g}, {end:g}] but their sets for {on} are disjoint: "
+                "no trajectory satisfies both (conflict of type 1, Fact 1)",
+            )
+
+
+#: The checks :func:`check` runs, in order; each maps (scenario, G_c) to findings.
+CHECKS: tuple[Callable[[Scenario, nx.Graph], Iterable[Finding]], ...] = (
+    find_needs_decomposition,
+    find_type_1_conflicts,
+)

@@ -1,0 +1,105 @@
+"""The command line: a thin layer over the Python API.
+
+Every subcommand is a :class:`Command` in :data:`COMMANDS`: a name, a one-line help, a function
+that adds its arguments and a function that runs it and returns the exit code. A command calls
+the public API and prints; it imports heavy modules (solvers, plotting) inside ``run`` so that
+``stldecomp --help`` stays fast.
+
+Every :class:`~stldecomp.errors.StldecompError` becomes one line ``error: <message>`` on
+stderr and its exit code (2 for invalid input, 1 for a valid scenario the command cannot
+handle); usage errors exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from . import __version__
+from .errors import StldecompError
+
+__all__ = ["COMMANDS", "Command", "main"]
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: ``configure`` adds its arguments, ``run`` does the work."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+# --------------------------------------------------------------------------- check
+def _configure_check(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _run_check(args: argparse.Namespace) -> int:
+    from .check import check
+    from .scenario import load_scenario
+
+    report = check(load_scenario(args.scenario))
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(report.format())
+    return report.exit_code
+
+
+#: The subcommands, in the order ``--help`` lists them.
+COMMANDS: tuple[Command, ...] = (
+    Command(
+        "check",
+        "validate a scenario and report whether it can run as it is "
+        "(exit 0 ready, 1 not ready, 2 invalid)",
+        _configure_check,
+        _run_check,
+    ),
+)
+
+
+def build_parser(commands: Sequence[Command] = COMMANDS) -> argparse.ArgumentParser:
+    """The argument parser with one subparser per command."""
+    parser = argparse.ArgumentParser(
+        prog="stldecomp",
+        description="Communication-constrained STL task decomposition through convex optimization.",
+    )
+    parser.add_argument("--version", action="version", version=f"stldecomp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for command in commands:
+        p = sub.add_parser(command.name, help=command.help, description=command.help)
+        command.configure(p)
+        p.set_defaults(_run=command.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version and usage errors
+        return exc.code if isinstance(exc.code, int) else 2
+    run = getattr(args, "_run", None)
+    if run is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(run(args))
+    except StldecompError as exc:
+        message = " ".join(str(exc).split())  # always one line
+        print(f"error: {message}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

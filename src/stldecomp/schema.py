@@ -1,0 +1,649 @@
+"""The scenario file format: a strict YAML schema and its conversion to and from :class:`Scenario`.
+
+The format is documented field by field in ``docs/scenario.md``. Reading goes in three steps,
+each of which reports its first fault as a :class:`~stldecomp.errors.ScenarioError` naming the
+file, the place (``tasks[3] (id phi_58).ball.radius``) and what was expected:
+
+1. YAML syntax (with duplicate mapping keys rejected, and YAML 1.2 numbers such as ``1e3``
+   read as numbers rather than strings);
+2. structure and types, checked by pydantic models with ``extra="forbid"`` and no coercion;
+3. meaning: vector lengths against ``dim``, intervals, radii, sizes, non-empty polytopes,
+   known agents, edges and paths (the last ones by :class:`Scenario` itself).
+
+Writing produces the same schema with every float written by ``repr``, so that loading what
+:func:`save_scenario` wrote gives an equal :class:`Scenario`.
+
+Examples
+--------
+>>> from stldecomp import Always, Ball, Scenario, Task
+>>> s = Scenario("two", 2, {1: (0.0, 0.0), 2: (1.0, 0.0)}, ((1, 2),),
+...              (Task(Always(0, 5), Ball((1.0, 0.0), 0.5), edge=(1, 2), id="near"),))
+>>> scenario_to_dict(s)["tasks"][0]
+{'id': 'near', 'edge': [1, 2], 'always': [0.0, 5.0], 'ball': {'center': [1.0, 0.0], 'radius': 0.5}}
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import secrets
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, PlainValidator, ValidationError, field_validator
+from pydantic_core import PydanticCustomError
+
+from .errors import ScenarioError
+from .predicates import Ball, Box, Polytope, Predicate
+from .scenario import Scenario
+from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
+
+__all__ = [
+    "dump_scenario",
+    "load_scenario_file",
+    "parse_scenario",
+    "save_scenario",
+    "scenario_to_dict",
+    "task_to_dict",
+]
+
+#: Keys that select a predicate in a task, in the order they are tried.
+PREDICATE_KEYS: tuple[str, ...] = ("ball", "box", "halfspaces")
+
+#: Keys that select a temporal operator in a task.
+OPERATOR_KEYS: tuple[str, ...] = ("always", "eventually")
+
+
+# --------------------------------------------------------------------------- scalar types
+def _show(value: Any) -> str:
+    """A value as the user wrote it in YAML, for messages."""
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ".nan"
+        if math.isinf(value):
+            return ".inf" if value > 0 else "-.inf"
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    text = repr(value) if not isinstance(value, (list, dict)) else str(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PydanticCustomError("number", "expected a number, got {got}", {"got": _show(value)})
+    try:
+        result = float(value)
+    except OverflowError:
+        result = math.inf
+    if not math.isfinite(result):
+        raise PydanticCustomError(
+            "finite", "expected a finite number, got {got}", {"got": _show(value)}
+        )
+    return result
+
+
+def _integer(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise PydanticCustomError(
+            "integer", "expected an integer, got {got}", {"got": _show(value)}
+        )
+    return value
+
+
+def _text(value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise PydanticCustomError(
+            "text", "expected a non-empty string, got {got}", {"got": _show(value)}
+        )
+    return value
+
+
+def _agent_id(value: Any) -> AgentId:
+    if isinstance(value, bool) or not isinstance(value, (int, str)) or value == "":
+        raise PydanticCustomError(
+            "agent_id",
+            "expected an agent id (an integer or a non-empty string), got {got}",
+            {"got": _show(value)},
+        )
+    return value
+
+
+def _mapping(value: Any) -> dict[Any, Any]:
+    if not isinstance(value, Mapping):
+        raise PydanticCustomError("mapping", "expected a mapping, got {got}", {"got": _show(value)})
+    return dict(value)
+
+
+Number = Annotated[float, PlainValidator(_number)]
+Integer = Annotated[int, PlainValidator(_integer)]
+Text = Annotated[str, PlainValidator(_text)]
+AgentIdField = Annotated[AgentId, PlainValidator(_agent_id)]
+FreeMapping = Annotated[dict[Any, Any], PlainValidator(_mapping)]
+
+
+# --------------------------------------------------------------------------- the schema
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _not_null(cls, value: Any) -> Any:
+        # Optional keys are left out, never written as null: a null is most often a value
+        # the user forgot to fill in.
+        if value is None:
+            raise PydanticCustomError("null", "expected a value, got null (leave the key out instead)")
+        return value
+
+
+class BallSpec(_Spec):
+    """``ball: {center, radius}``: ‖z − c‖₂ ≤ r."""
+
+    center: list[Number]
+    radius: Number
+
+
+class BoxSpec(_Spec):
+    """``box: {center, size}``: the hyper-rectangle H(p, ν) of Def. 1."""
+
+    center: list[Number]
+    size: list[Number]
+
+
+class HalfspacesSpec(_Spec):
+    """``halfspaces: {A, b}``: the polyhedron A z ≤ b (may be unbounded)."""
+
+    A: list[list[Number]]
+    b: list[Number]
+
+
+class TaskSpec(_Spec):
+    """One entry of ``tasks``."""
+
+    id: Text | None = None
+    parent: Text | None = None
+    agent: AgentIdField | None = None
+    edge: list[AgentIdField] | None = None
+    path: list[AgentIdField] | None = None
+    always: list[Number] | None = None
+    eventually: list[Number] | None = None
+    at: Number | None = None
+    ball: BallSpec | None = None
+    box: BoxSpec | None = None
+    halfspaces: HalfspacesSpec | None = None
+
+
+class ScenarioSpec(_Spec):
+    """The top level of a scenario file."""
+
+    name: Text | None = None
+    dim: Integer
+    agents: dict[AgentIdField, list[Number]]
+    communication: list[list[AgentIdField]] = []
+    tasks: list[TaskSpec] = []
+    max_distance: Number | None = None
+    max_speed: Number | None = None
+    decomposition: FreeMapping | None = None
+
+
+def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
+    """The model that validates the mapping at ``loc`` (for listing its keys)."""
+    if len(loc) == 0:
+        return ScenarioSpec
+    if loc[0] == "tasks" and len(loc) == 2:
+        return TaskSpec
+    if loc[0] == "tasks" and len(loc) == 3:
+        return {"ball": BallSpec, "box": BoxSpec, "halfspaces": HalfspacesSpec}.get(loc[2])
+    return None
+
+
+# --------------------------------------------------------------------------- YAML dialect
+# YAML 1.1 (PyYAML) reads 1e3 as a string; YAML 1.2 and every user read it as a number.
+_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML with YAML 1.2 exponent floats and duplicate mapping keys rejected."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        self.flatten_mapping(node)
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:
+                continue  # unhashable: the base constructor reports it
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {_show(key)}: each key may appear once",
+                    key_node.start_mark,
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
+class _Flow(list):  # type: ignore[type-arg]
+    """A list written in flow style: ``[1.0, 2.0]``."""
+
+
+class _FlowMap(dict):  # type: ignore[type-arg]
+    """A mapping written in flow style: ``{center: [0.0, 0.0], radius: 1.0}``."""
+
+
+class _Dumper(yaml.SafeDumper):
+    """Safe YAML that indents block lists and quotes every string the loader would not read back."""
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)
+
+
+for _cls in (_Loader, _Dumper):
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
+_Dumper.add_representer(
+    _Flow, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True)
+)
+_Dumper.add_representer(
+    _FlowMap, lambda d, v: d.represent_mapping("tag:yaml.org,2002:map", v.items(), flow_style=True)
+)
+del _cls
+
+
+# --------------------------------------------------------------------------- reading
+def load_scenario_file(path: str | Path) -> Scenario:
+    """Read and validate the scenario file at ``path``.
+
+    Raises
+    ------
+    ScenarioError
+        For a missing or unreadable file, a YAML syntax error, or any schema violation; the
+        message names the file, the place in it and what was expected.
+    """
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("no such file", file=file) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, expected a scenario file", file=file) from None
+    except UnicodeDecodeError:
+        raise ScenarioError("not a UTF-8 text file", file=file) from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read: {exc.strerror or exc}", file=file) from None
+    try:
+        data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = exc.problem or exc.context or "syntax error"
+        raise ScenarioError(f"invalid YAML: {problem}", where, file) from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"invalid YAML: {exc}", file=file) from None
+    return parse_scenario(data, file=file, default_name=Path(path).stem)
+
+
+def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario") -> Scenario:
+    """Validate plain data (as read from YAML or JSON) and build the :class:`Scenario`.
+
+    ``file`` is only used in error messages; ``default_name`` names a scenario without ``name``.
+    """
+    try:
+        if not isinstance(data, Mapping):
+            got = "an empty file" if data is None else f"a {_yaml_kind(data)}"
+            raise ScenarioError(f"expected a mapping at the top level, got {got}")
+        try:
+            spec = ScenarioSpec.model_validate(dict(data))
+        except ValidationError as exc:
+            raise _first_error(exc, data) from None
+        return _build(spec, default_name)
+    except ScenarioError as exc:
+        raise (exc.in_file(file) if file else exc) from None
+
+
+def _yaml_kind(value: Any) -> str:
+    if isinstance(value, list):
+        return "list"
+    if isinstance(value, str):
+        return "string"
+    return "scalar"
+
+
+def _first_error(exc: ValidationError, data: Mapping[str, Any]) -> ScenarioError:
+    errors = exc.errors(include_url=False)
+    err = errors[0]
+    if err["type"] == "missing":
+        # A missing key next to an unknown one is most often a typo of it: report the typo.
+        parent = tuple(err["loc"])[:-1]
+        typos = [e for e in errors if e["type"] == "extra_forbidden" and tuple(e["loc"])[:-1] == parent]
+        err = typos[0] if typos else err
+    loc = tuple(err["loc"])
+    kind = err["type"]
+    value = err.get("input")
+    if kind == "extra_forbidden":
+        spec = _spec_at(loc[:-1])
+        expected = f"; expected one of: {', '.join(spec.model_fields)}" if spec else ""
+        message, loc = f"unknown key {_show(loc[-1])}{expected}", loc[:-1]
+    elif kind == "missing":
+        message, loc = f"missing required key {_show(loc[-1])}", loc[:-1]
+    elif kind in ("model_type", "dict_type"):
+        message = f"expected a mapping, got {_show(value)}"
+    elif kind == "list_type":
+        message = f"expected a list, got {_show(value)}"
+    elif kind == "string_type":
+        message = f"expected a string, got {_show(value)}"
+    else:
+        message = err["msg"]
+    if loc and loc[-1] == "[key]":
+        message, loc = f"invalid key: {message}", loc[:-2]
+    if len(errors) > 1:
+        more = len(errors) - 1
+        message += f" (and {more} more error{'s' if more > 1 else ''})"
+    return ScenarioError(message, _where(loc, data))
+
+
+def _where(loc: tuple[Any, ...], data: Mapping[str, Any]) -> str:
+    """``('tasks', 3, 'ball', 'radius')`` -> ``tasks[3] (id phi_58).ball.radius``."""
+    text = ""
+    for k, part in enumerate(loc):
+        if isinstance(part, int) and not (k == 1 and loc[0] == "agents"):
+            text += f"[{part}]"
+            if k == 1 and loc[0] == "tasks":
+                text += _id_note(data, part)
+        else:
+            text += f".{part}" if text else str(part)
+    return text
+
+
+def _id_note(data: Mapping[str, Any], position: int) -> str:
+    tasks = data.get("tasks")
+    if isinstance(tasks, list) and 0 <= position < len(tasks) and isinstance(tasks[position], dict):
+        task_id = tasks[position].get("id")
+        if isinstance(task_id, str) and task_id:
+            return f" (id {task_id})"
+    return ""
+
+
+def _build(spec: ScenarioSpec, default_name: str) -> Scenario:
+    for key in ("max_distance", "max_speed"):
+        value = getattr(spec, key)
+        if value is not None and value <= 0:
+            raise ScenarioError(f"expected a number > 0, got {value!r}", key)
+    if spec.dim < 1:
+        raise ScenarioError(f"expected an integer >= 1, got {spec.dim}", "dim")
+    for k, edge in enumerate(spec.communication):
+        if len(edge) != 2:
+            raise ScenarioError(
+                f"expected a pair [i, j] of agent ids, got {list(edge)}", f"communication[{k}]"
+            )
+    tasks = tuple(_build_task(t, k, spec.dim) for k, t in enumerate(spec.tasks))
+    return Scenario(
+        name=spec.name if spec.name is not None else default_name,
+        dim=spec.dim,
+        agents={agent: tuple(state) for agent, state in spec.agents.items()},
+        communication=tuple((e[0], e[1]) for e in spec.communication),
+        tasks=tasks,
+        max_distance=spec.max_distance,
+        max_speed=spec.max_speed,
+        decomposition=spec.decomposition,
+    )
+
+
+def _build_task(spec: TaskSpec, position: int, dim: int) -> Task:
+    where = f"tasks[{position}] (id {spec.id})" if spec.id else f"tasks[{position}]"
+
+    if (spec.agent is None) == (spec.edge is None):
+        got = "both" if spec.agent is not None else "neither"
+        raise ScenarioError(
+            f"expected exactly one of 'agent' (independent task) and 'edge' "
+            f"(collaborative task), got {got}",
+            where,
+        )
+    edge: tuple[AgentId, AgentId] | None = None
+    if spec.edge is not None:
+        if len(spec.edge) != 2:
+            raise ScenarioError(
+                f"expected a pair [i, j] of agent ids, got {list(spec.edge)}", f"{where}.edge"
+            )
+        if spec.edge[0] == spec.edge[1]:
+            raise ScenarioError(
+                f"edge [{spec.edge[0]}, {spec.edge[1]}] joins an agent to itself; "
+                f"write 'agent: {spec.edge[0]}' for an independent task",
+                f"{where}.edge",
+            )
+        edge = (spec.edge[0], spec.edge[1])
+    if spec.path is not None and edge is None:
+        raise ScenarioError("only collaborative tasks (with 'edge') have a path", f"{where}.path")
+
+    operator = _build_operator(spec, where)
+    predicate = _build_predicate(spec, where, dim)
+    return Task(
+        operator=operator,
+        predicate=predicate,
+        agent=spec.agent,
+        edge=edge,
+        id=spec.id or "",
+        parent=spec.parent,
+        path=tuple(spec.path) if spec.path is not None else None,
+    )
+
+
+def _build_operator(spec: TaskSpec, where: str) -> TemporalOperator:
+    given = [k for k in OPERATOR_KEYS if getattr(spec, k) is not None]
+    if len(given) != 1:
+        got = "both" if given else "neither"
+        raise ScenarioError(
+            f"expected exactly one of 'always: [a, b]' and 'eventually: [a, b]', got {got}", where
+        )
+    key = given[0]
+    interval = getattr(spec, key)
+    field_where = f"{where}.{key}"
+    if len(interval) != 2:
+        raise ScenarioError(
+            f"expected an interval [a, b] of 2 numbers, got {len(interval)}", field_where
+        )
+    a, b = interval
+    if a < 0 or b < 0:
+        raise ScenarioError(f"expected times >= 0, got [{a!r}, {b!r}]", field_where)
+    if a > b:
+        raise ScenarioError(f"expected a <= b in [a, b], got [{a!r}, {b!r}]", field_where)
+    if key == "always":
+        if spec.at is not None:
+            raise ScenarioError(
+                "'at' is only allowed with 'eventually' (the instant to aim for)", f"{where}.at"
+            )
+        return Always(a, b)
+    if spec.at is not None and not a <= spec.at <= b:
+        raise ScenarioError(
+            f"expected an instant in [{a!r}, {b!r}] (the 'eventually' interval), got {spec.at!r}",
+            f"{where}.at",
+        )
+    return Eventually(a, b, spec.at)
+
+
+def _build_predicate(spec: TaskSpec, where: str, dim: int) -> Predicate:
+    given = [k for k in PREDICATE_KEYS if getattr(spec, k) is not None]
+    if len(given) != 1:
+        got = ", ".join(given) if given else "none"
+        raise ScenarioError(
+            f"expected exactly one predicate ('ball', 'box' or 'halfspaces'), got {got}", where
+        )
+    key = given[0]
+    at = f"{where}.{key}"
+
+    def vector(values: list[float], name: str) -> tuple[float, ...]:
+        if len(values) != dim:
+            raise ScenarioError(f"expected {dim} numbers (dim), got {len(values)}", f"{at}.{name}")
+        return tuple(values)
+
+    if isinstance(spec.ball, BallSpec):
+        center = vector(spec.ball.center, "center")
+        if spec.ball.radius <= 0:
+            raise ScenarioError(f"expected a radius > 0, got {spec.ball.radius!r}", f"{at}.radius")
+        return Ball(center, spec.ball.radius)
+    if isinstance(spec.box, BoxSpec):
+        center = vector(spec.box.center, "center")
+        size = vector(spec.box.size, "size")
+        for k, value in enumerate(size):
+            if value <= 0:
+                raise ScenarioError(f"expected a side length > 0, got {value!r}", f"{at}.size[{k}]")
+        return Box(center, size)
+    assert spec.halfspaces is not None
+    A, b = spec.halfspaces.A, spec.halfspaces.b
+    if not A:
+        raise ScenarioError("expected at least one row (one inequality a z <= b)", f"{at}.A")
+    for k, row in enumerate(A):
+        if len(row) != dim:
+            raise ScenarioError(f"expected {dim} numbers (dim), got {len(row)}", f"{at}.A[{k}]")
+        if not any(row):
+            raise ScenarioError("expected a row with a non-zero entry, got all zeros", f"{at}.A[{k}]")
+    if len(b) != len(A):
+        raise ScenarioError(f"expected {len(A)} numbers (one per row of A), got {len(b)}", f"{at}.b")
+    try:
+        return Polytope(A, b)
+    except ValueError as exc:
+        raise ScenarioError(
+            f"{exc}; expected a set with a non-empty interior", at
+        ) from None
+
+
+# --------------------------------------------------------------------------- writing
+def task_to_dict(task: Task) -> dict[str, Any]:
+    """One task as plain data in the file schema (keys in the documented order)."""
+    out: dict[str, Any] = {}
+    if task.id:
+        out["id"] = task.id
+    if task.parent is not None:
+        out["parent"] = task.parent
+    if task.edge is not None:
+        out["edge"] = [_agent_out(a) for a in task.edge]
+    else:
+        out["agent"] = _agent_out(task.agent)
+    if task.path is not None:
+        out["path"] = [_agent_out(a) for a in task.path]
+    op = task.operator
+    if isinstance(op, Eventually):
+        out["eventually"] = [op.a, op.b]
+        if op.at is not None:
+            out["at"] = op.at
+    else:
+        out["always"] = [op.a, op.b]
+    out[task.predicate.kind] = _predicate_to_dict(task.predicate)
+    return out
+
+
+def _predicate_to_dict(pred: Predicate) -> dict[str, Any]:
+    if isinstance(pred, Ball):
+        return {"center": list(pred.center), "radius": pred.radius}
+    if isinstance(pred, Box):
+        return {"center": list(pred.center), "size": list(pred.size)}
+    if isinstance(pred, Polytope):
+        return {"A": [list(row) for row in pred.A], "b": list(pred.b)}
+    raise ScenarioError(f"cannot write a predicate of type {type(pred).__name__}")
+
+
+def _agent_out(agent: Any) -> AgentId:
+    if hasattr(agent, "item") and not isinstance(agent, (int, str)):
+        agent = agent.item()  # numpy integer
+    return agent  # type: ignore[no-any-return]
+
+
+def _plain(value: Any) -> Any:
+    """Free-form data (the ``decomposition`` section) as YAML-safe plain data, unchanged."""
+    if isinstance(value, Mapping):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        return _plain(value.tolist())  # numpy array or scalar
+    return value
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as plain data in the file schema (see ``docs/scenario.md``)."""
+    out: dict[str, Any] = {"name": scenario.name, "dim": scenario.dim}
+    if scenario.max_distance is not None:
+        out["max_distance"] = scenario.max_distance
+    if scenario.max_speed is not None:
+        out["max_speed"] = scenario.max_speed
+    out["agents"] = {_agent_out(a): list(state) for a, state in scenario.agents.items()}
+    out["communication"] = [[_agent_out(i), _agent_out(j)] for i, j in scenario.communication]
+    out["tasks"] = [task_to_dict(t) for t in scenario.tasks]
+    if scenario.decomposition is not None:
+        out["decomposition"] = _plain(scenario.decomposition)
+    return out
+
+
+#: Lists of at most this many scalars, and predicates with at most this many numbers, are
+#: written on one line.
+_FLOW_LIMIT = 8
+
+
+def _styled(value: Any) -> Any:
+    """Mark short lists of scalars (and small predicates) for flow style."""
+    if isinstance(value, dict):
+        return {k: _styled(v) for k, v in value.items()}
+    if isinstance(value, list):
+        items = [_styled(v) for v in value]
+        if len(items) <= _FLOW_LIMIT and all(not isinstance(v, (list, dict)) for v in items):
+            return _Flow(items)
+        return items
+    return value
+
+
+def _count_numbers(value: Any) -> int:
+    if isinstance(value, dict):
+        return sum(_count_numbers(v) for v in value.values())
+    if isinstance(value, list):
+        return sum(_count_numbers(v) for v in value)
+    return 1
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text in the file schema."""
+    data = scenario_to_dict(scenario)
+    styled = _styled(data)
+    # Communication edges are pairs: one flow pair per line reads best even for many edges.
+    styled["communication"] = [_Flow(e) for e in data["communication"]]
+    for task in styled["tasks"]:
+        for key in PREDICATE_KEYS:
+            pred = task.get(key)
+            if pred is not None and _count_numbers(pred) <= _FLOW_LIMIT:
+                task[key] = _FlowMap(
+                    {k: _Flow(_styled(v)) if isinstance(v, list) else v for k, v in pred.items()}
+                )
+    return yaml.dump(
+        styled, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+        allow_unicode=True, width=100,
+    )
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write ``scenario`` as YAML to ``path``; :func:`load_scenario_file` reads it back equal.
+
+    The text goes to a temporary file in the same directory, which then replaces ``path`` in
+    one step, so no partial file is ever left at ``path``.
+    """
+    text = dump_scenario(scenario)
+    target = Path(path)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        # 0o666 through os.open honours the user's umask (tempfile would force 0o600).
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                handle.write(text)
+                handle.flush()
+                os.fsync(handle.fileno())
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        os.replace(tmp, target)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ScenarioError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
