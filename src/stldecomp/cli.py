@@ -52,6 +52,59 @@ def _run_check(args: argparse.Namespace) -> int:
     return report.exit_code
 
 
+# ----------------------------------------------------------------------- decompose
+def _configure_decompose(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
+    parser.add_argument("-o", "--output", metavar="OUT.yaml", required=True,
+                        help="where to write the decomposed scenario ψ̄")
+    parser.add_argument("--backend", choices=("clarabel", "cvxpy", "ipopt"), default="clarabel",
+                        help="solver stack for eq. 12 (default: clarabel)")
+    parser.add_argument("--conflicts", choices=("witness", "lemmas", "none"), default="witness",
+                        help="conflict prevention: witness positions (default), the paper's "
+                             "Lemmas 2-5, or none (sound but possibly conflicting)")
+    parser.add_argument("--max-cycle-length", type=int, default=None, metavar="L",
+                        help="longest cycle examined by the conflict checks")
+    parser.add_argument("--quiet", action="store_true", help="print only the summary line")
+
+
+def _run_decompose(args: argparse.Namespace) -> int:
+    from .decomposition import decompose
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
+                       max_cycle_length=args.max_cycle_length)
+    if not args.quiet:
+        print(result.table() if result.subtasks else "nothing to decompose: every task is on "
+              "a communication edge or one agent")
+        print()
+        print(result.verdict.format())
+    print(result.summary())
+    result.save(args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+# -------------------------------------------------------------------------- verify
+def _configure_verify(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("original", metavar="ORIGINAL", help="the original scenario ψ")
+    parser.add_argument("decomposed", metavar="DECOMPOSED", help="the decomposed scenario ψ̄")
+    parser.add_argument("--no-conflicts", action="store_true",
+                        help="check soundness (ψ̄ ⇒ ψ) only, not freedom from conflicts")
+    parser.add_argument("--max-cycle-length", type=int, default=None, metavar="L")
+    parser.add_argument("--json", action="store_true", help="print the verdict as JSON")
+
+
+def _run_verify(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+    from .verify import verify
+
+    verdict = verify(load_scenario(args.original), load_scenario(args.decomposed),
+                     conflicts=not args.no_conflicts, max_cycle_length=args.max_cycle_length)
+    print(json.dumps(verdict.to_dict(), indent=2) if args.json else verdict.format())
+    return verdict.exit_code
+
+
 #: The subcommands, in the order ``--help`` lists them.
 COMMANDS: tuple[Command, ...] = (
     Command(
@@ -60,6 +113,20 @@ COMMANDS: tuple[Command, ...] = (
         "(exit 0 ready, 1 not ready, 2 invalid)",
         _configure_check,
         _run_check,
+    ),
+    Command(
+        "decompose",
+        "decompose the tasks on edges that cannot communicate and write ψ̄ (exit 0 done, "
+        "1 infeasible or conflicting, 2 invalid)",
+        _configure_decompose,
+        _run_decompose,
+    ),
+    Command(
+        "verify",
+        "check independently that a decomposed scenario implies the original and is "
+        "conflict-free (exit 0 verified, 1 not)",
+        _configure_verify,
+        _run_verify,
     ),
 )
 
