@@ -341,6 +341,14 @@ def test_yaml12_exponents_are_numbers(tmp_path):
     assert load_scenario(_saved(tmp_path, s)).name == "1e3"
 
 
+@pytest.mark.parametrize("text", ["\x85", "a\u2028b", "x\ny", "\r\n", "tab\t", "\ufeff", "é ü"])
+def test_strings_with_line_breaks_round_trip(tmp_path, text):
+    s = Scenario(text, 1, {text: (0.0,), 1: (1.0,)},
+                 tasks=(Task(Always(0, 1), Ball((1.0,), 1.0), edge=(text, 1), id=text),))
+    again = load_scenario(_saved(tmp_path, s))
+    assert again == s and again.name == text and text in again.agents
+
+
 def test_name_defaults_to_the_file_stem(tmp_path):
     path = tmp_path / "my-team.yaml"
     path.write_text("dim: 1\nagents: {1: [0]}\n")

@@ -255,6 +255,16 @@ _Dumper.add_representer(
 del _cls
 
 
+def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    # YAML reads NEL and the Unicode line separators as line breaks even inside plain or
+    # single-quoted scalars; double quotes escape them, so the string reads back unchanged.
+    style = '"' if not value.isprintable() else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_Dumper.add_representer(str, _represent_str)
+
+
 # --------------------------------------------------------------------------- reading
 def load_scenario_file(path: str | Path) -> Scenario:
     """Read and validate the scenario file at ``path``.
