@@ -97,7 +97,7 @@ def _configure_verify(parser: argparse.ArgumentParser) -> None:
 
 def _run_verify(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
-    from .verify import verify
+    from .verification import verify
 
     verdict = verify(load_scenario(args.original), load_scenario(args.decomposed),
                      conflicts=not args.no_conflicts, max_cycle_length=args.max_cycle_length)

@@ -23,7 +23,7 @@ from ..graphs import communication_graph, task_paths
 from ..predicates import Box
 from ..scenario import Scenario
 from ..tasks import Task
-from ..verify import verify
+from ..verification import verify
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition
 from .witness import WITNESS_MARGIN, add_witness_constraints

@@ -10,7 +10,7 @@ from typing import Any
 from ..predicates import Box
 from ..scenario import Scenario
 from ..tasks import AgentId
-from ..verify import Verdict
+from ..verification import Verdict
 
 __all__ = ["Decomposition"]
 
