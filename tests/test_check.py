@@ -88,8 +88,8 @@ def test_disconnected_but_every_task_local_is_ready():
         (g(0, 5, Ball((2.5, 0.0), 1.0), edge=(1, 2)), False),
         # sets that only touch: the common point satisfies both
         (g(0, 5, Box((2.5, 0.0), (1.0, 1.0)), edge=(1, 2)), False),
-        # F with G is not a type 1 pair
-        (Task(Eventually(0, 5), Ball((5.0, 0.0), 1.0), edge=(1, 2)), False),
+        # F with G is not a type 1 pair (aimed at t = 7, after the G interval)
+        (Task(Eventually(0, 8, at=7), Ball((5.0, 0.0), 1.0), edge=(1, 2)), False),
         # an unbounded half-plane far from the ball
         (g(0, 5, Polytope([[-1.0, 0.0]], [-10.0]), edge=(1, 2)), True),
         (g(0, 5, Polytope([[-1.0, 0.0]], [-1.5]), edge=(1, 2)), False),

@@ -200,16 +200,16 @@ def check(scenario: Scenario) -> CheckReport:
     )
     for find in CHECKS:
         report = report.with_findings(find(scenario, graph))
+    if not report.conflicts:
+        # The exact test, for what the patterns miss; a found pattern already says why.
+        report = report.with_findings(find_unsatisfiable(scenario, graph))
     return report
 
 
 def _communication_graph(scenario: Scenario) -> nx.Graph:
-    import networkx as nx
+    from .graphs import communication_graph
 
-    graph = nx.Graph()
-    graph.add_nodes_from(scenario.agent_ids)
-    graph.add_edges_from(scenario.communication)
-    return graph
+    return communication_graph(scenario)
 
 
 def _components(graph: nx.Graph, order: tuple[AgentId, ...]) -> tuple[tuple[AgentId, ...], ...]:
@@ -280,6 +280,28 @@ def find_type_1_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Findi
                 f"[{start:g}, {end:g}] but their sets for {on} are disjoint: "
                 "no trajectory satisfies both (conflict of type 1, Fact 1)",
             )
+
+
+def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+    """The exact end-point test of joint satisfiability (:mod:`stldecomp.satisfiability`).
+
+    It catches what the four conflict patterns of Sec. V miss (three sets on one edge that
+    meet pairwise only, several cycles sharing edges). :func:`check` runs it only when no
+    conflict pattern was found (the scenario is then unsatisfiable for a reason already reported).
+    """
+    from .satisfiability import joint_satisfiability
+
+    result = joint_satisfiability(scenario)
+    if result.degenerate:
+        yield Finding("degenerate", (), "", result.message + ": such tasks hold only with zero "
+                      "robustness", blocking=False)
+    if not result.satisfiable:
+        yield Finding(
+            "unsatisfiable",
+            result.tasks,
+            f"t = {result.instant:g}" if result.instant is not None else "",
+            result.message + " (exact end-point test, see docs/conflicts.md)",
+        )
 
 
 #: The checks :func:`check` runs, in order; each maps (scenario, G_c) to findings.

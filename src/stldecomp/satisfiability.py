@@ -57,6 +57,10 @@ class Satisfiability:
     tasks: tuple[str, ...] = ()
     message: str = ""
     witness: dict[float, dict[AgentId, tuple[float, ...]]] = field(default_factory=dict, repr=False)
+    #: Satisfiable only with zero robustness: the sets merely touch (|depth| <= tolerance).
+    #: Boolean semantics (h >= 0) can hold, but no trajectory has ρ > 0 and no controller can
+    #: hold such a task robustly.
+    degenerate: bool = False
 
 
 def _witness_program(
@@ -208,9 +212,14 @@ def joint_satisfiability(scenario: Scenario) -> Satisfiability:
         groups = [tasks_at]
     depth = DEPTH_CAP
     witness: dict[float, dict] = {}
+    degenerate = False
     for group in groups:
         d, wit = _solve(group, scenario)
-        if d < -SATISFIABILITY_TOL or not wit or not _exact_check(group, wit):
+        if wit and d >= -SATISFIABILITY_TOL and not (d > SATISFIABILITY_TOL and _exact_check(group, wit)):
+            # |d| within tolerance (or a witness at depth ~0 that rounding pushes out):
+            # the sets touch. Satisfiable in the Boolean sense only.
+            degenerate = True
+        elif d < -SATISFIABILITY_TOL or not wit:
             instant, names = _culprits(group, scenario)
             if instant is None:
                 instant = min(group)
@@ -222,5 +231,8 @@ def joint_satisfiability(scenario: Scenario) -> Satisfiability:
             )
         depth = min(depth, d)
         witness.update(wit)
+    if degenerate:
+        return Satisfiability(True, depth, message="satisfiable only with zero robustness: some "
+                              "sets merely touch (degenerate)", witness=witness, degenerate=True)
     return Satisfiability(True, depth, message=f"satisfiable: witness positions with common depth "
                           f"{depth:.3g} at every end point", witness=witness)
