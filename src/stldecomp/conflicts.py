@@ -1,0 +1,500 @@
+"""Conflicting conjunctions of types 1-4 (Sec. V: Def. 2, Facts 1-4, Remark 3), found exactly.
+
+A conjunction of tasks is *conflicting* (Def. 2) when no trajectory satisfies it. Sec. V names
+four patterns; :func:`find_conflicts` finds every instance of them in any scenario (the
+original ψ or a decomposition output ψ̄):
+
+* type 1 (Fact 1): two G tasks on one edge, overlapping intervals, disjoint sets;
+* type 2 (Fact 2): a G task and an F task on one edge, the F interval [a^q, b^q] inside the G
+  interval, disjoint sets;
+* type 3 (Fact 3): a cycle ω of the task graph, one G task per edge (every combination of the
+  conjuncts on each edge, Remark 3), with a common instant, whose sets admit no relative
+  states e_k ∈ B_k with Σ_k e_k = 0 -- the closure relation of eq. 11 fails, which is the
+  condition ⊕_{k<=p} B_k ∩ (-⊕_{k>p} B_k) = ∅ of eq. 13/14 (for every p alike);
+* type 4 (Fact 4): the same with F tasks on the cycle: either exactly one F task whose
+  interval lies inside the intersection of the G intervals (condition 1), or F tasks all
+  pinned to one instant t̄ = [t̄, t̄] inside it (condition 2; the case of F sub-tasks).
+  (The paper's statement of Fact 4 writes "≠ ∅" for the Minkowski condition; its proof, "similar
+  to Fact 3", needs "= ∅", which is what is tested here.)
+
+An F task pinned to one instant, F_[t̄,t̄], holds exactly when G_[t̄,t̄] does. So here it counts as
+a G task on its one instant: a G task and a pinned F task are a type 2 pair (Fact 2 with
+[t̄,t̄] ⊆ [a,b]), and two F tasks pinned to the same instant with disjoint sets, which Sec. V
+does not list although they conflict just as surely, are reported as type 1.
+
+The tests are exact: for boxes alone (Prop. 2) and balls alone the largest common depth has a
+closed form; otherwise one small convex program (Clarabel) per pair or cycle combination
+computes the largest t with h_k(e_k) >= t and Σ e_k = 0, polytope rows scaled to unit normals
+so that t is a length. A conflict is reported when t* < -``CONFLICT_TOL`` times the length
+scale of the sets: sets that merely touch are not in conflict.
+
+Edges are undirected: tasks on (j, i) are compared with tasks on (i, j) through
+:meth:`~stldecomp.tasks.Task.reversed` (e_ji = -e_ij, set -B). Independent tasks are
+self-loops of G_ψ: they pair with each other on their agent (types 1 and 2) but form no cycles.
+
+Cycles: the number of simple cycles can grow exponentially with the graph, so only cycles of
+at most ``max_cycle_length`` agents are enumerated (networkx ``simple_cycles`` with
+``length_bound``); when longer cycles exist, or cannot be ruled out within a search budget,
+the report says so (``truncated`` and ``warnings``). See ``docs/conflicts.md``.
+
+Examples
+--------
+>>> from stldecomp import Always, Ball, Scenario, Task
+>>> s = Scenario("pair", 2, {1: (0, 0), 2: (1, 0)}, ((1, 2),),
+...              (Task(Always(0, 5), Ball((3, 0), 1), edge=(1, 2), id="a"),
+...               Task(Always(4, 9), Ball((3, 0), 1), edge=(2, 1), id="b")))
+>>> (c,) = find_conflicts(s).conflicts
+>>> c.kind, c.tasks, c.edge_or_cycle, c.instant
+(1, ('a', 'b'), (1, 2), 4.0)
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import networkx as nx
+import numpy as np
+
+from .conic import ConicProgram
+from .geometry import Aff, add_point_in
+from .predicates import Ball, Box, Predicate
+from .scenario import Scenario, edge_key
+from .tasks import TIME_EPS, AgentId, Always, Eventually, Task, TemporalOperator
+
+__all__ = [
+    "CONFLICT_TOL",
+    "CYCLE_SEARCH_BUDGET",
+    "DEFAULT_MAX_CYCLE_LENGTH",
+    "DEPTH_CAP",
+    "Conflict",
+    "ConflictReport",
+    "CycleEnumeration",
+    "acts_as_always",
+    "bounded_cycles",
+    "closure_depth",
+    "cycle_pattern",
+    "find_conflicts",
+    "intersection_depth",
+    "pair_pattern",
+]
+
+#: Longest cycle (number of agents) examined by default. Cycles of G_ψ̄ follow the
+#: communication graph, whose cycles are short in the teams this tool is made for; the cost
+#: grows with the number of cycles (see docs/conflicts.md).
+DEFAULT_MAX_CYCLE_LENGTH: int = 8
+#: A pair or cycle combination is a conflict when its largest common depth t* is below
+#: -CONFLICT_TOL times the length scale of its sets (max(1, largest coordinate of the sets)).
+CONFLICT_TOL: float = 1e-7
+#: Steps of the search for a cycle longer than the limit, before the report says that
+#: longer cycles "may" exist instead of "do" or "do not".
+CYCLE_SEARCH_BUDGET: int = 200_000
+#: Cap on the common depth, relative to the length scale, so that programs whose sets are
+#: all unbounded stay bounded.
+DEPTH_CAP: float = 1e3
+
+ConflictKind = Literal[1, 2, 3, 4]
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """One conflicting conjunction of Sec. V.
+
+    Parameters
+    ----------
+    kind : 1, 2, 3 or 4 (Facts 1-4).
+    tasks : the ids of the conflicting tasks; for a cycle, one per edge in cycle order.
+    edge_or_cycle : the edge (i, j) (in the orientation the sets were compared in), the agent
+        (i,) of independent tasks, or the closed cycle ω = (ω[1], ..., ω[l]) with ω[1] = ω[l].
+    instant : a time at which the tasks cannot hold together, inside their common interval.
+    message : one sentence for a user.
+    depth : the largest common depth t* of the sets (< 0: how far they are from meeting).
+    """
+
+    kind: ConflictKind
+    tasks: tuple[str, ...]
+    edge_or_cycle: tuple[AgentId, ...]
+    instant: float
+    message: str
+    depth: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "tasks": list(self.tasks), "edge_or_cycle": list(self.edge_or_cycle),
+                "instant": self.instant, "message": self.message, "depth": self.depth}
+
+
+@dataclass(frozen=True)
+class ConflictReport:
+    """What :func:`find_conflicts` found, and how far it looked.
+
+    ``truncated`` is True when cycles longer than ``max_cycle_length`` exist (or could not be
+    ruled out); those cycles were not examined and ``warnings`` says where they are.
+    """
+
+    conflicts: tuple[Conflict, ...]
+    max_cycle_length: int
+    cycles_checked: int
+    combinations_checked: int
+    truncated: bool
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        """No conflict of types 1-4 was found (among the cycles examined)."""
+        return not self.conflicts
+
+    def of_kind(self, kind: int) -> tuple[Conflict, ...]:
+        return tuple(c for c in self.conflicts if c.kind == kind)
+
+    def format(self) -> str:
+        head = (f"{len(self.conflicts)} conflicting conjunction(s)" if self.conflicts
+                else "no conflicting conjunctions of types 1-4")
+        lines = [(f"{head} ({self.cycles_checked} cycles of length <= {self.max_cycle_length}, "
+                 f"{self.combinations_checked} cycle combinations examined)")]
+        lines += [f"  type {c.kind}: {c.message}" for c in self.conflicts]
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"conflicts": [c.to_dict() for c in self.conflicts],
+                "max_cycle_length": self.max_cycle_length, "cycles_checked": self.cycles_checked,
+                "combinations_checked": self.combinations_checked, "truncated": self.truncated,
+                "warnings": list(self.warnings)}
+
+
+# ----------------------------------------------------------------------------- time patterns
+def acts_as_always(op: TemporalOperator) -> bool:
+    """G_[a,b], or F_[t̄,t̄] pinned to one instant, which holds exactly when G_[t̄,t̄] does."""
+    return isinstance(op, Always) or (isinstance(op, Eventually) and op.a == op.b)
+
+
+def _length(op: TemporalOperator) -> float:
+    return op.b - op.a
+
+
+def pair_pattern(first: TemporalOperator, second: TemporalOperator) -> tuple[ConflictKind, float] | None:
+    """The type (1 or 2) and an instant, if two tasks on one edge clash when their sets are disjoint.
+
+    * both act as G (Fact 1; pinned F tasks count as G on their instant) with overlapping
+      intervals: type 1 for two G tasks or two pinned F tasks, type 2 for a G task and a pinned
+      F task (Fact 2); the instant is the start of the overlap;
+    * a G task and an F task whose interval [a^q, b^q] lies in the G interval (Fact 2): type 2,
+      at the F task's aimed-at instant (any instant of [a^q, b^q] would do).
+
+    Returns None when no disjointness of the sets could make them conflict by Facts 1-2.
+    """
+    if acts_as_always(first) and acts_as_always(second):
+        start, end = max(first.a, second.a), min(first.b, second.b)
+        if start > end + TIME_EPS:
+            return None
+        mixed = isinstance(first, Always) != isinstance(second, Always)
+        return (2 if mixed else 1), start
+    g, f = (first, second) if isinstance(first, Always) else (second, first)
+    inside = g.a - TIME_EPS <= f.a and f.b <= g.b + TIME_EPS
+    if isinstance(g, Always) and isinstance(f, Eventually) and inside:
+        return 2, f.target
+    return None
+
+
+def cycle_pattern(ops: Sequence[TemporalOperator]) -> tuple[ConflictKind, float] | None:
+    """The type (3 or 4) and an instant, if tasks around a cycle clash when closure fails.
+
+    * every task acts as G (Fact 3 if all are G; Fact 4 condition 2 if some are F tasks pinned
+      to one instant t̄) and the intervals have a common instant: the first common instant;
+    * exactly one F task that is not pinned, the others G, and its interval lies inside the
+      intersection of the G intervals (Fact 4, condition 1): its aimed-at instant.
+
+    Returns None otherwise (F tasks free to hold at different instants never clash this way).
+    """
+    free = [op for op in ops if not acts_as_always(op)]
+    always = [op for op in ops if acts_as_always(op)]
+    if not always:
+        return None
+    start, end = max(op.a for op in always), min(op.b for op in always)
+    if start > end + TIME_EPS:
+        return None
+    if not free:
+        return (3 if all(isinstance(op, Always) for op in ops) else 4), start
+    if len(free) == 1:
+        f = free[0]
+        assert isinstance(f, Eventually)
+        if start - TIME_EPS <= f.a and f.b <= end + TIME_EPS:
+            return 4, f.target
+    return None
+
+
+# -------------------------------------------------------------------------------- geometry
+def _length_scale(preds: Iterable[Predicate]) -> float:
+    """max(1, the largest coordinate magnitude of the sets): the unit of the tolerances."""
+    scale = 1.0
+    for pred in preds:
+        if isinstance(pred, Ball):
+            scale = max(scale, float(np.max(np.abs(pred.center))) + pred.radius)
+        elif isinstance(pred, Box):
+            scale = max(scale, float(np.max(np.abs(pred.lower))), float(np.max(np.abs(pred.upper))))
+        else:
+            A, b = pred.halfspaces()  # type: ignore[attr-defined]
+            scale = max(scale, float(np.max(np.abs(b) / np.linalg.norm(A, axis=1))))
+    return scale
+
+
+def closure_depth(predicates: Sequence[Predicate]) -> float:
+    """The largest t such that some e_k with h_k(e_k) >= t for all k sum to zero (eq. 11).
+
+    t* >= 0 iff 0 ∈ B_1 ⊕ ... ⊕ B_K, i.e. the relative states around a cycle can close. Polytope
+    rows are scaled to unit normals so that t is a length for every predicate kind. Exact:
+    closed forms for boxes alone (Prop. 2: the sum of boxes is a box) and balls alone (the sum
+    of balls is a ball), one convex program otherwise. The value is capped at ``DEPTH_CAP``
+    times the length scale of the sets.
+
+    >>> from stldecomp.predicates import Box
+    >>> closure_depth([Box((1, 0), (2, 2)), Box((-1, 0), (2, 2))])
+    1.0
+    >>> closure_depth([Box((5, 0), (2, 2)), Box((1, 0), (2, 2))])
+    -2.0
+    """
+    return _closure_depth(list(predicates), [1.0] * len(predicates))
+
+
+def intersection_depth(p: Predicate, q: Predicate) -> float:
+    """max_z min(h_p(z), h_q(z)) with unit-normal polytope rows: < 0 iff the sets are disjoint.
+
+    The closure depth of (B_p, -B_q), computed without building -B_q.
+    """
+    return _closure_depth([p, q], [1.0, -1.0])
+
+
+def _closure_depth(preds: list[Predicate], signs: list[float]) -> float:
+    """closure_depth of the sets sign_k B_k."""
+    if not preds:
+        raise ValueError("closure_depth needs at least one set")
+    K = len(preds)
+    cap = DEPTH_CAP * _length_scale(preds)
+    if all(isinstance(p, Box) for p in preds) or all(isinstance(p, Ball) for p in preds):
+        centres = np.array([s * np.asarray(p.center) for p, s in zip(preds, signs)])  # type: ignore[attr-defined]
+        if isinstance(preds[0], Box):
+            sizes = np.array([p.size for p in preds])  # type: ignore[attr-defined]
+            # e_k ∈ H(p_k, ν_k - 2t) with Σ e_k = 0  iff  |Σ p_k| <= Σ ν_k / 2 - K t, and t <= ν_k / 2
+            closing = float(np.min(sizes.sum(axis=0) / 2.0 - np.abs(centres.sum(axis=0)))) / K
+            return min(closing, float(np.min(sizes)) / 2.0, cap)
+        radii = np.array([p.radius for p in preds])  # type: ignore[attr-defined]
+        # e_k ∈ ball(c_k, r_k - t) with Σ e_k = 0  iff  ||Σ c_k|| <= Σ r_k - K t, and t <= r_k
+        closing = (float(radii.sum()) - float(np.linalg.norm(centres.sum(axis=0)))) / K
+        return min(closing, float(radii.min()), cap)
+    n = preds[0].dim
+    prog = ConicProgram()
+    e = prog.variables(K, n)
+    t = int(prog.variables(1)[0])
+    for k, (pred, sign) in enumerate(zip(preds, signs)):
+        if isinstance(pred, Ball):
+            ball = pred if sign > 0 else Ball(-np.asarray(pred.center), pred.radius)
+            add_point_in(prog, ball, Aff.var(e[k]), margin_var=t)
+            continue
+        A, b = pred.halfspaces()  # type: ignore[attr-defined]
+        norms = np.linalg.norm(A, axis=1)
+        A, b = sign * A / norms[:, None], b / norms
+        m = A.shape[0]
+        rows = np.concatenate([np.repeat(np.arange(m), n), np.arange(m)])
+        cols = np.concatenate([np.tile(e[k], m), np.full(m, t)])
+        vals = np.concatenate([A.reshape(-1), np.ones(m)])
+        prog.add_le(rows, cols, vals, b)  # A e_k + t <= b
+    prog.add_eq(np.repeat(np.arange(n), K), e.T.reshape(-1), 1.0, np.zeros(n))  # Σ e_k = 0
+    prog.add_le([0], [t], [1.0], [cap])
+    prog.minimise([t], [-1.0])
+    sol = prog.solve()
+    if not sol.solved:
+        raise RuntimeError(f"closure test of {K} sets failed: solver status {sol.status}")
+    return float(sol.x[t])
+
+
+# ---------------------------------------------------------------------------------- cycles
+@dataclass(frozen=True)
+class CycleEnumeration:
+    """The simple cycles of a graph up to a length, and whether the limit left any out.
+
+    Each cycle is a tuple of distinct agents (ω without its repeated end), rotated to start at
+    its first agent in the given order and walked towards the smaller of its two neighbours.
+    """
+
+    cycles: tuple[tuple[AgentId, ...], ...]
+    max_cycle_length: int
+    truncated: bool
+    warnings: tuple[str, ...] = ()
+
+
+def bounded_cycles(
+    edges: Iterable[tuple[AgentId, AgentId]],
+    order: Sequence[AgentId],
+    max_cycle_length: int = DEFAULT_MAX_CYCLE_LENGTH,
+    budget: int = CYCLE_SEARCH_BUDGET,
+) -> CycleEnumeration:
+    """All simple cycles of the undirected graph on ``edges`` with at most ``max_cycle_length`` agents.
+
+    Self-loops are ignored (independent tasks form no cycles). Enumeration uses networkx
+    ``simple_cycles(G, length_bound=L)``; its cost grows with the number of cycles, which can be
+    exponential in the size of the graph. Then every biconnected component with more than L
+    agents is searched (depth first, at most ``budget`` steps) for a longer cycle: found, the
+    result is ``truncated`` with a warning naming one; not found within the budget, it is
+    ``truncated`` with a warning that longer cycles may exist. Nothing is cut silently.
+    """
+    if max_cycle_length < 3:
+        raise ValueError(f"max_cycle_length must be at least 3 (a triangle), got {max_cycle_length}")
+    rank = {a: k for k, a in enumerate(order)}
+    graph = nx.Graph()
+    graph.add_edges_from((u, v) for u, v in edges if u != v)
+    cycles = sorted((_canonical(c, rank) for c in nx.simple_cycles(graph, length_bound=max_cycle_length)
+                     if len(c) >= 3), key=lambda c: (len(c), [rank[a] for a in c]))
+    warnings: list[str] = []
+    truncated = False
+    for component in nx.biconnected_components(graph):
+        if len(component) <= max_cycle_length:
+            continue
+        longer, exhausted = _longer_cycle(graph.subgraph(component), max_cycle_length, rank, budget)
+        names = ", ".join(str(a) for a in sorted(component, key=rank.__getitem__))
+        if longer is not None:
+            truncated = True
+            warnings.append(f"cycles longer than {max_cycle_length} agents exist among agents {{{names}}} "
+                            f"(e.g. {'-'.join(str(a) for a in (*longer, longer[0]))}) and were not examined; "
+                            f"raise max_cycle_length to examine them")
+        elif not exhausted:
+            truncated = True
+            warnings.append(f"cycles longer than {max_cycle_length} agents may exist among agents "
+                            f"{{{names}}} (search budget of {budget} steps spent) and were not examined")
+    return CycleEnumeration(tuple(cycles), max_cycle_length, truncated, tuple(warnings))
+
+
+def _canonical(cycle: Sequence[AgentId], rank: dict[AgentId, int]) -> tuple[AgentId, ...]:
+    k = min(range(len(cycle)), key=lambda i: rank[cycle[i]])
+    c = list(cycle[k:]) + list(cycle[:k])
+    if rank[c[-1]] < rank[c[1]]:
+        c = [c[0], *reversed(c[1:])]
+    return tuple(c)
+
+
+def _longer_cycle(
+    graph: nx.Graph, limit: int, rank: dict[AgentId, int], budget: int
+) -> tuple[tuple[AgentId, ...] | None, bool]:
+    """A simple cycle with more than ``limit`` agents, and whether the search was complete."""
+    steps = 0
+    nodes = sorted(graph.nodes, key=rank.__getitem__)
+    for start in nodes:
+        low = rank[start]
+        path = [start]
+        on_path = {start}
+        stack = [iter(sorted((v for v in graph.adj[start] if rank[v] > low), key=rank.__getitem__))]
+        while stack:
+            steps += 1
+            if steps > budget:
+                return None, False
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                stack.pop()
+                on_path.discard(path.pop())
+                continue
+            if nxt in on_path:
+                continue
+            path.append(nxt)
+            on_path.add(nxt)
+            if len(path) > limit and start in graph.adj[nxt]:
+                return tuple(path), True
+            stack.append(iter(sorted((v for v in graph.adj[nxt] if rank[v] > low and v not in on_path),
+                                     key=rank.__getitem__)))
+    return None, True
+
+
+# ------------------------------------------------------------------------------ detection
+def _where(edge_or_agent: tuple[AgentId, ...]) -> str:
+    if len(edge_or_agent) == 1:
+        return f"x_{edge_or_agent[0]}"
+    return f"e({edge_or_agent[0]},{edge_or_agent[1]})"
+
+
+def _describe(task: Task) -> str:
+    a, b = task.interval
+    return f"{task.id} ({task.operator.symbol}[{a:g},{b:g}])"
+
+
+class _Orienter:
+    """Tasks seen along a chosen direction of their edge (Task.reversed, cached per call)."""
+
+    def __init__(self) -> None:
+        self._cache: dict[str, Task] = {}
+
+    def along(self, task: Task, u: AgentId, v: AgentId) -> Task:
+        if task.edge == (u, v):
+            return task
+        if task.id not in self._cache:
+            self._cache[task.id] = task.reversed()
+        return self._cache[task.id]
+
+
+def find_conflicts(scenario: Scenario, max_cycle_length: int = DEFAULT_MAX_CYCLE_LENGTH) -> ConflictReport:
+    """Find every conflicting conjunction of types 1-4 (Facts 1-4, Remark 3) in ``scenario``.
+
+    Parameters
+    ----------
+    scenario : any scenario: the original ψ or a decomposition output ψ̄.
+    max_cycle_length : the longest cycle (number of agents) examined for types 3 and 4.
+
+    Returns
+    -------
+    ConflictReport
+        The conflicts (pairs in task order, then cycles by length), the number of cycles and
+        cycle combinations examined, and whether the cycle limit left cycles out.
+    """
+    tol = CONFLICT_TOL
+    orient = _Orienter()
+    conflicts: list[Conflict] = []
+    groups: dict[frozenset[AgentId], list[Task]] = {}
+    for task in scenario.tasks:
+        groups.setdefault(frozenset(task.agents), []).append(task)
+    # Types 1 and 2: pairs on one edge (or one agent).
+    for tasks in groups.values():
+        first_task = tasks[0]
+        where = tuple(first_task.agents)
+        for x, y in itertools.combinations(tasks, 2):
+            pattern = pair_pattern(x.operator, y.operator)
+            if pattern is None:
+                continue
+            kind, instant = pattern
+            px = orient.along(x, *where).predicate if len(where) == 2 else x.predicate
+            py = orient.along(y, *where).predicate if len(where) == 2 else y.predicate
+            depth = intersection_depth(px, py)
+            if depth < -tol * _length_scale([px, py]):
+                conflicts.append(Conflict(
+                    kind, (x.id, y.id), where, instant,
+                    f"tasks {_describe(x)} and {_describe(y)} both require their sets for "
+                    f"{_where(where)} at t = {instant:g}, but the sets are disjoint (they miss each "
+                    f"other by {-depth:.3g}): conflict of type {kind} (Fact {kind})",
+                    depth,
+                ))
+    # Types 3 and 4: cycles of collaborative tasks, every combination of conjuncts (Remark 3).
+    edges = [k for k in groups if len(k) == 2]
+    enum = bounded_cycles((tuple(k) for k in edges), scenario.agent_ids, max_cycle_length)  # type: ignore[misc]
+    combinations = 0
+    for cycle in enum.cycles:
+        closed = (*cycle, cycle[0])
+        per_edge = [[orient.along(t, u, v) for t in groups[edge_key(u, v)] if t.edge is not None]
+                    for u, v in itertools.pairwise(closed)]
+        for combo in itertools.product(*per_edge):
+            pattern = cycle_pattern([t.operator for t in combo])
+            if pattern is None:
+                continue
+            combinations += 1
+            kind, instant = pattern
+            preds = [t.predicate for t in combo]
+            depth = closure_depth(preds)
+            if depth < -tol * _length_scale(preds):
+                path = "-".join(str(a) for a in closed)
+                conflicts.append(Conflict(
+                    kind, tuple(t.id for t in combo), closed, instant,
+                    f"around the cycle {path} the tasks {', '.join(_describe(t) for t in combo)} "
+                    f"all hold at t = {instant:g}, but no relative states in their sets sum to zero "
+                    f"(eq. 11; the sets miss closure by {-depth:.3g}): conflict of type {kind} "
+                    f"(Fact {kind})",
+                    depth,
+                ))
+    return ConflictReport(tuple(conflicts), max_cycle_length, len(enum.cycles), combinations,
+                          enum.truncated, enum.warnings)
