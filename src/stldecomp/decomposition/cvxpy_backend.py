@@ -1,0 +1,169 @@
+"""Eq. 12 written in cvxpy as the paper writes it: an independent cross-check of the default backend.
+
+The default backend (:mod:`~stldecomp.decomposition.clarabel_backend`) uses the compact exact
+rows of :mod:`stldecomp.geometry` (one row per facet, one cone per ball). This backend shares
+none of that code: it writes every relation of the :class:`~.problem.Problem` literally,
+
+* the objective of eq. 12a as Σ_k ``cp.inv_prod(ν_k)`` = Σ_k (Π_i ν_k[i])^-1;
+* H(P, S) ⊆ {h >= δ} (Prop. 3) at each of the 2^n vertices v = P + σ ⊙ S/2, σ ∈ {-1, 1}^n:
+  ||v - c|| <= r - δ for a ball, A v <= b - δ for a box or polytope {A z <= b};
+* B ⊆ H(P, S) through the bounding box [lo, hi] of B (c ± r for a ball):
+  P - S/2 <= lo and hi <= P + S/2;
+* h(z) >= δ for a point, and |z - P| <= (1 - f) S/2 for a point in a box,
+
+and hands it to Clarabel through cvxpy. Agreement of the two backends' optima checks the
+compact rows against the paper's formulation.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..geometry import Aff
+from ..predicates import Ball, Box, Polytope, Predicate
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
+
+__all__ = ["CVXPY_STATUS", "solve_cvxpy"]
+
+#: cvxpy's status -> the status reported in the decomposition's info (Clarabel's vocabulary,
+#: so that every backend reports "Solved", "...Infeasible", ...).
+CVXPY_STATUS: dict[str, str] = {
+    "optimal": "Solved",
+    "optimal_inaccurate": "AlmostSolved",
+    "infeasible": "Infeasible",
+    "infeasible_inaccurate": "AlmostInfeasible",
+    "unbounded": "Unbounded",
+    "unbounded_inaccurate": "AlmostUnbounded",
+    "user_limit": "UserLimit",
+    "solver_error": "SolverError",
+}
+
+_SOLVED = ("optimal", "optimal_inaccurate")
+
+
+def _expr(aff: Aff, x):
+    """The cvxpy expression M x + c of an affine vector (padding terms have value 0)."""
+    n, K = aff.cols.shape
+    if K == 0:
+        return aff.const
+    rows = np.repeat(np.arange(n), K)
+    M = sp.csr_matrix((aff.vals.reshape(-1), (rows, aff.cols.reshape(-1))), shape=(n, x.shape[0]))
+    return M @ x + aff.const
+
+
+def _vertices(center, size, n: int):
+    """The (2^n, n) expression of the vertices P + σ ⊙ S/2 of H(P, S) (Prop. 1)."""
+    import cvxpy as cp
+
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
+    ones = np.ones((signs.shape[0], 1))
+    P = ones @ cp.reshape(center, (1, n), order="C")
+    S = ones @ cp.reshape(size, (1, n), order="C")
+    return P + cp.multiply(signs / 2.0, S)
+
+
+def _halfspaces(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(pred, (Box, Polytope)):
+        return pred.halfspaces()
+    raise TypeError(f"unsupported predicate {type(pred).__name__}")
+
+
+def _points_in(pred: Predicate, Z, margin: float) -> list:
+    """h(z) >= margin for every row z of the (m, n) expression Z."""
+    import cvxpy as cp
+
+    if isinstance(pred, Ball):
+        c = np.asarray(pred.center)[None, :]
+        return [cp.norm(Z - np.ones((Z.shape[0], 1)) @ c, 2, axis=1) <= pred.radius - margin]
+    A, b = _halfspaces(pred)
+    return [Z @ A.T <= np.tile(b - margin, (Z.shape[0], 1))]
+
+
+def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi] of B: c ± r for a ball, the corners of a box, the vertex range of a polytope."""
+    if isinstance(pred, Ball):
+        c = np.asarray(pred.center)
+        return c - pred.radius, c + pred.radius
+    if isinstance(pred, Box):
+        return pred.lower, pred.upper
+    verts = pred.vertices()
+    if verts is None:
+        raise ValueError("an unbounded set lies in no box")
+    return verts.min(axis=0), verts.max(axis=0)
+
+
+def _constraints(problem: Problem, x) -> list:
+    import cvxpy as cp
+
+    cons = []
+    for rel in problem.relations:
+        if isinstance(rel, BoxInSet):
+            V = _vertices(_expr(rel.center, x), _expr(rel.size, x), rel.center.dim)
+            cons += _points_in(rel.pred, V, rel.margin)
+        elif isinstance(rel, SetInBox):
+            lo, hi = _bounding_box(rel.pred)
+            P, S = _expr(rel.center, x), _expr(rel.size, x)
+            cons += [P - S / 2.0 <= lo, hi <= P + S / 2.0]
+        elif isinstance(rel, PointInSet):
+            z = cp.reshape(_expr(rel.z, x), (1, rel.z.dim), order="C")
+            cons += _points_in(rel.pred, z, rel.margin)
+        elif isinstance(rel, PointInBox):
+            z, P, S = _expr(rel.z, x), _expr(rel.center, x), _expr(rel.size, x)
+            cons += [cp.abs(z - P) <= (1.0 - rel.fraction) * S / 2.0]
+        else:  # pragma: no cover - exhaustive
+            raise TypeError(type(rel).__name__)
+    if problem.lower_bounds:
+        idx = np.fromiter(problem.lower_bounds, np.int64)
+        lb = np.fromiter(problem.lower_bounds.values(), float)
+        cons.append(x[idx] >= lb)
+    return cons
+
+
+def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
+    """Solve eq. 12 written literally in cvxpy (solver Clarabel).
+
+    Returns the values of the problem's variables (NaN when the solver gives none) and the
+    info dict of every backend: ``status``, ``objective``, ``dual_objective``,
+    ``duality_gap`` (|primal - dual| / max(1, |primal|)), ``iterations``, ``solver_time``
+    (Clarabel's own) and ``solved`` (cvxpy's optimal or optimal_inaccurate).
+    """
+    import cvxpy as cp
+
+    x = cp.Variable(problem.num_vars)
+    nu = problem.nu_indices
+    objective = cp.sum(cp.hstack([cp.inv_prod(x[k]) for k in nu])) if len(nu) else cp.Constant(0.0)
+    prob = cp.Problem(cp.Minimize(objective), _constraints(problem, x))
+    # The solve is split into its documented steps so that Clarabel's own report (its dual
+    # objective, which cvxpy does not pass on) is available for the duality gap.
+    try:
+        data, chain, inverse = prob.get_problem_data(cp.CLARABEL, solver_opts={})
+        raw = chain.solver.solve_via_data(data, False, False, {})
+        prob.unpack_results(raw, chain, inverse)
+    except cp.error.SolverError as exc:
+        nan = float("nan")
+        return np.full(problem.num_vars, nan), {
+            "status": f"SolverError: {exc}", "objective": nan, "dual_objective": nan,
+            "duality_gap": nan, "iterations": 0, "solver_time": 0.0, "solved": False}
+    status = str(prob.status)
+    solved = status in _SOLVED
+    if solved and x.value is not None:
+        primal = float(prob.value)
+        dual = float(raw.obj_val_dual) + (primal - float(raw.obj_val))  # cvxpy's constant offset
+        gap = abs(primal - dual) / max(1.0, abs(primal))
+        values = np.asarray(x.value, dtype=float)
+    else:
+        primal = dual = gap = float("nan")
+        values = np.full(problem.num_vars, float("nan"))
+    info: dict[str, object] = {
+        "status": CVXPY_STATUS.get(status, f"cvxpy status {status}"),
+        "objective": primal,
+        "dual_objective": dual,
+        "duality_gap": gap,
+        "iterations": int(raw.iterations),
+        "solver_time": float(raw.solve_time),
+        "solved": solved,
+    }
+    return values, info

@@ -1,0 +1,185 @@
+"""Eq. 12 on CasADi with IPOPT, the solver stack of the paper (Sec. VI), as an optional backend.
+
+The program is the smooth nonlinear program
+
+    minimise   Σ_k 1 / Π_i ν_k[i]                                         (eq. 12a)
+    subject to ||v - c||² <= (r - δ)²   at every vertex v of H(P, S), for a ball,
+               A v <= b - δ             at every vertex v of H(P, S), for {A z <= b}  (Prop. 3)
+               and the other relations of :mod:`~.problem` (bounding box, points), linear
+               or squared-norm, as in :mod:`~.cvxpy_backend`;
+               ν >= NU_LOWER_BOUND.
+
+The squared norm keeps the ball constraints smooth where v = c. IPOPT is a local method; the
+program is convex (the objective is convex for ν > 0, the constraints are convex), so its
+KKT point is the global optimum and the result can be compared with the conic backends.
+IPOPT gives no duality certificate: ``duality_gap`` is NaN.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..geometry import Aff
+from ..predicates import Ball, Box, Polytope, Predicate
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
+
+__all__ = ["IPOPT_OPTIONS", "IPOPT_SOLVED", "NU_LOWER_BOUND", "START_FRACTION", "initial_point", "solve_ipopt"]
+
+#: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
+#: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
+#: program chooses for sets of size >= 1e-4 (the optimum is never at this bound there).
+NU_LOWER_BOUND: float = 1e-6
+
+#: The initial point: each path's boxes sum to this fraction of a box inside the task's set,
+#: centred at the set's centre, and split equally along the path (strictly feasible).
+START_FRACTION: float = 0.5
+
+#: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded.
+IPOPT_OPTIONS: dict[str, object] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "record_time": True,
+    "error_on_fail": False,
+}
+
+#: IPOPT return statuses that count as solved.
+IPOPT_SOLVED: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _expr(aff: Aff, x):
+    """The CasADi expression M x + c of an affine vector."""
+    import casadi as ca
+
+    n, K = aff.cols.shape
+    if K == 0:
+        return ca.DM(aff.const)
+    rows = np.repeat(np.arange(n), K)
+    M = sp.csc_matrix((aff.vals.reshape(-1), (rows, aff.cols.reshape(-1))), shape=(n, x.shape[0]))
+    return ca.mtimes(ca.DM(M), x) + ca.DM(aff.const)
+
+
+def _halfspaces(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(pred, (Box, Polytope)):
+        return pred.halfspaces()
+    raise TypeError(f"unsupported predicate {type(pred).__name__}")
+
+
+def _point_rows(pred: Predicate, z, margin: float) -> list:
+    """Expressions g(z) <= 0 meaning h(z) >= margin."""
+    import casadi as ca
+
+    if isinstance(pred, Ball):
+        return [ca.sumsqr(z - ca.DM(pred.center)) - (pred.radius - margin) ** 2]
+    A, b = _halfspaces(pred)
+    return [ca.mtimes(ca.DM(A), z) - ca.DM(b - margin)]
+
+
+def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(pred, Ball):
+        c = np.asarray(pred.center)
+        return c - pred.radius, c + pred.radius
+    if isinstance(pred, Box):
+        return pred.lower, pred.upper
+    verts = pred.vertices()
+    if verts is None:
+        raise ValueError("an unbounded set lies in no box")
+    return verts.min(axis=0), verts.max(axis=0)
+
+
+def _constraints(problem: Problem, x) -> list:
+    """Every relation as expressions g(x) <= 0."""
+    import casadi as ca
+
+    rows = []
+    for rel in problem.relations:
+        if isinstance(rel, BoxInSet):
+            P, S = _expr(rel.center, x), _expr(rel.size, x)
+            for sigma in itertools.product((-0.5, 0.5), repeat=rel.center.dim):
+                rows += _point_rows(rel.pred, P + ca.DM(list(sigma)) * S, rel.margin)
+        elif isinstance(rel, SetInBox):
+            lo, hi = _bounding_box(rel.pred)
+            P, S = _expr(rel.center, x), _expr(rel.size, x)
+            rows += [P - S / 2 - ca.DM(lo), ca.DM(hi) - P - S / 2]
+        elif isinstance(rel, PointInSet):
+            rows += _point_rows(rel.pred, _expr(rel.z, x), rel.margin)
+        elif isinstance(rel, PointInBox):
+            z, P, S = _expr(rel.z, x), _expr(rel.center, x), _expr(rel.size, x)
+            half = (1.0 - rel.fraction) * S / 2
+            rows += [z - P - half, P - z - half]
+        else:  # pragma: no cover - exhaustive
+            raise TypeError(type(rel).__name__)
+    return rows
+
+
+def _inner_cube(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
+    """A centre and side lengths of a box inside B (no solver: closed forms)."""
+    n = pred.dim
+    if isinstance(pred, Ball):
+        return np.asarray(pred.center), np.full(n, 2.0 * pred.radius / np.sqrt(n))
+    if isinstance(pred, Box):
+        return np.asarray(pred.center), np.asarray(pred.size)
+    A, b = _halfspaces(pred)
+    c = pred.interior_point if isinstance(pred, Polytope) else np.zeros(n)
+    # the largest ball at c inside {A z <= b}, and the cube inscribed in it
+    radius = float(np.min((b - A @ c) / np.linalg.norm(A, axis=1)))
+    return c, np.full(n, 2.0 * radius / np.sqrt(n))
+
+
+def initial_point(problem: Problem) -> np.ndarray:
+    """Small boxes at the centre of each task's set, split equally along its path."""
+    x0 = np.zeros(problem.num_vars)
+    for parent in problem.paths:
+        chain = problem.chain(parent)
+        centre, side = _inner_cube(problem.scenario.task(parent).predicate)
+        nu = START_FRACTION * side / len(chain)
+        if problem.scenario.max_distance is not None:
+            nu = np.minimum(nu, START_FRACTION * problem.scenario.max_distance)
+        for st in chain:
+            x0[st.p] = centre / len(chain)
+            x0[st.nu] = np.maximum(nu, 2.0 * NU_LOWER_BOUND)
+    return x0
+
+
+def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
+    """Solve eq. 12 with CasADi and IPOPT.
+
+    Returns the values of the problem's variables and the info dict of every backend:
+    ``status`` (IPOPT's return status), ``objective``, ``dual_objective`` and
+    ``duality_gap`` (NaN: IPOPT gives no certificate), ``iterations``, ``solver_time``
+    (IPOPT's own wall time from ``stats()``, building not counted) and ``solved``.
+    """
+    import casadi as ca
+
+    x = ca.SX.sym("x", problem.num_vars)
+    nu = problem.nu_indices
+    f = ca.SX(0)
+    if len(nu):
+        prod = x[nu[:, 0].tolist()]
+        for k in range(1, nu.shape[1]):
+            prod = prod * x[nu[:, k].tolist()]
+        f = ca.sum1(1.0 / prod)
+    rows = _constraints(problem, x)
+    g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+    lbx = np.full(problem.num_vars, -np.inf)
+    nu_set = set(nu.reshape(-1).tolist())
+    for k, lb in problem.lower_bounds.items():
+        lbx[k] = max(lb, NU_LOWER_BOUND) if k in nu_set else lb
+    solver = ca.nlpsol("eq12", "ipopt", {"x": x, "f": f, "g": g}, dict(IPOPT_OPTIONS))
+    sol = solver(x0=initial_point(problem), lbx=lbx, ubx=np.inf, lbg=-np.inf, ubg=0.0)
+    stats = solver.stats()
+    status = str(stats["return_status"])
+    nan = float("nan")
+    info: dict[str, object] = {
+        "status": status,
+        "objective": float(sol["f"]),
+        "dual_objective": nan,
+        "duality_gap": nan,
+        "iterations": int(stats["iter_count"]),
+        "solver_time": float(stats["t_wall_total"]),
+        "solved": status in IPOPT_SOLVED,
+    }
+    return np.asarray(sol["x"], dtype=float).reshape(-1), info
