@@ -116,7 +116,7 @@ def test_independent_gg_conflict_on_one_agent():
     ))
     (finding,) = report.conflicts
     assert finding.where == "agent 4" and finding.tasks == ("right", "left")
-    assert "[2, 3]" in finding.message
+    assert "t = 2" in finding.message and "type 1" in finding.message
 
 
 def test_conflicts_are_found_on_edges_that_need_decomposition_too():

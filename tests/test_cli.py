@@ -66,7 +66,7 @@ def test_a_contradictory_gg_pair_is_reported(tmp_path, capsys):
     path.write_text(CONTRADICTORY)
     code, out, _ = run(capsys, "check", str(path))
     assert code == 1
-    assert "conflict_type_1: tasks near and far are both G tasks active during [3, 5]" in out
+    assert "conflict_type_1: tasks near (G[0,5]) and far (G[3,8]) both require" in out
     code, out, _ = run(capsys, "check", str(path), "--json")
     (finding,) = json.loads(out)["findings"]
     assert finding["kind"] == "conflict_type_1" and finding["tasks"] == ["near", "far"]

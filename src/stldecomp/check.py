@@ -8,8 +8,12 @@ for everything that stands in the way:
 * ``needs_decomposition``: a collaborative task on an edge (i, j) ∉ E_c;
 * ``no_path``: such a task whose agents lie in different components of G_c, so that no path
   π_i^j exists and it cannot be decomposed either;
-* ``conflict_type_1``: two G tasks on one edge (or one agent) with overlapping intervals and
-  disjoint sets, a conflicting conjunction of type 1 (Sec. V, Fact 1).
+* ``conflict_type_1`` ... ``conflict_type_4``: conflicting conjunctions of Sec. V (Facts 1-4),
+  found exactly by :func:`stldecomp.conflicts.find_conflicts`;
+* ``unsatisfiable``: no conflict pattern, but the exact end-point test shows that no
+  trajectory satisfies the tasks together (:mod:`stldecomp.satisfiability`);
+* ``degenerate`` and ``cycle_limit`` (not blocking): sets that only touch, and cycles longer
+  than the search limit that were not examined.
 
 Further checks (conflicts of types 2-4, joint feasibility) add findings with
 :meth:`CheckReport.with_findings`.
@@ -250,36 +254,26 @@ def find_needs_decomposition(scenario: Scenario, graph: nx.Graph) -> Iterator[Fi
             )
 
 
-def find_type_1_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
-    """Pairs of G tasks on one edge or agent, overlapping in time, with disjoint sets (Fact 1).
+def find_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+    """Conflicting conjunctions of types 1-4 (Sec. V, Facts 1-4), found exactly.
 
-    Tasks on (j, i) are compared with tasks on (i, j) through their reversed form (e_ji = -e_ij).
-    Sets that merely touch are not reported: both tasks can then hold at the common point.
+    Tasks on (j, i) are compared with tasks on (i, j) through their reversed form
+    (e_ji = -e_ij). Sets that merely touch are not reported: both tasks can then hold at the
+    common point. See :func:`stldecomp.conflicts.find_conflicts`; when its cycle search was
+    cut by the length limit, a non-blocking ``cycle_limit`` finding says so.
     """
-    from .geometry import intersects
+    from .conflicts import find_conflicts as _find
 
-    groups: dict[frozenset[AgentId], list[Task]] = {}
-    for task in scenario.tasks:
-        if task.is_always:
-            groups.setdefault(frozenset(task.agents), []).append(task)
-    for tasks in groups.values():
-        for first, second in itertools.combinations(tasks, 2):
-            start = max(first.interval[0], second.interval[0])
-            end = min(first.interval[1], second.interval[1])
-            if start > end:
-                continue
-            other = second if second.edge == first.edge else second.reversed()
-            if intersects(first.predicate, other.predicate):
-                continue
-            on = f"x_{first.agent}" if first.edge is None else f"e({first.edge[0]},{first.edge[1]})"
-            yield Finding(
-                "conflict_type_1",
-                (first.id, second.id),
-                _edge_name(first),
-                f"tasks {first.id} and {second.id} are both G tasks active during "
-                f"[{start:g}, {end:g}] but their sets for {on} are disjoint: "
-                "no trajectory satisfies both (conflict of type 1, Fact 1)",
-            )
+    report = _find(scenario)
+    for conflict in report.conflicts:
+        cyc = conflict.edge_or_cycle
+        if conflict.kind in (1, 2):
+            where = f"agent {cyc[0]}" if len(cyc) == 1 else f"edge [{cyc[0]}, {cyc[1]}]"
+        else:
+            where = "cycle " + "-".join(str(a) for a in cyc)
+        yield Finding(f"conflict_type_{conflict.kind}", conflict.tasks, where, conflict.message)
+    for warning in report.warnings:
+        yield Finding("cycle_limit", (), "", warning, blocking=False)
 
 
 def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
@@ -307,5 +301,5 @@ def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
 #: The checks :func:`check` runs, in order; each maps (scenario, G_c) to findings.
 CHECKS: tuple[Callable[[Scenario, nx.Graph], Iterable[Finding]], ...] = (
     find_needs_decomposition,
-    find_type_1_conflicts,
+    find_conflicts,
 )
