@@ -1,0 +1,47 @@
+"""Distributed control of ψ̄ (Sec. VI): dynamics, time-varying barrier functions, per-agent QPs.
+
+* :mod:`.dynamics` -- input-affine agent models (eq. 1); single integrators by default.
+* :mod:`.barriers` -- the barrier rows b = h̃ - ℓ(t) of every task, their schedule and gains.
+* :mod:`.controller` -- one QP per agent on its 1-hop :class:`LocalView`, and the vectorised
+  :class:`TeamController` that runs them all.
+
+See ``docs/control.md`` for the construction and the choice of every gain.
+"""
+
+from __future__ import annotations
+
+from .barriers import Gains, Pieces, Rows, TaskSchedule, smooth_pieces, task_margin, task_schedule
+from .controller import (
+    AgentController,
+    AgentPlan,
+    LocalInput,
+    LocalView,
+    QPStatus,
+    TeamController,
+    TeamInput,
+    default_dynamics,
+    plan_agent,
+)
+from .dynamics import DEFAULT_MAX_SPEED, ControlAffine, SingleIntegrator
+
+__all__ = [
+    "DEFAULT_MAX_SPEED",
+    "AgentController",
+    "AgentPlan",
+    "ControlAffine",
+    "Gains",
+    "LocalInput",
+    "LocalView",
+    "Pieces",
+    "QPStatus",
+    "Rows",
+    "SingleIntegrator",
+    "TaskSchedule",
+    "TeamController",
+    "TeamInput",
+    "default_dynamics",
+    "plan_agent",
+    "smooth_pieces",
+    "task_margin",
+    "task_schedule",
+]

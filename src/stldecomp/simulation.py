@@ -1,0 +1,317 @@
+"""Closed-loop simulation of the distributed controller on ψ̄, and its evaluation on ψ (Sec. VI).
+
+:func:`simulate` decomposes the scenario when some collaborative task lies on an edge that
+cannot communicate (:func:`stldecomp.decompose`), runs one QP per agent on its 1-hop view
+(:class:`~stldecomp.control.TeamController`) with a fixed step, and evaluates the robustness
+ρ(x, 0) of the original ψ -- every task with its own predicate, including the pairs that never
+talk to each other -- of ψ̄ and of every task on the sampled trajectory.
+
+Integration: t_k = k·dt' for k = 0, ..., K with K = ceil(t_end / dt) and dt' = t_end / K <= dt
+(so the last sample is t_end); the input u(t_k) is held over [t_k, t_k+1) and the state is
+advanced by the dynamics' ``step`` (exact for single integrators).
+
+Examples
+--------
+>>> from stldecomp import Always, Ball, Scenario, Task, simulate
+>>> s = Scenario(name="one", dim=2, agents={1: (0.0, 0.0)},
+...              tasks=(Task(Always(4, 5), Ball((4.0, 0.0), 1.0), agent=1, id="reach"),))
+>>> result = simulate(s, dt=0.1)
+>>> result.metrics.rho_psi > 0, result.metrics.max_slack, result.metrics.qp_failures
+(True, 0.0, 0)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .control import ControlAffine, Gains, QPStatus, TeamController, default_dynamics
+from .scenario import Scenario
+from .stl import Trajectory, task_robustness
+from .tasks import Task
+
+if TYPE_CHECKING:
+    from .decomposition import Decomposition
+
+__all__ = ["DEFAULT_DT", "SimulationMetrics", "SimulationResult", "simulate", "trajectory_csv"]
+
+#: Default integration step [s]: 20 QP steps per second, small against the tasks' intervals
+#: (seconds) and with κ·dt = 0.1 for the default barrier gain κ = 2.
+DEFAULT_DT: float = 0.05
+
+#: A run with more steps than this shows a progress bar (when not quiet and on a terminal).
+PROGRESS_MIN_STEPS: int = 2000
+
+
+@dataclass(frozen=True)
+class SimulationMetrics:
+    """What a run achieved, honestly: robustness, slack and QP failures, step and span.
+
+    ``rho_psi`` is ρ^ψ(x, 0) of the original ψ, ``rho_psi_bar`` that of the ψ̄ the controller
+    ran on (equal to ψ when nothing was decomposed); ``tasks`` and ``subtasks`` hold ρ(x, 0) of
+    every task of ψ and of ψ̄. ``max_slack`` is the largest slack any agent's QP used,
+    ``slack_steps`` how many agent-steps used one, ``qp_failures`` how many agent-steps had
+    both QPs fail.
+    """
+
+    rho_psi: float
+    rho_psi_bar: float
+    tasks: Mapping[str, float]
+    subtasks: Mapping[str, float]
+    max_slack: float
+    slack_steps: int
+    qp_failures: int
+    qp_solves: int
+    agent_steps: int
+    dt: float
+    t_end: float
+    steps: int
+    decomposed: bool
+    control_time: float
+    gains: Mapping[str, float] = field(default_factory=dict)
+    max_speed: float = math.nan
+
+    @property
+    def satisfied(self) -> bool:
+        """Whether ρ^ψ(x, 0) > 0, which implies that the trajectory satisfies ψ."""
+        return self.rho_psi > 0.0
+
+    @property
+    def clean(self) -> bool:
+        """No slack used and no QP failed."""
+        return self.max_slack == 0.0 and self.qp_failures == 0
+
+    @property
+    def agent_steps_per_second(self) -> float:
+        """Agent-QP steps per second of wall-clock time in the control loop (a measurement)."""
+        return self.agent_steps / self.control_time if self.control_time > 0 else math.inf
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["tasks"] = dict(self.tasks)
+        data["subtasks"] = dict(self.subtasks)
+        data["gains"] = dict(self.gains)
+        data["satisfied"] = self.satisfied
+        data["agent_steps_per_second"] = self.agent_steps_per_second
+        return data
+
+    def summary(self) -> str:
+        lines = [
+            f"rho(psi) = {self.rho_psi:.4g}  ({'satisfied' if self.satisfied else 'NOT satisfied'})",
+            f"rho(psi_bar) = {self.rho_psi_bar:.4g}"
+            + ("" if self.decomposed else "  (nothing to decompose: psi_bar = psi)"),
+            (f"max slack = {self.max_slack:.3g} ({self.slack_steps} agent-steps used slack), "
+             f"QP failures = {self.qp_failures}"),
+            (f"dt = {self.dt:g} s, t_end = {self.t_end:g} s, {self.steps} steps, "
+             f"{self.agent_steps_per_second:,.0f} agent-QP steps/s"),
+        ]
+        if not self.clean:
+            lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
+        return "\n".join(lines)
+
+
+def trajectory_csv(trajectory: Trajectory) -> str:
+    """The trajectory as CSV: ``t`` then ``<agent>:<k>`` per agent and coordinate, full precision."""
+    T, N, n = trajectory.states.shape
+    header = ["t"] + [f"{a}:{k}" for a in trajectory.agents for k in range(n)]
+    data = np.hstack([trajectory.times[:, None], trajectory.states.reshape(T, N * n)])
+    lines = [",".join(header)]
+    lines.extend(",".join(repr(float(v)) for v in row) for row in data)
+    return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A run: the trajectory, the inputs, the QP record, the decomposition used and the metrics.
+
+    ``scenario`` is what the controller ran on (ψ̄, or the original when nothing needed
+    decomposing); ``decomposition`` is None in that case. ``inputs`` has shape (K, N, m),
+    ``slack`` and ``status`` (K, N), one row per step t_0 ... t_{K-1}.
+    """
+
+    original: Scenario
+    scenario: Scenario
+    decomposition: Decomposition | None
+    trajectory: Trajectory
+    inputs: NDArray[np.float64]
+    slack: NDArray[np.float64]
+    status: NDArray[np.int8]
+    metrics: SimulationMetrics
+
+    def summary(self) -> str:
+        return self.metrics.summary()
+
+    def save(self, directory: str | os.PathLike[str], animate: bool = False) -> list[Path]:
+        """Write ``trajectory.csv``, ``metrics.json`` and the figures into ``directory``.
+
+        Figures: ``trajectories.png``, ``graphs.png``, ``robustness.png`` and, with
+        ``animate``, ``animation.gif``; with a decomposition also ``decomposed.yaml`` (ψ̄).
+        Everything is written into a temporary directory first and moved into place only when
+        all of it succeeded, so an error leaves no partial files. Returns the paths written.
+        """
+        from . import plots
+
+        out = Path(directory)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent))
+        try:
+            (tmp / "trajectory.csv").write_text(trajectory_csv(self.trajectory))
+            (tmp / "metrics.json").write_text(json.dumps(_json_safe(self.metrics.to_dict()),
+                                                         indent=2) + "\n")
+            if self.decomposition is not None:
+                self.scenario.save(tmp / "decomposed.yaml")
+            plots.plot_trajectories(self.original, self.scenario, self.trajectory,
+                                    tmp / "trajectories.png")
+            plots.plot_graphs(self.original, self.scenario, tmp / "graphs.png")
+            plots.plot_robustness(self.trajectory, _tasks_to_plot(self), tmp / "robustness.png")
+            if animate:
+                plots.animate(self.original, self.scenario, self.trajectory, tmp / "animation.gif")
+            out.mkdir(parents=True, exist_ok=True)
+            written = []
+            for item in sorted(tmp.iterdir()):
+                target = out / item.name
+                os.replace(item, target)
+                written.append(target)
+            return written
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _tasks_to_plot(result: SimulationResult) -> list[Task]:
+    """The original tasks, then the sub-tasks of ψ̄ that replace some of them."""
+    tasks = list(result.original.tasks)
+    tasks.extend(t for t in result.scenario.tasks if t.parent is not None)
+    return tasks
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _robustness(tasks: tuple[Task, ...], trajectory: Trajectory) -> tuple[float, dict[str, float]]:
+    values = {t.id: task_robustness(t, trajectory) for t in tasks}
+    return (min(values.values()) if values else math.inf), values
+
+
+def _progress(steps: int, quiet: bool) -> Any:
+    from tqdm import tqdm
+
+    disable = quiet or steps < PROGRESS_MIN_STEPS or not sys.stderr.isatty()
+    return tqdm(total=steps, disable=disable, unit="step", desc="simulate", leave=False)
+
+
+def simulate(
+    scenario: Scenario,
+    t_end: float | None = None,
+    dt: float = DEFAULT_DT,
+    quiet: bool = True,
+    *,
+    gains: Gains | None = None,
+    dynamics: ControlAffine | None = None,
+    decomposition: Decomposition | None = None,
+) -> SimulationResult:
+    """Run the distributed controller from the scenario's initial states and evaluate ψ.
+
+    Parameters
+    ----------
+    scenario : the original ψ. If some collaborative task lies on an edge that cannot
+        communicate, it is decomposed first (``decomposition`` may give one already made).
+    t_end : the end of the simulated span; default ``scenario.horizon``, which covers every task.
+    dt : the largest integration step [s] (the step used is t_end / ceil(t_end / dt)).
+    quiet : no progress bar (it is shown only for long runs on a terminal anyway).
+    gains : barrier and QP gains (:class:`~stldecomp.control.Gains`).
+    dynamics : the agents' model; default single integrators bounded by the scenario's
+        ``max_speed`` (or :data:`~stldecomp.control.DEFAULT_MAX_SPEED`).
+
+    Raises
+    ------
+    ValueError
+        For a non-positive ``t_end`` or ``dt``, or κ·dt > 1.
+    stldecomp.DecompositionError, stldecomp.DisconnectedError
+        When the needed decomposition fails.
+    """
+    gains = gains or Gains()
+    t_end = float(scenario.horizon if t_end is None else t_end)
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0, got {dt}")
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be a finite number > 0, got {t_end} (a scenario without "
+                         f"tasks has horizon 0: pass t_end)")
+    steps = max(1, math.ceil(t_end / dt - 1e-9))
+    step = t_end / steps
+    if gains.cbf_gain * step > 1.0:
+        raise ValueError(f"the barrier gain κ = {gains.cbf_gain:g} needs κ·dt <= 1: use dt <= "
+                         f"{1.0 / gains.cbf_gain:g}")
+    if decomposition is None and scenario.tasks_to_decompose():
+        from .decomposition import decompose
+
+        decomposition = decompose(scenario)
+    controlled = decomposition.scenario if decomposition is not None else scenario
+    model = dynamics or default_dynamics(controlled)
+    team = TeamController(controlled, model, gains)
+
+    N, n, m = len(controlled.agents), controlled.dim, model.input_dim
+    times = np.arange(steps + 1) * step
+    times[-1] = t_end
+    states = np.empty((steps + 1, N, n))
+    states[0] = np.array([controlled.agents[a] for a in controlled.agent_ids])
+    inputs = np.empty((steps, N, m))
+    slack = np.empty((steps, N))
+    status = np.empty((steps, N), dtype=np.int8)
+    started = time.perf_counter()
+    with _progress(steps, quiet) as bar:
+        for k in range(steps):
+            result = team.control(states[k], float(times[k]))
+            inputs[k], slack[k], status[k] = result.u, result.slack, result.status
+            states[k + 1] = model.step(states[k], result.u, step)
+            bar.update()
+    control_time = time.perf_counter() - started
+    if not np.all(np.isfinite(states)):
+        raise FloatingPointError("the simulated states became non-finite")
+
+    trajectory = Trajectory(times, states, controlled.agent_ids)
+    rho_psi, task_values = _robustness(scenario.tasks, trajectory)
+    rho_bar, sub_values = _robustness(controlled.tasks, trajectory)
+    used = status == QPStatus.SLACK
+    failed = status == QPStatus.FAILED
+    metrics = SimulationMetrics(
+        rho_psi=rho_psi,
+        rho_psi_bar=rho_bar,
+        tasks=task_values,
+        subtasks=sub_values,
+        max_slack=float(slack[used].max()) if used.any() else 0.0,
+        slack_steps=int(used.sum()),
+        qp_failures=int(failed.sum()),
+        qp_solves=int(np.isin(status, (QPStatus.SOLVED, QPStatus.SLACK, QPStatus.FAILED)).sum()),
+        agent_steps=int(steps * N),
+        dt=step,
+        t_end=t_end,
+        steps=steps,
+        decomposed=decomposition is not None,
+        control_time=control_time,
+        gains=asdict(gains),
+        max_speed=float(np.max(np.abs(model.input_bounds()[1]))),
+    )
+    return SimulationResult(
+        original=scenario, scenario=controlled, decomposition=decomposition,
+        trajectory=trajectory, inputs=inputs, slack=slack, status=status, metrics=metrics,
+    )
