@@ -20,8 +20,8 @@ The pictures follow Fig. 3 of the paper:
   circle at x_i(t_m) and a dot at x_j(t_m), so the task holds at t_m iff the dot lies in the
   set; for the independent tasks of an agent active at the same time, the intersection of
   their sets. Unbounded polytopes are clipped to the view. For n >= 3 the figures show the
-  projection onto the first two coordinates (and say so); for n = 1 the state is plotted over
-  time.
+  projection onto the first two coordinates (and say so); an independent set whose projection
+  covers the whole view (z_2 >= 0, say) is left out. For n = 1 the state is plotted over time.
 * :func:`plot_robustness` -- one small panel per task: the predicate value h(x_i(t)) or
   h(e_ij(t)) over time, with the task's interval shaded and the robustness ρ^φ(x, 0) of the
   task (:func:`stldecomp.stl.task_robustness`) written in the panel. h is plotted rather than
@@ -103,6 +103,8 @@ LAYOUT_SEED: int = 7
 #: Initial states serve as node positions only if every pair of agents is at least this
 #: fraction of the team's diameter apart (closer nodes would overlap in the picture).
 MIN_NODE_SEPARATION: float = 0.06
+#: Half-width of a graph panel, in half-diameters of the team's layout.
+GRAPH_MARGIN: float = 1.25
 #: Most frames an animation holds; longer trajectories are subsampled evenly.
 MAX_FRAMES: int = 120
 #: Most trajectory panels; more phases are merged across their shortest gaps.
@@ -340,7 +342,6 @@ def _draw_graph(
                 fontweight="bold", color="white", zorder=4)
     ax.set_title(title, fontsize=10)
     ax.set_aspect("equal", adjustable="box")
-    ax.margins(0.14)
     ax.set_xticks([])
     ax.set_yticks([])
     for spine in ax.spines.values():
@@ -375,12 +376,14 @@ def graphs_figure(original: Scenario, decomposed: Scenario) -> Figure:
     edges_bar, loops_bar = _task_edges(decomposed, original)
     _draw_graph(axes[2], pos, edges_bar, loops_bar, colors,
                 r"$\mathcal{G}_{\bar\psi}$: tasks of $\bar\psi$")
-    # Equal limits in all panels, so that the same agent sits at the same place.
-    xs = [ax.get_xlim() for ax in axes]
-    ys = [ax.get_ylim() for ax in axes]
+    # The same square limits in all panels, so that an agent sits at the same place in each,
+    # with room for the nodes and loops around the outermost agents.
+    points = np.array(list(pos.values()))
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    half = float(np.ptp(points, axis=0).max()) / 2.0 or 1.0
     for ax in axes:
-        ax.set_xlim(min(x[0] for x in xs), max(x[1] for x in xs))
-        ax.set_ylim(min(y[0] for y in ys), max(y[1] for y in ys))
+        ax.set_xlim(centre[0] - GRAPH_MARGIN * half, centre[0] + GRAPH_MARGIN * half)
+        ax.set_ylim(centre[1] - GRAPH_MARGIN * half, centre[1] + GRAPH_MARGIN * half)
     handles = [
         Line2D([], [], color=_COMM_COLOR, lw=1.6, label="communication edge"),
         Line2D([], [], color="black", lw=1.6, label="task edge in $\\mathcal{E}_c$"),
@@ -716,6 +719,8 @@ def _draw_placed(ax: Axes, item: _Placed, colors: dict[AgentId, Any], limits: Li
     predicate = _embed(item.predicate)
     offset = _pad(item.offset)
     artists: list[Artist] = []
+    if item.anchor is None and _covers_view(predicate, offset, limits):
+        return artists  # it does not constrain the coordinates shown (z >= 0 seen from above)
     patch = draw_predicate(ax, predicate, offset, limits=limits, **_set_style(item, colors))
     if patch is not None:
         artists.append(patch)
@@ -732,6 +737,21 @@ def _draw_placed(ax: Axes, item: _Placed, colors: dict[AgentId, Any], limits: Li
             artists.append(ax.text(where[0], where[1], item.label, fontsize=6, color="0.15",
                                    ha="center", va=va, zorder=5, clip_on=True))
     return artists
+
+
+def _covers_view(predicate: Predicate, offset: NDArray[np.float64], limits: Limits) -> bool:
+    """Whether the projection of an unbounded set covers the whole view."""
+    hs = _halfspaces(predicate)
+    if hs is None or _predicate_bounds(predicate) is not None:
+        return False
+    A, b = hs
+    visible = _polygon_2d(A, b + A @ offset, limits, margin=0.0)
+    if visible is None:
+        return False
+    x, y = visible[:, 0], visible[:, 1]
+    area = 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
+    (x0, x1), (y0, y1) = limits
+    return area >= (1.0 - 1e-9) * (x1 - x0) * (y1 - y0)
 
 
 def _label_point(predicate: Predicate, offset: NDArray[np.float64],
@@ -813,8 +833,11 @@ def trajectories_figure(original: Scenario, decomposed: Scenario,
     placed = [_placed_sets(p.tasks, trajectory) for p in split]
     limits = _view_limits(planar.reshape(-1, 2), [s for group in placed for s in group])
     span = max(limits[0][1] - limits[0][0], limits[1][1] - limits[1][0])
-    width = 4.3 * len(split)
-    fig = _new_figure(width, 4.9)
+    # Panels as wide as the view asks, side by side, at least wide enough for the legend.
+    width = max(4.3 * len(split), 7.0)
+    aspect = (limits[1][1] - limits[1][0]) / (limits[0][1] - limits[0][0])
+    height = float(np.clip(min(width / len(split), 5.0) * aspect + 1.3, 3.2, 7.5))
+    fig = _new_figure(width, height)
     axes = np.atleast_1d(fig.subplots(1, len(split), sharex=True, sharey=True))
     for ax, phase, sets in zip(axes, split, placed):
         window = _window(times, phase.start, phase.end)
@@ -978,7 +1001,7 @@ def robustness_figure(trajectory: Trajectory, tasks: Sequence[Task]) -> Figure:
     shown = list(tasks)[:MAX_ROBUSTNESS_PANELS]
     columns = max(1, min(ROBUSTNESS_COLUMNS, len(shown)))
     rows = max(1, -(-len(shown) // columns))
-    fig = _new_figure(2.8 * columns, 1.9 * rows + 0.6)
+    fig = _new_figure(max(2.8 * columns, 7.0), 1.9 * rows + 0.8)
     axes = np.atleast_1d(fig.subplots(rows, columns, sharex=True, squeeze=False)).ravel()
     times = trajectory.times
     for ax, task in zip(axes, shown):
@@ -1006,9 +1029,10 @@ def robustness_figure(trajectory: Trajectory, tasks: Sequence[Task]) -> Figure:
         ax.set_xlabel("$t$", fontsize=8)
     for ax in axes[::columns]:
         ax.set_ylabel("$h$", fontsize=8)
-    title = ("predicate value $h$ of each task over time; shaded: its interval "
-             "(green: $\\rho^\\phi(x,0) > 0$, red: not), dotted: $\\bar t$ of F; "
-             f"$h$ axes clipped at {ROBUSTNESS_CONTEXT:g}× the largest $|h|$ on the interval")
+    title = ("predicate value $h$ of each task over time; shaded: the task's interval "
+             "(green: $\\rho^\\phi(x,0) > 0$, red: not)\n"
+             f"dotted: $\\bar t$ of F; $h$ axes clipped at {ROBUSTNESS_CONTEXT:g}× the largest "
+             "$|h|$ on the interval")
     if len(shown) < len(tasks):
         title += f"\nfirst {len(shown)} of {len(tasks)} tasks"
     fig.suptitle(title, fontsize=9)
