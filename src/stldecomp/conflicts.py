@@ -174,7 +174,9 @@ def _length(op: TemporalOperator) -> float:
     return op.b - op.a
 
 
-def pair_pattern(first: TemporalOperator, second: TemporalOperator) -> tuple[ConflictKind, float] | None:
+def pair_pattern(
+    first: TemporalOperator, second: TemporalOperator
+) -> tuple[ConflictKind, float] | None:
     """The type (1 or 2) and an instant, if two tasks on one edge clash when their sets are disjoint.
 
     * both act as G (Fact 1; pinned F tasks count as G on their instant) with overlapping
@@ -273,10 +275,12 @@ def _closure_depth(preds: list[Predicate], signs: list[float]) -> float:
     K = len(preds)
     cap = DEPTH_CAP * _length_scale(preds)
     if all(isinstance(p, Box) for p in preds) or all(isinstance(p, Ball) for p in preds):
-        centres = np.array([s * np.asarray(p.center) for p, s in zip(preds, signs)])  # type: ignore[attr-defined]
+        centres = np.array([s * np.asarray(p.center)  # type: ignore[attr-defined]
+                            for p, s in zip(preds, signs)])
         if isinstance(preds[0], Box):
             sizes = np.array([p.size for p in preds])  # type: ignore[attr-defined]
-            # e_k ∈ H(p_k, ν_k - 2t) with Σ e_k = 0  iff  |Σ p_k| <= Σ ν_k / 2 - K t, and t <= ν_k / 2
+            # e_k ∈ H(p_k, ν_k - 2t) with Σ e_k = 0  iff  |Σ p_k| <= Σ ν_k / 2 - K t,
+            # and t <= ν_k / 2
             closing = float(np.min(sizes.sum(axis=0) / 2.0 - np.abs(centres.sum(axis=0)))) / K
             return min(closing, float(np.min(sizes)) / 2.0, cap)
         radii = np.array([p.radius for p in preds])  # type: ignore[attr-defined]
@@ -355,13 +359,15 @@ def bounded_cycles(
         names = ", ".join(str(a) for a in sorted(component, key=rank.__getitem__))
         if longer is not None:
             truncated = True
-            warnings.append(f"cycles longer than {max_cycle_length} agents exist among agents {{{names}}} "
-                            f"(e.g. {'-'.join(str(a) for a in (*longer, longer[0]))}) and were not examined; "
-                            f"raise max_cycle_length to examine them")
+            example = "-".join(str(a) for a in (*longer, longer[0]))
+            warnings.append(f"cycles longer than {max_cycle_length} agents exist among agents "
+                            f"{{{names}}} (e.g. {example}) and were not examined; raise "
+                            f"max_cycle_length to examine them")
         elif not exhausted:
             truncated = True
             warnings.append(f"cycles longer than {max_cycle_length} agents may exist among agents "
-                            f"{{{names}}} (search budget of {budget} steps spent) and were not examined")
+                            f"{{{names}}} (search budget of {budget} steps spent) and were not "
+                            f"examined")
     return CycleEnumeration(tuple(cycles), max_cycle_length, truncated, tuple(warnings))
 
 
@@ -430,7 +436,9 @@ class _Orienter:
         return self._cache[task.id]
 
 
-def find_conflicts(scenario: Scenario, max_cycle_length: int = DEFAULT_MAX_CYCLE_LENGTH) -> ConflictReport:
+def find_conflicts(
+    scenario: Scenario, max_cycle_length: int = DEFAULT_MAX_CYCLE_LENGTH
+) -> ConflictReport:
     """Find every conflicting conjunction of types 1-4 (Facts 1-4, Remark 3) in ``scenario``.
 
     Parameters

@@ -64,7 +64,7 @@ import functools
 import itertools
 import operator
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -126,10 +126,10 @@ class _Sets:
             return item
         if item.parametric:
             assert item.center is not None
-            return _replace(item, edge=(u, v), center=-item.center)
+            return replace(item, edge=(u, v), center=-item.center)
         if item.id not in self._flip:
             self._flip[item.id] = item.pred.flip()  # type: ignore[union-attr]
-        return _replace(item, edge=(u, v), pred=self._flip[item.id])
+        return replace(item, edge=(u, v), pred=self._flip[item.id])
 
     def unit(self, item: _Item) -> Predicate:
         """The item's set with polytope rows scaled to unit normals (margins become lengths)."""
@@ -154,12 +154,6 @@ class _Sets:
         return self._inner[key]
 
 
-def _replace(item: _Item, **changes: object) -> _Item:
-    from dataclasses import replace
-
-    return replace(item, **changes)  # type: ignore[arg-type]
-
-
 def _items(problem: Problem) -> list[_Item]:
     scenario = problem.scenario
     decomposed = set(problem.paths)
@@ -182,13 +176,19 @@ def _inner_box_bound(problem: Problem) -> float:
         return scenario.max_distance
     largest = 1.0
     for task in scenario.tasks:
-        bb = bounding_box(task.predicate) if task.predicate.is_bounded else None
-        if bb is not None:
-            largest = max(largest, float(np.max(np.abs(bb[0]))), float(np.max(np.abs(bb[1]))))
+        pred = task.predicate
+        if pred.is_bounded:
+            lo, hi = bounding_box(pred)  # type: ignore[misc]
+            largest = max(largest, float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
+        else:  # the distance of its facets from the origin, so that the cube meets the set
+            A, b = pred.halfspaces()  # type: ignore[attr-defined]
+            largest = max(largest, float(np.max(np.abs(b) / np.linalg.norm(A, axis=1))))
     return INNER_BOX_BOUND_FACTOR * largest
 
 
-def _box_in_box(inner: tuple[Aff, Aff], outer: tuple[Aff, Aff], tag: str, tasks: tuple[str, ...]) -> list[Relation]:
+def _box_in_box(
+    inner: tuple[Aff, Aff], outer: tuple[Aff, Aff], tag: str, tasks: tuple[str, ...]
+) -> list[Relation]:
     """H(P_i, S_i) ⊆ H(P_o, S_o) with room, as its two extreme corners in the outer box."""
     P, S = inner
     low, high = P + S.scaled(-0.5), P + S.scaled(0.5)
@@ -196,7 +196,9 @@ def _box_in_box(inner: tuple[Aff, Aff], outer: tuple[Aff, Aff], tag: str, tasks:
             PointInBox(high, outer[0], outer[1], LEMMA_MARGIN, f"{tag} (highest corner)", tasks)]
 
 
-def _box_in_set(pred: Predicate, box: tuple[Aff, Aff], tag: str, tasks: tuple[str, ...]) -> Relation:
+def _box_in_set(
+    pred: Predicate, box: tuple[Aff, Aff], tag: str, tasks: tuple[str, ...]
+) -> Relation:
     return BoxInSet(pred, box[0], box[1], LEMMA_MARGIN * set_scale(pred), tag, tasks)
 
 
@@ -245,13 +247,16 @@ def _kept_sum(sets: _Sets, kept: Sequence[_Item]) -> tuple[Predicate, bool]:
     if len(kept) == 1:
         return sets.unit(kept[0]), False
     if all(isinstance(p, Ball) for p in preds):
-        return Ball(np.sum([p.center for p in preds], axis=0), sum(p.radius for p in preds)), False  # type: ignore[union-attr]
+        centre = np.sum([p.center for p in preds], axis=0)  # type: ignore[union-attr]
+        return Ball(centre, sum(p.radius for p in preds)), False  # type: ignore[union-attr]
     boxes = [p if isinstance(p, Box) else sets.inner(item) for p, item in zip(preds, kept)]
     total = functools.reduce(Box.minkowski_sum, boxes)
     return total, not all(isinstance(p, Box) for p in preds)
 
 
-def _cycle_relations(sets: _Sets, combo: Sequence[_Item], closed: tuple[AgentId, ...]) -> tuple[list[Relation], bool]:
+def _cycle_relations(
+    sets: _Sets, combo: Sequence[_Item], closed: tuple[AgentId, ...]
+) -> tuple[list[Relation], bool]:
     """Eq. 16 for one combination of tasks around a cycle (all seen along the cycle)."""
     boxes = [item for item in combo if item.parametric]
     kept = [item for item in combo if not item.parametric]
