@@ -206,10 +206,10 @@ def joint_satisfiability(scenario: Scenario) -> Satisfiability:
     tasks_at = _tasks_at(scenario)
     if not tasks_at:
         return Satisfiability(True, DEPTH_CAP, message="no task requires anything")
-    if scenario.max_speed is None:
-        groups = [{t: ts} for t, ts in tasks_at.items()]
-    else:
-        groups = [tasks_at]
+    # One program for all instants: without a speed bound its blocks are independent and the
+    # common depth is the smallest of the instants' depths; one solver call is much cheaper
+    # than one per instant.
+    groups = [tasks_at]
     depth = DEPTH_CAP
     witness: dict[float, dict] = {}
     degenerate = False

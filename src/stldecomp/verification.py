@@ -233,14 +233,20 @@ def _conflict_checks(
     limit = DEFAULT_MAX_CYCLE_LENGTH if max_cycle_length is None else max_cycle_length
     fails: list[str] = []
     passes: list[str] = []
+    certified = certify(decomposed, witness) if witness is not None else None
+    if certified is not None and certified.depth > 0.0:
+        # A trajectory satisfying ψ̄ exists (the witness, joined by straight lines), so no
+        # conjunction of ψ̄ is conflicting (Def. 2): Theorem 2's conclusion, and more.
+        passes.append(f"satisfiable: the witness certificate holds exactly at every end point "
+                      f"(common depth {certified.depth:.3g}), so no conjunction of ψ̄ conflicts "
+                      f"(Def. 2), in particular none of types 1-4")
+        return fails, passes
     report = find_conflicts(decomposed, limit)
     if report.conflicts:
         fails.extend(f"conflict of type {c.kind}: {c.message}" for c in report.conflicts)
     else:
         passes.append(f"no conflicting conjunctions of types 1-4 (cycles up to length {limit})")
-    sat = certify(decomposed, witness) if witness is not None else None
-    if sat is None:
-        sat = joint_satisfiability(decomposed)
+    sat = joint_satisfiability(decomposed)
     if sat.satisfiable:
         passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
     else:

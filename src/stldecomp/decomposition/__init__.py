@@ -173,7 +173,10 @@ def decompose(
     if conflicts not in ("witness", "lemmas", "none"):
         raise ValueError(f"unknown conflict mode {conflicts!r}: expected 'witness', 'lemmas' or 'none'")
     t0 = time.perf_counter()
-    if conflicts != "none":
+    if conflicts != "witness":
+        # In witness mode a feasible program proves ψ̄, and so ψ, satisfiable; ψ is examined
+        # only if the program turns out infeasible (below), which is where a conflict in ψ
+        # would show. The other modes cannot tell, so they check ψ first.
         _check_original(scenario, max_cycle_length)
     paths = task_paths(scenario, communication_graph(scenario))
     for task_id in paths:
@@ -193,7 +196,7 @@ def decompose(
 
         problem.notes.extend(add_lemma_constraints(problem, _cycle_limit(max_cycle_length)))
     t_build = time.perf_counter()
-    if problem.subtasks:
+    if problem.num_vars:
         x, info = _solve(problem, backend)
     else:
         x, info = np.zeros(0), {"status": "Solved", "objective": 0.0, "dual_objective": 0.0,
@@ -203,6 +206,8 @@ def decompose(
         names = tuple(paths)
         status = info["status"]
         if "Infeasible" in str(status):
+            if conflicts == "witness":
+                _check_original(scenario, max_cycle_length)
             if conflicts != "none":
                 from .diagnose import diagnose_infeasibility
 
