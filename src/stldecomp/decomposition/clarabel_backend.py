@@ -1,18 +1,20 @@
 """The default backend: the program assembled directly in Clarabel's conic form.
 
 The objective Σ_k (Π_i ν_k[i])^-1 of eq. 12 is written with one epigraph variable τ_k per
-box and one generalised power cone per box,
-
-    (ν_k[1], ..., ν_k[n], τ_k) with  (Π_i ν_k[i] · τ_k)^(1/(n+1)) >= 1,
-
-which is Π ν_k · τ_k >= 1, i.e. τ_k >= (Π ν_k)^-1; minimising Σ τ_k gives eq. 12.
+box, τ_k >= (Π_i ν_k[i])^-1, i.e. τ_k · Π_i ν_k[i] >= 1: the geometric mean of the n + 1
+numbers (τ_k, ν_k[1], ..., ν_k[n]) is at least 1. That is written with second-order cones
+only, as a binary tree of rotated cones over the n + 1 numbers padded with ones to 2^L
+leaves: every inner node m with children x, y has m² <= x y (the cone
+||(2m, x - y)|| <= x + y, which also gives x, y >= 0), and the root has x y >= 1. Minimising
+Σ τ_k gives eq. 12. Second-order cones are symmetric, and Clarabel converges on them in
+about half the iterations it needs on one (n+2)-dimensional generalised power cone per box,
+which stalls (InsufficientProgress) on many programs with witness constraints
+(``docs/performance.md``).
 The relations become the exact cone rows of :mod:`stldecomp.geometry`.
 
-On badly scaled programs (boxes of very different sizes, e.g. a half-space bounded only by
-``max_distance`` next to small balls) Clarabel occasionally stalls on the (n+2)-dimensional
-cone (status InsufficientProgress). :func:`solve_clarabel` then solves again with the same
-objective split into two smaller cones per box, g_k <= (Π_i ν_k[i])^(1/n) and
-τ_k^(1/(n+1)) g_k^(n/(n+1)) >= 1 (i.e. τ_k g_k^n >= 1), which is slower but more robust.
+If Clarabel still stalls, :func:`solve_clarabel` solves again with the objective written
+with power cones, g_k <= (Π_i ν_k[i])^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >= 1 (i.e.
+τ_k g_k^n >= 1).
 """
 
 from __future__ import annotations
@@ -47,14 +49,7 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
     if K and split_objective:
         _add_split_objective(prog, nu, tau)
     elif K:
-        cols = np.hstack([nu, tau[:, None]]).reshape(-1)
-        const = np.zeros((K, n + 2))
-        # GenPowerConeT(alpha, dim2=1): K blocks of (n+1 "x" entries, then 1 "z" entry)
-        const[:, -1] = 1.0
-        full_rows = (np.arange(K)[:, None] * (n + 2) + np.arange(n + 1)[None, :]).reshape(-1)
-        prog.add_power(full_rows, cols, 1.0, const.reshape(-1), tuple([1.0 / (n + 1)] * (n + 1)), K,
-                       tag="objective")
-        prog.minimise(tau, 1.0)
+        _add_soc_objective(prog, nu, tau)
     for rel in problem.relations:
         if isinstance(rel, BoxInSet):
             add_box_in(prog, rel.pred, rel.center, rel.size, margin=rel.margin, tag=rel.tag)
@@ -69,6 +64,45 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
         else:  # pragma: no cover - exhaustive
             raise TypeError(type(rel).__name__)
     return prog, tau
+
+
+def _add_soc_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) -> None:
+    """τ_k · Π ν_k >= 1 as a tree of rotated second-order cones (see the module docstring)."""
+    K, n = nu.shape
+    level: list[np.ndarray | None] = [tau, *(nu[:, i] for i in range(n))]  # None: the constant 1
+    width = 1
+    while width < len(level):
+        width *= 2
+    level += [None] * (width - len(level))
+    while len(level) > 2:
+        parents: list[np.ndarray | None] = []
+        for x, y in zip(level[0::2], level[1::2]):
+            if x is None and y is None:
+                parents.append(None)
+                continue
+            m = prog.variables(K)
+            _add_rotated_cones(prog, x, y, m, K)
+            parents.append(m)
+        level = parents
+    _add_rotated_cones(prog, level[0], level[1], None, K)
+    prog.minimise(tau, 1.0)
+
+
+def _add_rotated_cones(prog: ConicProgram, x: np.ndarray | None, y: np.ndarray | None,
+                       m: np.ndarray | None, K: int) -> None:
+    """K cones m_k² <= x_k y_k (x, y >= 0) as (x + y, 2 m, x - y) in SOC; None is the constant 1."""
+    rows, cols, vals = [], [], []
+    const = np.zeros((K, 3))
+    base = np.arange(K) * 3
+    for item, row, coef in ((x, 0, 1.0), (y, 0, 1.0), (m, 1, 2.0), (x, 2, 1.0), (y, 2, -1.0)):
+        if item is None:
+            const[:, row] += coef
+        else:
+            rows.append(base + row)
+            cols.append(item)
+            vals.append(np.full(K, coef))
+    prog.add_soc(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), const.reshape(-1), 3,
+                 tag="objective")
 
 
 def _add_split_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) -> None:
@@ -92,8 +126,8 @@ def _add_split_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) ->
 def solve_clarabel(problem: Problem) -> tuple[np.ndarray, ConicSolution]:
     """Solve with Clarabel; returns the values of the problem's variables and the solution.
 
-    If Clarabel stalls (``RETRY_STATUSES``), the program is solved once more with the split
-    objective cones; the reported solve time is the sum of both solves.
+    If Clarabel stalls (``RETRY_STATUSES``), the program is solved once more with the
+    objective written with power cones; the reported solve time is the sum of both solves.
     """
     prog, _ = to_conic(problem)
     sol = prog.solve()
