@@ -106,7 +106,7 @@ MIN_NODE_SEPARATION: float = 0.06
 #: Half-width of a graph panel, in half-diameters of the team's layout.
 GRAPH_MARGIN: float = 1.25
 #: Most frames an animation holds; longer trajectories are subsampled evenly.
-MAX_FRAMES: int = 120
+MAX_FRAMES: int = 100
 #: Most trajectory panels; more phases are merged across their shortest gaps.
 MAX_PHASES: int = 4
 #: Most panels of the robustness figure; further tasks are left out and the title says so.
@@ -732,10 +732,15 @@ def _draw_placed(ax: Axes, item: _Placed, colors: dict[AgentId, Any], limits: Li
         artists += ax.plot(*anchor, marker="o", ms=5, mfc="white", mec=color, mew=1.2, zorder=4)
         artists += ax.plot(*member, marker="o", ms=3.5, color=color, zorder=4)
     if label and patch is not None:
-        where, va = _label_point(predicate, offset, limits)
+        where, toward = _label_point(predicate, offset, limits)
         if where is not None:
-            artists.append(ax.text(where[0], where[1], item.label, fontsize=6, color="0.15",
-                                   ha="center", va=va, zorder=5, clip_on=True))
+            sx, sy = np.sign(toward)
+            artists.append(ax.annotate(
+                item.label, where, xytext=(3.0 * sx, 3.0 * sy), textcoords="offset points",
+                fontsize=6, color="0.15", zorder=5, annotation_clip=True,
+                bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7},
+                ha={1.0: "left", -1.0: "right"}.get(sx, "center"),
+                va={1.0: "bottom", -1.0: "top"}.get(sy, "center")))
     return artists
 
 
@@ -755,21 +760,24 @@ def _covers_view(predicate: Predicate, offset: NDArray[np.float64], limits: Limi
 
 
 def _label_point(predicate: Predicate, offset: NDArray[np.float64],
-                 limits: Limits) -> tuple[NDArray[np.float64] | None, str]:
-    """Where a set's label goes: just above a bounded set, inside the visible part of an
-    unbounded one. Returns the point and the vertical alignment."""
+                 limits: Limits) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+    """Where a set's label goes, and the direction it extends to from there: just above a
+    bounded set; for an unbounded one, the corner of its visible part nearest the middle of
+    the view (x >= 5 ∧ y <= -5 is labelled at (5, -5)), extending into the set."""
     bounds = _predicate_bounds(predicate)
     if bounds is not None:
         lo, hi = _planar(bounds[0] + offset), _planar(bounds[1] + offset)
-        return np.array([(lo[0] + hi[0]) / 2.0, hi[1]]), "bottom"
+        return np.array([(lo[0] + hi[0]) / 2.0, hi[1]]), np.array([0.0, 1.0])
     hs = _halfspaces(predicate)
     if hs is None:
-        return None, "center"
+        return None, np.zeros(2)
     A, b = hs
     visible = _polygon_2d(A, b + A @ offset, limits, margin=-VIEW_MARGIN)
     if visible is None:
-        return None, "center"
-    return visible.mean(axis=0), "center"
+        return None, np.zeros(2)
+    middle = np.array([sum(limits[0]), sum(limits[1])]) / 2.0
+    corner = visible[int(np.argmin(np.linalg.norm(visible - middle, axis=1)))]
+    return corner, visible.mean(axis=0) - corner
 
 
 def _embed(predicate: Predicate) -> Predicate:
@@ -1114,7 +1122,8 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
     ax.set_ylim(*limits[1])
     ax.set_aspect("equal", adjustable="box")
     ax.grid(True, lw=0.4, alpha=0.4)
-    title = ax.set_title("", fontsize=10)
+    # A fixed title position: the automatic one measures every tick label on every frame.
+    title = ax.set_title("", fontsize=10, y=1.01)
     # Independent sets do not move: draw each group once and show it while it is active.
     regions = []
     for group in _independent_groups(original.tasks).values():
