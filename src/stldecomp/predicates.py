@@ -308,7 +308,40 @@ class Polytope(Predicate):
         return np.min(self._b - z @ self._A.T, axis=-1)
 
     def flip(self) -> Polytope:
-        return Polytope(-self._A, self._b)
+        # {-z | A z <= b} = {z | -A z <= b}: the interior point, boundedness and vertices
+        # of the flipped set are those of this one negated, so no LP is solved again.
+        return self._derived(-self._A, self._b, -self.interior_point, -1.0, np.zeros(self.dim))
+
+    def translated(self, offset: ArrayLike) -> Polytope:
+        """The polytope moved by ``offset``: {z + offset | A z <= b} = {z | A z <= b + A offset}.
+
+        Same as ``Polytope(A, b + A @ offset)``, without solving the interior and boundedness
+        LPs again (they carry over from this polytope), which makes it cheap to place many
+        copies of one shape.
+
+        >>> Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [1, 1, 1, 1]).translated(
+        ...     [5.0, 0.0]).b
+        (6.0, -4.0, 1.0, 1.0)
+        """
+        c = np.asarray(offset, dtype=float).reshape(-1)
+        self._check_dim(c.size)
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"offset must be finite, got {c.tolist()}")
+        return self._derived(self._A, self._b + self._A @ c, self.interior_point + c, 1.0, c)
+
+    def _derived(self, A: NDArray[np.float64], b: NDArray[np.float64], interior: NDArray[np.float64],
+                 sign: float, offset: NDArray[np.float64]) -> Polytope:
+        """{sign * z + offset | z in self} written as {A z <= b}, with the cached facts mapped."""
+        out = object.__new__(Polytope)
+        object.__setattr__(out, "A", tuple(tuple(float(v) for v in row) for row in A))
+        object.__setattr__(out, "b", tuple(float(v) for v in b))
+        object.__setattr__(out, "_interior_point", tuple(float(v) + 0.0 for v in interior))
+        if "is_bounded" in self.__dict__:
+            out.__dict__["is_bounded"] = self.__dict__["is_bounded"]
+        if "_vertices" in self.__dict__:
+            out.__dict__["_vertices"] = np.unique(np.round(sign * self.__dict__["_vertices"] + offset, 12),
+                                                  axis=0)
+        return out
 
     @cached_property
     def is_bounded(self) -> bool:  # type: ignore[override]
@@ -324,6 +357,9 @@ class Polytope(Predicate):
     def _vertices(self) -> NDArray[np.float64]:
         from scipy.spatial import HalfspaceIntersection
 
+        if self.dim == 1:  # an interval; qhull needs n >= 2
+            a, b = self._A[:, 0], self._b
+            return np.array([[float(np.max(b[a < 0] / a[a < 0]))], [float(np.min(b[a > 0] / a[a > 0]))]])
         halfspaces = np.hstack([self._A, -self._b[:, None]])
         hs = HalfspaceIntersection(halfspaces, np.asarray(self._interior_point))
         pts = hs.intersections
