@@ -381,12 +381,22 @@ _CHEBYSHEV_CAP: float = 1.0
 
 
 def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[float, ...], float | None]:
-    """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap. None radius: empty."""
-    from scipy.optimize import linprog
+    """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap. None radius: empty.
 
+    With at most n linearly independent rows (a half-plane, a wedge) the answer is closed
+    form: such a polytope is never empty, and the cap is reached at the point where every
+    constraint has room cap * ||a_i||, the least-norm solution of A c = b - cap ||a||.
+    This keeps the common case free of an LP (and of importing scipy.optimize).
+    """
     m, n = A.shape
     norms = np.linalg.norm(A, axis=1)
     scale = max(1.0, float(np.max(np.abs(b))))
+    if m <= n and np.linalg.matrix_rank(A) == m:
+        r = _CHEBYSHEV_CAP * scale
+        c, *_ = np.linalg.lstsq(A, b - r * norms, rcond=None)
+        return tuple(float(v) for v in c), r
+    from scipy.optimize import linprog
+
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
     A_ub = np.hstack([A, norms[:, None]])
@@ -398,10 +408,15 @@ def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[fl
 
 
 def _is_bounded(A: NDArray[np.float64]) -> bool:
-    """{z | A z <= b} (non-empty) is bounded iff its recession cone {d | A d <= 0} is {0}."""
+    """{z | A z <= b} (non-empty) is bounded iff its recession cone {d | A d <= 0} is {0}.
+
+    A bounded polytope needs at least n + 1 facets, so fewer rows answer at once.
+    """
+    m, n = A.shape
+    if m <= n:
+        return False
     from scipy.optimize import linprog
 
-    m, n = A.shape
     for k in range(n):
         for sign in (1.0, -1.0):
             cost = np.zeros(n)
