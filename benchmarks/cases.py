@@ -1,0 +1,117 @@
+"""The benchmark cases: which scenario, which measurement, how many repeats, which backends.
+
+Every case is measured in its own fresh Python process per backend (see :mod:`.worker`), so
+that its peak memory is its own and the backends do not share caches.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = [
+    "Case",
+    "full_cases",
+    "quick_cases",
+    "PAPER_EXAMPLE",
+    "BENCH_SEED",
+    "IPOPT_MAX_SUBTASKS",
+    "IPOPT_TIMEOUT",
+    "CASE_TIMEOUT",
+]
+
+#: The paper's 8-agent example shipped with the project.
+PAPER_EXAMPLE: Path = Path(__file__).resolve().parent.parent / "examples" / "paper_8_agents.yaml"
+#: Seed of every generated scenario of the suite.
+BENCH_SEED: int = 0
+#: IPOPT (through CasADi) runs only on cases with at most this many sub-tasks: building the
+#: CasADi expression graph and IPOPT's iterations grow much faster than the conic backend,
+#: and the 10,000-agent cases alone would exceed the suite's 15-minute budget.
+IPOPT_MAX_SUBTASKS: int = 3000
+#: Wall-clock limit of one IPOPT measurement (warm-up and repeats); beyond it the case is
+#: reported as timed out, not as a number.
+IPOPT_TIMEOUT: float = 240.0
+#: Wall-clock limit of any other single measurement process.
+CASE_TIMEOUT: float = 420.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One benchmark case.
+
+    ``kind`` is ``"decompose"`` (build, solve, verify of :func:`stldecomp.decompose`),
+    ``"simulate"`` (closed loop of :func:`stldecomp.simulate` on the decomposed scenario) or
+    ``"cli"`` (a whole ``stldecomp`` process, ``argv`` after the program name).
+    ``agents`` is None for the paper example. ``warmup`` runs of the case itself are made
+    and discarded before ``repeats`` measured runs; when ``warmup`` is 0 the process is warmed
+    up on the paper example instead (for cases too large to run twice in the time budget).
+    """
+
+    name: str
+    kind: str
+    agents: int | None = None
+    dim: int = 2
+    cycles: bool = False
+    conflicts: str = "witness"
+    backends: tuple[str, ...] = ("clarabel", "ipopt")
+    repeats: int = 5
+    warmup: int = 1
+    argv: tuple[str, ...] = ()
+    t_end: float | None = None
+    dt: float | None = None
+    tags: tuple[str, ...] = field(default=())
+
+    @property
+    def is_generated(self) -> bool:
+        return self.agents is not None
+
+    def to_dict(self) -> dict[str, object]:
+        return {"name": self.name, "kind": self.kind, "agents": self.agents, "dim": self.dim,
+                "cycles": self.cycles, "conflicts": self.conflicts, "backends": list(self.backends),
+                "repeats": self.repeats, "warmup": self.warmup, "argv": list(self.argv),
+                "t_end": self.t_end, "dt": self.dt, "tags": list(self.tags)}
+
+    @staticmethod
+    def from_dict(data: dict[str, object]) -> Case:
+        """The case written by :meth:`to_dict`."""
+        values = dict(data)
+        for key in ("backends", "argv", "tags"):
+            values[key] = tuple(values.get(key, ()))  # type: ignore[arg-type]
+        return Case(**values)  # type: ignore[arg-type]
+
+
+def _generated(agents: int, dim: int, repeats: int, warmup: int) -> Case:
+    return Case(f"generated-{agents}-{dim}d", "decompose", agents=agents, dim=dim,
+                repeats=repeats, warmup=warmup, tags=("scaling",))
+
+
+def quick_cases() -> tuple[Case, ...]:
+    """The smallest case only: the paper example on both backends (the smoke test runs it)."""
+    return (Case("paper", "decompose", repeats=5, warmup=1),)
+
+
+def full_cases() -> tuple[Case, ...]:
+    """Every case of the suite, in the order they are run and printed."""
+    cases: list[Case] = [
+        Case("paper", "decompose", repeats=21, warmup=3),
+        Case("paper-lemmas", "decompose", conflicts="lemmas", repeats=21, warmup=3),
+        Case("paper-none", "decompose", conflicts="none", repeats=21, warmup=3),
+    ]
+    for dim in (2, 3):
+        cases += [
+            _generated(10, dim, repeats=11, warmup=2),
+            _generated(100, dim, repeats=7, warmup=1),
+            _generated(1000, dim, repeats=3, warmup=1),
+            _generated(10000, dim, repeats=1, warmup=0),
+        ]
+    cases.append(Case("generated-100-2d-cycles", "decompose", agents=100, dim=2, cycles=True,
+                      repeats=5, warmup=1))
+    cases += [
+        Case("simulate-paper", "simulate", backends=("clarabel",), repeats=1, warmup=0),
+        Case("simulate-generated-100-2d", "simulate", agents=100, dim=2, backends=("clarabel",),
+             repeats=1, warmup=0),
+        Case("cli-help", "cli", backends=(), argv=("--help",), repeats=5, warmup=1),
+        Case("cli-check-paper", "cli", backends=(), argv=("check", str(PAPER_EXAMPLE)),
+             repeats=5, warmup=1),
+    ]
+    return tuple(cases)

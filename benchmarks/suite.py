@@ -1,0 +1,451 @@
+"""The benchmark suite: run the cases, fit the growth exponent, compare with the targets.
+
+:func:`run_suite` runs every case of :func:`~.cases.full_cases` (or only the smallest with
+``quick=True``), each backend in a fresh process (:mod:`.worker`), prints a table and a
+comparison with the targets of issue 5, and writes everything as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from .cases import (
+    CASE_TIMEOUT,
+    IPOPT_MAX_SUBTASKS,
+    IPOPT_TIMEOUT,
+    PAPER_EXAMPLE,
+    Case,
+    full_cases,
+    quick_cases,
+)
+
+__all__ = [
+    "run_suite",
+    "machine_info",
+    "fit_exponent",
+    "evaluate_targets",
+    "format_table",
+    "default_output",
+    "Target",
+    "TARGETS",
+    "RESULTS_DIR",
+]
+
+#: Where the committed results live, one JSON file per machine.
+RESULTS_DIR: Path = Path(__file__).resolve().parent / "results"
+#: The repository root (the worker processes run from here).
+ROOT: Path = Path(__file__).resolve().parent.parent
+#: Libraries whose versions are recorded with the results.
+LIBRARIES: tuple[str, ...] = ("stldecomp", "numpy", "scipy", "clarabel", "casadi", "cvxpy",
+                              "networkx", "qpsolvers", "daqp", "quadprog", "pydantic", "pyyaml")
+#: Cases whose points enter the fitted growth exponent are the generated ones with at least
+#: this many agents (smaller ones are dominated by fixed per-call costs).
+FIT_MIN_AGENTS: int = 100
+
+
+@dataclass(frozen=True)
+class Target:
+    """A target of issue 5: ``measured <= bound`` (``upper``) or ``measured >= bound``."""
+
+    name: str
+    bound: float
+    unit: str
+    upper: bool = True
+
+
+#: The targets of issue 5, on a 2-core machine, in-process medians.
+TARGETS: dict[str, Target] = {
+    "paper_total": Target("paper example with conflicts (witness), build+solve+verify", 0.005, "s"),
+    "paper_speedup": Target("paper example: IPOPT total / default total", 10.0, "x", upper=False),
+    "total_1000_2d": Target("1,000 agents 2-D, total", 2.0, "s"),
+    "total_1000_3d": Target("1,000 agents 3-D, total", 2.0, "s"),
+    "total_10000_2d": Target("10,000 agents 2-D, total", 30.0, "s"),
+    "total_10000_3d": Target("10,000 agents 3-D, total", 30.0, "s"),
+    "memory_10000_2d": Target("10,000 agents 2-D, peak RSS", 4096.0, "MiB"),
+    "memory_10000_3d": Target("10,000 agents 3-D, peak RSS", 4096.0, "MiB"),
+    # "close to linearly": an exponent of at most 1.2 on the series of >= 100 agents.
+    "exponent": Target("cost vs sub-tasks, fitted exponent (>= 100 agents)", 1.2, ""),
+    "simulation": Target("simulation of the 100-agent scenario, agent-QP steps per second",
+                         100_000.0, "1/s", upper=False),
+    "cli_help": Target("`stldecomp --help`, whole process", 0.5, "s"),
+    "cli_check": Target("`stldecomp check` on the paper example, whole process", 0.5, "s"),
+}
+
+
+# --------------------------------------------------------------------------- machine
+def _cpu_model() -> str:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor() or "unknown"
+    match = re.search(r"^model name\s*:\s*(.+)$", text, re.MULTILINE)
+    return match.group(1).strip() if match else (platform.processor() or "unknown")
+
+
+def _memory_gib() -> float | None:
+    try:
+        text = Path("/proc/meminfo").read_text()
+    except OSError:
+        return None
+    match = re.search(r"^MemTotal:\s*(\d+) kB", text, re.MULTILINE)
+    return round(int(match.group(1)) / 2**20, 1) if match else None
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                             text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def machine_info() -> dict[str, Any]:
+    """Cores, CPU model, memory, OS, Python and library versions of this machine."""
+    versions = {}
+    for lib in LIBRARIES:
+        try:
+            versions[lib] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            versions[lib] = None
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        usable = os.cpu_count()
+    return {
+        "cpu_model": _cpu_model(),
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "memory_gib": _memory_gib(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "implementation": platform.python_implementation(),
+        "libraries": versions,
+        "git_commit": _git_commit(),
+    }
+
+
+def default_output(machine: dict[str, Any] | None = None) -> Path:
+    """``benchmarks/results/<cpu-model>-<cores>cores.json`` for this machine."""
+    info = machine or machine_info()
+    slug = re.sub(r"\(r\)|\(tm\)|cpu|@.*$", "", str(info["cpu_model"]).lower())
+    slug = re.sub(r"[^a-z0-9]+", "-", slug).strip("-") or "machine"
+    return RESULTS_DIR / f"{slug}-{info['cores']}cores.json"
+
+
+# ------------------------------------------------------------------------- running
+def _run_worker(case: Case, backend: str, timeout: float) -> dict[str, Any]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    cmd = [sys.executable, "-m", "benchmarks.worker", json.dumps(case.to_dict()), backend]
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"ok": False, "case": case.name, "backend": backend, "timeout": True,
+                "error": f"timed out after {timeout:.0f} s (warm-up and {case.repeats} repeats)"}
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+        return {"ok": False, "case": case.name, "backend": backend,
+                "error": f"worker exited with {proc.returncode}: {' | '.join(tail)}"}
+    result = json.loads(lines[-1])
+    result["process_s"] = time.perf_counter() - t0
+    return result
+
+
+def _skip_reason(case: Case, backend: str, done: dict[str, dict[str, Any]]) -> str | None:
+    if backend != "ipopt":
+        return None
+    reference = done.get("clarabel", {})
+    subtasks = reference.get("subtasks")
+    if subtasks is not None and subtasks > IPOPT_MAX_SUBTASKS:
+        return (f"skipped: {subtasks} sub-tasks > {IPOPT_MAX_SUBTASKS} (IPOPT_MAX_SUBTASKS); "
+                f"CasADi/IPOPT would not finish within the suite's time budget")
+    return None
+
+
+def _run_cli(case: Case) -> dict[str, Any]:
+    exe = shutil.which("stldecomp")
+    cmd = [exe, *case.argv] if exe else [sys.executable, "-m", "stldecomp.cli", *case.argv]
+    walls = []
+    code = None
+    for run in range(case.warmup + case.repeats):
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        wall = time.perf_counter() - t0
+        code = proc.returncode
+        if run >= case.warmup:
+            walls.append(wall)
+    return {"ok": code in (0, 1), "command": ["stldecomp", *case.argv], "exit_code": code,
+            "samples": [{"wall": w} for w in walls], "median": {"wall": statistics.median(walls)}}
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Measure one case on each of its backends; returns its JSON-ready record."""
+    record: dict[str, Any] = {"case": case.to_dict(), "backends": {}}
+    if case.kind == "cli":
+        record["cli"] = _run_cli(case)
+        return record
+    done: dict[str, dict[str, Any]] = {}
+    for backend in case.backends:
+        reason = _skip_reason(case, backend, done)
+        if reason is not None:
+            done[backend] = {"ok": False, "skipped": True, "error": reason}
+            continue
+        timeout = IPOPT_TIMEOUT if backend == "ipopt" else CASE_TIMEOUT
+        done[backend] = _run_worker(case, backend, timeout)
+    record["backends"] = done
+    a, b = done.get("clarabel", {}), done.get("ipopt", {})
+    if a.get("ok") and b.get("ok"):
+        record["ratio"] = {k: b["median"][k] / a["median"][k]
+                           for k in ("build", "solve", "verify", "total")
+                           if a["median"].get(k) and k in b["median"]}
+    return record
+
+
+# -------------------------------------------------------------------------- analysis
+def fit_exponent(points: Sequence[tuple[float, float]]) -> dict[str, Any]:
+    """Least-squares fit of log(cost) = log(c) + k log(size); returns k, c and the points."""
+    pts = [(x, y) for x, y in points if x > 0 and y > 0]
+    if len(pts) < 2 or len({x for x, _ in pts}) < 2:
+        return {"exponent": None, "points": pts, "note": "fewer than two sizes"}
+    lx = [math.log(x) for x, _ in pts]
+    ly = [math.log(y) for _, y in pts]
+    mx, my = statistics.fmean(lx), statistics.fmean(ly)
+    sxx = sum((u - mx) ** 2 for u in lx)
+    k = sum((u - mx) * (v - my) for u, v in zip(lx, ly)) / sxx
+    c = math.exp(my - k * mx)
+    resid = [v - (math.log(c) + k * u) for u, v in zip(lx, ly)]
+    return {"exponent": k, "coefficient": c, "points": pts,
+            "rms_log_residual": math.sqrt(statistics.fmean(r * r for r in resid))}
+
+
+def _ok(record: dict[str, Any], backend: str = "clarabel") -> dict[str, Any] | None:
+    result = record.get("backends", {}).get(backend)
+    return result if result and result.get("ok") else None
+
+
+def _series(records: Sequence[dict[str, Any]], min_agents: int) -> list[tuple[float, float]]:
+    pts = []
+    for rec in records:
+        case = rec["case"]
+        res = _ok(rec)
+        if (case["kind"] == "decompose" and case["agents"] and case["agents"] >= min_agents
+                and not case["cycles"] and res and res.get("subtasks")):
+            pts.append((float(res["subtasks"]), float(res["median"]["total"])))
+    return pts
+
+
+def fits(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The exponent of total time vs number of sub-tasks, over >= FIT_MIN_AGENTS and all sizes."""
+    return {"large": fit_exponent(_series(records, FIT_MIN_AGENTS)),
+            "all": fit_exponent(_series(records, 1)),
+            "min_agents_large": FIT_MIN_AGENTS}
+
+
+def _find(records: Sequence[dict[str, Any]], name: str) -> dict[str, Any] | None:
+    return next((r for r in records if r["case"]["name"] == name), None)
+
+
+def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target of :data:`TARGETS` that the records measure: value, met, and the gap."""
+    measured: dict[str, float | None] = {}
+    paper = _find(records, "paper")
+    if paper is not None:
+        res = _ok(paper)
+        measured["paper_total"] = res["median"]["total"] if res else None
+        ratio = paper.get("ratio", {}).get("total")
+        measured["paper_speedup"] = ratio
+    for n in (1000, 10000):
+        for dim in (2, 3):
+            rec = _find(records, f"generated-{n}-{dim}d")
+            if rec is None:
+                continue
+            res = _ok(rec)
+            measured[f"total_{n}_{dim}d"] = res["median"]["total"] if res else None
+            if n == 10000:
+                measured[f"memory_{n}_{dim}d"] = res["peak_rss_mib"] if res else None
+    if fit.get("large", {}).get("exponent") is not None:
+        measured["exponent"] = fit["large"]["exponent"]
+    sim = _find(records, "simulate-generated-100-2d")
+    if sim is not None:
+        res = _ok(sim)
+        measured["simulation"] = res["agent_qp_steps_per_s"] if res else None
+    for key, name in (("cli_help", "cli-help"), ("cli_check", "cli-check-paper")):
+        rec = _find(records, name)
+        if rec is not None and rec.get("cli", {}).get("ok"):
+            measured[key] = rec["cli"]["median"]["wall"]
+    out = []
+    for key, value in measured.items():
+        target = TARGETS[key]
+        entry: dict[str, Any] = {"key": key, "name": target.name, "bound": target.bound,
+                                 "unit": target.unit, "upper": target.upper, "measured": value}
+        if value is None:
+            entry.update(met=False, gap=None, verdict="not measured (the case failed or was skipped)")
+        else:
+            met = value <= target.bound if target.upper else value >= target.bound
+            factor = value / target.bound if target.upper else target.bound / max(value, 1e-300)
+            entry.update(met=met, gap=None if met else factor,
+                         verdict="met" if met else f"missed by {factor:.2f}x")
+        out.append(entry)
+    return out
+
+
+# -------------------------------------------------------------------------- printing
+def _ms(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    return f"{1000 * seconds:.1f}" if seconds < 10 else f"{1000 * seconds:.0f}"
+
+
+def format_table(records: Sequence[dict[str, Any]]) -> str:
+    """The results as a plain-text table (times in ms, medians; memory is peak RSS)."""
+    head = ("case", "backend", "agents", "sub-tasks", "build", "solve", "verify", "total",
+            "peak MiB", "objective", "ipopt/default")
+    rows = [head]
+    for rec in records:
+        case = rec["case"]
+        if case["kind"] == "cli":
+            cli = rec["cli"]
+            rows.append((case["name"], "process", "-", "-", "-", "-", "-", _ms(cli["median"]["wall"]),
+                         "-", f"exit {cli['exit_code']}", "-"))
+            continue
+        for backend, res in rec["backends"].items():
+            agents = str(case["agents"] or 8)
+            if not res.get("ok"):
+                rows.append((case["name"], backend, agents, "-", "", "", "", "", "", res.get("error", "")[:60], ""))
+                continue
+            if case["kind"] == "simulate":
+                rows.append((case["name"], backend, agents, str(res.get("subtasks", "-")), "-", "-", "-",
+                             _ms(res["median"]["wall"]), f"{res['peak_rss_mib']:.0f}",
+                             f"{res['agent_qp_steps_per_s']:.0f} agent-QP steps/s", "-"))
+                continue
+            m = res["median"]
+            ratio = rec.get("ratio", {}).get("total") if backend == "ipopt" else None
+            rows.append((case["name"], backend, agents, str(res["subtasks"]), _ms(m["build"]),
+                         _ms(m["solve"]), _ms(m["verify"]), _ms(m["total"]), f"{res['peak_rss_mib']:.0f}",
+                         f"{res['objective']:.6g}", f"{ratio:.1f}" if ratio else "-"))
+    widths = [max(len(r[k]) for r in rows) for k in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def format_targets(targets: Sequence[dict[str, Any]]) -> str:
+    lines = []
+    for t in targets:
+        sign = "<=" if t["upper"] else ">="
+        value = t["measured"]
+        shown = "-" if value is None else (f"{value:.4g}")
+        lines.append(f"  {'MET   ' if t['met'] else 'MISSED'} {t['name']}: {shown} {t['unit']} "
+                     f"(target {sign} {t['bound']:g} {t['unit']}) - {t['verdict']}")
+    return "\n".join(lines)
+
+
+def format_fit(fit: dict[str, Any]) -> str:
+    parts = []
+    for key, label in (("large", f">= {fit['min_agents_large']} agents"), ("all", "all sizes")):
+        f = fit[key]
+        if f.get("exponent") is None:
+            parts.append(f"  {label}: not enough points")
+        else:
+            parts.append(f"  {label}: total time ~ {f['coefficient']:.3g} * K^{f['exponent']:.3f} s "
+                         f"over {len(f['points'])} cases (K = sub-tasks; rms log residual "
+                         f"{f['rms_log_residual']:.2f})")
+    return "\n".join(parts)
+
+
+# ----------------------------------------------------------------------------- main
+def _clean(value: Any) -> Any:
+    """NaN and infinities as null, so that the file is strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def run_suite(
+    quick: bool = False,
+    out: str | Path | None = None,
+    cases: Sequence[Case] | None = None,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run the benchmark cases, print the table, the fit and the targets, and write JSON.
+
+    Parameters
+    ----------
+    quick : run only the smallest case (the paper example on both backends).
+    out : the JSON file; default :func:`default_output` (``benchmarks/results/<machine>.json``).
+    cases : run these cases instead (overrides ``quick``).
+    echo : where progress and the report are printed.
+
+    Returns the report that was written.
+    """
+    t0 = time.perf_counter()
+    machine = machine_info()
+    chosen = tuple(cases) if cases is not None else (quick_cases() if quick else full_cases())
+    echo(f"stldecomp benchmarks on {machine['cpu_model']} ({machine['usable_cores']} cores), "
+         f"Python {machine['python']}: {len(chosen)} case(s)")
+    records = []
+    for case in chosen:
+        start = time.perf_counter()
+        rec = run_case(case)
+        records.append(rec)
+        states = ", ".join(f"{b}: {'ok' if r.get('ok') else r.get('error', 'failed')[:70]}"
+                           for b, r in rec.get("backends", {}).items()) or "ok"
+        echo(f"  {case.name} ({time.perf_counter() - start:.1f} s) {states}")
+    fit = fits(records)
+    targets = evaluate_targets(records, fit)
+    report = {
+        "schema": 1,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "quick": bool(quick and cases is None),
+        "machine": machine,
+        "method": {
+            "timings": "seconds; medians over the measured repeats, warm-up runs excluded; "
+                       "build/solve/result/verify/total as in Decomposition.timings, wall around "
+                       "the decompose call",
+            "memory": "peak resident set size (resource ru_maxrss) of a fresh process per case "
+                      "and backend, interpreter and libraries included (baseline_rss_mib)",
+            "ipopt": f"run where a case has at most {IPOPT_MAX_SUBTASKS} sub-tasks, with a "
+                     f"{IPOPT_TIMEOUT:.0f} s limit per case",
+            "paper_example": str(PAPER_EXAMPLE.relative_to(ROOT)),
+        },
+        "cases": records,
+        "fit": fit,
+        "targets": targets,
+        "wall_s": time.perf_counter() - t0,
+    }
+    echo("")
+    echo(format_table(records))
+    echo("")
+    echo("Growth of the total time with the number of sub-tasks K (log-log least squares):")
+    echo(format_fit(fit))
+    echo("")
+    echo("Targets (issue 5):")
+    echo(format_targets(targets))
+    path = Path(out) if out is not None else default_output(machine)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_clean(report), indent=1, allow_nan=False) + "\n")
+    echo("")
+    echo(f"wrote {path} ({report['wall_s']:.0f} s)")
+    return report

@@ -1,0 +1,169 @@
+"""One measurement in a fresh process: ``python -m benchmarks.worker CASE_JSON BACKEND``.
+
+Prints one JSON object on stdout: the case's timings (one sample per measured run), the
+medians, the objective and solver report, sizes, and the process's peak resident set size
+(``resource.getrusage(...).ru_maxrss``). Peak RSS is taken in a process of its own so that it
+is the peak of this case and backend only; it includes the interpreter and the imported
+libraries (``baseline_rss_mib``, measured after the imports and the scenario, says how much).
+tracemalloc is not used: it slows every allocation down and does not see the memory that
+Clarabel (Rust) and IPOPT (C++) allocate outside Python's allocator.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import statistics
+import sys
+import time
+import traceback
+from typing import Any
+
+from .cases import BENCH_SEED, PAPER_EXAMPLE, Case
+
+__all__ = ["measure", "build_scenario", "peak_rss_mib"]
+
+#: The phases reported for a decomposition, as in ``Decomposition.timings``.
+PHASES: tuple[str, ...] = ("build", "solve", "result", "verify", "total", "solver", "wall")
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident set size so far, in MiB (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def build_scenario(case: Case):  # noqa: ANN201 - Scenario, imported lazily
+    """The case's scenario: the shipped paper example or a generated one (seed BENCH_SEED)."""
+    if case.agents is None:
+        from stldecomp import load_scenario
+
+        return load_scenario(PAPER_EXAMPLE)
+    from stldecomp.generate import generate_scenario
+
+    return generate_scenario(case.agents, dim=case.dim, seed=BENCH_SEED, cycles=case.cycles)
+
+
+def _decompose_once(scenario, case: Case, backend: str) -> tuple[dict[str, float], Any]:  # noqa: ANN001
+    from stldecomp import decompose
+
+    t0 = time.perf_counter()
+    d = decompose(scenario, backend=backend, conflicts=case.conflicts)
+    wall = time.perf_counter() - t0
+    sample = {k: float(v) for k, v in d.timings.items()}
+    sample["wall"] = wall
+    return sample, d
+
+
+def _median(samples: list[dict[str, float]]) -> dict[str, float]:
+    keys = [k for k in PHASES if all(k in s for s in samples)]
+    return {k: statistics.median(s[k] for s in samples) for k in keys}
+
+
+def _measure_decompose(case: Case, backend: str) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    scenario = build_scenario(case)
+    generate_s = time.perf_counter() - t0
+    if case.warmup == 0:
+        from stldecomp import load_scenario
+
+        _decompose_once(load_scenario(PAPER_EXAMPLE), Case("warmup", "decompose"), backend)
+    baseline = peak_rss_mib()
+    for _ in range(case.warmup):
+        _decompose_once(scenario, case, backend)
+    samples, d = [], None
+    for _ in range(case.repeats):
+        sample, d = _decompose_once(scenario, case, backend)
+        samples.append(sample)
+    assert d is not None
+    info = d.info
+    return {
+        "samples": samples,
+        "median": _median(samples),
+        "objective": float(d.objective),
+        "status": str(d.status),
+        "duality_gap": float(info.get("duality_gap", float("nan"))),
+        "iterations": int(info.get("iterations", 0)),
+        "verified": bool(d.verdict.ok),
+        "tasks": len(scenario.tasks),
+        "tasks_to_decompose": len(d.paths),
+        "subtasks": len(d.subtasks),
+        "communication_edges": len(scenario.communication),
+        "generate_s": generate_s,
+        "baseline_rss_mib": baseline,
+    }
+
+
+def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
+    import stldecomp
+    from stldecomp import decompose
+
+    scenario = build_scenario(case)
+    d = decompose(scenario, backend=backend, conflicts=case.conflicts)
+    kwargs = {k: v for k, v in (("t_end", case.t_end), ("dt", case.dt)) if v is not None}
+    baseline = peak_rss_mib()
+    samples = []
+    result = None
+    for run in range(case.warmup + case.repeats):
+        t0 = time.perf_counter()
+        result = stldecomp.simulate(d.scenario, **kwargs)
+        wall = time.perf_counter() - t0
+        if run >= case.warmup:
+            samples.append({"wall": wall})
+    assert result is not None
+    steps = len(result.trajectory.times) - 1
+    agents = len(scenario.agents)
+    wall = statistics.median(s["wall"] for s in samples)
+    metrics = getattr(result, "metrics", {}) or {}
+    return {
+        "samples": samples,
+        "median": {"wall": wall},
+        "steps": steps,
+        "agents": agents,
+        "agent_qp_steps": steps * agents,
+        "agent_qp_steps_per_s": steps * agents / wall if wall > 0 else float("inf"),
+        "robustness": _plain(metrics.get("robustness")) if isinstance(metrics, dict) else None,
+        "tasks": len(scenario.tasks),
+        "subtasks": len(d.subtasks),
+        "baseline_rss_mib": baseline,
+    }
+
+
+def _plain(value: Any) -> Any:
+    try:
+        json.dumps(value)
+        return value
+    except TypeError:
+        return str(value)
+
+
+def measure(case: Case, backend: str) -> dict[str, Any]:
+    """Run ``case`` on ``backend`` in this process and return its JSON-ready result."""
+    try:
+        if case.kind == "decompose":
+            out = _measure_decompose(case, backend)
+        elif case.kind == "simulate":
+            out = _measure_simulate(case, backend)
+        else:
+            raise ValueError(f"case kind {case.kind!r} is not measured by a worker")
+        out["ok"] = True
+    except Exception as exc:  # reported, not hidden: the suite prints it in the table
+        out = {"ok": False, "error": f"{type(exc).__name__}: {exc}".strip(),
+               "traceback": traceback.format_exc(limit=6)}
+    out["peak_rss_mib"] = peak_rss_mib()
+    out["case"] = case.name
+    out["backend"] = backend
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m benchmarks.worker CASE_JSON BACKEND", file=sys.stderr)
+        return 2
+    result = measure(Case.from_dict(json.loads(args[0])), args[1])
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
