@@ -296,12 +296,15 @@ def inner_box(pred: Predicate, bound: float | None = None) -> Box:
     sol = prog.solve()
     if not sol.solved:
         raise RuntimeError(f"largest inner box: solver status {sol.status}")
-    size = np.maximum(sol.x[nu], 0.0)
-    # Shrink into B exactly (the solver is accurate to its tolerance only).
+    optimum = np.maximum(sol.x[nu], 0.0)
+    # Shrink into B exactly (the solver is accurate to its tolerance only): relative shrinks
+    # of 1e-9, doubling, so that a miss of any size within the solver's tolerance is absorbed.
     box_center = sol.x[p]
+    size, shrink = optimum, 1e-9
     for _ in range(60):
         box = Box(box_center, np.maximum(size, 1e-300))
         if pred.contains_box(box):
             return box
-        size = size * (1.0 - 1e-9) - 1e-12
+        size = optimum * max(1.0 - shrink, 0.0)
+        shrink *= 2.0
     raise RuntimeError("largest inner box: could not place the box inside the set")
