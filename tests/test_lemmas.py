@@ -329,3 +329,15 @@ def test_whenever_the_lemma_program_is_feasible_its_result_has_no_conflicts(s: S
         return
     report = find_conflicts(psi_bar(s, problem, x), CYCLE_LIMIT)
     assert report.ok, report.format()
+
+
+def test_the_inner_box_of_remark_4_lies_inside_its_set_beyond_the_solver_tolerance() -> None:
+    """A triangle on which the solver's optimal box misses the set by about 3e-8 (found by the
+    property test above): the box is shrunk until the exact check of Prop. 3 holds."""
+    from stldecomp.geometry import inner_box
+
+    triangle_set = Polytope([[1.0, 0.0], [0.0, 1.0], [-0.7071067811865475, -0.7071067811865475]],
+                            [0.5, -7.5, 6.15685424949238])
+    for pred in (triangle_set, triangle_set.flip()):
+        box = inner_box(pred)
+        assert pred.contains_box(box) and box.volume > 0.7  # the optimum is 0.8536^2 = 0.729
