@@ -124,9 +124,9 @@ VIEW_MARGIN: float = 0.08
 #: clipping edges lie outside the visible area and only the set's own facets show.
 CLIP_MARGIN: float = 0.5
 
-_START = {"marker": "D", "color": "#2ca02c", "markersize": 7, "markeredgecolor": "black",
+_START: dict[str, Any] = {"marker": "D", "color": "#2ca02c", "markersize": 7, "markeredgecolor": "black",
               "markeredgewidth": 0.6, "linestyle": "none"}
-_END = {"marker": "*", "color": "black", "markersize": 11, "linestyle": "none"}
+_END: dict[str, Any] = {"marker": "*", "color": "black", "markersize": 11, "linestyle": "none"}
 _COMM_COLOR = "#4d4d4d"
 _MISSING_COLOR = "#d62728"
 _NEW_COLOR = "#1f77b4"
@@ -256,7 +256,7 @@ def _task_edges(scenario: Scenario, original: Scenario) -> tuple[list[_GraphEdge
     loops: list[AgentId] = []
     for task in scenario.tasks:
         if task.edge is None:
-            if task.agent not in loops:
+            if task.agent is not None and task.agent not in loops:
                 loops.append(task.agent)
         else:
             seen.setdefault(edge_key(*task.edge), task.edge)
@@ -332,13 +332,14 @@ def _draw_graph(
     for agent in loops:
         angle = _free_direction(agent, pos, edges)
         size = (2.0 * _LOOP_REACH * node_radius) ** 2
-        ax.scatter(*pos[agent], s=size, marker=_loop_marker(angle), facecolors="none",
+        ax.scatter(pos[agent][0], pos[agent][1], s=size, marker=_loop_marker(angle),
+                   facecolors="none",
                    edgecolors="black", linewidths=1.3, zorder=1.5, gid="self-loop")
     ids = list(pos)
     ax.scatter(points[:, 0], points[:, 1], s=_NODE_SIZE, c=[colors[a] for a in ids],
                edgecolors="black", linewidths=0.8, zorder=3, gid="nodes")
     for agent in ids:
-        ax.text(*pos[agent], str(agent), ha="center", va="center", fontsize=8,
+        ax.text(pos[agent][0], pos[agent][1], str(agent), ha="center", va="center", fontsize=8,
                 fontweight="bold", color="white", zorder=4)
     ax.set_title(title, fontsize=10)
     ax.set_aspect("equal", adjustable="box")
@@ -350,10 +351,10 @@ def _draw_graph(
 
 def graph_panel_edges(ax: Axes) -> list[tuple[str, NDArray[np.float64]]]:
     """The edges drawn on a graph panel of :func:`graphs_figure`: (kind, segment) pairs."""
-    found = []
+    found: list[tuple[str, NDArray[np.float64]]] = []
     for coll in ax.collections:
         gid = coll.get_gid() or ""
-        if gid.startswith("edges:"):
+        if gid.startswith("edges:") and isinstance(coll, LineCollection):
             found.extend((gid[6:], np.asarray(seg)) for seg in coll.get_segments())
     return found
 
@@ -536,8 +537,8 @@ def _intersection(predicates: Sequence[Predicate]) -> Predicate | None:
     present or the intersection has no interior)."""
     if len(predicates) == 1:
         return predicates[0]
-    parts = [_halfspaces(p) for p in predicates]
-    if any(p is None for p in parts):
+    parts = [hs for hs in map(_halfspaces, predicates) if hs is not None]
+    if len(parts) < len(predicates):
         return None
     try:
         return Polytope(np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
@@ -589,7 +590,7 @@ def phases(tasks: Sequence[Task], t_start: float, t_end: float,
         del groups[k + 1]
     if not groups:
         return [Phase(t_start, t_end, ())]
-    result = []
+    result: list[Phase] = []
     start = t_start
     for k, (_, b, members) in enumerate(groups):
         end = t_end if k == len(groups) - 1 else min(max(b, start), t_end)
@@ -618,6 +619,14 @@ def _planar(states: NDArray[np.float64]) -> NDArray[np.float64]:
     if states.shape[-1] >= 2:
         return states[..., :2]
     return np.concatenate([states, np.zeros_like(states)], axis=-1)
+
+
+def _owner(task: Task) -> AgentId:
+    """The agent whose colour a task's set takes: i of φ_i, j of φ_ij (x_j ∈ x_i + B_ij)."""
+    if task.edge is not None:
+        return task.edge[1]
+    assert task.agent is not None
+    return task.agent
 
 
 def _middle(task: Task) -> float:
@@ -668,7 +677,7 @@ def _independent_groups(tasks: Iterable[Task]) -> dict[tuple[AgentId, tuple[floa
     groups: dict[tuple[AgentId, tuple[float, float]], list[Task]] = {}
     for task in tasks:
         if task.edge is None:
-            groups.setdefault((task.agent, task.active_interval), []).append(task)
+            groups.setdefault((_owner(task), task.active_interval), []).append(task)
     return groups
 
 
@@ -736,7 +745,8 @@ def _draw_placed(ax: Axes, item: _Placed, colors: dict[AgentId, Any], limits: Li
         if where is not None:
             sx, sy = np.sign(toward)
             artists.append(ax.annotate(
-                item.label, where, xytext=(3.0 * sx, 3.0 * sy), textcoords="offset points",
+                item.label, (float(where[0]), float(where[1])), xytext=(3.0 * sx, 3.0 * sy),
+                textcoords="offset points",
                 fontsize=6, color="0.15", zorder=5, annotation_clip=True,
                 bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7},
                 ha={1.0: "left", -1.0: "right"}.get(sx, "center"),
@@ -813,7 +823,7 @@ def _draw_arrows(ax: Axes, xy: NDArray[np.float64], color: Any, span: float) -> 
         p1 = np.array([np.interp(s + half, arc, xy[:, d]) for d in range(2)])
         if np.linalg.norm(p1 - p0) < 1e-12:
             continue
-        ax.add_patch(FancyArrowPatch(p0, p1, arrowstyle="-|>", mutation_scale=11, color=color,
+        ax.add_patch(FancyArrowPatch(tuple(p0), tuple(p1), arrowstyle="-|>", mutation_scale=11, color=color,
                                      lw=0, shrinkA=0, shrinkB=0, zorder=3))
 
 
@@ -922,7 +932,7 @@ def _trajectories_figure_1d(original: Scenario, trajectory: Trajectory, split: l
             a, b = a - 0.005 * duration, b + 0.005 * duration
         k = _nearest(times, _middle(task))
         shift = 0.0 if task.edge is None else float(trajectory.state(task.edge[0])[k, 0])
-        owner = task.agent if task.edge is None else task.edge[1]
+        owner = _owner(task)
         bands.append((a, b, *_band_1d(task.predicate, shift), owner))
     finite = [states.min(), states.max()] + [v for band in bands for v in band[2:4]
                                              if np.isfinite(v)]
@@ -974,7 +984,7 @@ def plot_trajectories(original: Scenario, decomposed: Scenario, trajectory: Traj
 def _signal(task: Task, trajectory: Trajectory) -> NDArray[np.float64]:
     """x_i(t_k) or e_ij(t_k), the argument of the task's h."""
     if task.edge is None:
-        return trajectory.state(task.agent)
+        return trajectory.state(_owner(task))
     return trajectory.relative(*task.edge)
 
 
@@ -1033,8 +1043,11 @@ def robustness_figure(trajectory: Trajectory, tasks: Sequence[Task]) -> Figure:
         ax.grid(True, lw=0.3, alpha=0.4)
     for ax in axes[len(shown):]:
         ax.set_visible(False)
-    for ax in axes[(rows - 1) * columns:]:
-        ax.set_xlabel("$t$", fontsize=8)
+    # The lowest visible panel of each column carries the time axis.
+    for column in range(columns):
+        lowest = axes[column:len(shown):columns][-1]
+        lowest.xaxis.set_tick_params(labelbottom=True)
+        lowest.set_xlabel("$t$", fontsize=8)
     for ax in axes[::columns]:
         ax.set_ylabel("$h$", fontsize=8)
     title = ("predicate value $h$ of each task over time; shaded: the task's interval "
@@ -1070,6 +1083,11 @@ def _frame_indices(n_samples: int, max_frames: int) -> NDArray[np.intp]:
     """At most ``max_frames`` sample indices, evenly spread, always with the first and last."""
     count = max(1, min(n_samples, max_frames))
     return np.unique(np.round(np.linspace(0, n_samples - 1, count)).astype(np.intp))
+
+
+def _at_sample(times: NDArray[np.float64], k: int) -> Callable[[Task], float]:
+    """The instant rule 'every task at sample k' for :func:`_collaborative_sets`."""
+    return lambda _task: float(times[k])
 
 
 def _active(task: Task, t: float) -> bool:
@@ -1110,7 +1128,7 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
     frames = _frame_indices(len(times), max_frames)
     collaborative = [t for t in original.tasks if t.edge is not None]
     moving = [item for task in collaborative for k in _window(times, *task.interval)
-              for item in _collaborative_sets([task], trajectory, lambda _t, k=k: times[k])]
+              for item in _collaborative_sets([task], trajectory, _at_sample(times, int(k)))]
     limits = _view_limits(planar.reshape(-1, 2), moving)
 
     # A fixed layout (no layout engine): every frame must have the same size.
@@ -1137,7 +1155,7 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
     for a, agent in enumerate(trajectory.agents):
         color = colors[agent]
         ax.plot(*planar[0, a], zorder=3, **{**_START, "markersize": 5})
-        trails += ax.plot([], [], color=color, lw=1.2, alpha=0.7, zorder=2)
+        trails += ax.plot([], [], color=color, lw=1.2, alpha=0.5, zorder=2)
         dots += ax.plot([], [], marker="o", ms=8, color=color, mec="black", mew=0.6,
                         ls="none", zorder=4)
         names.append(ax.annotate(str(agent), planar[0, a], xytext=(5, 4),
