@@ -105,6 +105,38 @@ def _run_verify(args: argparse.Namespace) -> int:
     return verdict.exit_code
 
 
+# ------------------------------------------------------------------------ simulate
+def _configure_simulate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
+    parser.add_argument("--out", metavar="DIR", required=True,
+                        help="directory for trajectory.csv, metrics.json and the figures")
+    parser.add_argument("--t-end", type=float, default=None, metavar="T",
+                        help="end of the simulated span (default: the scenario's horizon)")
+    parser.add_argument("--dt", type=float, default=None, metavar="DT",
+                        help="integration step in seconds (default: 0.05)")
+    parser.add_argument("--animate", action="store_true", help="also write animation.gif")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+    from .simulation import DEFAULT_DT, simulate
+
+    scenario = load_scenario(args.scenario)
+    dt = DEFAULT_DT if args.dt is None else args.dt
+    try:
+        result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if result.decomposition is not None:
+        print(f"decomposed: {result.decomposition.summary()}")
+    print(result.summary())
+    result.save(args.out, animate=args.animate)
+    print(f"wrote {args.out}")
+    return 0 if result.metrics.satisfied else 1
+
+
 #: The subcommands, in the order ``--help`` lists them.
 COMMANDS: tuple[Command, ...] = (
     Command(
@@ -127,6 +159,13 @@ COMMANDS: tuple[Command, ...] = (
         "conflict-free (exit 0 verified, 1 not)",
         _configure_verify,
         _run_verify,
+    ),
+    Command(
+        "simulate",
+        "decompose if needed, run the distributed controller and write the trajectory, "
+        "metrics and figures (exit 0 if ψ is satisfied, 1 if not, 2 invalid)",
+        _configure_simulate,
+        _run_simulate,
     ),
 )
 

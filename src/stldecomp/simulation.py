@@ -48,7 +48,7 @@ if TYPE_CHECKING:
 __all__ = ["DEFAULT_DT", "SimulationMetrics", "SimulationResult", "simulate", "trajectory_csv"]
 
 #: Default integration step [s]: 20 QP steps per second, small against the tasks' intervals
-#: (seconds) and with κ·dt = 0.1 for the default barrier gain κ = 2.
+#: (seconds) and with κ·dt = 0.25 for the default barrier gain κ = 5.
 DEFAULT_DT: float = 0.05
 
 #: A run with more steps than this shows a progress bar (when not quiet and on a terminal).

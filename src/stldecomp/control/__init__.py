@@ -14,6 +14,7 @@ from .barriers import Gains, Pieces, Rows, TaskSchedule, smooth_pieces, task_mar
 from .controller import (
     AgentController,
     AgentPlan,
+    Conditions,
     LocalInput,
     LocalView,
     QPStatus,
@@ -28,6 +29,7 @@ __all__ = [
     "DEFAULT_MAX_SPEED",
     "AgentController",
     "AgentPlan",
+    "Conditions",
     "ControlAffine",
     "Gains",
     "LocalInput",

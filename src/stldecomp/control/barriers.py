@@ -115,7 +115,7 @@ class Gains:
     nominal_max : cap [length] on m̂; it also fixes m̂ for unbounded sets.
     """
 
-    cbf_gain: float = 2.0
+    cbf_gain: float = 5.0
     margin_fraction: float = 0.3
     max_margin: float = 0.5
     initial_clearance: float = 0.1
@@ -124,7 +124,7 @@ class Gains:
     min_ramp_time: float = 1.0
     tail_fraction: float = 0.5
     slack_weight: float = 1e6
-    nominal_gain: float = 3.0
+    nominal_gain: float = 5.0
     nominal_fraction: float = 0.6
     nominal_max: float = 1.0
 
@@ -286,14 +286,17 @@ def ramp_parameters(
     is T(ρ) = g0/ρ - 1/λ + ln(ρ / (λ Δ)) / λ with g0 = m̂ - ℓ0 and Δ = m̂ - m for λΔ <= ρ <= λ g0,
     decreasing in ρ; the slope is the ρ with T(ρ) = ``duration``, found by bisection. When the
     straight ramp (m - ℓ0)/duration is at most λΔ it never reaches the exponential part and is
-    used as it is. When even the pure exponential (ρ = λ g0) is too slow, λ is raised to
-    ln(g0/Δ)/duration so that the deadline holds.
+    used as it is. When even the pure exponential (ρ = λ g0) would take longer than
+    ``duration``, λ is raised to ln(g0/Δ)/duration (a pure exponential that meets the deadline).
     """
     g0 = aim - ell0
     delta = aim - margin
     lam = np.full(g0.shape, float(tail_rate))
-    straight = (margin - ell0) / duration  # the linear ramp; enough where it is <= λΔ
+    straight = (margin - ell0) / duration  # the linear ramp
     t_exp = np.log(g0 / delta) / lam
+    # Too little time for the tail at rate λ: a faster pure exponential. (A straight ramp would
+    # start slower, but would end with slope (m - ℓ0)/duration, and then the two opposite faces
+    # of a narrow box can both bind with opposite gradients: an infeasible QP.)
     slow = t_exp >= duration
     lam = np.where(slow, np.log(g0 / delta) / duration, lam)
     lo = np.log(lam * delta)  # T(λΔ) = (m - ℓ0)/(λΔ) >= duration where the straight ramp is not
@@ -306,7 +309,8 @@ def ramp_parameters(
         too_long = length > duration
         lo = np.where(too_long, mid, lo)
         hi = np.where(too_long, hi, mid)
-    rho = np.where(slow, lam * g0, np.where(straight <= lam * delta, straight, np.exp(hi)))
+    straight_ok = ~slow & (straight <= lam * delta)
+    rho = np.where(slow, lam * g0, np.where(straight_ok, straight, np.exp(hi)))
     return rho, lam
 
 
@@ -328,7 +332,7 @@ def ramp(
     elapsed = np.minimum(t - t_init, duration)
     linear = elapsed < bend
     gap = np.where(linear, g0 - slope * elapsed,
-                   np.minimum(g0, slope / tail_rate) * np.exp(-tail_rate * (elapsed - bend)))
+                   np.minimum(g0, slope / tail_rate) * np.exp(-tail_rate * np.maximum(elapsed - bend, 0.0)))
     rising = (t - t_init) < duration
     ell = np.where(rising, aim - gap, margin)
     ell_dot = np.where(rising, np.where(linear, slope, tail_rate * gap), 0.0)

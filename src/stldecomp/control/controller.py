@@ -60,6 +60,7 @@ from .dynamics import ControlAffine, SingleIntegrator
 __all__ = [
     "AgentController",
     "AgentPlan",
+    "Conditions",
     "LocalInput",
     "LocalView",
     "QPStatus",
@@ -154,6 +155,21 @@ class LocalInput:
     u: Array
     slack: float
     status: QPStatus
+
+
+@dataclass(frozen=True, eq=False)
+class Conditions:
+    """One agent's QP data at one instant: rows ``G`` (R, m) and ``rhs`` (R,) of G u >= rhs
+    (rhs = -inf for rows not active now), the nominal input, and each row's task id."""
+
+    G: Array
+    rhs: Array
+    u_nominal: Array
+    task_ids: tuple[str, ...]
+
+    @property
+    def active(self) -> NDArray[np.bool_]:
+        return np.isfinite(self.rhs)
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,7 +282,9 @@ def _conditions(
             memory.ell0[started], rows.margin[started], rows.aim[started], duration,
             gains.tail_fraction * gains.cbf_gain)
         phase[started] = _ACTIVE
-    phase[(phase != _RELEASED) & (t > rows.release + TIME_TOL)] = _RELEASED
+    # The input at t acts on the state after t: at the release instant itself the task no
+    # longer needs it (x(t) is already what it is), and the next tasks may start.
+    phase[(phase != _RELEASED) & (t >= rows.release - TIME_TOL)] = _RELEASED
     active = phase == _ACTIVE
     ell, ell_dot = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
                         memory.t_init, memory.duration, t)
@@ -357,8 +375,11 @@ class AgentController:
     def reset(self) -> None:
         self._memory = _Memory(self.plan.rows.count)
 
-    def control(self, view: LocalView) -> LocalInput:
-        """u_i from the view of agent i (its own and its neighbours' states, and the time)."""
+    def conditions(self, view: LocalView) -> Conditions:
+        """The agent's barrier conditions G u >= rhs and nominal input at the view's time.
+
+        (Re)initialises rows whose activation has come, as :meth:`control` does.
+        """
         plan = self.plan
         if view.agent != plan.agent:
             raise ValueError(f"controller of agent {plan.agent!r} got the view of {view.agent!r}")
@@ -366,7 +387,13 @@ class AgentController:
         y = V[plan.slot_to] - plan.from_mask[:, None] * V[plan.slot_from]
         G, rhs, push = _conditions(plan.rows, self._memory, y, view.time, self.gains)
         G, rhs, push = _input_rows(self.dynamics, G, rhs, push, np.broadcast_to(V[0], y.shape))
-        return self._qp.solve(np.ascontiguousarray(G), push.sum(axis=0), rhs)
+        ids = tuple(plan.rows.tasks[k].id for k in plan.rows.task)
+        return Conditions(np.ascontiguousarray(G), rhs, push.sum(axis=0), ids)
+
+    def control(self, view: LocalView) -> LocalInput:
+        """u_i from the view of agent i (its own and its neighbours' states, and the time)."""
+        c = self.conditions(view)
+        return self._qp.solve(c.G, c.u_nominal, c.rhs)
 
 
 class TeamController:
