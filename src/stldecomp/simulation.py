@@ -51,8 +51,9 @@ __all__ = ["DEFAULT_DT", "SimulationMetrics", "SimulationResult", "simulate", "t
 #: (seconds) and with κ·dt = 0.25 for the default barrier gain κ = 5.
 DEFAULT_DT: float = 0.05
 
-#: A run with more steps than this shows a progress bar (when not quiet and on a terminal).
-PROGRESS_MIN_STEPS: int = 2000
+#: A run with more agent-steps than this (about a second or more) shows a progress bar, when
+#: not quiet and on a terminal.
+PROGRESS_MIN_AGENT_STEPS: int = 100_000
 
 
 @dataclass(frozen=True)
@@ -211,10 +212,10 @@ def _robustness(tasks: tuple[Task, ...], trajectory: Trajectory) -> tuple[float,
     return (min(values.values()) if values else math.inf), values
 
 
-def _progress(steps: int, quiet: bool) -> Any:
+def _progress(steps: int, agents: int, quiet: bool) -> Any:
     from tqdm import tqdm
 
-    disable = quiet or steps < PROGRESS_MIN_STEPS or not sys.stderr.isatty()
+    disable = quiet or steps * agents < PROGRESS_MIN_AGENT_STEPS or not sys.stderr.isatty()
     return tqdm(total=steps, disable=disable, unit="step", desc="simulate", leave=False)
 
 
@@ -278,7 +279,7 @@ def simulate(
     slack = np.empty((steps, N))
     status = np.empty((steps, N), dtype=np.int8)
     started = time.perf_counter()
-    with _progress(steps, quiet) as bar:
+    with _progress(steps, N, quiet) as bar:
         for k in range(steps):
             result = team.control(states[k], float(times[k]))
             inputs[k], slack[k], status[k] = result.u, result.slack, result.status

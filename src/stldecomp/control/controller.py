@@ -333,10 +333,15 @@ class _LocalQP:
         x, _, flag, _ = daqp.solve(self.H, f, G, self.upper, self.lower, self.sense)
         if flag >= 1:
             return LocalInput(np.asarray(x), 0.0, QPStatus.SOLVED)
+        return self.solve_slack(G)
+
+    def solve_slack(self, G: Array) -> LocalInput:
+        """The QP with one slack s >= 0 on every row, after the hard QP (with ``f`` set) failed."""
+        m = self.m
         lo, hi = self.bounds
         A = np.hstack([G, np.ones((G.shape[0], 1))])
         lower = np.concatenate([lo, [0.0], self.lower[m:]])
-        self.f_slack[:m] = f
+        self.f_slack[:m] = self.f
         x, _, flag, _ = daqp.solve(self.H_slack, self.f_slack, A, self.upper_slack, lower,
                                    self.sense_slack)
         if flag >= 1:
@@ -489,9 +494,16 @@ class TeamController:
         # Agents whose clipped nominal input meets all their conditions are done (optimum).
         margin = np.einsum("rm,rm->r", G, u[self._owner]) - rhs
         worst = np.minimum.reduceat(margin, self._row_start)
-        qps, A = self._qps, self._A
+        qps, A, solve = self._qps, self._A, daqp.solve
         for k in self._with_rows[worst < 0.0]:
-            result = qps[k].solve_qp(A[k], u_nom[k])
+            qp = qps[k]
+            np.multiply(u_nom[k], -2.0, out=qp.f)
+            x_k, _, flag, _ = solve(qp.H, qp.f, A[k], qp.upper, qp.lower, qp.sense)
+            if flag >= 1:
+                u[k] = x_k
+                status[k] = QPStatus.SOLVED
+                continue
+            result = qp.solve_slack(A[k])
             u[k] = result.u
             slack[k] = result.slack
             status[k] = result.status
