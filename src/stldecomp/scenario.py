@@ -90,6 +90,8 @@ class Scenario:
             raise ScenarioError("a scenario needs at least one agent", "agents")
         object.__setattr__(self, "agents", agents)
         object.__setattr__(self, "communication", self._checked_edges(agents))
+        # Looked up once per task by decompose and verify: keep the set, not the edge list.
+        object.__setattr__(self, "_comm_key_set", frozenset(edge_key(*e) for e in self.communication))
         object.__setattr__(self, "tasks", self._checked_tasks(agents))
         for name in ("max_distance", "max_speed"):
             value = getattr(self, name)
@@ -122,8 +124,8 @@ class Scenario:
         return tuple(edges)
 
     def _checked_tasks(self, agents: Mapping[AgentId, Any]) -> tuple[Task, ...]:
-        comm = {edge_key(*e) for e in self.communication}
-        ids = [t.id for t in self.tasks if t.id]
+        comm = self._comm_key_set
+        ids = {t.id for t in self.tasks if t.id}
         taken = set()
         for position, task in enumerate(self.tasks):
             if task.id and task.id in taken:
@@ -144,14 +146,14 @@ class Scenario:
             if task.path is not None:
                 self._check_path(task, comm, agents, f"{where}.path")
             if not task.id:
-                task = replace(task, id=_default_id(task, set(ids)))
-                ids.append(task.id)
+                task = replace(task, id=_default_id(task, ids))
+                ids.add(task.id)
             result.append(task)
         return tuple(result)
 
     @staticmethod
     def _check_path(
-        task: Task, comm: set[frozenset[AgentId]], agents: Mapping[AgentId, Any], where: str
+        task: Task, comm: frozenset[frozenset[AgentId]], agents: Mapping[AgentId, Any], where: str
     ) -> None:
         path = task.path or ()
         if task.edge is None:
@@ -191,7 +193,7 @@ class Scenario:
 
     @property
     def _comm_keys(self) -> frozenset[frozenset[AgentId]]:
-        return frozenset(edge_key(*e) for e in self.communication)
+        return self._comm_key_set  # type: ignore[attr-defined,no-any-return]
 
     def tasks_to_decompose(self) -> tuple[Task, ...]:
         """Collaborative tasks on edges (i, j) not in E_c: the set E_ψ \\ E_c of Problem 1."""
@@ -200,10 +202,13 @@ class Scenario:
 
     def task(self, task_id: str) -> Task:
         """The task with id ``task_id``."""
-        for t in self.tasks:
-            if t.id == task_id:
-                return t
-        raise KeyError(task_id)
+        index = self.__dict__.get("_task_index")
+        if index is None:
+            index = {}
+            for t in self.tasks:
+                index.setdefault(t.id, t)
+            object.__setattr__(self, "_task_index", index)
+        return index[task_id]
 
     @property
     def horizon(self) -> float:
