@@ -19,7 +19,7 @@ whose sequence of agents is smallest, comparing agents by their position in the 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import networkx as nx
 
@@ -58,18 +58,20 @@ def is_connected(graph: nx.Graph) -> bool:
 
 
 def shortest_path(
-    graph: nx.Graph, i: AgentId, j: AgentId, order: Sequence[AgentId]
+    graph: nx.Graph, i: AgentId, j: AgentId, order: Sequence[AgentId] | Mapping[AgentId, int]
 ) -> list[AgentId] | None:
     """The shortest path from i to j, ties broken by agent order; None if there is none.
 
     A breadth-first search from j stops at the level of i; then the path is walked from i,
     each step to the first neighbour (in ``order``) one level closer to j. The search
     touches only the ball of radius dist(i, j) around j, so it stays cheap in large
-    graphs when tasks join agents a few hops apart.
+    graphs when tasks join agents a few hops apart. ``order`` is the agent order, or a
+    mapping agent -> rank (cheaper when many paths are searched).
     """
     if i == j:
         return [i]
-    rank = {a: k for k, a in enumerate(order)}
+    # A Mapping is taken as the rank itself (task_paths builds it once for all tasks).
+    rank = order if isinstance(order, Mapping) else {a: k for k, a in enumerate(order)}
     dist = {j: 0}
     frontier = [j]
     found = False
@@ -103,19 +105,22 @@ def task_paths(scenario: Scenario, graph: nx.Graph | None = None) -> dict[str, t
     g = communication_graph(scenario) if graph is None else graph
     paths: dict[str, tuple[AgentId, ...]] = {}
     to_decompose = {t.id for t in scenario.tasks_to_decompose()}
+    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
     for position, task in enumerate(scenario.tasks):
         if task.id not in to_decompose:
             continue
-        paths[task.id] = _path_for(task, g, scenario, position)
+        paths[task.id] = _path_for(task, g, rank, position)
     return paths
 
 
-def _path_for(task: Task, g: nx.Graph, scenario: Scenario, position: int) -> tuple[AgentId, ...]:
+def _path_for(
+    task: Task, g: nx.Graph, rank: Mapping[AgentId, int], position: int
+) -> tuple[AgentId, ...]:
     assert task.edge is not None
     if task.path is not None:
         return tuple(task.path)
     i, j = task.edge
-    path = shortest_path(g, i, j, scenario.agent_ids)
+    path = shortest_path(g, i, j, rank)
     if path is None:
         raise DisconnectedError(
             f"task {task.id} joins agents {i} and {j}, but no path of communication edges "
