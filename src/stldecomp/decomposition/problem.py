@@ -133,7 +133,17 @@ class Problem:
         return np.stack([st.nu for st in self.subtasks])
 
     def chain(self, parent: str) -> list[SubTask]:
-        return [st for st in self.subtasks if st.parent == parent]
+        """The sub-tasks of ``parent`` in path order."""
+        # Called once per decomposed task: index the sub-tasks by parent instead of scanning
+        # them all each time; rebuilt whenever sub-tasks were added since.
+        cached = self.__dict__.get("_chains")
+        if cached is None or cached[0] != len(self.subtasks):
+            chains: dict[str, list[SubTask]] = {}
+            for st in self.subtasks:
+                chains.setdefault(st.parent, []).append(st)
+            cached = (len(self.subtasks), chains)
+            self.__dict__["_chains"] = cached
+        return list(cached[1].get(parent, ()))
 
 
 def subtask_operator(task: Task) -> TemporalOperator:
