@@ -59,6 +59,7 @@ __all__ = [
     "PHASES",
     "MAX_SPEED",
     "MOVE",
+    "TIME_STEP",
     "TASKS_PER_AGENT",
     "TASK_MIX",
 ]
@@ -70,6 +71,8 @@ SPACING: float = 10.0
 MEAN_DEGREE: float = 6.0
 #: The time windows [A, B] of the hidden formations; every task's interval lies in one.
 PHASES: tuple[tuple[float, float], ...] = ((10.0, 20.0), (30.0, 40.0))
+#: Interval end points and ``at`` instants are multiples of this (within each phase window).
+TIME_STEP: float = 1.0
 #: Largest displacement of an agent's target from its initial state, and between the
 #: targets of two consecutive phases.
 MOVE: float = 0.3 * SPACING
@@ -319,16 +322,21 @@ def _predicate(rng: np.random.Generator, kind: str, target: NDArray[np.float64],
 
 
 def _operator(rng: np.random.Generator, phase: int, always: bool) -> TemporalOperator:
-    """G_[a,b] or F_[a,b] (``at`` half of the time) inside the window of ``phase``, on a 0.5 grid."""
+    """G_[a,b] or F_[a,b] (``at`` half of the time) inside the window of ``phase``.
+
+    End points and ``at`` are whole multiples of TIME_STEP, as in mission specifications
+    (and as in the paper's example); a starts in the first half of the window and the
+    interval is at least TIME_STEP long.
+    """
     lo, hi = PHASES[phase]
-    a = lo + 0.5 * math.floor(rng.uniform(0.0, 0.5 * (hi - lo)) / 0.5)
-    b = a + 0.5 * math.floor(rng.uniform(1.0, hi - a) / 0.5)
-    b = min(max(b, a + 0.5), hi)
+    steps = int(round((hi - lo) / TIME_STEP))
+    first = int(rng.integers(0, steps // 2 + 1))
+    last = int(rng.integers(first + 1, steps + 1))
+    a, b = lo + first * TIME_STEP, lo + last * TIME_STEP
     if always:
         return Always(a, b)
     if rng.random() < 0.5:
-        at = a + 0.5 * math.floor(rng.uniform(0.0, b - a) / 0.5)
-        return Eventually(a, b, at=at)
+        return Eventually(a, b, at=lo + int(rng.integers(first, last + 1)) * TIME_STEP)
     return Eventually(a, b)
 
 
