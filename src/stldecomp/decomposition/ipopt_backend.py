@@ -13,6 +13,14 @@ The squared norm keeps the ball constraints smooth where v = c. IPOPT is a local
 program is convex (the objective is convex for ν > 0, the constraints are convex), so its
 KKT point is the global optimum and the result can be compared with the conic backends.
 IPOPT gives no duality certificate: ``duality_gap`` is NaN.
+
+Eq. 12 only fixes the sum Σ p_rs of a path's centres, not how it is split along the path: the
+Newton systems IPOPT solves are singular in those directions, and without help it fails
+(Restoration_Failed, Error_In_Step_Computation, ...) on about one random scenario in twenty.
+A tiny proximal term (ε/2) Σ x_i² over the variables without bounds (centres, witness
+positions; ``IPOPT_REGULARIZATION``) makes them regular; it selects the equal split among the
+optimal centres and leaves the optimum of eq. 12 unchanged to far below the solver tolerance.
+The reported ``objective`` is that of eq. 12, without the term.
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
 
-__all__ = ["IPOPT_OPTIONS", "IPOPT_SOLVED", "NU_LOWER_BOUND", "START_FRACTION", "initial_point", "solve_ipopt"]
+__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "START_FRACTION", "initial_point", "solve_ipopt"]
 
 #: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
 #: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
@@ -37,8 +45,19 @@ NU_LOWER_BOUND: float = 1e-6
 #: centred at the set's centre, and split equally along the path (strictly feasible).
 START_FRACTION: float = 0.5
 
+#: Weight of the proximal term on the unbounded variables, relative to the objective at the
+#: initial point and to the squared length scale of the problem (see the module docstring).
+IPOPT_REGULARIZATION: float = 1e-8
+
+#: IPOPT's convergence tolerance on its scaled KKT error. Its default, 1e-8, leaves the
+#: optimum off by up to 1e-5 (relative) when the objective is small (large boxes, e.g. a
+#: half-space bounded by ``max_distance``); 1e-10 brings it to the conic backends' 1e-7 for
+#: about 10 % more iterations.
+IPOPT_TOL: float = 1e-10
+
 #: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded.
 IPOPT_OPTIONS: dict[str, object] = {
+    "ipopt.tol": IPOPT_TOL,
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "print_time": False,
@@ -144,6 +163,12 @@ def initial_point(problem: Problem) -> np.ndarray:
     return x0
 
 
+def _objective(problem: Problem, x: np.ndarray) -> float:
+    """Σ_k (Π ν_k)^-1 of eq. 12a at x."""
+    nu = problem.nu_indices
+    return float(np.sum(1.0 / np.prod(x[nu], axis=1))) if len(nu) else 0.0
+
+
 def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     """Solve eq. 12 with CasADi and IPOPT.
 
@@ -156,30 +181,37 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
 
     x = ca.SX.sym("x", problem.num_vars)
     nu = problem.nu_indices
+    x0 = initial_point(problem)
     f = ca.SX(0)
     if len(nu):
         prod = x[nu[:, 0].tolist()]
         for k in range(1, nu.shape[1]):
             prod = prod * x[nu[:, k].tolist()]
         f = ca.sum1(1.0 / prod)
-    rows = _constraints(problem, x)
-    g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     lbx = np.full(problem.num_vars, -np.inf)
     nu_set = set(nu.reshape(-1).tolist())
     for k, lb in problem.lower_bounds.items():
         lbx[k] = max(lb, NU_LOWER_BOUND) if k in nu_set else lb
+    free = np.flatnonzero(~np.isfinite(lbx))
+    if free.size:
+        scale = max(1.0, float(np.max(np.abs(x0))))
+        weight = IPOPT_REGULARIZATION * _objective(problem, x0) / (free.size * scale**2)
+        f = f + 0.5 * weight * ca.sumsqr(x[free.tolist()])
+    rows = _constraints(problem, x)
+    g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     solver = ca.nlpsol("eq12", "ipopt", {"x": x, "f": f, "g": g}, dict(IPOPT_OPTIONS))
-    sol = solver(x0=initial_point(problem), lbx=lbx, ubx=np.inf, lbg=-np.inf, ubg=0.0)
+    sol = solver(x0=x0, lbx=lbx, ubx=np.inf, lbg=-np.inf, ubg=0.0)
     stats = solver.stats()
     status = str(stats["return_status"])
+    values = np.asarray(sol["x"], dtype=float).reshape(-1)
     nan = float("nan")
     info: dict[str, object] = {
         "status": status,
-        "objective": float(sol["f"]),
+        "objective": _objective(problem, values),
         "dual_objective": nan,
         "duality_gap": nan,
         "iterations": int(stats["iter_count"]),
         "solver_time": float(stats["t_wall_total"]),
         "solved": status in IPOPT_SOLVED,
     }
-    return np.asarray(sol["x"], dtype=float).reshape(-1), info
+    return values, info
