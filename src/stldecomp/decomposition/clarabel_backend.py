@@ -28,7 +28,7 @@ import numpy as np
 from ..conic import ConicProgram, ConicSolution
 from ..geometry import Aff, add_box_in, add_le_aff, add_point_in, add_set_in_box
 from ..predicates import Ball, Box, Polytope, Predicate
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
 __all__ = ["RETRY_STATUSES", "solve_clarabel", "to_conic"]
 
@@ -42,6 +42,9 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
     """The conic program of ``problem``; returns it and the τ indices of the objective.
 
     ``split_objective`` writes τ_k >= (Π ν_k)^-1 with two smaller cones per box (see above).
+    The objective is Σ τ_k divided by :func:`~.problem.objective_scale`, so that it is about
+    1 and Clarabel's absolute tolerances mean relative accuracy; :func:`solve_clarabel`
+    reports it unscaled.
     """
     prog = ConicProgram()
     prog.variables(problem.num_vars)
@@ -50,9 +53,9 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
     # ν >= 0 (problem.lower_bounds) is implied by the power cones below.
     tau = prog.variables(K)
     if K and split_objective:
-        _add_split_objective(prog, nu, tau)
+        _add_split_objective(prog, problem, nu, tau)
     elif K:
-        _add_soc_objective(prog, nu, tau)
+        _add_soc_objective(prog, problem, nu, tau)
     for rel in _add_batched(prog, problem.relations):
         if isinstance(rel, BoxInSet):
             add_box_in(prog, rel.pred, rel.center, rel.size, margin=rel.margin, tag=rel.tag)
@@ -69,7 +72,7 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
     return prog, tau
 
 
-def _add_soc_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) -> None:
+def _add_soc_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau: np.ndarray) -> None:
     """τ_k · Π ν_k >= 1 as a tree of rotated second-order cones (see the module docstring)."""
     K, n = nu.shape
     level: list[np.ndarray | None] = [tau, *(nu[:, i] for i in range(n))]  # None: the constant 1
@@ -88,7 +91,7 @@ def _add_soc_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) -> N
             parents.append(m)
         level = parents
     _add_rotated_cones(prog, level[0], level[1], None, K)
-    prog.minimise(tau, 1.0)
+    prog.minimise(tau, 1.0 / objective_scale(problem))
 
 
 def _add_rotated_cones(prog: ConicProgram, x: np.ndarray | None, y: np.ndarray | None,
@@ -108,7 +111,7 @@ def _add_rotated_cones(prog: ConicProgram, x: np.ndarray | None, y: np.ndarray |
                  tag="objective")
 
 
-def _add_split_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) -> None:
+def _add_split_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau: np.ndarray) -> None:
     """τ_k >= (Π ν_k)^-1 as g_k <= (Π ν_k)^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >= 1."""
     K, n = nu.shape
     if n == 1:
@@ -123,7 +126,7 @@ def _add_split_objective(prog: ConicProgram, nu: np.ndarray, tau: np.ndarray) ->
     rows = (np.arange(K)[:, None] * 3 + np.arange(2)[None, :]).reshape(-1)
     prog.add_power(rows, np.stack([tau, g], axis=1).reshape(-1), 1.0, const.reshape(-1),
                    (1.0 / (n + 1), n / (n + 1)), K, tag="objective")
-    prog.minimise(tau, 1.0)
+    prog.minimise(tau, 1.0 / objective_scale(problem))
 
 
 def solve_clarabel(problem: Problem) -> tuple[np.ndarray, ConicSolution]:
@@ -139,6 +142,8 @@ def solve_clarabel(problem: Problem) -> tuple[np.ndarray, ConicSolution]:
         prog, _ = to_conic(problem, split_objective=True)
         sol = prog.solve()
         sol = replace(sol, solve_time=first + sol.solve_time)
+    scale = objective_scale(problem) if problem.subtasks else 1.0
+    sol = replace(sol, objective=sol.objective * scale, dual_objective=sol.dual_objective * scale)
     return sol.x[: problem.num_vars], sol
 
 

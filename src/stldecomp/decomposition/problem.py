@@ -36,6 +36,7 @@ __all__ = [
     "Problem",
     "build_problem",
     "SOUNDNESS_MARGIN",
+    "objective_scale",
 ]
 
 #: Room, relative to the size of each original set, that the Minkowski sum of a path's boxes
@@ -201,3 +202,28 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
                     BoxInSet(bound, Aff.var(st.p), Aff.var(st.nu), 0.0, f"max_distance {st.id}", (task.id,))
                 )
     return problem
+
+
+def objective_scale(problem: Problem) -> float:
+    """A typical value of the objective Σ (Π ν)^-1 of eq. 12, to scale it to about 1.
+
+    A task whose set has size ℓ (:func:`set_scale`; 2 L D for an unbounded set under
+    ``max_distance`` D) and whose path has L edges gets L boxes with sides of about ℓ / L.
+    Solvers stop on absolute tolerances (about 1e-8): an objective far below 1 (large
+    boxes, e.g. a half-space bounded only by ``max_distance``) would otherwise be solved
+    only to that absolute accuracy, i.e. not at all relative to its value.
+    """
+    n = problem.scenario.dim
+    distance = problem.scenario.max_distance
+    total = 0.0
+    for parent, path in problem.paths.items():
+        pred = problem.scenario.task(parent).predicate
+        L = len(path) - 1
+        if pred.is_bounded:
+            ell = set_scale(pred)
+        elif distance is not None:
+            ell = 2.0 * L * distance
+        else:
+            ell = 1.0
+        total += L * (L / ell) ** n
+    return total if 0.0 < total < float("inf") else 1.0
