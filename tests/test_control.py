@@ -26,6 +26,7 @@ from stldecomp.control import (
     Gains,
     LocalView,
     QPStatus,
+    Rows,
     SingleIntegrator,
     TeamController,
     plan_agent,
@@ -63,8 +64,6 @@ def test_the_smooth_ball_barrier_has_the_ball_as_its_zero_superlevel_set(centre,
     ball = Ball(centre, radius)
     gains = Gains()
     pieces = smooth_pieces(ball, gains.ball_smoothing)
-    from stldecomp.control import Rows
-
     h_tilde, grad = Rows.evaluate_pieces(pieces, np.array([z], dtype=float))
     h = float(ball.h(np.array(z)))
     eps = gains.ball_smoothing * radius
@@ -81,8 +80,6 @@ def test_a_box_enters_face_by_face_and_every_face_above_m_means_the_box_h_is_abo
     assert pieces.count == 4 and pieces.depth == 1.0
     rng = np.random.default_rng(SEED)
     z = rng.uniform(-5, 5, size=(500, 2))
-    from stldecomp.control import Rows
-
     faces = np.stack([Rows.evaluate_pieces(pieces, np.broadcast_to(p, (4, 2)))[0] for p in z])
     np.testing.assert_allclose(faces.min(axis=1), box.h(z), atol=EXACT_TOL)
 
@@ -91,8 +88,6 @@ def test_polytope_faces_are_scaled_to_signed_distances() -> None:
     half_plane = Polytope([[0.0, -3.0]], [-6.0])  # y >= 2
     pieces = smooth_pieces(half_plane)
     assert math.isinf(pieces.depth)
-    from stldecomp.control import Rows
-
     h, grad = Rows.evaluate_pieces(pieces, np.array([[7.0, 5.0]]))
     assert h[0] == pytest.approx(3.0) and grad[0].tolist() == [0.0, 1.0]
 
@@ -155,21 +150,27 @@ def test_release_and_reinitialisation_take_the_agent_from_one_set_to_the_next() 
     s = Scenario(name="two-phases", dim=2, agents={1: (0.0, 0.0)}, tasks=(first, second))
     gains = Gains()
     controller = AgentController(plan_agent(s, 1, gains), SingleIntegrator(2), gains)
+    rows = controller.plan.rows
+    second_rows = np.array([rows.tasks[k].id == "second" for k in rows.task])
+    margin = float(rows.margin[second_rows][0])
     x, dt = np.zeros(2), COARSE_DT
-    rho_at_init = None
+    reinitialised_at = None
     for k in range(round(8.0 / dt) + 1):
         t = k * dt
         view = LocalView(1, t, {1: x})
         c = controller.conditions(view)
-        rows = c.active
-        if rho_at_init is None and any(rows[r] for r, tid in enumerate(c.task_ids) if tid == "second"):
-            # Re-initialised at the first sample after the release of "first" (t = 2).
-            assert t == pytest.approx(2.0 + dt) or t == pytest.approx(2.0)
-            rho_at_init = t
-        if t > 2.0 + 1e-9:
-            assert not any(rows[r] for r, tid in enumerate(c.task_ids) if tid == "first")
+        first_active = c.active[~second_rows].any()
+        second_active = c.active[second_rows].any()
+        assert first_active == (t < 2.0 - 1e-9)  # released at its end point b = 2
+        if second_active and reinitialised_at is None:
+            reinitialised_at = t
+            # γ is fixed by the state now: b = c D + δ0 with D the way the task still has to go.
+            h_now = Rows.evaluate_pieces(smooth_pieces(second.predicate), x[None, :])[0][0]
+            way = margin - h_now
+            assert c.b[second_rows][0] == pytest.approx(
+                gains.clearance_fraction * way + gains.initial_clearance)
         x = x + dt * controller.control(view).u
-    assert rho_at_init is not None
+    assert reinitialised_at == pytest.approx(2.0)  # the release of "first" activates "second"
     result = simulate(s, dt=dt, gains=gains)
     assert result.metrics.tasks["first"] > 0 and result.metrics.tasks["second"] > 0
     assert result.metrics.clean
@@ -208,8 +209,6 @@ def test_the_two_agents_shares_of_an_edge_add_up_to_the_centralised_condition() 
     rng = np.random.default_rng(SEED)
     x = {1: np.array([0.0, 0.0]), 2: np.array([1.0, 0.0])}
     pieces = smooth_pieces(box)
-    from stldecomp.control import Rows
-
     for t in (0.0, 1.0, 2.5):
         c1 = controllers[1].conditions(LocalView(1, t, {1: x[1], 2: x[2]}))
         c2 = controllers[2].conditions(LocalView(2, t, {1: x[1], 2: x[2]}))

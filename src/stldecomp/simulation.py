@@ -271,7 +271,7 @@ def simulate(
     team = TeamController(controlled, model, gains)
 
     N, n, m = len(controlled.agents), controlled.dim, model.input_dim
-    times = np.arange(steps + 1) * step
+    times: NDArray[np.float64] = np.arange(steps + 1, dtype=float) * step
     times[-1] = t_end
     states = np.empty((steps + 1, N, n))
     states[0] = np.array([controlled.agents[a] for a in controlled.agent_ids])

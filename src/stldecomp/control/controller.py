@@ -160,12 +160,14 @@ class LocalInput:
 @dataclass(frozen=True, eq=False)
 class Conditions:
     """One agent's QP data at one instant: rows ``G`` (R, m) and ``rhs`` (R,) of G u >= rhs
-    (rhs = -inf for rows not active now), the nominal input, and each row's task id."""
+    (rhs = -inf for rows not active now), the nominal input, each row's task id and its
+    barrier value b = h̃ - ℓ (nan for rows not active now)."""
 
     G: Array
     rhs: Array
     u_nominal: Array
     task_ids: tuple[str, ...]
+    b: Array
 
     @property
     def active(self) -> NDArray[np.bool_]:
@@ -258,8 +260,8 @@ class _Memory:
 
 
 def _conditions(
-    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains
-) -> tuple[Array, Array, Array]:
+    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains, values: bool = False
+) -> tuple[Array, ...]:
     """Rows σ∇h̃ (R, n), right-hand sides s(dℓ/dt - κ b) (R,) and nominal terms (R, n).
 
     Inactive rows get the right-hand side -inf and a zero nominal term. The nominal term of a
@@ -292,6 +294,8 @@ def _conditions(
     rhs = np.where(active, rhs, -np.inf)
     G = rows.sign[:, None] * grad
     push = np.where(active, gains.nominal_gain * np.maximum(rows.aim - h, 0.0), 0.0)
+    if values:  # the barrier values b = h̃ - ℓ, for inspection
+        return G, rhs, push[:, None] * G, np.where(active, h - ell, np.nan)
     return G, rhs, push[:, None] * G
 
 
@@ -327,7 +331,6 @@ class _LocalQP:
 
     def solve_qp(self, G: Array, u_nom: Array) -> LocalInput:
         """Call daqp: the hard QP, then (if infeasible) the QP with one slack on every row."""
-        m = self.m
         f = self.f
         np.multiply(u_nom, -2.0, out=f)
         x, _, flag, _ = daqp.solve(self.H, f, G, self.upper, self.lower, self.sense)
@@ -346,7 +349,7 @@ class _LocalQP:
                                    self.sense_slack)
         if flag >= 1:
             z = np.asarray(x)
-            return LocalInput(z[:m].copy(), float(max(z[m], 0.0)), QPStatus.SLACK)
+            return LocalInput(z[:m].copy(), max(float(z[m]), 0.0), QPStatus.SLACK)
         return LocalInput(np.clip(np.zeros(m), lo, hi), float("nan"), QPStatus.FAILED)
 
 
@@ -390,10 +393,10 @@ class AgentController:
             raise ValueError(f"controller of agent {plan.agent!r} got the view of {view.agent!r}")
         V = np.stack([view.state(j) for j in plan.slots])
         y = V[plan.slot_to] - plan.from_mask[:, None] * V[plan.slot_from]
-        G, rhs, push = _conditions(plan.rows, self._memory, y, view.time, self.gains)
+        G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True)
         G, rhs, push = _input_rows(self.dynamics, G, rhs, push, np.broadcast_to(V[0], y.shape))
         ids = tuple(plan.rows.tasks[k].id for k in plan.rows.task)
-        return Conditions(np.ascontiguousarray(G), rhs, push.sum(axis=0), ids)
+        return Conditions(np.ascontiguousarray(G), rhs, push.sum(axis=0), ids, b)
 
     def control(self, view: LocalView) -> LocalInput:
         """u_i from the view of agent i (its own and its neighbours' states, and the time)."""
@@ -488,7 +491,7 @@ class TeamController:
         G, rhs, push = _input_rows(self.dynamics, G, rhs, push, x[self._owner])
         u_nom = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
                           for k in range(self._m)], axis=1)
-        u = np.clip(u_nom, self._lo, self._hi)
+        u: Array = np.clip(u_nom, self._lo, self._hi)
         self._G[...] = G
         self._lower[self._rhs_pos] = rhs
         # Agents whose clipped nominal input meets all their conditions are done (optimum).
