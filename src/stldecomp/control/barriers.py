@@ -104,7 +104,7 @@ class Gains:
         activation (t* <= t0), so that ℓ never jumps.
     tail_fraction : λ/κ, the rate λ of the ramp's exponential tail as a fraction of κ
         (:func:`ramp`); below 1, so that a row at the nominal depth m̂ is strictly slack.
-    slack_weight : weight W of the slack s in the fallback QP min ||u - u_nom||² + W s² that
+    slack_weight : weight W of the slacks in the fallback QP min ||u - u_nom||² + W Σ s_r² that
         is solved only when the hard QP is infeasible; large, so s is nearly the least possible.
     nominal_gain : k [1/s] of the nominal input u_nom (``docs/control.md``): gradient descent
         on Φ = ½ Σ_r max(0, m̂_r - h̃_r)² over the agent's active rows. 0 gives the plain

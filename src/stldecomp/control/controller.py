@@ -11,9 +11,9 @@ where y_r is x_i or e_ij = x_j - x_i, σ_r is i's sign in ẏ_r (+1, or -1 for t
 an edge) and s_r its share (1 for an independent task, 1/2 for a collaborative one). The two
 agents of an edge write the same row with opposite signs and half the right-hand side each, so
 the two shares add up to the centralised condition ∇h̃·ė_ij >= dℓ/dt - κ b. If the QP is
-infeasible (conflicting rows, or the input bound), agent i solves it again with one slack
-s >= 0 added to every row and min ||u - u_nom||² + W s²; the slack used and every failed solve
-are reported, never hidden.
+infeasible (conflicting rows, or the input bound), agent i solves it again with a slack
+s_r >= 0 on every active row and min ||u - u_nom||² + W Σ s_r²; the slack used and every
+failed solve are reported, never hidden.
 
 The nominal input u_nom = k Σ_r max(0, m̂_r - h̃_r) σ_r ∇h̃_r is gradient descent on
 Φ_i = ½ Σ_r max(0, m̂_r - h̃_r)² over the active rows (a distributed formation law, from the
@@ -312,10 +312,7 @@ class _LocalQP:
         self.lower = np.concatenate([lower, np.zeros(rows)]) if row_lower is None else row_lower
         self.sense = np.zeros(m + rows, dtype=np.int32)
         self.bounds = (lower, upper)
-        self.H_slack = np.diag(np.r_[np.full(m, 2.0), 2.0 * slack_weight])
-        self.f_slack = np.zeros(m + 1)
-        self.upper_slack = np.concatenate([upper, [np.inf], np.full(rows, np.inf)])
-        self.sense_slack = np.zeros(m + 1 + rows, dtype=np.int32)
+        self.slack_weight = slack_weight
 
     def solve(self, G: Array, u_nom: Array, rhs: Array | None = None) -> LocalInput:
         """Solve with rows ``G`` (R, m) >= the bounds in ``lower[m:]`` (set from ``rhs`` if given)."""
@@ -330,7 +327,7 @@ class _LocalQP:
         return self.solve_qp(G, u_nom)
 
     def solve_qp(self, G: Array, u_nom: Array) -> LocalInput:
-        """Call daqp: the hard QP, then (if infeasible) the QP with one slack on every row."""
+        """Call daqp: the hard QP, then (if infeasible) the QP with a slack on every row."""
         f = self.f
         np.multiply(u_nom, -2.0, out=f)
         x, _, flag, _ = daqp.solve(self.H, f, G, self.upper, self.lower, self.sense)
@@ -339,17 +336,28 @@ class _LocalQP:
         return self.solve_slack(G)
 
     def solve_slack(self, G: Array) -> LocalInput:
-        """The QP with one slack s >= 0 on every row, after the hard QP (with ``f`` set) failed."""
+        """The QP with a slack s_r >= 0 on every active row, after the hard QP failed.
+
+        min ||u - u_nom||² + W Σ s_r² subject to G_r u + s_r >= rhs_r: each condition gives
+        way only as far as it must, so the rows that can still hold (an agent's own task, say)
+        are not relaxed with those that cannot. The reported slack is the largest s_r.
+        """
         m = self.m
         lo, hi = self.bounds
-        A = np.hstack([G, np.ones((G.shape[0], 1))])
-        lower = np.concatenate([lo, [0.0], self.lower[m:]])
-        self.f_slack[:m] = self.f
-        x, _, flag, _ = daqp.solve(self.H_slack, self.f_slack, A, self.upper_slack, lower,
-                                   self.sense_slack)
+        rhs = self.lower[m:]
+        active = np.flatnonzero(np.isfinite(rhs))
+        r = active.size
+        A = np.zeros((r, m + r))
+        A[:, :m] = G[active]
+        A[np.arange(r), m + np.arange(r)] = 1.0
+        H = np.diag(np.r_[np.full(m, 2.0), np.full(r, 2.0 * self.slack_weight)])
+        f = np.r_[self.f, np.zeros(r)]
+        upper = np.r_[hi, np.full(r, np.inf), np.full(r, np.inf)]
+        lower = np.r_[lo, np.zeros(r), rhs[active]]
+        x, _, flag, _ = daqp.solve(H, f, A, upper, lower, np.zeros(m + 2 * r, dtype=np.int32))
         if flag >= 1:
             z = np.asarray(x)
-            return LocalInput(z[:m].copy(), max(float(z[m]), 0.0), QPStatus.SLACK)
+            return LocalInput(z[:m].copy(), max(float(z[m:].max(initial=0.0)), 0.0), QPStatus.SLACK)
         return LocalInput(np.clip(np.zeros(m), lo, hi), float("nan"), QPStatus.FAILED)
 
 
