@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
 __all__ = ["CVXPY_STATUS", "solve_cvxpy"]
 
@@ -134,8 +134,11 @@ def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
 
     x = cp.Variable(problem.num_vars)
     nu = problem.nu_indices
+    # Scaled to about 1 so that the solver's absolute tolerances mean relative accuracy
+    # (see objective_scale); reported unscaled.
+    scale = objective_scale(problem) if len(nu) else 1.0
     objective = cp.sum(cp.hstack([cp.inv_prod(x[k]) for k in nu])) if len(nu) else cp.Constant(0.0)
-    prob = cp.Problem(cp.Minimize(objective), _constraints(problem, x))
+    prob = cp.Problem(cp.Minimize(objective / scale), _constraints(problem, x))
     # The solve is split into its documented steps so that Clarabel's own report (its dual
     # objective, which cvxpy does not pass on) is available for the duality gap.
     try:
@@ -150,8 +153,9 @@ def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     status = str(prob.status)
     solved = status in _SOLVED
     if solved and x.value is not None:
-        primal = float(prob.value)
-        dual = float(raw.obj_val_dual) + (primal - float(raw.obj_val))  # cvxpy's constant offset
+        primal = float(prob.value) * scale
+        offset = float(prob.value) - float(raw.obj_val)  # cvxpy's constant offset
+        dual = (float(raw.obj_val_dual) + offset) * scale
         gap = abs(primal - dual) / max(1.0, abs(primal))
         values = np.asarray(x.value, dtype=float)
     else:

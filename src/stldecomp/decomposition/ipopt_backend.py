@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
 __all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "START_FRACTION", "initial_point", "solve_ipopt"]
 
@@ -45,8 +45,8 @@ NU_LOWER_BOUND: float = 1e-6
 #: centred at the set's centre, and split equally along the path (strictly feasible).
 START_FRACTION: float = 0.5
 
-#: Weight of the proximal term on the unbounded variables, relative to the objective at the
-#: initial point and to the squared length scale of the problem (see the module docstring).
+#: Weight of the proximal term on the unbounded variables, relative to the objective (scaled
+#: to about 1 by ``objective_scale``) and to the squared length scale of the problem.
 IPOPT_REGULARIZATION: float = 1e-8
 
 #: IPOPT's convergence tolerance on its scaled KKT error. Its default, 1e-8, leaves the
@@ -55,9 +55,13 @@ IPOPT_REGULARIZATION: float = 1e-8
 #: about 10 % more iterations.
 IPOPT_TOL: float = 1e-10
 
-#: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded.
+#: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded. IPOPT's own
+#: gradient-based scaling is off: the objective is already scaled to about 1 at the optimum
+#: (``objective_scale``), while IPOPT would scale it by its gradient at the initial point,
+#: where the boxes are small and the gradient large, and then stop early (seen: 4e-5 off).
 IPOPT_OPTIONS: dict[str, object] = {
     "ipopt.tol": IPOPT_TOL,
+    "ipopt.nlp_scaling_method": "none",
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "print_time": False,
@@ -182,20 +186,24 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     x = ca.SX.sym("x", problem.num_vars)
     nu = problem.nu_indices
     x0 = initial_point(problem)
+    f_scale = objective_scale(problem) if len(nu) else 1.0
     f = ca.SX(0)
     if len(nu):
         prod = x[nu[:, 0].tolist()]
         for k in range(1, nu.shape[1]):
             prod = prod * x[nu[:, k].tolist()]
-        f = ca.sum1(1.0 / prod)
+        # scaled to about 1, as in the conic backends (objective_scale); reported unscaled
+        f = ca.sum1(1.0 / prod) / f_scale
     lbx = np.full(problem.num_vars, -np.inf)
     nu_set = set(nu.reshape(-1).tolist())
     for k, lb in problem.lower_bounds.items():
         lbx[k] = max(lb, NU_LOWER_BOUND) if k in nu_set else lb
     free = np.flatnonzero(~np.isfinite(lbx))
     if free.size:
-        scale = max(1.0, float(np.max(np.abs(x0))))
-        weight = IPOPT_REGULARIZATION * _objective(problem, x0) / (free.size * scale**2)
+        # about IPOPT_REGULARIZATION of the (scaled, about 1) objective at lengths of the
+        # problem's size: the initial point's, or the boxes max_distance allows
+        length = max(1.0, float(np.max(np.abs(x0))), 2.0 * (problem.scenario.max_distance or 0.0))
+        weight = IPOPT_REGULARIZATION / (free.size * length**2)
         f = f + 0.5 * weight * ca.sumsqr(x[free.tolist()])
     rows = _constraints(problem, x)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
