@@ -199,7 +199,9 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
             bound = Box(np.zeros(n), np.full(n, 2.0 * scenario.max_distance))
             for st in chain:
                 problem.relations.append(
-                    BoxInSet(bound, Aff.var(st.p), Aff.var(st.nu), 0.0, f"max_distance {st.id}", (task.id,))
+                    # the same relative room as the inclusion: solvers overshoot bounds by ~1e-8
+                    BoxInSet(bound, Aff.var(st.p), Aff.var(st.nu), SOUNDNESS_MARGIN * set_scale(bound),
+                             f"max_distance {st.id}", (task.id,))
                 )
     return problem
 
