@@ -1,0 +1,159 @@
+"""The three backends of eq. 12 (Clarabel, cvxpy, CasADi/IPOPT) give verified decompositions
+with the same optimum (issue 3: "the two backends agree on the optimum"; issue 5)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stldecomp import (
+    Always,
+    Ball,
+    InfeasibleError,
+    Polytope,
+    Scenario,
+    Task,
+    UnboundedError,
+    decompose,
+    load_scenario,
+    verify,
+)
+from stldecomp.decomposition import _solve
+from stldecomp.decomposition.problem import SOUNDNESS_MARGIN, build_problem
+from stldecomp.graphs import task_paths
+from strategies import scenarios
+
+PAPER_FILE = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
+BACKENDS = ("clarabel", "cvxpy", "ipopt")
+
+#: Relative agreement of the optimal objective Σ (Π ν)^-1 across backends. Each solver stops
+#: at its own tolerance (Clarabel, also under cvxpy: gap and residuals 1e-8 on the objective
+#: scaled to about 1; IPOPT: 1e-10 on its KKT error) and meets the constraints only to about
+#: 1e-8 in lengths, which moves the objective by about n * 1e-8 / ν relative. The largest
+#: disagreement seen on 550 random programs (bounded and unbounded sets, 2-D and 3-D, with and
+#: without witness constraints) was 3e-6; 1e-4 leaves a margin of 30 over it, and is still
+#: below what a mild modelling error costs: one side of one of the paper's twelve boxes 1 %
+#: too short raises the optimum by about 1e-3.
+BACKEND_RTOL: float = 1e-4
+#: An optimum against its closed form: only the solver's tolerance is left (seen: 2e-8 on the
+#: paper example, 5e-8 on the half-plane below; the closed forms include SOUNDNESS_MARGIN).
+CLOSED_FORM_RTOL: float = 1e-6
+#: Random scenarios per hypothesis test: each runs all three backends.
+RANDOM_EXAMPLES: int = 12
+
+INFO_KEYS = frozenset({"status", "objective", "dual_objective", "duality_gap", "iterations",
+                       "solver_time", "solved"})
+
+
+@pytest.fixture(scope="module")
+def paper() -> Scenario:
+    return load_scenario(PAPER_FILE)
+
+
+def half_plane(a: float, max_distance: float | None) -> Scenario:
+    """Agents 1-2-3 on a line; x_3 - x_1 must keep its first component >= a."""
+    return Scenario(name="half-plane", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (2, 0)},
+                    communication=((1, 2), (2, 3)),
+                    tasks=(Task(Always(1, 5), Polytope([[-1.0, 0.0]], [-a]), edge=(1, 3), id="far"),),
+                    max_distance=max_distance)
+
+
+def relative_gap(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "ipopt"])
+def test_every_backend_reports_what_the_clarabel_backend_reports(paper: Scenario, backend: str) -> None:
+    problem = build_problem(paper, task_paths(paper))
+    _, reference = _solve(problem, "clarabel")
+    x, info = _solve(problem, backend)  # type: ignore[arg-type]
+    assert set(info) == set(reference) == INFO_KEYS
+    assert x.shape == (problem.num_vars,)
+    assert info["solved"] is True and isinstance(info["status"], str)
+    assert isinstance(info["iterations"], int) and info["iterations"] > 0
+    assert math.isfinite(info["objective"]) and math.isfinite(info["solver_time"])  # type: ignore[arg-type]
+    if backend == "cvxpy":  # Clarabel's own certificate, through cvxpy
+        assert 0.0 <= info["duality_gap"] < 1e-6  # type: ignore[operator]
+    else:  # IPOPT gives none
+        assert math.isnan(info["duality_gap"])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_optimum_of_eq_12_on_the_paper_example_is_the_inscribed_square_split_equally(
+    paper: Scenario, backend: str
+) -> None:
+    """On a path of L edges to a ball of radius r, the Minkowski sum of the best boxes is the
+    square inscribed in the ball (side √2 r), split into L equal squares: Σ = L³ / (2 r²),
+    with r reduced by the program's margin (SOUNDNESS_MARGIN of the diameter)."""
+    d = decompose(paper, backend=backend, conflicts="none")
+    assert d.verdict.ok, d.verdict.format()
+    expected = 0.0
+    for task_id, path in d.paths.items():
+        ball = paper.task(task_id).predicate
+        assert isinstance(ball, Ball)
+        r = ball.radius * (1.0 - 2.0 * SOUNDNESS_MARGIN)
+        expected += (len(path) - 1) ** 3 / (2.0 * r**2)
+    assert expected == pytest.approx(25.0 / 9.0, rel=1e-6)
+    assert d.objective == pytest.approx(expected, rel=CLOSED_FORM_RTOL)
+
+
+@pytest.mark.parametrize("conflicts", ["none", "witness", "lemmas"])
+def test_the_backends_agree_on_the_paper_example_in_every_conflict_mode(
+    paper: Scenario, conflicts: str
+) -> None:
+    results = {b: decompose(paper, backend=b, conflicts=conflicts) for b in BACKENDS}  # type: ignore[arg-type]
+    for backend, d in results.items():
+        assert d.verdict.ok, (backend, d.verdict.format())
+        assert d.info["solver"] == backend
+        assert relative_gap(d.objective, results["clarabel"].objective) <= BACKEND_RTOL
+
+
+@settings(max_examples=RANDOM_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=st.one_of(scenarios(), scenarios(unbounded=True)),
+       conflicts=st.sampled_from(["none", "witness"]))
+def test_the_backends_agree_on_random_scenarios(scenario: Scenario, conflicts: str) -> None:
+    results = {b: decompose(scenario, backend=b, conflicts=conflicts) for b in BACKENDS}  # type: ignore[arg-type]
+    for backend, d in results.items():
+        assert d.verdict.ok, (backend, d.verdict.format())
+        assert verify(scenario, d.scenario, conflicts=conflicts != "none").ok
+        assert relative_gap(d.objective, results["clarabel"].objective) <= BACKEND_RTOL, backend
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_task_with_an_unbounded_set_needs_max_distance(backend: str) -> None:
+    with pytest.raises(UnboundedError, match="far") as caught:
+        decompose(half_plane(5.0, max_distance=None), backend=backend)  # type: ignore[arg-type]
+    assert caught.value.tasks == ("far",)
+
+
+@pytest.mark.parametrize("conflicts", ["none", "witness"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_max_distance_bounds_every_box_and_gives_the_optimum_of_the_half_plane(
+    backend: str, conflicts: str
+) -> None:
+    """x ≥ a along L edges, every box within [-D, D]²: each box spans [a/L, D] in x and
+    [-D, D] in y, so Σ = L / (2D (D - a/L)) (D and a moved inwards by the margins)."""
+    a, D = 5.0, 10.0
+    d = decompose(half_plane(a, max_distance=D), backend=backend, conflicts=conflicts)  # type: ignore[arg-type]
+    assert d.verdict.ok, d.verdict.format()
+    for sub in d.subtasks:
+        box = sub.predicate
+        assert np.all(np.abs(np.asarray(box.center)) + np.asarray(box.size) / 2.0 <= D), sub.id
+    L = len(d.paths["far"]) - 1
+    D_in = D - SOUNDNESS_MARGIN * 2.0 * D
+    a_in = a + SOUNDNESS_MARGIN * 1.0  # an unbounded set has size 1 for the margin
+    expected = L / (2.0 * D_in * (D_in - a_in / L))
+    assert d.objective == pytest.approx(expected, rel=CLOSED_FORM_RTOL)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_half_plane_beyond_the_reach_of_max_distance_is_infeasible(backend: str) -> None:
+    """Two boxes within [-10, 10]² sum to at most 20 in x: x ≥ 100 cannot be met."""
+    with pytest.raises(InfeasibleError, match="infeasible") as caught:
+        decompose(half_plane(100.0, max_distance=10.0), backend=backend, conflicts="none")  # type: ignore[arg-type]
+    assert caught.value.tasks == ("far",)
