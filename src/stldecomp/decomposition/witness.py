@@ -29,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import Aff, intersection_depth
+from ..conic import ConicProgram
+from ..geometry import Aff, add_point_in, intersection_depth
 from ..predicates import Ball, Box, Predicate
-from ..tasks import AgentId, Task, end_points
+from ..tasks import TIME_EPS, AgentId, Eventually, Task, end_points
 from .problem import PointInBox, PointInSet, Problem, SubTask
 
 __all__ = ["WITNESS_MARGIN", "WitnessLayout", "add_witness_constraints", "set_depth"]
@@ -67,58 +68,120 @@ def set_depth(pred: Predicate, cap: float) -> float:
     return min(depth, cap)
 
 
+def _polytope_depths(preds: list[Predicate], cap: float) -> list[float]:
+    """:func:`set_depth` of many bounded polytopes, as one LP of independent blocks.
+
+    max Σ_k t_k subject to A_k z_k + t_k <= b_k and t_k <= cap: the blocks share no variable,
+    so each t_k is the depth of its polytope (one solve instead of one per polytope).
+    Falls back to one LP per polytope if the joint solve fails.
+    """
+    if not preds:
+        return []
+    prog = ConicProgram()
+    ts = []
+    for pred in preds:
+        z = prog.variables(pred.dim)
+        t = int(prog.variables(1)[0])
+        add_point_in(prog, pred, Aff.var(z), margin_var=t)
+        ts.append(t)
+    t_idx = np.asarray(ts)
+    prog.add_le(np.arange(len(ts)), t_idx, np.ones(len(ts)), np.full(len(ts), cap))
+    prog.minimise(t_idx, -1.0)
+    sol = prog.solve()
+    if not sol.solved:
+        return [set_depth(p, cap) for p in preds]
+    return [min(float(v), cap) for v in sol.x[t_idx]]
+
+
+@dataclass(frozen=True)
+class _Span:
+    """An item's active interval, all that :func:`end_points` reads."""
+
+    active_interval: tuple[float, float]
+
+
+def _active_interval(obj: Task | SubTask) -> tuple[float, float]:
+    """[a, b] for G, [t̄, t̄] for F (a sub-task's F is already pinned to t̄, eq. 10a)."""
+    if isinstance(obj, Task):
+        return obj.active_interval
+    op = obj.operator
+    if isinstance(op, Eventually):
+        return (op.target, op.target)
+    return (op.a, op.b)
+
+
 def add_witness_constraints(problem: Problem, margin: float = WITNESS_MARGIN) -> WitnessLayout:
-    """Add witness variables and relations for every task of ψ̄ at every end point."""
+    """Add witness variables and relations for every task of ψ̄ at every end point.
+
+    Relations are added instant by instant, in the order of the scenario's kept tasks and
+    then the sub-tasks; witness variables are allocated on first use in that order.
+    """
     scenario = problem.scenario
     n = scenario.dim
     decomposed = set(problem.paths)
     kept = [t for t in scenario.tasks if t.id not in decomposed]
-    # Each item: (task-like with agents and activity, kind, payload)
-    items: list[tuple[Task | SubTask, str]] = [(t, "kept") for t in kept]
-    items += [(st, "sub") for st in problem.subtasks]
-    proxies = [_as_task(obj) for obj, _ in items]
-    times = end_points(proxies)
-    bounded = [t.predicate for t in kept if t.predicate.is_bounded]
-    depths: dict[int, float] = {}
-    reference = max((set_depth(p, 1e6) for p in bounded), default=1.0)
+    items: list[Task | SubTask] = [*kept, *problem.subtasks]
+    spans = [_active_interval(obj) for obj in items]
+    times = end_points([_Span(span) for span in spans])
+    lo = np.asarray([span[0] for span in spans], dtype=float).reshape(-1)
+    hi = np.asarray([span[1] for span in spans], dtype=float).reshape(-1)
+    depths = _kept_depths(kept)
+    ends = [(obj.agents if isinstance(obj, Task) else obj.edge) for obj in items]
+    boxes = {st.id: (Aff.var(st.p), Aff.var(st.nu)) for st in problem.subtasks}
     index: dict[tuple[int, AgentId], np.ndarray] = {}
+    ones, pair = np.ones((n, 1)), np.hstack([np.ones((n, 1)), -np.ones((n, 1))])
+    zero = np.zeros(n)
+    relations = problem.relations
 
     def w(k: int, agent: AgentId) -> np.ndarray:
-        key = (k, agent)
-        if key not in index:
-            index[key] = problem.new_vars(n)
-        return index[key]
+        idx = index.get((k, agent))
+        if idx is None:
+            idx = np.arange(problem.num_vars, problem.num_vars + n, dtype=np.int64)
+            problem.num_vars += n
+            index[(k, agent)] = idx
+        return idx
 
     for k, t in enumerate(times):
-        for (obj, kind), proxy in zip(items, proxies):
-            if not proxy.is_active_at(t):
-                continue
-            agents = proxy.agents
-            z = Aff.var(w(k, agents[0]))
+        for item in np.flatnonzero((lo - TIME_EPS <= t) & (t <= hi + TIME_EPS)):
+            obj = items[item]
+            agents = ends[item]
+            first = w(k, agents[0])
             if len(agents) == 2:
-                z = Aff.var(w(k, agents[1])) + (-z)
-            if kind == "kept":
-                task = obj
-                assert isinstance(task, Task)
-                key = id(task.predicate)
-                if key not in depths:
-                    depths[key] = set_depth(task.predicate, reference)
-                problem.relations.append(PointInSet(task.predicate, z, margin * depths[key],
-                                                    f"witness {task.id} at t={t:g}", (task.id,)))
+                # z = w_k[j] - w_k[i], as Aff.var(w_j) + (-Aff.var(w_i))
+                z = Aff(np.stack([w(k, agents[1]), first], axis=1), pair, zero)
             else:
-                st = obj
-                assert isinstance(st, SubTask)
-                problem.relations.append(PointInBox(z, Aff.var(st.p), Aff.var(st.nu), margin,
-                                                    f"witness {st.id} at t={t:g}", (st.parent,)))
+                z = Aff(first[:, None], ones, zero)
+            if isinstance(obj, Task):
+                relations.append(PointInSet(obj.predicate, z, margin * depths[id(obj.predicate)],
+                                            f"witness {obj.id} at t={t:g}", (obj.id,)))
+            else:
+                center, size = boxes[obj.id]
+                relations.append(PointInBox(z, center, size, margin,
+                                            f"witness {obj.id} at t={t:g}", (obj.parent,)))
     if scenario.max_speed is not None:
         _speed_relations(problem, index, times)
     return WitnessLayout(tuple(times), index)
 
 
-def _as_task(obj: Task | SubTask) -> Task:
-    if isinstance(obj, Task):
-        return obj
-    return Task(obj.operator, Box(np.zeros(len(obj.p)), np.ones(len(obj.p))), edge=obj.edge, id=obj.id)
+def _kept_depths(kept: list[Task]) -> dict[int, float]:
+    """set_depth of every kept set (keyed by id of the predicate), the unbounded ones at the
+    largest depth among the bounded sets (or 1)."""
+    bounded = [t.predicate for t in kept if t.predicate.is_bounded]
+    polytopes: dict[int, Predicate] = {}
+    for pred in bounded:
+        if not isinstance(pred, (Ball, Box)):
+            polytopes.setdefault(id(pred), pred)
+    uncapped = dict(zip(polytopes, _polytope_depths(list(polytopes.values()), 1e6)))
+
+    def depth(pred: Predicate, cap: float) -> float:
+        if isinstance(pred, (Ball, Box)):
+            return set_depth(pred, cap)
+        if not pred.is_bounded:
+            return cap
+        return min(uncapped[id(pred)], cap)
+
+    reference = max((depth(p, 1e6) for p in bounded), default=1.0)
+    return {id(t.predicate): depth(t.predicate, reference) for t in kept}
 
 
 def _speed_relations(problem: Problem, index: dict, times: list[float]) -> None:
@@ -129,14 +192,15 @@ def _speed_relations(problem: Problem, index: dict, times: list[float]) -> None:
     by_agent: dict[AgentId, list[int]] = {}
     for (k, agent) in index:
         by_agent.setdefault(agent, []).append(k)
+    ones, zero, no_cols, no_vals = np.ones((n, 1)), np.zeros(n), np.zeros((n, 0), np.int64), np.zeros((n, 0))
     for agent, ks in by_agent.items():
         ks.sort()
         prev_t, prev = 0.0, Aff.constant(scenario.agents[agent])
         for k in ks:
-            cur = Aff.var(index[(k, agent)])
+            cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
             reach = 2.0 * v * (times[k] - prev_t)
             problem.relations.append(
-                PointInBox(cur, prev, Aff.constant(np.full(n, reach)), 0.0,
+                PointInBox(cur, prev, Aff(no_cols, no_vals, np.full(n, reach)), 0.0,
                            f"speed of {agent} up to t={times[k]:g}", ())
             )
             prev_t, prev = times[k], cur
