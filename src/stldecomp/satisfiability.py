@@ -30,7 +30,7 @@ h >= 0 for every active task, so the claim never rests on solver tolerances alon
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -201,8 +201,15 @@ def _culprits(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[fl
     return first, tuple(sorted({tid for t, tid in bad if t == first}))
 
 
-def joint_satisfiability(scenario: Scenario) -> Satisfiability:
-    """Test exactly whether all G tasks (and F tasks at their instants) can hold together."""
+def joint_satisfiability(scenario: Scenario, speed: bool = True) -> Satisfiability:
+    """Test exactly whether all G tasks (and F tasks at their instants) can hold together.
+
+    With ``speed`` (default) and a scenario ``max_speed``, the witnesses must also be
+    reachable from the initial states at that speed; ``speed=False`` asks only whether some
+    trajectory satisfies the tasks, the notion of Def. 2 (conflicting conjunction).
+    """
+    if not speed and scenario.max_speed is not None:
+        scenario = replace(scenario, max_speed=None)
     tasks_at = _tasks_at(scenario)
     if not tasks_at:
         return Satisfiability(True, DEPTH_CAP, message="no task requires anything")

@@ -246,9 +246,12 @@ def _conflict_checks(
         fails.extend(f"conflict of type {c.kind}: {c.message}" for c in report.conflicts)
     else:
         passes.append(f"no conflicting conjunctions of types 1-4 (cycles up to length {limit})")
-    sat = joint_satisfiability(decomposed)
+    sat = joint_satisfiability(decomposed, speed=False)  # Def. 2: does any trajectory satisfy ψ̄?
     if sat.satisfiable:
         passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
+        if decomposed.max_speed is not None and not joint_satisfiability(decomposed).satisfiable:
+            passes.append(f"(note: not reachable at max_speed {decomposed.max_speed:g} from the "
+                          "initial states; the witness mode of decompose takes the speed into account)")
     else:
         fails.append(sat.message)
     return fails, passes

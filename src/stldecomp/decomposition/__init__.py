@@ -242,7 +242,7 @@ def decompose(
     t_verify = time.perf_counter()
     if not verdict.ok:
         raise DecompositionError("the decomposition failed independent verification: "
-                                 + "; ".join(verdict.reasons))
+                                 + "; ".join(verdict.reasons), tuple(paths))
     timings = {"build": t_build - t0, "solve": t_solve - t_build, "result": t_result - t_solve,
                "verify": t_verify - t_result, "total": t_verify - t0,
                "solver": float(info["solver_time"])}  # type: ignore[arg-type]
