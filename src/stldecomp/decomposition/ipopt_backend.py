@@ -4,7 +4,8 @@ The program is the smooth nonlinear program
 
     minimise   Σ_k 1 / Π_i ν_k[i]                                         (eq. 12a)
     subject to ||v - c||² <= (r - δ)²   at every vertex v of H(P, S), for a ball,
-               A v <= b - δ             at every vertex v of H(P, S), for {A z <= b}  (Prop. 3)
+               A v <= b - δ             at every vertex v of H(P, S), for {A z <= b}  (Prop. 3;
+                                        a row's (nearly) equal values once, see _vertex_rows)
                and the other relations of :mod:`~.problem` (bounding box, points), linear
                or squared-norm, as in :mod:`~.cvxpy_backend`;
                ν >= NU_LOWER_BOUND.
@@ -34,7 +35,7 @@ from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "START_FRACTION", "initial_point", "solve_ipopt"]
+__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
 
 #: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
 #: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
@@ -54,6 +55,10 @@ IPOPT_REGULARIZATION: float = 1e-8
 #: half-space bounded by ``max_distance``); 1e-10 brings it to the conic backends' 1e-7 for
 #: about 10 % more iterations.
 IPOPT_TOL: float = 1e-10
+
+#: Components of a facet normal below this fraction of its largest one count as flat: the
+#: vertices that differ only there are written once, at the one that implies the others.
+VERTEX_MERGE_TOL: float = 1e-3
 
 #: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded. IPOPT's own
 #: gradient-based scaling is off: the objective is already scaled to about 1 at the optimum
@@ -101,6 +106,27 @@ def _point_rows(pred: Predicate, z, margin: float) -> list:
     return [ca.mtimes(ca.DM(A), z) - ca.DM(b - margin)]
 
 
+def _vertex_rows(A: np.ndarray, b: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """a_i . (P + σ ⊙ S/2) <= b_i - margin at the vertices σ, as rows A_P P + A_S S <= d.
+
+    Two vertices that differ only in components k where row i is (nearly) flat,
+    |a_ik| <= VERTEX_MERGE_TOL max_k |a_ik|, give (nearly) the same constraint; only the one
+    with σ_k = sign(a_ik) / 2 is written, which implies the other (S >= 0), so the rows stay
+    exactly Prop. 3. Duplicated constraints have (nearly) dependent gradients, on which
+    IPOPT's step computation fails (Error_In_Step_Computation, seen with facets e_k and with
+    normals such as (-0.11, -0.99, 1e-323)).
+    """
+    rows_P, rows_S, rhs = [], [], []
+    for a, bi in zip(A, b):
+        flat = np.abs(a) <= VERTEX_MERGE_TOL * np.max(np.abs(a))
+        choices = [(0.5 * np.sign(ak),) if fk else (-0.5, 0.5) for ak, fk in zip(a, flat)]
+        for sigma in itertools.product(*choices):
+            rows_P.append(a)
+            rows_S.append(a * np.asarray(sigma))
+            rhs.append(bi - margin)
+    return np.array(rows_P), np.array(rows_S), np.array(rhs)
+
+
 def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(pred, Ball):
         c = np.asarray(pred.center)
@@ -119,10 +145,14 @@ def _constraints(problem: Problem, x) -> list:
 
     rows = []
     for rel in problem.relations:
-        if isinstance(rel, BoxInSet):
+        if isinstance(rel, BoxInSet) and isinstance(rel.pred, Ball):
             P, S = _expr(rel.center, x), _expr(rel.size, x)
             for sigma in itertools.product((-0.5, 0.5), repeat=rel.center.dim):
                 rows += _point_rows(rel.pred, P + ca.DM(list(sigma)) * S, rel.margin)
+        elif isinstance(rel, BoxInSet):
+            P, S = _expr(rel.center, x), _expr(rel.size, x)
+            A_P, A_S, d = _vertex_rows(*_halfspaces(rel.pred), rel.margin)
+            rows += [ca.mtimes(ca.DM(A_P), P) + ca.mtimes(ca.DM(A_S), S) - ca.DM(d)]
         elif isinstance(rel, SetInBox):
             lo, hi = _bounding_box(rel.pred)
             P, S = _expr(rel.center, x), _expr(rel.size, x)
