@@ -18,6 +18,7 @@ compact rows against the paper's formulation.
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -144,7 +145,10 @@ def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     try:
         data, chain, inverse = prob.get_problem_data(cp.CLARABEL, solver_opts={})
         raw = chain.solver.solve_via_data(data, False, False, {})
-        prob.unpack_results(raw, chain, inverse)
+        with warnings.catch_warnings():
+            # "Solution may be inaccurate": reported as the status AlmostSolved instead
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            prob.unpack_results(raw, chain, inverse)
     except cp.error.SolverError as exc:
         nan = float("nan")
         return np.full(problem.num_vars, nan), {
