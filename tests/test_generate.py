@@ -209,3 +209,13 @@ def test_a_translated_or_flipped_polytope_equals_the_one_built_from_its_inequali
 
 def test_a_one_dimensional_polytope_has_its_interval_ends_as_vertices() -> None:
     assert Polytope([[1.0], [-2.0]], [3.0, 4.0]).vertices().tolist() == [[-2.0], [3.0]]
+
+
+def test_the_generate_command_writes_the_scenario_of_its_seed(tmp_path) -> None:
+    from stldecomp.cli import main
+
+    out = tmp_path / "g.yaml"
+    assert main(["generate", "--agents", "30", "--dim", "3", "--seed", "5", "--cycles", "-o", str(out)]) == 0
+    assert load_scenario(out) == generate_scenario(30, dim=3, seed=5, cycles=True)
+    assert main(["generate", "--agents", "0", "-o", str(tmp_path / "none.yaml")]) == 2
+    assert not (tmp_path / "none.yaml").exists()

@@ -137,6 +137,59 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0 if result.metrics.satisfied else 1
 
 
+# ------------------------------------------------------------------------ generate
+def _configure_generate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--agents", type=int, required=True, metavar="N", help="number of agents")
+    parser.add_argument("--dim", type=int, default=2, choices=(2, 3), help="state dimension (default 2)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--tasks", type=int, default=None, metavar="M",
+                        help="number of tasks (default: 2 per agent)")
+    parser.add_argument("--cycles", action="store_true",
+                        help="add task cycles and shared edges that exercise the conflict constraints")
+    parser.add_argument("-o", "--out", required=True, metavar="FILE", help="scenario file to write (YAML)")
+
+
+def _run_generate(args: argparse.Namespace) -> int:
+    from .generate import generate_scenario
+
+    try:
+        scenario = generate_scenario(args.agents, dim=args.dim, seed=args.seed, tasks=args.tasks,
+                                     cycles=args.cycles)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    scenario.save(args.out)
+    print(f"wrote {args.out}: {len(scenario.agents)} agents, {len(scenario.communication)} "
+          f"communication edges, {len(scenario.tasks)} tasks "
+          f"({len(scenario.tasks_to_decompose())} to decompose)")
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+def _configure_bench(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="run only the smallest case (the paper example)")
+    parser.add_argument("--out", metavar="FILE", default=None,
+                        help="JSON output (default: benchmarks/results/<machine>.json)")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    # The suite lives in the source checkout's benchmarks/ (python -m benchmarks); find it
+    # next to the package when it is not importable from the current directory.
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    if (root / "benchmarks" / "suite.py").is_file() and str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    try:
+        from benchmarks.suite import run_suite
+    except ImportError:
+        print("error: stldecomp bench runs from a source checkout (benchmarks/ not found)",
+              file=sys.stderr)
+        return 2
+    run_suite(quick=args.quick, out=args.out)
+    return 0
+
+
 #: The subcommands, in the order ``--help`` lists them.
 COMMANDS: tuple[Command, ...] = (
     Command(
@@ -166,6 +219,19 @@ COMMANDS: tuple[Command, ...] = (
         "metrics and figures (exit 0 if ψ is satisfied, 1 if not, 2 invalid)",
         _configure_simulate,
         _run_simulate,
+    ),
+    Command(
+        "generate",
+        "write a random connected scenario whose tasks are satisfiable by construction "
+        "(exit 0 written, 2 invalid arguments)",
+        _configure_generate,
+        _run_generate,
+    ),
+    Command(
+        "bench",
+        "run the benchmark suite (same as python -m benchmarks), print the table, write JSON",
+        _configure_bench,
+        _run_bench,
     ),
 )
 
