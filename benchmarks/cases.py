@@ -16,6 +16,7 @@ __all__ = [
     "PAPER_EXAMPLE",
     "BENCH_SEED",
     "IPOPT_MAX_SUBTASKS",
+    "IPOPT_SINGLE_RUN_AGENTS",
     "IPOPT_TIMEOUT",
     "CASE_TIMEOUT",
 ]
@@ -24,10 +25,15 @@ __all__ = [
 PAPER_EXAMPLE: Path = Path(__file__).resolve().parent.parent / "examples" / "paper_8_agents.yaml"
 #: Seed of every generated scenario of the suite.
 BENCH_SEED: int = 0
-#: IPOPT (through CasADi) runs only on cases with at most this many sub-tasks: building the
-#: CasADi expression graph and IPOPT's iterations grow much faster than the conic backend,
-#: and the 10,000-agent cases alone would exceed the suite's 15-minute budget.
-IPOPT_MAX_SUBTASKS: int = 3000
+#: IPOPT (through CasADi) runs only on cases with at most this many sub-tasks. With the
+#: witness constraints it needs about 35 s for the 100-agent cases (~240 sub-tasks, most of it
+#: building the CasADi graph) on the reference machine, and grows faster than linearly, so
+#: the 1,000-agent cases alone would take several minutes per run and break the suite's
+#: 15-minute budget.
+IPOPT_MAX_SUBTASKS: int = 300
+#: IPOPT on generated cases with at least this many agents gets one measured run, after a
+#: warm-up on the paper example, instead of the case's warm-up and repeats.
+IPOPT_SINGLE_RUN_AGENTS: int = 100
 #: Wall-clock limit of one IPOPT measurement (warm-up and repeats); beyond it the case is
 #: reported as timed out, not as a number.
 IPOPT_TIMEOUT: float = 240.0
@@ -60,6 +66,17 @@ class Case:
     t_end: float | None = None
     dt: float | None = None
     tags: tuple[str, ...] = field(default=())
+
+    def runs(self, backend: str) -> tuple[int, int]:
+        """(warm-up runs, measured runs) of this case on ``backend``.
+
+        IPOPT on generated cases of IPOPT_SINGLE_RUN_AGENTS agents or more gets one measured
+        run (warmed up on the paper example): one run takes about as long as the whole rest
+        of the case.
+        """
+        if backend == "ipopt" and self.agents is not None and self.agents >= IPOPT_SINGLE_RUN_AGENTS:
+            return 0, 1
+        return self.warmup, self.repeats
 
     @property
     def is_generated(self) -> bool:

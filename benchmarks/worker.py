@@ -63,15 +63,16 @@ def _measure_decompose(case: Case, backend: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     scenario = build_scenario(case)
     generate_s = time.perf_counter() - t0
-    if case.warmup == 0:
+    warmup, repeats = case.runs(backend)
+    if warmup == 0:
         from stldecomp import load_scenario
 
         _decompose_once(load_scenario(PAPER_EXAMPLE), Case("warmup", "decompose"), backend)
     baseline = peak_rss_mib()
-    for _ in range(case.warmup):
+    for _ in range(warmup):
         _decompose_once(scenario, case, backend)
     samples, d = [], None
-    for _ in range(case.repeats):
+    for _ in range(repeats):
         sample, d = _decompose_once(scenario, case, backend)
         samples.append(sample)
     assert d is not None
@@ -94,6 +95,12 @@ def _measure_decompose(case: Case, backend: str) -> dict[str, Any]:
 
 
 def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
+    """The closed loop of :func:`stldecomp.simulate` on the decomposed scenario.
+
+    The decomposition is made once, outside the timing. The rate compared with the target is
+    the simulator's own agent-QP steps per second of the control loop; the wall-clock rate of
+    the whole call (with the robustness evaluation of ψ and ψ̄) is reported next to it.
+    """
     import stldecomp
     from stldecomp import decompose
 
@@ -105,23 +112,29 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
     result = None
     for run in range(case.warmup + case.repeats):
         t0 = time.perf_counter()
-        result = stldecomp.simulate(d.scenario, **kwargs)
+        result = stldecomp.simulate(scenario, decomposition=d, quiet=True, **kwargs)
         wall = time.perf_counter() - t0
         if run >= case.warmup:
-            samples.append({"wall": wall})
+            m = result.metrics
+            samples.append({"wall": wall, "control": float(m.control_time),
+                            "agent_qp_steps_per_s": float(m.agent_steps_per_second)})
     assert result is not None
-    steps = len(result.trajectory.times) - 1
-    agents = len(scenario.agents)
+    m = result.metrics
     wall = statistics.median(s["wall"] for s in samples)
-    metrics = getattr(result, "metrics", {}) or {}
     return {
         "samples": samples,
-        "median": {"wall": wall},
-        "steps": steps,
-        "agents": agents,
-        "agent_qp_steps": steps * agents,
-        "agent_qp_steps_per_s": steps * agents / wall if wall > 0 else float("inf"),
-        "robustness": _plain(metrics.get("robustness")) if isinstance(metrics, dict) else None,
+        "median": {"wall": wall, "control": statistics.median(s["control"] for s in samples)},
+        "steps": int(m.steps),
+        "dt": float(m.dt),
+        "t_end": float(m.t_end),
+        "agents": len(scenario.agents),
+        "agent_qp_steps": int(m.agent_steps),
+        "agent_qp_steps_per_s": statistics.median(s["agent_qp_steps_per_s"] for s in samples),
+        "agent_qp_steps_per_s_wall": m.agent_steps / wall if wall > 0 else None,
+        "rho_psi": float(m.rho_psi),
+        "max_slack": float(m.max_slack),
+        "slack_steps": int(m.slack_steps),
+        "qp_failures": int(m.qp_failures),
         "tasks": len(scenario.tasks),
         "subtasks": len(d.subtasks),
         "baseline_rss_mib": baseline,
