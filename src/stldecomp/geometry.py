@@ -40,15 +40,15 @@ from .conic import ConicProgram
 from .predicates import Ball, Box, Polytope, Predicate
 
 __all__ = [
+    "GEOMETRY_TOL",
     "Aff",
-    "add_point_in",
     "add_box_in",
+    "add_point_in",
     "add_set_in_box",
     "bounding_box",
-    "intersects",
-    "intersection_depth",
     "inner_box",
-    "GEOMETRY_TOL",
+    "intersection_depth",
+    "intersects",
 ]
 
 #: Two sets whose deepest common point has depth below -GEOMETRY_TOL are disjoint.
@@ -120,7 +120,7 @@ class Aff:
 
 
 
-def _margin_terms(margin: float | int | None, margin_var: int | None, m: int):
+def _margin_terms(margin: float | None, margin_var: int | None, m: int):
     """COO extras for '+ δ' on m rows: a constant or a variable δ."""
     if margin_var is None:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), float(margin or 0.0)
@@ -213,15 +213,7 @@ def add_le_aff(prog: ConicProgram, z: Aff, d: ArrayLike, tag: str = "") -> None:
 
 def bounding_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """The smallest axis-aligned box (lower, upper) containing B; None if B is unbounded."""
-    if isinstance(pred, Ball):
-        c = np.asarray(pred.center)
-        return c - pred.radius, c + pred.radius
-    if isinstance(pred, Box):
-        return pred.lower, pred.upper
-    verts = pred.vertices()
-    if verts is None:
-        return None
-    return verts.min(axis=0), verts.max(axis=0)
+    return pred.bounds()
 
 
 def add_set_in_box(prog: ConicProgram, pred: Predicate, center: Aff, size: Aff, tag: str = "") -> None:

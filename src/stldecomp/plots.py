@@ -416,17 +416,6 @@ def plot_graphs(original: Scenario, decomposed: Scenario, path: str | os.PathLik
 Limits = tuple[tuple[float, float], tuple[float, float]]
 
 
-def _predicate_bounds(predicate: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """The bounding box (lower, upper) of a bounded set B, None for an unbounded one."""
-    if isinstance(predicate, Ball):
-        c = np.asarray(predicate.center)
-        return c - predicate.radius, c + predicate.radius
-    if isinstance(predicate, Box):
-        return predicate.lower, predicate.upper
-    vertices = predicate.vertices()
-    if vertices is None:
-        return None
-    return vertices.min(axis=0), vertices.max(axis=0)
 
 
 def _reference_point(predicate: Predicate) -> NDArray[np.float64]:
@@ -698,7 +687,7 @@ def _view_limits(points: NDArray[np.float64], placed: Iterable[_Placed]) -> Limi
     lo = points.min(axis=0)
     hi = points.max(axis=0)
     for item in placed:
-        bounds = _predicate_bounds(item.predicate)
+        bounds = item.predicate.bounds()
         if bounds is None:
             continue
         b_lo = _planar(bounds[0] + item.offset)
@@ -757,7 +746,7 @@ def _draw_placed(ax: Axes, item: _Placed, colors: dict[AgentId, Any], limits: Li
 def _covers_view(predicate: Predicate, offset: NDArray[np.float64], limits: Limits) -> bool:
     """Whether the projection of an unbounded set covers the whole view."""
     hs = _halfspaces(predicate)
-    if hs is None or _predicate_bounds(predicate) is not None:
+    if hs is None or predicate.bounds() is not None:
         return False
     A, b = hs
     visible = _polygon_2d(A, b + A @ offset, limits, margin=0.0)
@@ -774,7 +763,7 @@ def _label_point(predicate: Predicate, offset: NDArray[np.float64],
     """Where a set's label goes, and the direction it extends to from there: just above a
     bounded set; for an unbounded one, the corner of its visible part nearest the middle of
     the view (x >= 5 ∧ y <= -5 is labelled at (5, -5)), extending into the set."""
-    bounds = _predicate_bounds(predicate)
+    bounds = predicate.bounds()
     if bounds is not None:
         lo, hi = _planar(bounds[0] + offset), _planar(bounds[1] + offset)
         return np.array([(lo[0] + hi[0]) / 2.0, hi[1]]), np.array([0.0, 1.0])

@@ -29,19 +29,19 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    "Predicate",
+    "CONTAINMENT_TOL",
     "Ball",
     "Box",
     "Polytope",
+    "Predicate",
     "box_vertices",
-    "CONTAINMENT_TOL",
 ]
 
 #: Tolerance used by :meth:`Predicate.contains_box` and friends when no tolerance is given.
@@ -112,6 +112,13 @@ class Predicate(ABC):
         """Whether points ``z`` lie in B, that is h(z) >= -tol."""
         return self.h(z) >= -tol
 
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The smallest axis-aligned box (lower, upper) containing B; None if B is unbounded."""
+        verts = self.vertices()
+        if verts is None:
+            return None
+        return verts.min(axis=0), verts.max(axis=0)
+
     def contains_box(self, box: Box, tol: float = CONTAINMENT_TOL) -> bool:
         """Whether the hyper-rectangle ``box`` lies inside B (Prop. 3: check its 2^n vertices).
 
@@ -161,6 +168,9 @@ class Ball(Predicate):
 
     def flip(self) -> Ball:
         return Ball(tuple(-c for c in self.center), self.radius)
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self._c - self.radius, self._c + self.radius
 
     def vertices(self) -> None:
         return None
@@ -231,6 +241,9 @@ class Box(Predicate):
 
     def vertices(self) -> NDArray[np.float64]:
         return box_vertices(self._p, np.asarray(self.size))
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self.lower, self.upper
 
     @property
     def is_bounded(self) -> bool:

@@ -69,7 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .predicates import Predicate
-from .tasks import AgentId, Always, Task
+from .tasks import AgentId, Always, Task, check_interval
 
 __all__ = [
     "TIME_TOL",
@@ -299,15 +299,6 @@ def _reduce_ranges(values: Array, lo: Index, hi: Index, op: np.ufunc) -> Array:
     return _RangeTable(values, op, max_len).query(lo, hi)
 
 
-def _interval(a: float, b: float) -> tuple[float, float]:
-    a, b = float(a), float(b)
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise ValueError(f"interval end points must be finite, got [{a}, {b}]")
-    if a < 0:
-        raise ValueError(f"interval start must be >= 0, got {a}")
-    if a > b:
-        raise ValueError(f"interval start must not exceed its end, got [{a}, {b}]")
-    return a, b
 
 
 # ----------------------------------------------------------------------------- formulas
@@ -523,7 +514,7 @@ class _Temporal(Formula):
     b: float
 
     def _check_interval(self) -> None:
-        a, b = _interval(self.a, self.b)
+        a, b = check_interval(self.a, self.b)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
 

@@ -20,20 +20,29 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
-from typing import Union
 
 from .predicates import Predicate
 
-__all__ = ["AgentId", "Always", "Eventually", "TemporalOperator", "Task", "end_points", "TIME_EPS"]
+__all__ = [
+    "TIME_EPS",
+    "AgentId",
+    "Always",
+    "Eventually",
+    "Task",
+    "TemporalOperator",
+    "check_interval",
+    "end_points",
+]
 
 #: Two instants closer than this are the same instant (for interval end points).
 TIME_EPS: float = 1e-9
 
 #: Agents are named by integers or strings, as in scenario files.
-AgentId = Union[int, str]
+AgentId = int | str
 
 
-def _interval(a: float, b: float) -> tuple[float, float]:
+def check_interval(a: float, b: float) -> tuple[float, float]:
+    """[a, b] as floats, or ValueError unless 0 <= a <= b < inf (the intervals of eq. 2)."""
     a, b = float(a), float(b)
     if not (math.isfinite(a) and math.isfinite(b)):
         raise ValueError(f"interval end points must be finite, got [{a}, {b}]")
@@ -52,7 +61,7 @@ class Always:
     b: float
 
     def __post_init__(self) -> None:
-        a, b = _interval(self.a, self.b)
+        a, b = check_interval(self.a, self.b)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
 
@@ -78,7 +87,7 @@ class Eventually:
     at: float | None = None
 
     def __post_init__(self) -> None:
-        a, b = _interval(self.a, self.b)
+        a, b = check_interval(self.a, self.b)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
         if self.at is not None:
@@ -105,7 +114,7 @@ class Eventually:
         return self.b if self.at is None else self.at
 
 
-TemporalOperator = Union[Always, Eventually]
+TemporalOperator = Always | Eventually
 
 
 @dataclass(frozen=True)
