@@ -5,7 +5,8 @@ The program is the smooth nonlinear program
     minimise   Σ_k 1 / Π_i ν_k[i]                                         (eq. 12a)
     subject to ||v - c||² <= (r - δ)²   at every vertex v of H(P, S), for a ball,
                A v <= b - δ             at every vertex v of H(P, S), for {A z <= b}  (Prop. 3;
-                                        a row's (nearly) equal values once, see _vertex_rows)
+                                        one row per facet direction, a row's (nearly)
+                                        equal values once: _distinct_rows, _vertex_rows)
                and the other relations of :mod:`~.problem` (bounding box, points), linear
                or squared-norm, as in :mod:`~.cvxpy_backend`;
                ν >= NU_LOWER_BOUND.
@@ -35,7 +36,7 @@ from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
+__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
 
 #: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
 #: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
@@ -59,6 +60,9 @@ IPOPT_TOL: float = 1e-10
 #: Components of a facet normal below this fraction of its largest one count as flat: the
 #: vertices that differ only there are written once, at the one that implies the others.
 VERTEX_MERGE_TOL: float = 1e-3
+
+#: Facet normals that agree to this many decimals (after normalising) count as one direction.
+ROW_DIRECTION_DECIMALS: int = 12
 
 #: Options passed to ``casadi.nlpsol``: no output, IPOPT's own timing recorded. IPOPT's own
 #: gradient-based scaling is off: the objective is already scaled to about 1 at the optimum
@@ -96,18 +100,38 @@ def _halfspaces(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
     raise TypeError(f"unsupported predicate {type(pred).__name__}")
 
 
+def _distinct_rows(pred: Predicate, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rows a_i z <= b_i - margin of {A z <= b} with one row per facet direction.
+
+    Rows with the same direction (up to ``ROW_DIRECTION_DECIMALS``) give dependent
+    constraint gradients, on which IPOPT fails; of each such group only the tightest row
+    (smallest (b_i - margin) / ||a_i||) is kept, so the set is the same.
+    """
+    A, b = _halfspaces(pred)
+    norms = np.linalg.norm(A, axis=1)
+    offsets = (b - margin) / norms
+    keys = np.round(A / norms[:, None], ROW_DIRECTION_DECIMALS)
+    best: dict[bytes, int] = {}
+    for i, key in enumerate(keys):
+        k = key.tobytes()
+        if k not in best or offsets[i] < offsets[best[k]]:
+            best[k] = i
+    keep = np.array(sorted(best.values()))
+    return A[keep], b[keep] - margin
+
+
 def _point_rows(pred: Predicate, z, margin: float) -> list:
     """Expressions g(z) <= 0 meaning h(z) >= margin."""
     import casadi as ca
 
     if isinstance(pred, Ball):
         return [ca.sumsqr(z - ca.DM(pred.center)) - (pred.radius - margin) ** 2]
-    A, b = _halfspaces(pred)
-    return [ca.mtimes(ca.DM(A), z) - ca.DM(b - margin)]
+    A, d = _distinct_rows(pred, margin)
+    return [ca.mtimes(ca.DM(A), z) - ca.DM(d)]
 
 
-def _vertex_rows(A: np.ndarray, b: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """a_i . (P + σ ⊙ S/2) <= b_i - margin at the vertices σ, as rows A_P P + A_S S <= d.
+def _vertex_rows(A: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """a_i . (P + σ ⊙ S/2) <= d_i at the vertices σ, as rows A_P P + A_S S <= d.
 
     Two vertices that differ only in components k where row i is (nearly) flat,
     |a_ik| <= VERTEX_MERGE_TOL max_k |a_ik|, give (nearly) the same constraint; only the one
@@ -117,13 +141,13 @@ def _vertex_rows(A: np.ndarray, b: np.ndarray, margin: float) -> tuple[np.ndarra
     normals such as (-0.11, -0.99, 1e-323)).
     """
     rows_P, rows_S, rhs = [], [], []
-    for a, bi in zip(A, b):
+    for a, di in zip(A, d):
         flat = np.abs(a) <= VERTEX_MERGE_TOL * np.max(np.abs(a))
         choices = [(0.5 * np.sign(ak),) if fk else (-0.5, 0.5) for ak, fk in zip(a, flat)]
         for sigma in itertools.product(*choices):
             rows_P.append(a)
             rows_S.append(a * np.asarray(sigma))
-            rhs.append(bi - margin)
+            rhs.append(di)
     return np.array(rows_P), np.array(rows_S), np.array(rhs)
 
 
@@ -151,7 +175,7 @@ def _constraints(problem: Problem, x) -> list:
                 rows += _point_rows(rel.pred, P + ca.DM(list(sigma)) * S, rel.margin)
         elif isinstance(rel, BoxInSet):
             P, S = _expr(rel.center, x), _expr(rel.size, x)
-            A_P, A_S, d = _vertex_rows(*_halfspaces(rel.pred), rel.margin)
+            A_P, A_S, d = _vertex_rows(*_distinct_rows(rel.pred, rel.margin))
             rows += [ca.mtimes(ca.DM(A_P), P) + ca.mtimes(ca.DM(A_S), S) - ca.DM(d)]
         elif isinstance(rel, SetInBox):
             lo, hi = _bounding_box(rel.pred)
