@@ -79,7 +79,8 @@ TARGETS: dict[str, Target] = {
     "memory_10000_2d": Target("10,000 agents 2-D, peak RSS", 4096.0, "MiB"),
     "memory_10000_3d": Target("10,000 agents 3-D, peak RSS", 4096.0, "MiB"),
     # "close to linearly": an exponent of at most 1.2 on the series of >= 100 agents.
-    "exponent": Target("cost vs sub-tasks, fitted exponent (>= 100 agents)", 1.2, ""),
+    "exponent_2d": Target("total time vs sub-tasks, fitted exponent, 2-D (>= 100 agents)", 1.2, ""),
+    "exponent_3d": Target("total time vs sub-tasks, fitted exponent, 3-D (>= 100 agents)", 1.2, ""),
     "simulation": Target("simulation of the 100-agent scenario, agent-QP steps per second",
                          100_000.0, "1/s", upper=False),
     "cli_help": Target("`stldecomp --help`, whole process", 0.5, "s"),
@@ -146,6 +147,14 @@ def default_output(machine: dict[str, Any] | None = None) -> Path:
     slug = re.sub(r"\(r\)|\(tm\)|cpu|@.*$", "", str(info["cpu_model"]).lower())
     slug = re.sub(r"[^a-z0-9]+", "-", slug).strip("-") or "machine"
     return RESULTS_DIR / f"{slug}-{info['cores']}cores.json"
+
+
+def _load() -> list[float] | None:
+    """The 1, 5 and 15-minute load averages: other work on the machine skews the timings."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:  # pragma: no cover - not available
+        return None
 
 
 # ------------------------------------------------------------------------- running
@@ -241,22 +250,42 @@ def _ok(record: dict[str, Any], backend: str = "clarabel") -> dict[str, Any] | N
     return result if result and result.get("ok") else None
 
 
-def _series(records: Sequence[dict[str, Any]], min_agents: int) -> list[tuple[float, float]]:
+def _series(records: Sequence[dict[str, Any]], min_agents: int, dim: int | None = None,
+            phase: str = "total") -> list[tuple[float, float]]:
+    """(sub-tasks, median seconds) of the generated scaling cases on the default backend.
+
+    ``phase`` is ``total``, ``solver`` (Clarabel's own solve time) or ``rest`` (total minus
+    the solver: building, assembling, shrinking and verifying, all in Python).
+    """
     pts = []
     for rec in records:
         case = rec["case"]
         res = _ok(rec)
-        if (case["kind"] == "decompose" and case["agents"] and case["agents"] >= min_agents
+        if not (case["kind"] == "decompose" and case["agents"] and case["agents"] >= min_agents
                 and not case["cycles"] and res and res.get("subtasks")):
-            pts.append((float(res["subtasks"]), float(res["median"]["total"])))
+            continue
+        if dim is not None and case["dim"] != dim:
+            continue
+        m = res["median"]
+        value = m["total"] - m["solver"] if phase == "rest" else m[phase]
+        pts.append((float(res["subtasks"]), float(value)))
     return pts
 
 
 def fits(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The exponent of total time vs number of sub-tasks, over >= FIT_MIN_AGENTS and all sizes."""
-    return {"large": fit_exponent(_series(records, FIT_MIN_AGENTS)),
-            "all": fit_exponent(_series(records, 1)),
-            "min_agents_large": FIT_MIN_AGENTS}
+    """Exponents of time vs number of sub-tasks on the generated series (>= FIT_MIN_AGENTS).
+
+    ``2d``/``3d``: total time per dimension (the targets); ``all``: both dimensions and all
+    sizes; ``solver_2d``/``solver_3d`` and ``rest_2d``/``rest_3d``: the solver's own time and
+    everything else, which shows where any growth faster than linear comes from.
+    """
+    out: dict[str, Any] = {"min_agents_large": FIT_MIN_AGENTS}
+    for dim in (2, 3):
+        out[f"{dim}d"] = fit_exponent(_series(records, FIT_MIN_AGENTS, dim))
+        out[f"solver_{dim}d"] = fit_exponent(_series(records, FIT_MIN_AGENTS, dim, "solver"))
+        out[f"rest_{dim}d"] = fit_exponent(_series(records, FIT_MIN_AGENTS, dim, "rest"))
+    out["all"] = fit_exponent(_series(records, 1))
+    return out
 
 
 def _find(records: Sequence[dict[str, Any]], name: str) -> dict[str, Any] | None:
@@ -281,8 +310,9 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
             measured[f"total_{n}_{dim}d"] = res["median"]["total"] if res else None
             if n == 10000:
                 measured[f"memory_{n}_{dim}d"] = res["peak_rss_mib"] if res else None
-    if fit.get("large", {}).get("exponent") is not None:
-        measured["exponent"] = fit["large"]["exponent"]
+    for dim in (2, 3):
+        if fit.get(f"{dim}d", {}).get("exponent") is not None:
+            measured[f"exponent_{dim}d"] = fit[f"{dim}d"]["exponent"]
     sim = _find(records, "simulate-generated-100-2d")
     if sim is not None:
         res = _ok(sim)
@@ -329,7 +359,10 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
         for backend, res in rec["backends"].items():
             agents = str(case["agents"] or 8)
             if not res.get("ok"):
-                rows.append((case["name"], backend, agents, "-", "", "", "", "", "", res.get("error", "")[:60], ""))
+                why = res.get("error", "failed")
+                if res.get("skipped"):
+                    why = "skipped: " + why.split(";")[0].removeprefix("skipped: ")
+                rows.append((case["name"], backend, agents, "-", "", "", "", "", "", why[:48], ""))
                 continue
             if case["kind"] == "simulate":
                 rows.append((case["name"], backend, agents, str(res.get("subtasks", "-")), "-", "-", "-",
@@ -359,15 +392,18 @@ def format_targets(targets: Sequence[dict[str, Any]]) -> str:
 
 
 def format_fit(fit: dict[str, Any]) -> str:
+    labels = [(f"{d}d", f"{d}-D total, >= {fit['min_agents_large']} agents") for d in (2, 3)]
+    labels += [(f"solver_{d}d", f"{d}-D Clarabel's solve alone") for d in (2, 3)]
+    labels += [(f"rest_{d}d", f"{d}-D everything but the solver") for d in (2, 3)]
+    labels.append(("all", "total, both dimensions, all sizes"))
     parts = []
-    for key, label in (("large", f">= {fit['min_agents_large']} agents"), ("all", "all sizes")):
-        f = fit[key]
+    for key, label in labels:
+        f = fit.get(key, {})
         if f.get("exponent") is None:
             parts.append(f"  {label}: not enough points")
         else:
-            parts.append(f"  {label}: total time ~ {f['coefficient']:.3g} * K^{f['exponent']:.3f} s "
-                         f"over {len(f['points'])} cases (K = sub-tasks; rms log residual "
-                         f"{f['rms_log_residual']:.2f})")
+            parts.append(f"  {label}: ~ {f['coefficient']:.3g} * K^{f['exponent']:.2f} s over "
+                         f"{len(f['points'])} cases (rms log residual {f['rms_log_residual']:.2f})")
     return "\n".join(parts)
 
 
@@ -408,7 +444,9 @@ def run_suite(
     records = []
     for case in chosen:
         start = time.perf_counter()
+        load_before = _load()
         rec = run_case(case)
+        rec["load_average"] = {"before": load_before, "after": _load()}
         records.append(rec)
         states = ", ".join(f"{b}: {'ok' if r.get('ok') else r.get('error', 'failed')[:70]}"
                            for b, r in rec.get("backends", {}).items()) or "ok"
@@ -424,6 +462,8 @@ def run_suite(
             "timings": "seconds; medians over the measured repeats, warm-up runs excluded; "
                        "build/solve/result/verify/total as in Decomposition.timings, wall around "
                        "the decompose call",
+            "load_average": "os.getloadavg() before and after each case; values above the "
+                            "number of cores mean other processes competed for the CPU",
             "memory": "peak resident set size (resource ru_maxrss) of a fresh process per case "
                       "and backend, interpreter and libraries included (baseline_rss_mib)",
             "ipopt": f"run where a case has at most {IPOPT_MAX_SUBTASKS} sub-tasks, with a "
@@ -438,7 +478,7 @@ def run_suite(
     echo("")
     echo(format_table(records))
     echo("")
-    echo("Growth of the total time with the number of sub-tasks K (log-log least squares):")
+    echo("Growth of the time with the number of sub-tasks K (log-log least squares):")
     echo(format_fit(fit))
     echo("")
     echo("Targets (issue 5):")
