@@ -37,7 +37,7 @@ import numpy as np
 from .conic import ConicProgram
 from .geometry import Aff, add_point_in
 from .scenario import Scenario
-from .tasks import AgentId, Task, end_points
+from .tasks import TIME_EPS, AgentId, Task, end_points
 
 __all__ = ["Satisfiability", "joint_satisfiability", "certify", "SATISFIABILITY_TOL", "DEPTH_CAP"]
 
@@ -125,7 +125,9 @@ def _link_in_time(prog: ConicProgram, w: dict, times: Sequence[float], scenario:
 
 def _exact_depth(tasks_at: dict[float, list[Task]], witness: dict) -> float:
     """min over instants and active tasks of h at the witness; -inf if the witness lacks one."""
-    depth = np.inf
+    # The relative states of each task at all its instants are gathered first, so that h is
+    # evaluated once per task on all of them (the same values as point by point).
+    points: dict[int, tuple[Task, list[np.ndarray]]] = {}
     for t, tasks in tasks_at.items():
         pos = witness.get(t)
         if pos is None:
@@ -136,7 +138,10 @@ def _exact_depth(tasks_at: dict[float, list[Task]], witness: dict) -> float:
             z = np.asarray(pos[task.agents[0]])
             if task.edge is not None:
                 z = np.asarray(pos[task.edge[1]]) - z
-            depth = min(depth, float(task.predicate.h(z)))
+            points.setdefault(id(task), (task, []))[1].append(z)
+    depth = np.inf
+    for task, zs in points.values():
+        depth = min(depth, float(np.min(task.predicate.h(np.stack(zs)))))
     return float(depth)
 
 
@@ -148,19 +153,31 @@ def _speed_ok(scenario: Scenario, witness: dict) -> bool:
     if scenario.max_speed is None:
         return True
     v = scenario.max_speed
-    last: dict[AgentId, tuple[float, np.ndarray]] = {a: (0.0, np.asarray(x)) for a, x in scenario.agents.items()}
+    tracks: dict[AgentId, tuple[list[float], list[object]]] = {
+        a: ([0.0], [x]) for a, x in scenario.agents.items()}
     for t in sorted(witness):
         for agent, pos in witness[t].items():
-            t0, p0 = last[agent]
-            if np.max(np.abs(np.asarray(pos) - p0)) > v * (t - t0):
+            times, positions = tracks[agent]
+            times.append(t)
+            positions.append(pos)
+    # Each agent's consecutive witness positions (from x(0)) at most v * Δt apart, inf-norm.
+    for times, positions in tracks.values():
+        if len(times) > 1:
+            p = np.asarray(positions, dtype=float)
+            dt = np.diff(np.asarray(times))
+            if np.any(np.max(np.abs(p[1:] - p[:-1]), axis=1) > v * dt):
                 return False
-            last[agent] = (t, np.asarray(pos))
     return True
 
 
 def _tasks_at(scenario: Scenario) -> dict[float, list[Task]]:
     tasks = list(scenario.tasks)
-    at = {t: [task for task in tasks if task.is_active_at(t)] for t in end_points(tasks)}
+    spans = np.asarray([task.active_interval for task in tasks], dtype=float).reshape(-1, 2)
+    at = {}
+    for t in end_points(tasks):
+        # Task.is_active_at, for all tasks at once
+        active = np.flatnonzero((spans[:, 0] - TIME_EPS <= t) & (t <= spans[:, 1] + TIME_EPS))
+        at[t] = [tasks[k] for k in active]
     return {t: ts for t, ts in at.items() if ts}
 
 
