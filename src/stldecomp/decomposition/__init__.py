@@ -104,8 +104,10 @@ def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
         chain = problem.chain(parent)
         factor = 0.0
         for attempt in range(SHRINK_TRIES + 1):
-            sized = {st.id: Box(boxes[st.id].center, np.asarray(boxes[st.id].size) * (1.0 - factor))
-                     for st in chain}
+            # Unshrunk boxes are the solver's boxes themselves (no copies on the common path).
+            sized = ({st.id: boxes[st.id] for st in chain} if factor == 0.0 else
+                     {st.id: Box(boxes[st.id].center, np.asarray(boxes[st.id].size) * (1.0 - factor))
+                      for st in chain})
             total = sized[chain[0].id]
             for st in chain[1:]:
                 total = total.minkowski_sum(sized[st.id])

@@ -148,7 +148,7 @@ def add_witness_constraints(problem: Problem, margin: float = WITNESS_MARGIN) ->
             first = w(k, agents[0])
             if len(agents) == 2:
                 # z = w_k[j] - w_k[i], as Aff.var(w_j) + (-Aff.var(w_i))
-                z = Aff(np.stack([w(k, agents[1]), first], axis=1), pair, zero)
+                z = Aff(np.array((w(k, agents[1]), first)).T, pair, zero)
             else:
                 z = Aff(first[:, None], ones, zero)
             if isinstance(obj, Task):
