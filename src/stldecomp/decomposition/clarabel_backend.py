@@ -168,9 +168,21 @@ def _stack(affs: Sequence[Aff]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if k:
             idx = np.asarray(members)
             cols[idx, :, :k] = np.stack([affs[r].cols for r in members])
-            vals[idx, :, :k] = np.stack([affs[r].vals for r in members])
-    const = np.stack([a.const for a in affs])
+            vals[idx, :, :k] = _same_or_stacked([affs[r].vals for r in members])
+    const = np.empty((len(affs), n))
+    const[:] = _same_or_stacked([a.const for a in affs])
     return cols, vals, const
+
+
+def _same_or_stacked(arrays: list[np.ndarray]) -> np.ndarray:
+    """The arrays stacked, or the one array when all are the same object (broadcast later).
+
+    Witness relations share their coefficient and constant arrays; not copying them one by
+    one saves most of the stacking time on large programs."""
+    first = arrays[0]
+    if all(a is first for a in arrays):
+        return first
+    return np.stack(arrays)
 
 
 def _add_rows_le(prog: ConicProgram, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray, tag: str) -> None:
