@@ -345,8 +345,11 @@ def _ms(seconds: float | None) -> str:
 
 
 def format_table(records: Sequence[dict[str, Any]]) -> str:
-    """The results as a plain-text table (times in ms, medians; memory is peak RSS)."""
-    head = ("case", "backend", "agents", "sub-tasks", "build", "solve", "verify", "total",
+    """The results as a plain-text table (times in ms, medians; memory is peak RSS).
+
+    ``total`` is the wall-clock build + solve + verify of ``Decomposition.timings``; ``cpu``
+    the CPU time of the whole ``decompose`` call (close to ``total`` on an idle machine)."""
+    head = ("case", "backend", "agents", "sub-tasks", "build", "solve", "verify", "total", "cpu",
             "peak MiB", "objective", "ipopt/default")
     rows = [head]
     for rec in records:
@@ -354,7 +357,7 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
         if case["kind"] == "cli":
             cli = rec["cli"]
             rows.append((case["name"], "process", "-", "-", "-", "-", "-", _ms(cli["median"]["wall"]),
-                         "-", f"exit {cli['exit_code']}", "-"))
+                         "-", "-", f"exit {cli['exit_code']}", "-"))
             continue
         for backend, res in rec["backends"].items():
             agents = str(case["agents"] or 8)
@@ -362,17 +365,18 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
                 why = res.get("error", "failed")
                 if res.get("skipped"):
                     why = "skipped: " + why.split(";")[0].removeprefix("skipped: ")
-                rows.append((case["name"], backend, agents, "-", "", "", "", "", "", why[:48], ""))
+                rows.append((case["name"], backend, agents, "-", "", "", "", "", "", "", why[:48], ""))
                 continue
             if case["kind"] == "simulate":
                 rows.append((case["name"], backend, agents, str(res.get("subtasks", "-")), "-", "-", "-",
-                             _ms(res["median"]["wall"]), f"{res['peak_rss_mib']:.0f}",
+                             _ms(res["median"]["wall"]), "-", f"{res['peak_rss_mib']:.0f}",
                              f"{res['agent_qp_steps_per_s']:.0f} agent-QP steps/s", "-"))
                 continue
             m = res["median"]
             ratio = rec.get("ratio", {}).get("total") if backend == "ipopt" else None
             rows.append((case["name"], backend, agents, str(res["subtasks"]), _ms(m["build"]),
-                         _ms(m["solve"]), _ms(m["verify"]), _ms(m["total"]), f"{res['peak_rss_mib']:.0f}",
+                         _ms(m["solve"]), _ms(m["verify"]), _ms(m["total"]), _ms(m.get("cpu")),
+                         f"{res['peak_rss_mib']:.0f}",
                          f"{res['objective']:.6g}", f"{ratio:.1f}" if ratio else "-"))
     widths = [max(len(r[k]) for r in rows) for k in range(len(head))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]

@@ -24,7 +24,7 @@ from .cases import BENCH_SEED, PAPER_EXAMPLE, Case
 __all__ = ["measure", "build_scenario", "peak_rss_mib"]
 
 #: The phases reported for a decomposition, as in ``Decomposition.timings``.
-PHASES: tuple[str, ...] = ("build", "solve", "result", "verify", "total", "solver", "wall")
+PHASES: tuple[str, ...] = ("build", "solve", "result", "verify", "total", "solver", "wall", "cpu")
 
 
 def peak_rss_mib() -> float:
@@ -46,11 +46,12 @@ def build_scenario(case: Case):  # noqa: ANN201 - Scenario, imported lazily
 def _decompose_once(scenario, case: Case, backend: str) -> tuple[dict[str, float], Any]:  # noqa: ANN001
     from stldecomp import decompose
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     d = decompose(scenario, backend=backend, conflicts=case.conflicts)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sample = {k: float(v) for k, v in d.timings.items()}
     sample["wall"] = wall
+    sample["cpu"] = cpu  # CPU time of this process: less sensitive to other load than wall time
     return sample, d
 
 
