@@ -40,6 +40,7 @@ __all__ = [
     "fit_exponent",
     "evaluate_targets",
     "format_table",
+    "markdown_report",
     "default_output",
     "Target",
     "TARGETS",
@@ -409,6 +410,65 @@ def format_fit(fit: dict[str, Any]) -> str:
             parts.append(f"  {label}: ~ {f['coefficient']:.3g} * K^{f['exponent']:.2f} s over "
                          f"{len(f['points'])} cases (rms log residual {f['rms_log_residual']:.2f})")
     return "\n".join(parts)
+
+
+def _md_ms(seconds: float | None) -> str:
+    if seconds is None:
+        return "–"
+    return f"{1000 * seconds:.1f}" if seconds < 1 else f"{seconds:.2f} s"
+
+
+def markdown_report(report: dict[str, Any]) -> str:
+    """The measured table, the fitted exponents and the targets of a report, as Markdown.
+
+    Times are medians; build/solve/verify/total in ms (s where marked), as in
+    ``Decomposition.timings``; memory is the peak RSS of the measuring process.
+    """
+    m = report["machine"]
+    lines = [f"Measured on {m['cpu_model']}, {m['usable_cores']} cores, {m['memory_gib']} GiB, "
+             f"Python {m['python']}, Clarabel {m['libraries'].get('clarabel')}, "
+             f"CasADi {m['libraries'].get('casadi')}; commit {m.get('git_commit')}, "
+             f"{report['created']}; the whole run took {report['wall_s'] / 60:.1f} min.", "",
+             "| case | backend | agents | sub-tasks | build | solve | verify | total | CPU | peak RSS MiB "
+             "| objective | IPOPT / default |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for rec in report["cases"]:
+        case = rec["case"]
+        name = case["name"]
+        if case["kind"] == "cli":
+            cli = rec["cli"]
+            lines.append(f"| `stldecomp {' '.join(case['argv'][:1])}` | process | | | | | | "
+                         f"{_md_ms(cli['median']['wall'])} | | | exit {cli['exit_code']} | |")
+            continue
+        for backend, res in rec["backends"].items():
+            agents = case["agents"] or 8
+            if not res.get("ok"):
+                why = res.get("error", "failed").split(";")[0]
+                lines.append(f"| {name} | {backend} | {agents} | | | | | | | | {why} | |")
+                continue
+            if case["kind"] == "simulate":
+                lines.append(f"| {name} | {backend} | {agents} | {res.get('subtasks')} | | | | "
+                             f"{_md_ms(res['median']['wall'])} | | {res['peak_rss_mib']:.0f} | "
+                             f"{res['agent_qp_steps_per_s']:,.0f} agent-QP steps/s (ρ(ψ) = "
+                             f"{res['rho_psi']:.3g}, max slack {res['max_slack']:.3g}) | |")
+                continue
+            med = res["median"]
+            ratio = rec.get("ratio", {}).get("total") if backend == "ipopt" else None
+            lines.append(
+                f"| {name} | {backend} | {agents} | {res['subtasks']} | {_md_ms(med['build'])} | "
+                f"{_md_ms(med['solve'])} | {_md_ms(med['verify'])} | **{_md_ms(med['total'])}** | "
+                f"{_md_ms(med.get('cpu'))} | {res['peak_rss_mib']:.0f} | {res['objective']:.6g} | "
+                f"{f'{ratio:.1f}×' if ratio else ''} |")
+    lines += ["", "Fitted exponents k of time ≈ c·K^k against the number of sub-tasks K "
+              "(log-log least squares):", ""]
+    lines += ["- " + line.strip() for line in format_fit(report["fit"]).splitlines()]
+    lines += ["", "| target | bound | measured | verdict |", "|---|---:|---:|---|"]
+    for t in report["targets"]:
+        sign = "≤" if t["upper"] else "≥"
+        value = "–" if t["measured"] is None else f"{t['measured']:.4g}"
+        lines.append(f"| {t['name']} | {sign} {t['bound']:g} {t['unit']} | {value} {t['unit']} | "
+                     f"{'met' if t['met'] else t['verdict']} |")
+    return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------- main
