@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 from stldecomp import (
     Always,
     Ball,
+    Box,
+    Eventually,
     InfeasibleError,
     Polytope,
     Scenario,
@@ -157,3 +159,50 @@ def test_a_half_plane_beyond_the_reach_of_max_distance_is_infeasible(backend: st
     with pytest.raises(InfeasibleError, match="infeasible") as caught:
         decompose(half_plane(100.0, max_distance=10.0), backend=backend, conflicts="none")  # type: ignore[arg-type]
     assert caught.value.tasks == ("far",)
+
+
+def _lone_far_ball() -> Scenario:
+    """Eq. 12 fixes only the sum of the two centres: singular Newton systems for IPOPT."""
+    return Scenario(name="lone-ball", dim=2, agents={1: (0, 0), 2: (0, 0), 3: (-2.4, -3.3)},
+                    communication=((1, 2), (1, 3)),
+                    tasks=(Task(Eventually(1, 1, at=1), Ball((2.4336465605607813, 3.284346054208033), 0.5),
+                                edge=(2, 3)),))
+
+
+def _near_flat_facets() -> Scenario:
+    """Facet normals with components 1e-323 and 2e-141: vertices with equal constraints."""
+    A = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [-0.5773502691896258] * 3,
+         [-0.114495978611556, -0.993423711656704, 1e-323],
+         [-0.8799539211643121, -0.4481852389764946, -0.15751535858808777],
+         [2.0680941311899883e-141, 0.9999999999972777, 2.333315166403028e-06]]
+    b = [-13.5371380551036, 8.623732833853605, 9.964836816037634, 0.6944087533540722,
+         -0.18477865824776174, 13.991015342709595, 10.181660763036255]
+    return Scenario(name="flat-facets", dim=3, agents={i: (0, 0, 0) for i in range(1, 6)},
+                    communication=((2, 1), (3, 1), (4, 1), (1, 5), (3, 2), (4, 2), (2, 5), (4, 3), (4, 5)),
+                    tasks=(Task(Always(3.9, 6.2), Polytope(A, b), edge=(3, 5)),))
+
+
+def _nested_polytope_conjunction() -> Scenario:
+    """Three nested sets on one edge (two polytopes with the facets e_k), witness constraints."""
+    A = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [-0.5773502691896258] * 3]
+    comm = ((1, 2), (1, 3), (1, 4), (1, 5), (2, 3), (2, 4), (2, 5), (3, 4), (3, 5))
+    return Scenario(name="nested", dim=3, agents={i: (0, 0, 0) for i in range(1, 6)}, communication=comm,
+                    tasks=(Task(Eventually(1, 1, at=1), Box((0, -1.6875, 9.5), (3, 6.75, 2)), edge=(5, 4)),
+                           Task(Eventually(1, 3), Polytope(A, [1, 1, 10.53125, -1.5028697532136217]),
+                                edge=(5, 4)),
+                           Task(Eventually(1, 2, at=2), Polytope(A, [1, 2, 11.53125, -4.502869753213622]),
+                                edge=(5, 4)),
+                           Task(Always(1, 1), Ball((0, 0, 0), 1), edge=(1, 2))))
+
+
+@pytest.mark.parametrize("conflicts", ["none", "witness"])
+@pytest.mark.parametrize("make", [_lone_far_ball, _near_flat_facets, _nested_polytope_conjunction])
+def test_ipopt_solves_the_degenerate_programs_that_once_stopped_it(make, conflicts: str) -> None:
+    """Found by the property tests: IPOPT ended in Restoration_Failed or
+    Error_In_Step_Computation on these until the backend regularised the centres, wrote each
+    facet and vertex row once, and retried with the adaptive barrier update."""
+    scenario = make()
+    reference = decompose(scenario, conflicts=conflicts)  # type: ignore[arg-type]
+    d = decompose(scenario, backend="ipopt", conflicts=conflicts)  # type: ignore[arg-type]
+    assert d.verdict.ok, d.verdict.format()
+    assert relative_gap(d.objective, reference.objective) <= BACKEND_RTOL

@@ -36,7 +36,7 @@ from ..geometry import Aff
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
+__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_RETRY_OPTIONS", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
 
 #: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
 #: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
@@ -77,6 +77,12 @@ IPOPT_OPTIONS: dict[str, object] = {
     "record_time": True,
     "error_on_fail": False,
 }
+
+#: Options changed for a second run when the first fails: the adaptive barrier update. On
+#: rare degenerate programs (conjunctions of nested polytopes with witness constraints, about
+#: one in several thousand random scenarios) the monotone update ends in
+#: Error_In_Step_Computation, and the adaptive one converges.
+IPOPT_RETRY_OPTIONS: dict[str, object] = {"ipopt.mu_strategy": "adaptive"}
 
 #: IPOPT return statuses that count as solved.
 IPOPT_SOLVED: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -234,6 +240,8 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     ``status`` (IPOPT's return status), ``objective``, ``dual_objective`` and
     ``duality_gap`` (NaN: IPOPT gives no certificate), ``iterations``, ``solver_time``
     (IPOPT's own wall time from ``stats()``, building not counted) and ``solved``.
+    A failed solve is repeated once with ``IPOPT_RETRY_OPTIONS``; iterations and time are
+    then those of both runs, the status that of the second.
     """
     import casadi as ca
 
@@ -261,10 +269,20 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
         f = f + 0.5 * weight * ca.sumsqr(x[free.tolist()])
     rows = _constraints(problem, x)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-    solver = ca.nlpsol("eq12", "ipopt", {"x": x, "f": f, "g": g}, dict(IPOPT_OPTIONS))
-    sol = solver(x0=x0, lbx=lbx, ubx=np.inf, lbg=-np.inf, ubg=0.0)
+    nlp = {"x": x, "f": f, "g": g}
+    bounds = {"x0": x0, "lbx": lbx, "ubx": np.inf, "lbg": -np.inf, "ubg": 0.0}
+    solver = ca.nlpsol("eq12", "ipopt", nlp, dict(IPOPT_OPTIONS))
+    sol = solver(**bounds)
     stats = solver.stats()
     status = str(stats["return_status"])
+    iterations, seconds = int(stats["iter_count"]), float(stats["t_wall_total"])
+    if status not in IPOPT_SOLVED:
+        solver = ca.nlpsol("eq12", "ipopt", nlp, {**IPOPT_OPTIONS, **IPOPT_RETRY_OPTIONS})
+        sol = solver(**bounds)
+        stats = solver.stats()
+        status = str(stats["return_status"])
+        iterations += int(stats["iter_count"])
+        seconds += float(stats["t_wall_total"])
     values = np.asarray(sol["x"], dtype=float).reshape(-1)
     nan = float("nan")
     info: dict[str, object] = {
@@ -272,8 +290,8 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
         "objective": _objective(problem, values),
         "dual_objective": nan,
         "duality_gap": nan,
-        "iterations": int(stats["iter_count"]),
-        "solver_time": float(stats["t_wall_total"]),
+        "iterations": iterations,
+        "solver_time": seconds,
         "solved": status in IPOPT_SOLVED,
     }
     return values, info
