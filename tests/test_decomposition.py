@@ -139,3 +139,18 @@ def test_verify_rejects_a_missing_task_and_a_task_off_the_graph(paper) -> None:
 def test_decompose_is_deterministic(paper) -> None:
     a, b = decompose(paper), decompose(paper)
     assert a.scenario.tasks == b.scenario.tasks
+
+
+def test_verify_rejects_a_box_beyond_max_distance() -> None:
+    half = Task(Always(0, 5), Polytope([[-1, 0]], [-5]), edge=(1, 3), id="half")
+    s = _line(half, max_distance=20.0)
+    d = decompose(s)
+    sub = d.subtasks[0]
+    moved = Box(np.asarray(sub.predicate.center) + np.array([0.0, 25.0]), sub.predicate.size)
+    other = d.subtasks[1]
+    back = Box(np.asarray(other.predicate.center) - np.array([0.0, 25.0]), other.predicate.size)
+    tampered = d.scenario.with_tasks([replace(t, predicate=moved) if t.id == sub.id else
+                                      replace(t, predicate=back) if t.id == other.id else t
+                                      for t in d.scenario.tasks])
+    v = verify(s, tampered)
+    assert not v.ok and any("max_distance" in r for r in v.reasons)

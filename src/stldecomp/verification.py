@@ -11,7 +11,8 @@ and checks in plain floating point (no solver) that
    - the intervals follow eq. 10: G_[a,b] -> G_[a,b]; F_[a,b] -> F_[t̄,t̄] with one t̄ in
      [a, b] shared along the path,
    - every sub-task predicate is a box and the Minkowski sum of the boxes (Prop. 2) lies in
-     the original set B_ij, checked exactly at its 2^n vertices (Prop. 3).
+     the original set B_ij, checked exactly at its 2^n vertices (Prop. 3),
+   - with ``max_distance`` D, every box stays within it: |p_k| + ν_k/2 <= D.
 
 Further checks (conflicts of Sec. V, joint satisfiability) add their findings through
 ``extra_checks``.
@@ -132,6 +133,15 @@ def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[st
             reasons.append(f"the sub-tasks of {task.id} do not share one instant t̄: {sorted(targets)}")
     if reasons:
         return reasons
+    bound = decomposed.max_distance
+    if bound is not None:
+        for sub in ordered:
+            box = sub.predicate
+            assert isinstance(box, Box)
+            reach = float(np.max(np.abs(box.center) + np.asarray(box.size) / 2.0))
+            if reach > bound:
+                reasons.append(f"sub-task {sub.id} of {task.id} reaches {reach:.6g}, beyond "
+                               f"max_distance {bound:g}")
     total = chain_sum(ordered)
     if not task.predicate.contains_box(total):
         worst = float(np.min(task.predicate.h(total.vertices())))
