@@ -167,7 +167,8 @@ def _stack(affs: Sequence[Aff]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for k, members in by_width.items():
         if k:
             idx = np.asarray(members)
-            cols[idx, :, :k] = np.stack([affs[r].cols for r in members])
+            # np.array of equal-shape arrays is np.stack, about three times faster here
+            cols[idx, :, :k] = np.array([affs[r].cols for r in members])
             vals[idx, :, :k] = _same_or_stacked([affs[r].vals for r in members])
     const = np.empty((len(affs), n))
     const[:] = _same_or_stacked([a.const for a in affs])
@@ -182,7 +183,7 @@ def _same_or_stacked(arrays: list[np.ndarray]) -> np.ndarray:
     first = arrays[0]
     if all(a is first for a in arrays):
         return first
-    return np.stack(arrays)
+    return np.array(arrays)
 
 
 def _add_rows_le(prog: ConicProgram, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray, tag: str) -> None:
