@@ -142,6 +142,7 @@ def add_witness_constraints(problem: Problem, margin: float = WITNESS_MARGIN) ->
         return idx
 
     for k, t in enumerate(times):
+        at = f"at t={t:g}"
         for item in np.flatnonzero((lo - TIME_EPS <= t) & (t <= hi + TIME_EPS)):
             obj = items[item]
             agents = ends[item]
@@ -153,11 +154,11 @@ def add_witness_constraints(problem: Problem, margin: float = WITNESS_MARGIN) ->
                 z = Aff(first[:, None], ones, zero)
             if isinstance(obj, Task):
                 relations.append(PointInSet(obj.predicate, z, margin * depths[id(obj.predicate)],
-                                            f"witness {obj.id} at t={t:g}", (obj.id,)))
+                                            f"witness {obj.id} {at}", (obj.id,)))
             else:
                 center, size = boxes[obj.id]
                 relations.append(PointInBox(z, center, size, margin,
-                                            f"witness {obj.id} at t={t:g}", (obj.parent,)))
+                                            f"witness {obj.id} {at}", (obj.parent,)))
     if scenario.max_speed is not None:
         _speed_relations(problem, index, times)
     return WitnessLayout(tuple(times), index)
@@ -193,14 +194,16 @@ def _speed_relations(problem: Problem, index: dict, times: list[float]) -> None:
     for (k, agent) in index:
         by_agent.setdefault(agent, []).append(k)
     ones, zero, no_cols, no_vals = np.ones((n, 1)), np.zeros(n), np.zeros((n, 0), np.int64), np.zeros((n, 0))
+    labels = [f"up to t={t:g}" for t in times]
+    reaches: dict[float, Aff] = {}  # the box size for each Δt, made once: Aff.constant(2 v Δt)
     for agent, ks in by_agent.items():
         ks.sort()
         prev_t, prev = 0.0, Aff.constant(scenario.agents[agent])
         for k in ks:
             cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
             reach = 2.0 * v * (times[k] - prev_t)
-            problem.relations.append(
-                PointInBox(cur, prev, Aff(no_cols, no_vals, np.full(n, reach)), 0.0,
-                           f"speed of {agent} up to t={times[k]:g}", ())
-            )
+            size = reaches.get(reach)
+            if size is None:
+                size = reaches[reach] = Aff(no_cols, no_vals, np.full(n, reach))
+            problem.relations.append(PointInBox(cur, prev, size, 0.0, f"speed of {agent} {labels[k]}", ()))
             prev_t, prev = times[k], cur
