@@ -19,7 +19,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -111,7 +111,7 @@ def _memory_gib() -> float | None:
 def _git_commit() -> str | None:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                             text=True, timeout=10)
+                             text=True, timeout=10, check=False)
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.strip() or None
@@ -165,7 +165,8 @@ def _run_worker(case: Case, backend: str, timeout: float) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "benchmarks.worker", json.dumps(case.to_dict()), backend]
     t0 = time.perf_counter()
     try:
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout,
+                              check=False)
     except subprocess.TimeoutExpired:
         return {"ok": False, "case": case.name, "backend": backend, "timeout": True,
                 "error": f"timed out after {timeout:.0f} s (warm-up and {case.repeats} repeats)"}
@@ -197,7 +198,7 @@ def _run_cli(case: Case) -> dict[str, Any]:
     code = None
     for run in range(case.warmup + case.repeats):
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, check=False)
         wall = time.perf_counter() - t0
         code = proc.returncode
         if run >= case.warmup:
@@ -425,13 +426,13 @@ def markdown_report(report: dict[str, Any]) -> str:
     ``Decomposition.timings``; memory is the peak RSS of the measuring process.
     """
     m = report["machine"]
-    lines = [f"Measured on {m['cpu_model']}, {m['usable_cores']} cores, {m['memory_gib']} GiB, "
-             f"Python {m['python']}, Clarabel {m['libraries'].get('clarabel')}, "
-             f"CasADi {m['libraries'].get('casadi')}; commit {m.get('git_commit')}, "
-             f"{report['created']}; the whole run took {report['wall_s'] / 60:.1f} min.", "",
-             "| case | backend | agents | sub-tasks | build | solve | verify | total | CPU | peak RSS MiB "
-             "| objective | IPOPT / default |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    head = (f"Measured on {m['cpu_model']}, {m['usable_cores']} cores, {m['memory_gib']} GiB, "
+            f"Python {m['python']}, Clarabel {m['libraries'].get('clarabel')}, "
+            f"CasADi {m['libraries'].get('casadi')}; commit {m.get('git_commit')}, "
+            f"{report['created']}; the whole run took {report['wall_s'] / 60:.1f} min.")
+    columns = ("| case | backend | agents | sub-tasks | build | solve | verify | total | CPU "
+               "| peak RSS MiB | objective | IPOPT / default |")
+    lines = [head, "", columns, "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for rec in report["cases"]:
         case = rec["case"]
         name = case["name"]
@@ -459,8 +460,8 @@ def markdown_report(report: dict[str, Any]) -> str:
                 f"{_md_ms(med['solve'])} | {_md_ms(med['verify'])} | **{_md_ms(med['total'])}** | "
                 f"{_md_ms(med.get('cpu'))} | {res['peak_rss_mib']:.0f} | {res['objective']:.6g} | "
                 f"{f'{ratio:.1f}×' if ratio else ''} |")
-    lines += ["", "Fitted exponents k of time ≈ c·K^k against the number of sub-tasks K "
-              "(log-log least squares):", ""]
+    lines += ["", ("Fitted exponents k of time ≈ c·K^k against the number of sub-tasks K "
+                   "(log-log least squares):"), ""]
     lines += ["- " + line.strip() for line in format_fit(report["fit"]).splitlines()]
     lines += ["", "| target | bound | measured | verdict |", "|---|---:|---:|---|"]
     for t in report["targets"]:
@@ -519,7 +520,7 @@ def run_suite(
     targets = evaluate_targets(records, fit)
     report = {
         "schema": 1,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "quick": bool(quick and cases is None),
         "machine": machine,
         "method": {

@@ -32,7 +32,7 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def build_scenario(case: Case):  # noqa: ANN201 - Scenario, imported lazily
+def build_scenario(case: Case):  # -> Scenario, imported lazily
     """The case's scenario: the shipped paper example or a generated one (seed BENCH_SEED)."""
     if case.agents is None:
         from stldecomp import load_scenario
@@ -43,7 +43,7 @@ def build_scenario(case: Case):  # noqa: ANN201 - Scenario, imported lazily
     return generate_scenario(case.agents, dim=case.dim, seed=BENCH_SEED, cycles=case.cycles)
 
 
-def _decompose_once(scenario, case: Case, backend: str) -> tuple[dict[str, float], Any]:  # noqa: ANN001
+def _decompose_once(scenario, case: Case, backend: str) -> tuple[dict[str, float], Any]:
     from stldecomp import decompose
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -160,7 +160,7 @@ def measure(case: Case, backend: str) -> dict[str, Any]:
         else:
             raise ValueError(f"case kind {case.kind!r} is not measured by a worker")
         out["ok"] = True
-    except Exception as exc:  # reported, not hidden: the suite prints it in the table
+    except Exception as exc:  # noqa: BLE001 - reported, not hidden: the suite prints it
         out = {"ok": False, "error": f"{type(exc).__name__}: {exc}".strip(),
                "traceback": traceback.format_exc(limit=6)}
     out["peak_rss_mib"] = peak_rss_mib()

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.suite import TARGETS, fit_exponent  # noqa: E402
+from benchmarks.suite import TARGETS, fit_exponent
 
 
 @pytest.fixture(scope="module")

@@ -110,7 +110,7 @@ def test_every_interval_lies_in_one_phase_within_the_horizon() -> None:
         assert a < b
         assert any(lo <= a and b <= hi for lo, hi in PHASES)
     assert s.horizon <= PHASES[-1][1]
-    assert len(set(s.task(t.id).id for t in s.tasks)) == len(s.tasks)
+    assert len({s.task(t.id).id for t in s.tasks}) == len(s.tasks)
 
 
 @pytest.mark.parametrize("dim,cycles", [(2, False), (2, True), (3, False), (3, True)])

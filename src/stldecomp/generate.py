@@ -329,7 +329,7 @@ def _operator(rng: np.random.Generator, phase: int, always: bool) -> TemporalOpe
     interval is at least TIME_STEP long.
     """
     lo, hi = PHASES[phase]
-    steps = int(round((hi - lo) / TIME_STEP))
+    steps = round((hi - lo) / TIME_STEP)
     first = int(rng.integers(0, steps // 2 + 1))
     last = int(rng.integers(first + 1, steps + 1))
     a, b = lo + first * TIME_STEP, lo + last * TIME_STEP
@@ -498,7 +498,7 @@ def generate_scenario(
         i, j = maker.edge_of[int(rng.integers(0, len(maker.edge_of)))]
         maker.edge_task(i, j)
     if cycles and len(team.edges) and agents >= 3:
-        _cycle_structures(maker, team, int(math.ceil(CYCLE_SHARE * max(total, 1))))
+        _cycle_structures(maker, team, math.ceil(CYCLE_SHARE * max(total, 1)))
 
     name = f"generated-{agents}-{dim}d-s{seed}" + ("-cycles" if cycles else "")
     return Scenario(
