@@ -85,15 +85,10 @@ def _points_in(pred: Predicate, Z, margin: float) -> list:
 
 def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
     """[lo, hi] of B: c ± r for a ball, the corners of a box, the vertex range of a polytope."""
-    if isinstance(pred, Ball):
-        c = np.asarray(pred.center)
-        return c - pred.radius, c + pred.radius
-    if isinstance(pred, Box):
-        return pred.lower, pred.upper
-    verts = pred.vertices()
-    if verts is None:
+    bounds = pred.bounds()
+    if bounds is None:
         raise ValueError("an unbounded set lies in no box")
-    return verts.min(axis=0), verts.max(axis=0)
+    return bounds
 
 
 def _constraints(problem: Problem, x) -> list:

@@ -158,15 +158,10 @@ def _vertex_rows(A: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 
 
 def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(pred, Ball):
-        c = np.asarray(pred.center)
-        return c - pred.radius, c + pred.radius
-    if isinstance(pred, Box):
-        return pred.lower, pred.upper
-    verts = pred.vertices()
-    if verts is None:
+    bounds = pred.bounds()
+    if bounds is None:
         raise ValueError("an unbounded set lies in no box")
-    return verts.min(axis=0), verts.max(axis=0)
+    return bounds
 
 
 def _constraints(problem: Problem, x) -> list:
