@@ -46,6 +46,7 @@ __all__ = [
     "add_point_in",
     "add_set_in_box",
     "bounding_box",
+    "enclosing_box",
     "inner_box",
     "intersection_depth",
     "intersects",
@@ -216,15 +217,20 @@ def bounding_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float
     return pred.bounds()
 
 
+def enclosing_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The bounding box (lower, upper) of B; ValueError for an unbounded B, which no box contains."""
+    bb = pred.bounds()
+    if bb is None:
+        raise ValueError("an unbounded set lies in no box")
+    return bb
+
+
 def add_set_in_box(prog: ConicProgram, pred: Predicate, center: Aff, size: Aff, tag: str = "") -> None:
     """Require B ⊆ H(center, size): exact through the bounding box of B.
 
     Raises ValueError for an unbounded B, which no box contains.
     """
-    bb = bounding_box(pred)
-    if bb is None:
-        raise ValueError("an unbounded set lies in no box")
-    lo, hi = bb
+    lo, hi = enclosing_box(pred)
     half = size.scaled(0.5)
     add_le_aff(prog, center + half.scaled(-1.0), lo, tag=tag)  # P - S/2 <= lo
     add_le_aff(prog, -center + half.scaled(-1.0), -hi, tag=tag)  # hi <= P + S/2

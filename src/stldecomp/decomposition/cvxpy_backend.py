@@ -23,7 +23,7 @@ import warnings
 import numpy as np
 import scipy.sparse as sp
 
-from ..geometry import Aff
+from ..geometry import Aff, enclosing_box
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
@@ -83,13 +83,6 @@ def _points_in(pred: Predicate, Z, margin: float) -> list:
     return [Z @ A.T <= np.tile(b - margin, (Z.shape[0], 1))]
 
 
-def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    """[lo, hi] of B: c ± r for a ball, the corners of a box, the vertex range of a polytope."""
-    bounds = pred.bounds()
-    if bounds is None:
-        raise ValueError("an unbounded set lies in no box")
-    return bounds
-
 
 def _constraints(problem: Problem, x) -> list:
     import cvxpy as cp
@@ -100,7 +93,7 @@ def _constraints(problem: Problem, x) -> list:
             V = _vertices(_expr(rel.center, x), _expr(rel.size, x), rel.center.dim)
             cons += _points_in(rel.pred, V, rel.margin)
         elif isinstance(rel, SetInBox):
-            lo, hi = _bounding_box(rel.pred)
+            lo, hi = enclosing_box(rel.pred)
             P, S = _expr(rel.center, x), _expr(rel.size, x)
             cons += [P - S / 2.0 <= lo, hi <= P + S / 2.0]
         elif isinstance(rel, PointInSet):

@@ -32,7 +32,7 @@ import itertools
 import numpy as np
 import scipy.sparse as sp
 
-from ..geometry import Aff
+from ..geometry import Aff, enclosing_box
 from ..predicates import Ball, Box, Polytope, Predicate
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
@@ -157,12 +157,6 @@ def _vertex_rows(A: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return np.array(rows_P), np.array(rows_S), np.array(rhs)
 
 
-def _bounding_box(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    bounds = pred.bounds()
-    if bounds is None:
-        raise ValueError("an unbounded set lies in no box")
-    return bounds
-
 
 def _constraints(problem: Problem, x) -> list:
     """Every relation as expressions g(x) <= 0."""
@@ -179,7 +173,7 @@ def _constraints(problem: Problem, x) -> list:
             A_P, A_S, d = _vertex_rows(*_distinct_rows(rel.pred, rel.margin))
             rows += [ca.mtimes(ca.DM(A_P), P) + ca.mtimes(ca.DM(A_S), S) - ca.DM(d)]
         elif isinstance(rel, SetInBox):
-            lo, hi = _bounding_box(rel.pred)
+            lo, hi = enclosing_box(rel.pred)
             P, S = _expr(rel.center, x), _expr(rel.size, x)
             rows += [P - S / 2 - ca.DM(lo), ca.DM(hi) - P - S / 2]
         elif isinstance(rel, PointInSet):
