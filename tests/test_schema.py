@@ -87,8 +87,8 @@ INVALID = [
      "unknown agent '3'"),
     ("edge of three agents", HEADER.replace("[2, 3]]", "[1, 2, 3]]"), "communication[1]",
      "expected a pair [i, j]"),
-    ("communication not a list", HEADER.replace("[[1, 2], [2, 3]]", "{1: 2}"), "communication",
-     "expected a list"),
+    ("communication neither a list nor its mapping", HEADER.replace("[[1, 2], [2, 3]]", "{1: 2}"),
+     "communication", "expected a list of edges or a mapping"),
     # --- task keys and ids
     ("unknown task key", tasks(VALID_TASK + "  colour: red\n"), "tasks[0] (id phi_a)",
      "unknown key 'colour'; expected one of: id, parent, agent, edge"),

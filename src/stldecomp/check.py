@@ -12,6 +12,10 @@ for everything that stands in the way:
   found exactly by :func:`stldecomp.conflicts.find_conflicts`;
 * ``unsatisfiable``: no conflict pattern, but the exact end-point test shows that no
   trajectory satisfies the tasks together (:mod:`stldecomp.satisfiability`);
+* ``link_stretched``, ``link_at_risk`` and ``link_dropped`` (not blocking, range-limited or
+  time-varying communication only, ``docs/communication.md``): a kept task whose set lies
+  beyond range (it is decomposed along a path instead), a link ψ̄ will rely on that starts
+  close to or beyond the range margin, a relied-on link that a scripted event drops;
 * ``degenerate`` and ``cycle_limit`` (not blocking): sets that only touch, and cycles longer
   than the search limit that were not examined.
 
@@ -35,7 +39,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from .scenario import Scenario
+from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
 
 if TYPE_CHECKING:
@@ -93,6 +97,8 @@ class CheckReport:
     connected: bool
     components: tuple[tuple[AgentId, ...], ...]
     findings: tuple[Finding, ...] = ()
+    #: The communication model in words ("" for a fixed list of edges).
+    model: str = ""
 
     @property
     def ready(self) -> bool:
@@ -136,6 +142,7 @@ class CheckReport:
             "dim": self.dim,
             "agents": list(self.agents),
             "communication": [list(e) for e in self.communication],
+            "communication_model": self.model,
             "connected": self.connected,
             "components": [list(c) for c in self.components],
             "tasks": [{**task_to_dict(t), "status": self.task_status(t)} for t in self.tasks],
@@ -151,6 +158,8 @@ class CheckReport:
         lines.append(f"agents ({len(self.agents)}): {', '.join(str(a) for a in self.agents)}")
         edges = " ".join(f"[{i}, {j}]" for i, j in self.communication) or "none"
         lines.append(f"communication edges ({len(self.communication)}): {edges}")
+        if self.model:
+            lines.append(f"communication model: {self.model}")
         if self.connected:
             lines.append("G_c connected: yes")
         else:
@@ -201,6 +210,7 @@ def check(scenario: Scenario) -> CheckReport:
         tasks=scenario.tasks,
         connected=len(components) <= 1,
         components=components,
+        model=_describe_model(scenario),
     )
     for find in CHECKS:
         report = report.with_findings(find(scenario, graph))
@@ -208,6 +218,17 @@ def check(scenario: Scenario) -> CheckReport:
         # The exact test, for what the patterns miss; a found pattern already says why.
         report = report.with_findings(find_unsatisfiable(scenario, graph))
     return report
+
+
+def _describe_model(scenario: Scenario) -> str:
+    model = scenario.network
+    if model is None:
+        return ""
+    parts = ["every pair" if model.all_pairs else f"{len(model.edges or ())} listed pairs"]
+    if model.range is not None:
+        parts.append(f"range R = {model.range:g} (edges above: within range at the start)")
+    parts.extend(f"event {e.describe()}" for e in model.events)
+    return "; ".join(parts)
 
 
 def _communication_graph(scenario: Scenario) -> nx.Graph:
@@ -298,8 +319,55 @@ def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
         )
 
 
+def find_links_at_risk(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+    """Links that a range or a scripted event puts at risk (not blocking: decompose and
+    simulate take care of them; see ``docs/communication.md``)."""
+    model = scenario.network
+    if model is None:
+        return
+    from .communication import RANGE_MARGIN, distance
+    from .graphs import relied_links, shortest_path
+
+    for i, j in scenario.stretched_links():
+        tasks = tuple(t.id for t in scenario.tasks if t.edge is not None
+                      and edge_key(*t.edge) == edge_key(i, j))
+        yield Finding("link_stretched", tasks, f"edge [{i}, {j}]",
+                      f"the set of task(s) {', '.join(tasks)} lies beyond (1 - {RANGE_MARGIN:g}) R = "
+                      f"{(1 - RANGE_MARGIN) * model.range:g} (range {model.range:g}): satisfying it "  # type: ignore[operator]
+                      f"would break link [{i}, {j}], so it is decomposed along a path instead",
+                      blocking=False)
+    relied = relied_links(scenario)
+    # and the links on the paths that the tasks to decompose will use
+    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
+    for task in scenario.tasks_to_decompose():
+        path = task.path or shortest_path(graph, task.edge[0], task.edge[1], rank)  # type: ignore[index]
+        for r, s in zip(path or (), (path or ())[1:]):
+            key = edge_key(r, s)
+            prev = relied.get(key)
+            end = max(task.interval[1], prev[2] if prev else 0.0)
+            relied[key] = (r, s, end)
+    if model.range is not None:
+        limit = (1.0 - RANGE_MARGIN) * model.range
+        for i, j, end in relied.values():
+            d = distance(scenario.agents, i, j)
+            if d > limit:
+                yield Finding("link_at_risk", (), f"edge [{i}, {j}]",
+                              f"link [{i}, {j}] is relied on until t={end:g} and starts at distance "
+                              f"{d:.4g} = {d / model.range:.3f} R, beyond the margin "  # type: ignore[operator]
+                              f"(1 - {RANGE_MARGIN:g}) R: it must close in at once", blocking=False)
+    for event in model.events:
+        for i, j in event.drop:
+            hit = relied.get(edge_key(i, j))
+            if hit is not None and hit[2] > event.at:
+                yield Finding("link_dropped", (), f"edge [{i}, {j}]",
+                              f"link [{i}, {j}] is relied on until t={hit[2]:g} but is dropped at "
+                              f"t={event.at:g}: simulate re-decomposes the tasks it serves",
+                              blocking=False)
+
+
 #: The checks :func:`check` runs, in order; each maps (scenario, G_c) to findings.
 CHECKS: tuple[Callable[[Scenario, nx.Graph], Iterable[Finding]], ...] = (
     find_needs_decomposition,
     find_conflicts,
+    find_links_at_risk,
 )

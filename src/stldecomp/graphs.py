@@ -3,6 +3,8 @@
 * G_c = (V, E_c): who can talk to whom (:func:`communication_graph`).
 * G_ψ = (V, E_ψ): which pairs share a collaborative task; independent tasks are self-loops
   (:func:`task_graph`).
+* G_c(t, x): the links at a time and state under a range-limited or time-varying
+  communication model (:func:`links_at`), and the links ψ̄ relies on (:func:`relied_links`).
 * π_i^j: a path from i to j in G_c for every collaborative task on (i, j) ∉ E_c
   (:func:`shortest_path`, :func:`task_paths`).
 
@@ -24,18 +26,77 @@ from collections.abc import Mapping, Sequence
 import networkx as nx
 
 from .errors import DisconnectedError
-from .scenario import Scenario
+from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
 
-__all__ = ["communication_graph", "task_graph", "shortest_path", "task_paths", "is_connected"]
+__all__ = [
+    "communication_graph",
+    "task_graph",
+    "shortest_path",
+    "task_paths",
+    "is_connected",
+    "links_at",
+    "relied_links",
+]
 
 
-def communication_graph(scenario: Scenario) -> nx.Graph:
-    """G_c: one node per agent (in scenario order), one edge per communication edge."""
+def communication_graph(
+    scenario: Scenario, t: float | None = None, states: Mapping[AgentId, Sequence[float]] | None = None
+) -> nx.Graph:
+    """G_c: one node per agent (in scenario order), one edge per communication edge.
+
+    Without ``t``, E_c at the start as decompositions use it: under a range-limited model,
+    the links within range at the initial states, less the links a kept task would stretch
+    beyond range (:meth:`Scenario.stretched_links`). With ``t`` (and optionally ``states``,
+    default the initial states), G_c at that time under the communication model
+    (:func:`links_at`).
+    """
     g = nx.Graph(name="G_c")
     g.add_nodes_from(scenario.agent_ids)
-    g.add_edges_from(scenario.communication)
+    if t is None and states is None:
+        g.add_edges_from(e for e in scenario.communication if scenario.communicates(*e))
+    else:
+        g.add_edges_from(links_at(scenario, 0.0 if t is None else t, states))
     return g
+
+
+def links_at(
+    scenario: Scenario, t: float, states: Mapping[AgentId, Sequence[float]] | None = None
+) -> list[tuple[AgentId, AgentId]]:
+    """E_c at time ``t`` with the agents at ``states`` (default the initial states), in agent order.
+
+    A scenario without a communication model keeps its edges at all times.
+    """
+    if scenario.network is None:
+        return list(scenario.communication)
+    from .communication import links_at as model_links
+
+    keys = model_links(scenario.network, scenario.agents if states is None else states, t)
+    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
+    pairs = [tuple(sorted(k, key=rank.__getitem__)) for k in keys]
+    pairs.sort(key=lambda p: (rank[p[0]], rank[p[1]]))
+    return [(p[0], p[1]) for p in pairs]
+
+
+def relied_links(scenario: Scenario) -> dict[frozenset[AgentId], tuple[AgentId, AgentId, float]]:
+    """The links ψ̄ relies on: every communication edge that carries a task or sub-task.
+
+    Maps the pair {i, j} to (i, j, t_last): the pair as first written, and the latest end
+    of a task on it. A link is relied on from the start until t_last: a controller needs its
+    neighbour's state before a task starts, to get there in time.
+    """
+    out: dict[frozenset[AgentId], tuple[AgentId, AgentId, float]] = {}
+    for task in scenario.tasks:
+        if task.edge is None or not scenario.communicates(*task.edge):
+            continue
+        key = edge_key(*task.edge)
+        end = task.interval[1]
+        prev = out.get(key)
+        if prev is None:
+            out[key] = (task.edge[0], task.edge[1], end)
+        elif end > prev[2]:
+            out[key] = (prev[0], prev[1], end)
+    return out
 
 
 def task_graph(scenario: Scenario) -> nx.Graph:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .communication import Communication, pair_key
 from .errors import ScenarioError
 from .tasks import AgentId, Task
 
@@ -36,7 +37,7 @@ __all__ = ["Scenario", "load_scenario", "edge_key"]
 
 def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
     """The undirected edge {i, j}."""
-    return frozenset((i, j))
+    return pair_key(i, j)
 
 
 def _task_where(position: int, task: Task) -> str:
@@ -52,7 +53,9 @@ class Scenario:
     name : a label.
     dim : the state dimension n of every agent.
     agents : agent id -> initial state x_i(0), in the order the agents are listed.
-    communication : undirected edges of G_c (every agent talks to itself already).
+    communication : undirected edges of G_c (every agent talks to itself already); or a
+        :class:`~stldecomp.communication.Communication` model (listed pairs or every pair,
+        a range R, scripted events), which is then kept in ``network``.
     tasks : the conjuncts of ψ; missing ids get a default ``phi_<i>_<j>`` / ``phi_<i>``.
     max_distance : optional bound D on every component of a sub-task box made by a
         decomposition, |p_k| + ν_k / 2 <= D; it makes eq. 12 bounded when a task to
@@ -60,6 +63,11 @@ class Scenario:
     max_speed : optional bound on each agent's input, ||u_i||_inf <= max_speed.
     decomposition : metadata written by :func:`stldecomp.decompose` (status, objective,
         solver, timings); None for a scenario that is not a decomposition output.
+    network : the communication model when links depend on range or events (None: the
+        edges of ``communication`` hold for ever). With a model, ``communication`` is
+        derived: the enabled pairs within range at the initial states (E_c at the start),
+        and links whose kept task would stretch them beyond range
+        (:meth:`stretched_links`) do not count as communication edges for decomposition.
     """
 
     name: str
@@ -70,6 +78,7 @@ class Scenario:
     max_distance: float | None = None
     max_speed: float | None = None
     decomposition: Mapping[str, Any] | None = field(default=None, compare=False)
+    network: Communication | None = None
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -89,10 +98,22 @@ class Scenario:
         if not agents:
             raise ScenarioError("a scenario needs at least one agent", "agents")
         object.__setattr__(self, "agents", agents)
+        if isinstance(self.communication, Communication):
+            if self.network is not None:
+                raise ScenarioError("give the communication model once", "communication")
+            object.__setattr__(self, "network", self.communication)
+        if self.network is not None:
+            self.network.validate(tuple(agents), 0.0, None)
+            object.__setattr__(self, "communication", self._links_at_start(agents))
         object.__setattr__(self, "communication", self._checked_edges(agents))
         # Looked up once per task by decompose and verify: keep the set, not the edge list.
         object.__setattr__(self, "_comm_key_set", frozenset(edge_key(*e) for e in self.communication))
         object.__setattr__(self, "tasks", self._checked_tasks(agents))
+        if self.network is not None:
+            self.network.validate(tuple(agents), 0.0, self.horizon)
+            stretched = frozenset(edge_key(*e) for e in self.stretched_links())
+            if stretched:
+                object.__setattr__(self, "_comm_key_set", self._comm_key_set - stretched)
         for name in ("max_distance", "max_speed"):
             value = getattr(self, name)
             if value is not None:
@@ -100,6 +121,52 @@ class Scenario:
                 if not (math.isfinite(value) and value > 0):
                     raise ScenarioError(f"expected a finite number > 0, got {value}", name)
                 object.__setattr__(self, name, value)
+
+    def _links_at_start(self, agents: Mapping[AgentId, tuple[float, ...]]) -> tuple[tuple[AgentId, AgentId], ...]:
+        """E_c at the initial states: enabled pairs within range, listed order (else agent order)."""
+        from .communication import links_at
+
+        assert self.network is not None
+        keys = links_at(self.network, agents, 0.0)
+        if not self.network.all_pairs:
+            listed = [tuple(e) for e in self.network.edges or ()]
+            listed += [e for ev in self.network.events for e in ev.add]  # never before the start
+            first = {edge_key(*e): (e[0], e[1]) for e in reversed(listed)}  # first listing wins
+            return tuple(first[k] for k in dict.fromkeys(edge_key(*e) for e in listed) if k in keys)
+        rank = {a: k for k, a in enumerate(agents)}
+        pairs = sorted((tuple(sorted(k, key=rank.__getitem__)) for k in keys),
+                       key=lambda p: (rank[p[0]], rank[p[1]]))
+        return tuple((p[0], p[1]) for p in pairs)
+
+    def stretched_links(self) -> tuple[tuple[AgentId, AgentId], ...]:
+        """Links of E_c whose own task would carry them beyond range (range-limited only).
+
+        A collaborative task on a link within range at the start whose set has no point
+        within (1 - RANGE_MARGIN) R (the set of e_ij lies beyond what the radio reaches):
+        satisfying it breaks the link, so the task is decomposed along a path instead and
+        the link is not used for paths.
+        """
+        if self.network is None or self.network.range is None:
+            return ()
+        cached = self.__dict__.get("_stretched")
+        if cached is not None:
+            return cached  # type: ignore[no-any-return]
+        from .communication import RANGE_MARGIN
+        from .geometry import intersects
+        from .predicates import Ball
+
+        reach = Ball([0.0] * self.dim, (1.0 - RANGE_MARGIN) * self.network.range)
+        linked = {edge_key(*e): e for e in self.communication}
+        out: dict[frozenset[AgentId], tuple[AgentId, AgentId]] = {}
+        for task in self.tasks:
+            if task.edge is None or task.parent is not None:
+                continue
+            key = edge_key(*task.edge)
+            if key in linked and key not in out and not intersects(task.predicate, reach):
+                out[key] = linked[key]
+        result = tuple(out.values())
+        object.__setattr__(self, "_stretched", result)
+        return result
 
     def _checked_edges(self, agents: Mapping[AgentId, Any]) -> tuple[tuple[AgentId, AgentId], ...]:
         seen: set[frozenset[AgentId]] = set()

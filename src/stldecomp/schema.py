@@ -36,6 +36,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, PlainValidator, ValidationError, field_validator
 from pydantic_core import PydanticCustomError
 
+from .communication import Communication, LinkEvent
 from .errors import ScenarioError
 from .predicates import Ball, Box, Polytope, Predicate
 from .scenario import Scenario
@@ -179,6 +180,22 @@ class TaskSpec(_Spec):
     halfspaces: HalfspacesSpec | None = None
 
 
+class EventSpec(_Spec):
+    """One entry of ``communication.events``: ``{at: 12.0, drop: [[1, 4]], add: [[2, 3]]}``."""
+
+    at: Number
+    drop: list[list[AgentIdField]] = []
+    add: list[list[AgentIdField]] = []
+
+
+class CommunicationSpec(_Spec):
+    """``communication`` as a mapping: ``edges``, ``range`` and ``events`` (docs/communication.md)."""
+
+    edges: list[list[AgentIdField]] | None = None
+    range: Number | None = None
+    events: list[EventSpec] = []
+
+
 class ScenarioSpec(_Spec):
     """The top level of a scenario file."""
 
@@ -198,6 +215,10 @@ def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
         return ScenarioSpec
     if loc[0] == "tasks" and len(loc) == 2:
         return TaskSpec
+    if loc[0] == "communication" and len(loc) == 1:
+        return CommunicationSpec
+    if loc[0] == "communication" and len(loc) == 3 and loc[1] == "events":
+        return EventSpec
     if loc[0] == "tasks" and len(loc) == 3:
         return {"ball": BallSpec, "box": BoxSpec, "halfspaces": HalfspacesSpec}.get(loc[2])
     return None
@@ -307,11 +328,26 @@ def parse_scenario(data: Any, file: str | None = None, default_name: str = "scen
         if not isinstance(data, Mapping):
             got = "an empty file" if data is None else f"a {_yaml_kind(data)}"
             raise ScenarioError(f"expected a mapping at the top level, got {got}")
+        top = dict(data)
+        comm = top.get("communication")
+        comm_spec = None
+        if isinstance(comm, Mapping):
+            for key in comm:
+                if not isinstance(key, str):
+                    raise ScenarioError(f"unknown key {_show(key)}; expected a list of edges or a "
+                                        f"mapping of: {', '.join(CommunicationSpec.model_fields)}",
+                                        "communication")
+            # The mapping form is validated on its own so that messages name its keys.
+            try:
+                comm_spec = CommunicationSpec.model_validate(dict(comm))
+            except ValidationError as exc:
+                raise _first_error(exc, data, ("communication",)) from None
+            top["communication"] = []
         try:
-            spec = ScenarioSpec.model_validate(dict(data))
+            spec = ScenarioSpec.model_validate(top)
         except ValidationError as exc:
             raise _first_error(exc, data) from None
-        return _build(spec, default_name)
+        return _build(spec, default_name, comm_spec)
     except ScenarioError as exc:
         raise (exc.in_file(file) if file else exc) from None
 
@@ -324,8 +360,10 @@ def _yaml_kind(value: Any) -> str:
     return "scalar"
 
 
-def _first_error(exc: ValidationError, data: Mapping[str, Any]) -> ScenarioError:
-    errors = exc.errors(include_url=False)
+def _first_error(
+    exc: ValidationError, data: Mapping[str, Any], prefix: tuple[Any, ...] = ()
+) -> ScenarioError:
+    errors = [{**e, "loc": prefix + tuple(e["loc"])} for e in exc.errors(include_url=False)]
     err = errors[0]
     if err["type"] == "missing":
         # A missing key next to an unknown one is most often a typo of it: report the typo.
@@ -379,7 +417,34 @@ def _id_note(data: Mapping[str, Any], position: int) -> str:
     return ""
 
 
-def _build(spec: ScenarioSpec, default_name: str) -> Scenario:
+def _pairs(pairs: list[list[AgentId]], where: str) -> tuple[tuple[AgentId, AgentId], ...]:
+    for k, edge in enumerate(pairs):
+        if len(edge) != 2:
+            raise ScenarioError(f"expected a pair [i, j] of agent ids, got {list(edge)}", f"{where}[{k}]")
+    return tuple((e[0], e[1]) for e in pairs)
+
+
+def _build_communication(spec: CommunicationSpec) -> Communication:
+    if spec.edges is None and spec.range is None:
+        raise ScenarioError("expected at least one of 'edges' and 'range'", "communication")
+    if spec.range is not None and spec.range <= 0:
+        raise ScenarioError(f"expected a number > 0, got {spec.range!r}", "communication.range")
+    if spec.edges is not None and not spec.edges:
+        raise ScenarioError("expected at least one pair (leave 'edges' out to let every pair "
+                            "within range talk)", "communication.edges")
+    events = []
+    for k, ev in enumerate(spec.events):
+        where = f"communication.events[{k}]"
+        if not ev.drop and not ev.add:
+            raise ScenarioError("expected 'drop' or 'add' (a list of pairs [i, j])", where)
+        events.append(LinkEvent(ev.at, _pairs(ev.drop, f"{where}.drop"), _pairs(ev.add, f"{where}.add")))
+    if any(b.at < a.at for a, b in zip(events, events[1:])):
+        raise ScenarioError("expected events in the order of their times", "communication.events")
+    edges = _pairs(spec.edges, "communication.edges") if spec.edges is not None else None
+    return Communication(edges=edges, range=spec.range, events=tuple(events))
+
+
+def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None) -> Scenario:
     for key in ("max_distance", "max_speed"):
         value = getattr(spec, key)
         if value is not None and value <= 0:
@@ -392,11 +457,12 @@ def _build(spec: ScenarioSpec, default_name: str) -> Scenario:
                 f"expected a pair [i, j] of agent ids, got {list(edge)}", f"communication[{k}]"
             )
     tasks = tuple(_build_task(t, k, spec.dim) for k, t in enumerate(spec.tasks))
+    network = _build_communication(comm) if comm is not None else None
     return Scenario(
         name=spec.name if spec.name is not None else default_name,
         dim=spec.dim,
         agents={agent: tuple(state) for agent, state in spec.agents.items()},
-        communication=tuple((e[0], e[1]) for e in spec.communication),
+        communication=network if network is not None else tuple((e[0], e[1]) for e in spec.communication),
         tasks=tasks,
         max_distance=spec.max_distance,
         max_speed=spec.max_speed,
@@ -574,6 +640,26 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def communication_to_dict(model: Communication) -> dict[str, Any]:
+    """The mapping form of ``communication``: ``edges``, ``range``, ``events``."""
+    out: dict[str, Any] = {}
+    if model.edges is not None:
+        out["edges"] = [[_agent_out(i), _agent_out(j)] for i, j in model.edges]
+    if model.range is not None:
+        out["range"] = model.range
+    if model.events:
+        events = []
+        for ev in model.events:
+            item: dict[str, Any] = {"at": ev.at}
+            if ev.drop:
+                item["drop"] = [[_agent_out(i), _agent_out(j)] for i, j in ev.drop]
+            if ev.add:
+                item["add"] = [[_agent_out(i), _agent_out(j)] for i, j in ev.add]
+            events.append(item)
+        out["events"] = events
+    return out
+
+
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The scenario as plain data in the file schema (see ``docs/scenario.md``)."""
     out: dict[str, Any] = {"name": scenario.name, "dim": scenario.dim}
@@ -582,7 +668,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if scenario.max_speed is not None:
         out["max_speed"] = scenario.max_speed
     out["agents"] = {_agent_out(a): list(state) for a, state in scenario.agents.items()}
-    out["communication"] = [[_agent_out(i), _agent_out(j)] for i, j in scenario.communication]
+    out["communication"] = (communication_to_dict(scenario.network) if scenario.network is not None
+                            else [[_agent_out(i), _agent_out(j)] for i, j in scenario.communication])
     out["tasks"] = [task_to_dict(t) for t in scenario.tasks]
     if scenario.decomposition is not None:
         out["decomposition"] = _plain(scenario.decomposition)
@@ -619,7 +706,17 @@ def dump_scenario(scenario: Scenario) -> str:
     data = scenario_to_dict(scenario)
     styled = _styled(data)
     # Communication edges are pairs: one flow pair per line reads best even for many edges.
-    styled["communication"] = [_Flow(e) for e in data["communication"]]
+    comm = data["communication"]
+    if isinstance(comm, dict):
+        styled["communication"] = {**styled["communication"]}
+        if "edges" in comm:
+            styled["communication"]["edges"] = [_Flow(e) for e in comm["edges"]]
+        if "events" in comm:
+            styled["communication"]["events"] = [
+                _FlowMap({k: ([_Flow(p) for p in v] if isinstance(v, list) else v) for k, v in ev.items()})
+                for ev in comm["events"]]
+    else:
+        styled["communication"] = [_Flow(e) for e in comm]
     for task in styled["tasks"]:
         for key in PREDICATE_KEYS:
             pred = task.get(key)

@@ -172,7 +172,8 @@ def verify(
     notes: list[str] = []
     if dict(original.agents) != dict(decomposed.agents) or original.dim != decomposed.dim:
         reasons.append("the scenarios have different agents, initial states or dimension")
-    if {edge_key(*e) for e in original.communication} != {edge_key(*e) for e in decomposed.communication}:
+    if ({edge_key(*e) for e in original.communication} != {edge_key(*e) for e in decomposed.communication}
+            or original.network != decomposed.network):
         reasons.append("the scenarios have different communication graphs")
     if reasons:
         return Verdict(False, tuple(reasons))

@@ -1,0 +1,146 @@
+"""Range-limited and time-varying communication: the scenario model, G_c over time, check."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from stldecomp import Always, Ball, Scenario, Task, check, cli
+from stldecomp.communication import Communication, LinkEvent, links_at
+from stldecomp.graphs import communication_graph, relied_links
+from stldecomp.graphs import links_at as graph_links_at
+from stldecomp.scenario import load_scenario
+from stldecomp.schema import dump_scenario, parse_scenario
+
+import yaml
+
+HEAD = """\
+name: c
+dim: 2
+agents: {1: [0, 0], 2: [1, 0], 3: [2, 0], 4: [5, 0]}
+tasks:
+  - {id: far, edge: [1, 3], always: [2, 10], ball: {center: [2, 0], radius: 0.5}}
+"""
+
+
+def scenario_text(comm: str) -> str:
+    return HEAD + "communication: " + comm + "\n"
+
+
+def write(tmp_path, text):
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_list_form_has_no_model_and_never_changes():
+    s = parse_scenario(yaml.safe_load(scenario_text("[[1, 2], [2, 3]]")))
+    assert s.network is None
+    assert graph_links_at(s, 100.0, {1: (0, 0), 2: (50, 0), 3: (99, 0), 4: (0, 1)}) == [(1, 2), (2, 3)]
+
+
+def test_range_without_edges_lets_every_pair_in_range_talk():
+    s = parse_scenario(yaml.safe_load(scenario_text("{range: 1.5}")))
+    assert s.communication == ((1, 2), (2, 3))  # 1-3 is 2 apart, 4 is far from all
+    assert [t.id for t in s.tasks_to_decompose()] == ["far"]
+    moved = {1: (0, 0), 2: (1, 0), 3: (1.2, 0), 4: (2.5, 0)}
+    assert graph_links_at(s, 0.0, moved) == [(1, 2), (1, 3), (2, 3), (2, 4), (3, 4)]
+
+
+def test_listed_edges_talk_only_in_range():
+    s = parse_scenario(yaml.safe_load(scenario_text("{edges: [[1, 2], [1, 3], [3, 4]], range: 1.5}")))
+    assert s.communication == ((1, 2),)
+    near = {1: (0, 0), 2: (1, 0), 3: (1.4, 0), 4: (2.0, 0)}
+    assert graph_links_at(s, 0.0, near) == [(1, 2), (1, 3), (3, 4)]  # 2-3 is in range but not listed
+
+
+def test_events_drop_and_add_links_at_their_time():
+    model = Communication(edges=((1, 2), (2, 3)), events=(
+        LinkEvent(4.0, drop=((2, 3),)), LinkEvent(6.0, add=((2, 3), (1, 3)))))
+    x = {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}
+    keys = lambda t: sorted(tuple(sorted(k)) for k in links_at(model, x, t))  # noqa: E731
+    assert keys(3.999) == [(1, 2), (2, 3)]
+    assert keys(4.0) == [(1, 2)]
+    assert keys(6.0) == [(1, 2), (1, 3), (2, 3)]
+
+
+def test_every_pair_model_scales_with_a_kd_tree():
+    x = {k: (0.1 * k, 0.0) for k in range(200)}
+    keys = links_at(Communication(range=0.25), x, 0.0)
+    # neighbours 1 and 2 apart (0.1, 0.2 <= 0.25), up to rounding of 0.1 k
+    assert len(keys) == 199 + 198
+
+
+def test_the_mapping_round_trips(tmp_path):
+    text = scenario_text(textwrap.dedent("""\
+        {edges: [[1, 2], [2, 3]], range: 1.5, events: [{at: 4, drop: [[2, 3]]}, {at: 6.5, add: [[2, 3]]}]}"""))
+    s = load_scenario(write(tmp_path, text))
+    again = parse_scenario(yaml.safe_load(dump_scenario(s)))
+    assert again == s and again.network == s.network
+    assert again.network.events[1] == LinkEvent(6.5, add=((2, 3),))
+
+
+BAD = [
+    ("{}", "communication", "at least one of 'edges' and 'range'"),
+    ("{range: 0}", "communication.range", "expected a number > 0"),
+    ("{range: 2, reach: 3}", "communication", "unknown key 'reach'"),
+    ("{edges: [[1, 9]]}", "communication.edges[0]", "unknown agent 9"),
+    ("{edges: [[1, 1]]}", "communication.edges[0]", "self-loop"),
+    ("{edges: [[1, 2], [2, 1]]}", "communication.edges[1]", "listed twice"),
+    ("{edges: [[1, 2]], events: [{at: 4, drop: [[2, 3]]}]}", "communication.events[0].drop[0]",
+     "cannot drop link [2, 3]: it does not exist at t=4"),
+    ("{range: 2, events: [{at: 4, drop: [[1, 2]]}, {at: 5, drop: [[2, 1]]}]}",
+     "communication.events[1].drop[0]", "cannot drop link [2, 1]"),
+    ("{edges: [[1, 2]], events: [{at: 4, add: [[1, 2]]}]}", "communication.events[0].add[0]",
+     "cannot add link [1, 2]: it exists already"),
+    ("{range: 2, events: [{at: 11, drop: [[1, 2]]}]}", "communication.events[0].at",
+     "within the horizon of ψ (10)"),
+    ("{range: 2, events: [{at: 0, drop: [[1, 2]]}]}", "communication.events[0].at", "after the start"),
+    ("{range: 2, events: [{at: 3}]}", "communication.events[0]", "expected 'drop' or 'add'"),
+    ("{range: 2, events: [{at: 5, drop: [[1, 2]]}, {at: 3, add: [[1, 2]]}]}", "communication.events",
+     "in the order of their times"),
+    ("{range: 2, events: [{drop: [[1, 2]]}]}", "communication.events[0]", "missing required key 'at'"),
+]
+
+
+@pytest.mark.parametrize("comm, where, expected", BAD, ids=[b[0] for b in BAD])
+def test_invalid_communication_is_named_and_exits_2(tmp_path, capsys, comm, where, expected):
+    path = write(tmp_path, scenario_text(comm))
+    with pytest.raises(Exception) as info:
+        load_scenario(path)
+    assert info.value.where == where and expected in info.value.message
+    assert cli.main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Traceback" not in err
+
+
+def test_a_kept_task_beyond_range_is_decomposed_and_its_link_not_used():
+    # agents 1 and 2 are within range, but their task asks them 3 apart with R = 1.5
+    s = Scenario("s", 2, {1: (0, 0), 2: (1, 0), 3: (0.5, 0.8)},
+                 Communication(range=1.5),
+                 (Task(Always(0, 5), Ball((3.0, 0.0), 0.5), edge=(1, 2), id="stretch"),))
+    assert s.communication == ((1, 2), (1, 3), (2, 3))
+    assert s.stretched_links() == ((1, 2),)
+    assert [t.id for t in s.tasks_to_decompose()] == ["stretch"]
+    assert not communication_graph(s).has_edge(1, 2)
+    report = check(s)
+    assert [f.kind for f in report.findings if not f.blocking] == ["link_stretched"]
+
+
+def test_relied_links_carry_tasks_until_their_last_end():
+    s = Scenario("s", 2, {1: (0, 0), 2: (1, 0), 3: (2, 0)}, ((1, 2), (2, 3)),
+                 (Task(Always(0, 5), Ball((1.0, 0.0), 0.5), edge=(1, 2)),
+                  Task(Always(6, 9), Ball((1.0, 0.0), 0.5), edge=(2, 1)),
+                  Task(Always(0, 5), Ball((2.0, 0.0), 0.5), edge=(1, 3))))
+    assert relied_links(s) == {frozenset((1, 2)): (1, 2, 9.0)}
+
+
+def test_check_names_links_at_risk_and_dropped_links(tmp_path):
+    text = HEAD.replace("[1, 0], 3: [2, 0]", "[1.47, 0], 3: [2.4, 0]") + (
+        "communication: {range: 1.5, events: [{at: 5, drop: [[2, 3]]}]}\n")
+    report = check(load_scenario(write(tmp_path, text)))
+    kinds = {f.kind: f for f in report.findings}
+    assert "link_at_risk" in kinds and "edge [1, 2]" == kinds["link_at_risk"].where
+    assert "dropped at t=5" in kinds["link_dropped"].message
+    assert report.to_dict()["communication_model"].startswith("every pair; range R = 1.5")
