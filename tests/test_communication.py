@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import textwrap
 
+import numpy as np
 import pytest
+import yaml
 
 from stldecomp import Always, Ball, Scenario, Task, check, cli
 from stldecomp.communication import Communication, LinkEvent, links_at
@@ -12,8 +14,6 @@ from stldecomp.graphs import communication_graph, relied_links
 from stldecomp.graphs import links_at as graph_links_at
 from stldecomp.scenario import load_scenario
 from stldecomp.schema import dump_scenario, parse_scenario
-
-import yaml
 
 HEAD = """\
 name: c
@@ -59,7 +59,7 @@ def test_events_drop_and_add_links_at_their_time():
     model = Communication(edges=((1, 2), (2, 3)), events=(
         LinkEvent(4.0, drop=((2, 3),)), LinkEvent(6.0, add=((2, 3), (1, 3)))))
     x = {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}
-    keys = lambda t: sorted(tuple(sorted(k)) for k in links_at(model, x, t))  # noqa: E731
+    keys = lambda t: sorted(tuple(sorted(k)) for k in links_at(model, x, t))
     assert keys(3.999) == [(1, 2), (2, 3)]
     assert keys(4.0) == [(1, 2)]
     assert keys(6.0) == [(1, 2), (1, 3), (2, 3)]
@@ -144,3 +144,61 @@ def test_check_names_links_at_risk_and_dropped_links(tmp_path):
     assert "link_at_risk" in kinds and "edge [1, 2]" == kinds["link_at_risk"].where
     assert "dropped at t=5" in kinds["link_dropped"].message
     assert report.to_dict()["communication_model"].startswith("every pair; range R = 1.5")
+
+
+# ----------------------------------------------------------------- connectivity-aware decomposition
+def line_team(comm):
+    """Four agents 1.2 apart on a line and a fifth above agent 1; a task 4 apart on [1, 4]."""
+    return Scenario("line", 2, {1: (0, 0), 2: (1.2, 0), 3: (2.4, 0), 4: (3.6, 0), 5: (0, 1.2)}, comm,
+                    (Task(Always(5, 10), Ball((4.0, 0.0), 0.6), edge=(1, 4), id="far"),
+                     Task(Always(5, 10), Ball((0.0, 1.0), 0.3), edge=(1, 5), id="up")),
+                    max_speed=1.0)
+
+
+def test_sub_task_boxes_lie_in_the_range_ball_and_the_witness_keeps_relied_links():
+    from stldecomp import decompose
+    from stldecomp.communication import RANGE_MARGIN
+
+    R = 1.5
+    s = line_team(Communication(range=R))
+    d = decompose(s)
+    assert d.verdict.ok and any("stay within range" in c for c in d.verdict.checked)
+    for sub in d.subtasks:
+        corners = sub.predicate.vertices()
+        assert max(float(np.linalg.norm(c)) for c in corners) <= (1 - RANGE_MARGIN) * R + 1e-12
+    for i, j, end in relied_links(d.scenario).values():
+        for t, pos in d.witness.items():
+            if t <= end:
+                assert np.linalg.norm(np.subtract(pos[j], pos[i])) <= R
+
+
+def test_without_the_range_the_same_decomposition_stretches_a_link():
+    from stldecomp import decompose
+
+    static = line_team(((1, 2), (2, 3), (3, 4), (1, 5)))
+    boxes = [sub.predicate for sub in decompose(static).subtasks]
+    assert max(float(np.linalg.norm(c)) for b in boxes for c in b.vertices()) > 1.5
+
+
+def test_verify_rejects_a_sub_task_box_beyond_range():
+    from dataclasses import replace
+
+    from stldecomp import Box, decompose, verify
+
+    s = line_team(Communication(range=1.5))
+    bar = decompose(s).scenario
+    tasks = [replace(t, predicate=Box(np.asarray(t.predicate.center) * 1.2, t.predicate.size))
+             if t.parent else t for t in bar.tasks]
+    verdict = verify(s, bar.with_tasks(tasks), conflicts=False)
+    assert not verdict.ok and any("beyond range" in r for r in verdict.reasons)
+
+
+def test_a_task_that_cannot_keep_its_links_is_infeasible_and_named():
+    from stldecomp import InfeasibleError, decompose
+
+    # 1 and 4 must be 4.4 apart but only two hops of at most 1.5 join them
+    s = Scenario("short", 2, {1: (0, 0), 2: (1.2, 0), 4: (2.4, 0)}, Communication(range=1.5),
+                 (Task(Always(5, 10), Ball((4.4, 0.0), 0.3), edge=(1, 4), id="too_far"),))
+    with pytest.raises(InfeasibleError) as info:
+        decompose(s)
+    assert "too_far" in str(info.value)

@@ -38,13 +38,13 @@ from .errors import ScenarioError
 from .tasks import AgentId
 
 __all__ = [
-    "RANGE_MARGIN",
     "LINK_BARRIER_MARGIN",
+    "RANGE_MARGIN",
     "Communication",
     "LinkEvent",
     "Pair",
-    "links_at",
     "in_range",
+    "links_at",
     "pair_key",
 ]
 

@@ -21,7 +21,7 @@ whose sequence of agents is smallest, comparing agents by their position in the 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import networkx as nx
 
@@ -31,13 +31,18 @@ from .tasks import AgentId, Task
 
 __all__ = [
     "communication_graph",
-    "task_graph",
-    "shortest_path",
-    "task_paths",
     "is_connected",
     "links_at",
     "relied_links",
+    "shortest_path",
+    "task_graph",
+    "task_paths",
+    "link_requirements",
+    "LINK_TASK_PREFIX",
 ]
+
+#: Id prefix of the link requirements (they are never part of ψ̄ itself).
+LINK_TASK_PREFIX = "link "
 
 
 def communication_graph(
@@ -190,3 +195,32 @@ def _path_for(
         )
     return tuple(path)
 
+
+
+def link_requirements(
+    dim: int, ends: Iterable[tuple[AgentId, AgentId, float]], start: float, radius: float
+) -> list[Task]:
+    """One G_[t_1, t_last] (||e_ij|| <= radius) per relied-on link (``docs/communication.md``).
+
+    ``ends`` lists (i, j, end) for every task on a link (a link may appear many times; its
+    t_last is the latest end); ``start`` is t_1, the first end point of ψ̄. Holding these at
+    every end point, with straight lines between, keeps every link within ``radius`` from
+    t_1 to t_last (the norm is convex); before t_1 the line starts at x(0), where the link is
+    within range since it is in G_c.
+    """
+    import numpy as np
+
+    from .predicates import Ball
+    from .tasks import Always
+
+    last: dict[frozenset[AgentId], tuple[AgentId, AgentId, float]] = {}
+    for i, j, end in ends:
+        key = edge_key(i, j)
+        prev = last.get(key)
+        if prev is None:
+            last[key] = (i, j, end)
+        elif end > prev[2]:
+            last[key] = (prev[0], prev[1], end)
+    zero = np.zeros(dim)
+    return [Task(Always(min(start, end), end), Ball(zero, radius), edge=(i, j),
+                 id=f"{LINK_TASK_PREFIX}{i}-{j}") for i, j, end in last.values()]

@@ -32,7 +32,7 @@ from .communication import Communication, pair_key
 from .errors import ScenarioError
 from .tasks import AgentId, Task
 
-__all__ = ["Scenario", "load_scenario", "edge_key"]
+__all__ = ["Scenario", "edge_key", "load_scenario"]
 
 
 def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:

@@ -221,11 +221,66 @@ def verify(
         checked.extend(passes)
     else:
         notes.extend(f"(not required) {f}" for f in fails)
+    if decomposed.network is not None and decomposed.network.range is not None:
+        fails, passes = _link_checks(decomposed, witness)
+        reasons.extend(fails)
+        checked.extend(passes)
     for check in extra_checks:
         fails, passes = check(original, decomposed)
         reasons.extend(fails)
         checked.extend(passes)
     return Verdict(not reasons, tuple(reasons), tuple(checked), tuple(notes))
+
+
+def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str], list[str]]:
+    """Every link ψ̄ relies on stays within range R while it is relied on (docs/communication.md).
+
+    Exactly, in floating point: each relied-on link is within R at the initial states; each
+    sub-task box lies in the ball ||e|| <= R (h >= 0 at its 2^n vertices), so satisfying it
+    keeps its link; and ψ̄ together with one requirement G_[t_1, t_last] ||e_ij|| <= R per
+    relied-on link is satisfiable: the decomposition's witness is checked as a certificate,
+    else the exact end-point test runs (with the speed bound, as the witness mode uses it).
+    """
+    from .communication import distance
+    from .graphs import link_requirements, relied_links
+    from .predicates import Ball
+    from .satisfiability import certify, joint_satisfiability
+
+    assert decomposed.network is not None and decomposed.network.range is not None
+    R = decomposed.network.range
+    fails: list[str] = []
+    relied = relied_links(decomposed)
+    for i, j, end in relied.values():
+        d = distance(decomposed.agents, i, j)
+        if d > R:
+            fails.append(f"link [{i}, {j}] (relied on until t={end:g}) starts out of range: "
+                         f"distance {d:.6g} > R = {R:g}")
+    ball = Ball(np.zeros(decomposed.dim), R)
+    for task in decomposed.tasks:
+        if task.parent is not None and isinstance(task.predicate, Box):
+            worst = float(np.min(ball.h(task.predicate.vertices())))
+            if worst < 0.0:
+                fails.append(f"sub-task {task.id} allows link {list(task.edge or ())} beyond range "
+                             f"R = {R:g} (a box corner at distance {R - worst:.6g})")
+    if fails:
+        return fails, []
+    starts = [t.active_interval[0] for t in decomposed.tasks]
+    needs = link_requirements(decomposed.dim, [(i, j, end) for i, j, end in relied.values()],
+                              min(starts, default=0.0), R)
+    if not needs:
+        return [], ["no link of G_c is relied on"]
+    joint = decomposed.with_tasks([*decomposed.tasks, *needs])
+    certified = certify(joint, witness) if witness is not None else None
+    how = "the witness keeps"
+    if certified is None:
+        sat = joint_satisfiability(joint)
+        if not sat.satisfiable:
+            return [f"the relied-on links cannot all stay within range R = {R:g} while ψ̄ holds: "
+                    f"{sat.message}"], []
+        how = "positions at every end point keep"
+    return [], [f"{len(relied)} relied-on links stay within range R = {R:g}: sub-task boxes inside "
+                f"the range ball, and {how} every link within R from t_1 to its last task "
+                f"(straight lines between end points, exact check)"]
 
 
 def _path_of(task: Task, chain: list[Task]) -> list[object]:

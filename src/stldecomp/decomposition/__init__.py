@@ -24,6 +24,7 @@ from ..predicates import Box
 from ..scenario import Scenario
 from ..tasks import Task
 from ..verification import verify
+from .links import add_range_relations
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition
 from .witness import WITNESS_MARGIN, add_witness_constraints
@@ -190,9 +191,11 @@ def decompose(
                 (task_id,),
             )
     problem = build_problem(scenario, paths)
+    link_tasks = add_range_relations(problem)  # [] unless the communication has a range
     layout = None
     if conflicts == "witness":
-        layout = add_witness_constraints(problem, WITNESS_MARGIN if witness_margin is None else witness_margin)
+        layout = add_witness_constraints(problem, WITNESS_MARGIN if witness_margin is None else witness_margin,
+                                         extra=link_tasks)
     elif conflicts == "lemmas":
         from .lemmas import add_lemma_constraints
 

@@ -25,6 +25,7 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,16 +111,20 @@ def _active_interval(obj: Task | SubTask) -> tuple[float, float]:
     return (op.a, op.b)
 
 
-def add_witness_constraints(problem: Problem, margin: float = WITNESS_MARGIN) -> WitnessLayout:
+def add_witness_constraints(
+    problem: Problem, margin: float = WITNESS_MARGIN, extra: Sequence[Task] = ()
+) -> WitnessLayout:
     """Add witness variables and relations for every task of ψ̄ at every end point.
 
-    Relations are added instant by instant, in the order of the scenario's kept tasks and
-    then the sub-tasks; witness variables are allocated on first use in that order.
+    Relations are added instant by instant, in the order of the scenario's kept tasks, the
+    ``extra`` tasks (requirements that are not part of ψ̄, such as the link requirements of
+    :mod:`.links`) and then the sub-tasks; witness variables are allocated on first use in
+    that order.
     """
     scenario = problem.scenario
     n = scenario.dim
     decomposed = set(problem.paths)
-    kept = [t for t in scenario.tasks if t.id not in decomposed]
+    kept = [t for t in scenario.tasks if t.id not in decomposed] + list(extra)
     items: list[Task | SubTask] = [*kept, *problem.subtasks]
     spans = [_active_interval(obj) for obj in items]
     times = end_points([_Span(span) for span in spans])
