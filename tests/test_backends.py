@@ -25,13 +25,15 @@ from stldecomp import (
     load_scenario,
     verify,
 )
-from stldecomp.decomposition import _solve
+from stldecomp.decomposition import solve
+from stldecomp.decomposition.backends import backend_names, get_backend
 from stldecomp.decomposition.problem import SOUNDNESS_MARGIN, build_problem
 from stldecomp.graphs import task_paths
+from stldecomp.solvers import SolverResult, SolverStatus
 from strategies import scenarios
 
 PAPER_FILE = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
-BACKENDS = ("clarabel", "cvxpy", "ipopt")
+BACKENDS = backend_names()
 
 #: Relative agreement of the optimal objective Σ (Π ν)^-1 across backends. Each solver stops
 #: at its own tolerance (Clarabel, also under cvxpy: gap and residuals 1e-8 on the objective
@@ -47,9 +49,6 @@ BACKEND_RTOL: float = 1e-4
 CLOSED_FORM_RTOL: float = 1e-6
 #: Random scenarios per hypothesis test: each runs all three backends.
 RANDOM_EXAMPLES: int = 12
-
-INFO_KEYS = frozenset({"status", "objective", "dual_objective", "duality_gap", "iterations",
-                       "solver_time", "solved"})
 
 
 @pytest.fixture(scope="module")
@@ -69,20 +68,28 @@ def relative_gap(a: float, b: float) -> float:
     return abs(a - b) / abs(b)
 
 
+def test_the_registry_lists_the_three_backends_and_each_names_itself() -> None:
+    assert BACKENDS == ("clarabel", "cvxpy", "ipopt")
+    assert all(get_backend(name).name == name for name in BACKENDS)
+    with pytest.raises(ValueError, match="unknown backend 'gurobi'"):
+        get_backend("gurobi")
+
+
 @pytest.mark.parametrize("backend", ["cvxpy", "ipopt"])
 def test_every_backend_reports_what_the_clarabel_backend_reports(paper: Scenario, backend: str) -> None:
     problem = build_problem(paper, task_paths(paper))
-    _, reference = _solve(problem, "clarabel")
-    x, info = _solve(problem, backend)  # type: ignore[arg-type]
-    assert set(info) == set(reference) == INFO_KEYS
-    assert x.shape == (problem.num_vars,)
-    assert info["solved"] is True and isinstance(info["status"], str)
-    assert isinstance(info["iterations"], int) and info["iterations"] > 0
-    assert math.isfinite(info["objective"]) and math.isfinite(info["solver_time"])  # type: ignore[arg-type]
+    reference = solve(problem, "clarabel")
+    result = solve(problem, backend)
+    assert type(result) is type(reference) is SolverResult
+    assert result.x.shape == reference.x.shape == (problem.num_vars,)
+    assert result.status is reference.status is SolverStatus.SOLVED and result.solved
+    assert isinstance(result.raw_status, str) and result.raw_status
+    assert isinstance(result.iterations, int) and result.iterations > 0
+    assert math.isfinite(result.objective) and math.isfinite(result.solve_time)
     if backend == "cvxpy":  # Clarabel's own certificate, through cvxpy
-        assert 0.0 <= info["duality_gap"] < 1e-6  # type: ignore[operator]
+        assert 0.0 <= result.duality_gap < 1e-6
     else:  # IPOPT gives none
-        assert math.isnan(info["duality_gap"])  # type: ignore[arg-type]
+        assert math.isnan(result.duality_gap)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -316,7 +316,8 @@ def test_the_paper_decomposition_without_conflict_constraints_has_the_conflicts_
     the cycle 1-4-6-5 of G tasks over [10, 15] cannot close (type 3)."""
     s = paper_scenario()
     problem = build_problem(s, task_paths(s))
-    x, sol = solve_clarabel(problem)
+    sol = solve_clarabel(problem)
+    x = sol.x
     assert sol.solved
     report = find_conflicts(_psi_bar(s, problem, x))
     type_1 = report.of_kind(1)

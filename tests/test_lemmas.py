@@ -43,7 +43,8 @@ def solve(scenario: Scenario, limit: int = CYCLE_LIMIT, lemmas: bool = True) -> 
     problem = build_problem(scenario, task_paths(scenario))
     if lemmas:
         add_lemma_constraints(problem, limit)
-    x, sol = solve_clarabel(problem)
+    sol = solve_clarabel(problem)
+    x = sol.x
     assert sol.solved, sol.status
     return psi_bar(scenario, problem, x), problem
 
@@ -239,12 +240,13 @@ def test_the_paper_example_decomposes_free_of_conflicts_with_the_lemmas() -> Non
     # only (two PointInBox corners)
     cycle = [r for r in rels if r.tag.startswith("lemma 4")]
     assert [type(r).__name__ for r in cycle] == ["BoxInSet"] * 3 + ["PointInBox"] * 2
-    x, sol = solve_clarabel(problem)
+    sol = solve_clarabel(problem)
+    x = sol.x
     assert sol.solved
     result = psi_bar(s, problem, x)
     assert find_conflicts(result, CYCLE_LIMIT).ok
     free = build_problem(s, task_paths(s))
-    _, free_sol = solve_clarabel(free)
+    free_sol = solve_clarabel(free)
     assert sol.objective >= free_sol.objective  # the constraints only cut the feasible set
 
 
@@ -260,8 +262,8 @@ def test_the_tasks_that_make_the_lemma_program_infeasible_are_named() -> None:
     ))
     problem, _, start = lemma_problem(s)
     assert any(set(r.tasks) == {"D", "E"} for r in lemma_relations(problem, start))
-    _, sol = solve_clarabel(problem)
-    assert "Infeasible" in sol.status
+    sol = solve_clarabel(problem)
+    assert sol.status.infeasible
     named = diagnose_infeasibility(problem)
     assert "C" in named and set(named) <= {"A", "B", "C"}
 
@@ -318,7 +320,8 @@ def test_whenever_the_lemma_program_is_feasible_its_result_has_no_conflicts(s: S
     problem, notes, start = lemma_problem(s)
     if any(r.tag.startswith("lemma 4") for r in lemma_relations(problem, start)):
         event("eq. 16 on a cycle")
-    x, sol = solve_clarabel(problem)
+    sol = solve_clarabel(problem)
+    x = sol.x
     approximated = any(note.startswith("Remark 4") for note in notes)
     event("Remark 4 used" if approximated else "exact Minkowski sums")
     if not approximated:

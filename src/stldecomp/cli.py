@@ -7,7 +7,9 @@ the public API and prints; it imports heavy modules (solvers, plotting) inside `
 
 Every :class:`~stldecomp.errors.StldecompError` becomes one line ``error: <message>`` on
 stderr and its exit code (2 for invalid input, 1 for a valid scenario the command cannot
-handle); usage errors exit with 2.
+handle); usage errors exit with 2. :func:`main` is the one error boundary: any other exception
+(a bug) is reported the same way, as one line, with exit code ``INTERNAL_ERROR_EXIT``, and
+never as a traceback.
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ from dataclasses import dataclass
 from . import __version__
 from .errors import StldecompError
 
-__all__ = ["COMMANDS", "Command", "main"]
+__all__ = ["COMMANDS", "INTERNAL_ERROR_EXIT", "Command", "main"]
+
+#: Exit code of an unexpected internal failure (a bug, not a property of the input).
+INTERNAL_ERROR_EXIT: int = 3
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,17 @@ class Command:
     help: str
     configure: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
+
+
+def _cycle_length(text: str) -> int:
+    """argparse type of ``--max-cycle-length``: an integer >= 3 (a triangle is the shortest cycle)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 3, got {text!r}") from None
+    if value < 3:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 3 (a triangle), got {value}")
+    return value
 
 
 # --------------------------------------------------------------------------- check
@@ -57,12 +73,14 @@ def _configure_decompose(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
     parser.add_argument("-o", "--output", metavar="OUT.yaml", required=True,
                         help="where to write the decomposed scenario ψ̄")
-    parser.add_argument("--backend", choices=("clarabel", "cvxpy", "ipopt"), default="clarabel",
-                        help="solver stack for eq. 12 (default: clarabel)")
+    from .decomposition.backends import DEFAULT_BACKEND, backend_names
+
+    parser.add_argument("--backend", choices=backend_names(), default=DEFAULT_BACKEND,
+                        help=f"solver stack for eq. 12 (default: {DEFAULT_BACKEND})")
     parser.add_argument("--conflicts", choices=("witness", "lemmas", "none"), default="witness",
                         help="conflict prevention: witness positions (default), the paper's "
                              "Lemmas 2-5, or none (sound but possibly conflicting)")
-    parser.add_argument("--max-cycle-length", type=int, default=None, metavar="L",
+    parser.add_argument("--max-cycle-length", type=_cycle_length, default=None, metavar="L",
                         help="longest cycle examined by the conflict checks")
     parser.add_argument("--quiet", action="store_true", help="print only the summary line")
 
@@ -91,7 +109,8 @@ def _configure_verify(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("decomposed", metavar="DECOMPOSED", help="the decomposed scenario ψ̄")
     parser.add_argument("--no-conflicts", action="store_true",
                         help="check soundness (ψ̄ ⇒ ψ) only, not freedom from conflicts")
-    parser.add_argument("--max-cycle-length", type=int, default=None, metavar="L")
+    parser.add_argument("--max-cycle-length", type=_cycle_length, default=None, metavar="L",
+                        help="longest cycle examined by the conflict checks")
     parser.add_argument("--json", action="store_true", help="print the verdict as JSON")
 
 
@@ -173,21 +192,19 @@ def _configure_bench(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    # The suite lives in the source checkout's benchmarks/ (python -m benchmarks); find it
-    # next to the package when it is not importable from the current directory.
+    # The suite lives in the source checkout's benchmarks/ (python -m benchmarks), not in the
+    # installed package: run it there as its own process, with this interpreter.
+    import subprocess
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    if (root / "benchmarks" / "suite.py").is_file() and str(root) not in sys.path:
-        sys.path.insert(0, str(root))
-    try:
-        from benchmarks.suite import run_suite
-    except ImportError:
+    if not (root / "benchmarks" / "suite.py").is_file():
         print("error: stldecomp bench runs from a source checkout (benchmarks/ not found)",
               file=sys.stderr)
         return 2
-    run_suite(quick=args.quick, out=args.out)
-    return 0
+    command = [sys.executable, "-m", "benchmarks", *(["--quick"] if args.quick else []),
+               *(["--out", str(Path(args.out).resolve())] if args.out else [])]
+    return subprocess.run(command, cwd=root, check=False).returncode
 
 
 #: The subcommands, in the order ``--help`` lists them.
@@ -271,6 +288,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 -- the error boundary: a bug, in one line, no traceback
+        message = " ".join(str(exc).split()) or "no message"
+        print(f"error: internal error ({type(exc).__name__}): {message}; please report it",
+              file=sys.stderr)
+        return INTERNAL_ERROR_EXIT
 
 
 if __name__ == "__main__":  # pragma: no cover

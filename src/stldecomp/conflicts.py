@@ -59,6 +59,7 @@ import networkx as nx
 import numpy as np
 
 from .conic import ConicProgram
+from .errors import ComputationError
 from .geometry import Aff, add_point_in
 from .predicates import Ball, Box, Predicate
 from .scenario import Scenario, edge_key
@@ -309,7 +310,7 @@ def _closure_depth(preds: list[Predicate], signs: list[float]) -> float:
     prog.minimise([t], [-1.0])
     sol = prog.solve()
     if not sol.solved:
-        raise RuntimeError(f"closure test of {K} sets failed: solver status {sol.status}")
+        raise ComputationError(f"closure test of {K} sets: the solver stopped with status {sol.status.value}")
     return float(sol.x[t])
 
 

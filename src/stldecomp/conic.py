@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ConicProgram", "ConicSolution", "SOLVER_TOL"]
+from .solvers import SolverStatus
+
+__all__ = ["SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "StandardForm", "solve_standard_form"]
 
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
 SOLVER_TOL: float = 1e-8
@@ -45,7 +48,7 @@ class _Block:
 class ConicSolution:
     """What Clarabel returned: status, primal point, objective and its certificate."""
 
-    status: str
+    status: SolverStatus
     x: NDArray[np.float64]
     objective: float
     dual_objective: float
@@ -53,15 +56,45 @@ class ConicSolution:
     solve_time: float
     build_time: float
     z: NDArray[np.float64] = field(repr=False)
+    raw_status: str = ""
 
     @property
     def solved(self) -> bool:
-        return self.status in ("Solved", "AlmostSolved")
+        return self.status.solved
 
     @property
     def duality_gap(self) -> float:
         """|primal - dual objective| relative to max(1, |primal|)."""
         return abs(self.objective - self.dual_objective) / max(1.0, abs(self.objective))
+
+
+@dataclass(frozen=True)
+class Cone:
+    """One cone of the standard form: ``kind`` zero, nonneg, soc or power, its dimension and,
+    for a power cone, the exponents α."""
+
+    kind: str
+    dim: int
+    alpha: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class StandardForm:
+    """minimise q^T x subject to A x + s = b, s in K = cones[0] x cones[1] x ... (Clarabel's form).
+
+    ``blocks`` names the rows of A block by block as (first row, end row, tag), for tests and
+    diagnostics.
+    """
+
+    q: NDArray[np.float64]
+    A: Any  # scipy.sparse.csc_matrix (m, n)
+    b: NDArray[np.float64]
+    cones: tuple[Cone, ...]
+    blocks: tuple[tuple[int, int, str], ...] = field(repr=False, default=())
+
+    @property
+    def num_vars(self) -> int:
+        return int(self.q.size)
 
 
 class ConicProgram:
@@ -153,41 +186,34 @@ class ConicProgram:
         return sum(block.b.size for block in self._blocks)
 
     # ---------------------------------------------------------------------- solve
-    def solve(self, max_iter: int = 200, tol: float = SOLVER_TOL, time_limit: float = float("inf")) -> ConicSolution:
-        """Assemble the standard form and run Clarabel."""
-        import clarabel
+    def standard_form(self) -> StandardForm:
+        """The program in Clarabel's standard form: blocks ordered zero, nonneg, soc, power
+        (stable within a kind), adjacent linear blocks of one kind merged into one cone."""
         import scipy.sparse as sp
 
         order = {"zero": 0, "nonneg": 1, "soc": 2, "power": 3}
         blocks = sorted(self._blocks, key=lambda blk: order[blk.cone])  # stable within a kind
-        row_parts, col_parts, val_parts, b_parts, cones = [], [], [], [], []
+        row_parts, col_parts, val_parts, b_parts = [], [], [], []
+        cones: list[Cone] = []
+        tags: list[tuple[int, int, str]] = []
         offset = 0
-        pending: tuple[str, int] | None = None
         for blk in blocks:
             row_parts.append(blk.rows + offset)
             col_parts.append(blk.cols)
             val_parts.append(blk.vals)
             b_parts.append(blk.b)
             m = blk.b.size
+            tags.append((offset, offset + m, blk.tag))
             offset += m
             if blk.cone in ("zero", "nonneg"):
-                if pending is not None and pending[0] == blk.cone:
-                    pending = (blk.cone, pending[1] + m)
+                if m == 0:
+                    continue
+                if cones and cones[-1].kind == blk.cone:
+                    cones[-1] = Cone(blk.cone, cones[-1].dim + m)
                 else:
-                    if pending is not None:
-                        cones.append(_linear_cone(clarabel, *pending))
-                    pending = (blk.cone, m)
-                continue
-            if pending is not None:
-                cones.append(_linear_cone(clarabel, *pending))
-                pending = None
-            if blk.cone == "soc":
-                cones.extend(clarabel.SecondOrderConeT(d) for d in blk.dims)
+                    cones.append(Cone(blk.cone, m))
             else:
-                cones.extend(clarabel.GenPowerConeT(list(blk.alpha), 1) for _ in blk.dims)
-        if pending is not None and pending[1] > 0:
-            cones.append(_linear_cone(clarabel, *pending))
-        cones = [cone for cone in cones if cone is not None]
+                cones.extend(Cone(blk.cone, d, blk.alpha) for d in blk.dims)
         A = sp.csc_matrix(
             (np.concatenate(val_parts) if val_parts else np.zeros(0),
              (np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
@@ -198,30 +224,57 @@ class ConicProgram:
         q = np.zeros(self.n)
         for cols, vals in self._q:
             np.add.at(q, cols, vals)
-        P = sp.csc_matrix((self.n, self.n))
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        settings.max_iter = max_iter
-        settings.tol_feas = tol
-        settings.tol_gap_abs = tol
-        settings.tol_gap_rel = tol
-        if np.isfinite(time_limit):
-            settings.time_limit = time_limit
+        return StandardForm(q, A, b, tuple(cones), tuple(tags))
+
+    def solve(self, max_iter: int = 200, tol: float = SOLVER_TOL, time_limit: float = float("inf")) -> ConicSolution:
+        """Assemble the standard form and run Clarabel on it (:func:`solve_standard_form`)."""
+        form = self.standard_form()
         build_time = time.perf_counter() - self._t0
-        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-        return ConicSolution(
-            status=str(solution.status),
-            x=np.asarray(solution.x, dtype=float),
-            objective=float(solution.obj_val),
-            dual_objective=float(solution.obj_val_dual),
-            iterations=int(solution.iterations),
-            solve_time=float(solution.solve_time),
-            build_time=build_time,
-            z=np.asarray(solution.z, dtype=float),
-        )
+        return solve_standard_form(form, max_iter, tol, time_limit, build_time=build_time)
 
 
-def _linear_cone(clarabel: object, kind: str, m: int) -> object | None:
-    if m == 0:
-        return None
-    return clarabel.ZeroConeT(m) if kind == "zero" else clarabel.NonnegativeConeT(m)  # type: ignore[attr-defined]
+def solve_standard_form(
+    form: StandardForm,
+    max_iter: int = 200,
+    tol: float = SOLVER_TOL,
+    time_limit: float = float("inf"),
+    build_time: float = 0.0,
+) -> ConicSolution:
+    """Run Clarabel on a standard form (the only place this package calls Clarabel)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    cones = [_clarabel_cone(clarabel, cone) for cone in form.cones]
+    n = form.num_vars
+    P = sp.csc_matrix((n, n))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_iter = max_iter
+    settings.tol_feas = tol
+    settings.tol_gap_abs = tol
+    settings.tol_gap_rel = tol
+    if np.isfinite(time_limit):
+        settings.time_limit = time_limit
+    solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
+    raw = str(solution.status)
+    return ConicSolution(
+        status=SolverStatus.from_clarabel(raw),
+        x=np.asarray(solution.x, dtype=float),
+        objective=float(solution.obj_val),
+        dual_objective=float(solution.obj_val_dual),
+        iterations=int(solution.iterations),
+        solve_time=float(solution.solve_time),
+        build_time=build_time,
+        z=np.asarray(solution.z, dtype=float),
+        raw_status=raw,
+    )
+
+
+def _clarabel_cone(clarabel: Any, cone: Cone) -> Any:
+    if cone.kind == "zero":
+        return clarabel.ZeroConeT(cone.dim)
+    if cone.kind == "nonneg":
+        return clarabel.NonnegativeConeT(cone.dim)
+    if cone.kind == "soc":
+        return clarabel.SecondOrderConeT(cone.dim)
+    return clarabel.GenPowerConeT(list(cone.alpha), 1)

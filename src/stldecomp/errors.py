@@ -14,6 +14,7 @@ __all__ = [
     "InfeasibleError",
     "UnboundedError",
     "ConflictError",
+    "ComputationError",
 ]
 
 
@@ -71,3 +72,23 @@ class UnboundedError(DecompositionError):
 
 class ConflictError(DecompositionError):
     """The original task ψ already contains a conflicting conjunction (Sec. V)."""
+
+
+class ComputationError(StldecompError):
+    """An internal convex program (a set intersection, a closure test, a largest inner box, a
+    set depth) did not solve: ``tasks`` names the tasks it was for, when known.
+
+    Valid input never should cause it; the message says which computation failed and how.
+    """
+
+    exit_code = 1
+
+    def __init__(self, message: str, tasks: tuple[str, ...] = ()) -> None:
+        self.tasks = tasks
+        suffix = f" (tasks {', '.join(tasks)})" if tasks else ""
+        super().__init__(message + suffix)
+
+    def for_tasks(self, tasks: tuple[str, ...]) -> ComputationError:
+        """The same error, naming ``tasks``."""
+        base = str(self).removesuffix(f" (tasks {', '.join(self.tasks)})" if self.tasks else "")
+        return ComputationError(base, tasks)

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .conic import ConicProgram
+from .errors import ComputationError
 from .predicates import Ball, Box, Polytope, Predicate
 
 __all__ = [
@@ -251,7 +252,7 @@ def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[f
     prog.minimise([t], [-1.0])
     sol = prog.solve()
     if not sol.solved:
-        raise RuntimeError(f"intersection test failed: solver status {sol.status}")
+        raise ComputationError(f"set intersection test: the solver stopped with status {sol.status.value}")
     return float(sol.x[t]), sol.x[z]
 
 
@@ -293,7 +294,7 @@ def inner_box(pred: Predicate, bound: float | None = None) -> Box:
     prog.minimise([g], [-1.0])
     sol = prog.solve()
     if not sol.solved:
-        raise RuntimeError(f"largest inner box: solver status {sol.status}")
+        raise ComputationError(f"largest inner box: the solver stopped with status {sol.status.value}")
     optimum = np.maximum(sol.x[nu], 0.0)
     # Shrink into B exactly (the solver is accurate to its tolerance only): relative shrinks
     # of 1e-9, doubling, so that a miss of any size within the solver's tolerance is absorbed.
@@ -305,4 +306,4 @@ def inner_box(pred: Predicate, bound: float | None = None) -> Box:
             return box
         size = optimum * max(1.0 - shrink, 0.0)
         shrink *= 2.0
-    raise RuntimeError("largest inner box: could not place the box inside the set")
+    raise ComputationError("largest inner box: could not place the box inside the set")

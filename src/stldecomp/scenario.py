@@ -32,7 +32,7 @@ from .communication import Communication, pair_key
 from .errors import ScenarioError
 from .tasks import AgentId, Task
 
-__all__ = ["Scenario", "edge_key", "load_scenario"]
+__all__ = ["Scenario", "edge_key", "load_scenario", "parse_scenario"]
 
 
 def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
@@ -313,4 +313,22 @@ def load_scenario(path: str | Path) -> Scenario:
     """Load and validate a scenario file; a :class:`ScenarioError` names file, field and fault."""
     from .schema import load_scenario_file
 
-    return load_scenario_file(path)
+    fields = load_scenario_file(path)
+    try:
+        return Scenario(**fields)
+    except ScenarioError as exc:
+        raise exc.in_file(str(path)) from None
+
+
+def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario") -> Scenario:
+    """Validate plain data (as read from YAML or JSON) and build the :class:`Scenario`.
+
+    ``file`` is only used in error messages; ``default_name`` names a scenario without ``name``.
+    """
+    from .schema import parse_scenario as parse_fields
+
+    fields = parse_fields(data, file=file, default_name=default_name)
+    try:
+        return Scenario(**fields)
+    except ScenarioError as exc:
+        raise (exc.in_file(file) if file else exc) from None

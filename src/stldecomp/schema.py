@@ -30,7 +30,7 @@ import re
 import secrets
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, PlainValidator, ValidationError, field_validator
@@ -39,8 +39,10 @@ from pydantic_core import PydanticCustomError
 from .communication import Communication, LinkEvent
 from .errors import ScenarioError
 from .predicates import Ball, Box, Polytope, Predicate
-from .scenario import Scenario
 from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
+
+if TYPE_CHECKING:  # only for annotations: scenario.py imports this module, not the reverse
+    from .scenario import Scenario
 
 __all__ = [
     "dump_scenario",
@@ -287,8 +289,9 @@ _Dumper.add_representer(str, _represent_str)
 
 
 # --------------------------------------------------------------------------- reading
-def load_scenario_file(path: str | Path) -> Scenario:
-    """Read and validate the scenario file at ``path``.
+def load_scenario_file(path: str | Path) -> dict[str, Any]:
+    """Read and validate the scenario file at ``path``: the keyword arguments of
+    :class:`~stldecomp.scenario.Scenario` (which :func:`stldecomp.load_scenario` builds).
 
     Raises
     ------
@@ -319,8 +322,10 @@ def load_scenario_file(path: str | Path) -> Scenario:
     return parse_scenario(data, file=file, default_name=Path(path).stem)
 
 
-def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario") -> Scenario:
-    """Validate plain data (as read from YAML or JSON) and build the :class:`Scenario`.
+def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario") -> dict[str, Any]:
+    """Validate plain data (as read from YAML or JSON): the keyword arguments of
+    :class:`~stldecomp.scenario.Scenario`, checked as far as the schema goes (the scenario
+    checks agents, edges and paths itself).
 
     ``file`` is only used in error messages; ``default_name`` names a scenario without ``name``.
     """
@@ -444,7 +449,7 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
     return Communication(edges=edges, range=spec.range, events=tuple(events))
 
 
-def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None) -> Scenario:
+def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None) -> dict[str, Any]:
     for key in ("max_distance", "max_speed"):
         value = getattr(spec, key)
         if value is not None and value <= 0:
@@ -458,7 +463,7 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
             )
     tasks = tuple(_build_task(t, k, spec.dim) for k, t in enumerate(spec.tasks))
     network = _build_communication(comm) if comm is not None else None
-    return Scenario(
+    return dict(
         name=spec.name if spec.name is not None else default_name,
         dim=spec.dim,
         agents={agent: tuple(state) for agent, state in spec.agents.items()},

@@ -1,5 +1,15 @@
 """Decomposition of ψ into ψ̄ (Problem 1, Lemma 1, Thm. 1): paths, the program, a verified result.
 
+:func:`decompose` runs six stages, each a function that can be called (and tested) alone:
+
+1. :func:`plan` -- pre-checks of ψ and the paths π_i^j of the tasks to decompose (Sec. IV-A);
+2. :func:`build` -- the program: eq. 12 and the conflict relations of the chosen mode;
+3. :func:`solve` -- the backend (:mod:`.backends`) returns a :class:`~stldecomp.solvers.SolverResult`;
+   :func:`failure` turns a failed solve into the error that explains it;
+4. :func:`extract` -- the sub-task boxes, shrunk if needed to pass the exact check (Prop. 3);
+5. :func:`assemble` -- ψ̄ (eq. 6) with its typed :class:`DecompositionInfo`;
+6. :func:`certify` -- the independent verifier (:func:`stldecomp.verify`).
+
 >>> from stldecomp import Scenario, Task, Always, Ball, decompose
 >>> s = Scenario(name="line", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (2, 0)},
 ...              communication=((1, 2), (2, 3)),
@@ -13,7 +23,9 @@ True
 
 from __future__ import annotations
 
+import copy
 import time
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -22,17 +34,39 @@ from ..errors import ConflictError, DecompositionError, InfeasibleError, Unbound
 from ..graphs import communication_graph, task_paths
 from ..predicates import Box
 from ..scenario import Scenario
-from ..tasks import Task
-from ..verification import verify
+from ..solvers import SolverResult
+from ..tasks import AgentId, Task
+from ..verification import Verdict, verify
+from .backends import DEFAULT_BACKEND, backend_names, get_backend
 from .links import add_range_relations
 from .problem import Problem, SubTask, build_problem
-from .result import Decomposition
-from .witness import WITNESS_MARGIN, add_witness_constraints
+from .result import Decomposition, DecompositionInfo, Timings
+from .witness import WITNESS_MARGIN, WitnessLayout, add_witness_constraints
 
-__all__ = ["decompose", "Decomposition", "Backend", "ConflictMode", "SHRINK_STEP", "SHRINK_TRIES"]
+__all__ = [
+    "SHRINK_STEP",
+    "SHRINK_TRIES",
+    "Backend",
+    "Built",
+    "ConflictMode",
+    "Decomposition",
+    "DecompositionInfo",
+    "Extracted",
+    "assemble",
+    "backend_names",
+    "build",
+    "certify",
+    "decompose",
+    "extract",
+    "failure",
+    "plan",
+    "solve",
+]
 
-Backend = Literal["clarabel", "cvxpy", "ipopt"]
+#: A backend name (:func:`~.backends.backend_names`).
+Backend = str
 ConflictMode = Literal["witness", "lemmas", "none"]
+CONFLICT_MODES: tuple[str, ...] = ("witness", "lemmas", "none")
 
 #: First relative shrink applied to a path's box sizes when the solver's answer misses the
 #: exact containment check by its tolerance; doubled on every further try.
@@ -63,24 +97,136 @@ def _check_original(scenario: Scenario, max_cycle_length: int | None) -> None:
         raise ConflictError(f"the original task ψ is unsatisfiable: {sat.message}", sat.tasks)
 
 
-def _solve(problem: Problem, backend: Backend) -> tuple[np.ndarray, dict[str, object]]:
-    if backend == "clarabel":
-        from .clarabel_backend import solve_clarabel
+# ------------------------------------------------------------------------------ stages
+def plan(scenario: Scenario, conflicts: ConflictMode = "witness",
+         max_cycle_length: int | None = None) -> dict[str, tuple[AgentId, ...]]:
+    """Stage 1: check ψ where the mode needs it, and choose the path π_i^j of every task to
+    decompose (task id -> agents along the path).
 
-        x, sol = solve_clarabel(problem)
-        info = {"status": sol.status, "objective": sol.objective, "dual_objective": sol.dual_objective,
-                "duality_gap": sol.duality_gap, "iterations": sol.iterations,
-                "solver_time": sol.solve_time, "solved": sol.solved}
-        return x, info
-    if backend == "cvxpy":
-        from .cvxpy_backend import solve_cvxpy
+    In witness mode a feasible program proves ψ̄, and so ψ, satisfiable; ψ is examined only
+    if the program turns out infeasible (:func:`failure`), which is where a conflict in ψ
+    would show. The other modes cannot tell, so they check ψ first. Raises
+    :class:`ConflictError`, :class:`DisconnectedError` or :class:`UnboundedError`.
+    """
+    if conflicts not in CONFLICT_MODES:
+        raise ValueError(f"unknown conflict mode {conflicts!r}: expected 'witness', 'lemmas' or 'none'")
+    if conflicts != "witness":
+        _check_original(scenario, max_cycle_length)
+    paths = task_paths(scenario, communication_graph(scenario))
+    for task_id in paths:
+        task = scenario.task(task_id)
+        if not task.predicate.is_bounded and scenario.max_distance is None:
+            raise UnboundedError(
+                f"task {task_id} has an unbounded set ({task.predicate.kind}), so eq. 12 is "
+                f"unbounded: set 'max_distance' in the scenario to bound the sub-task boxes",
+                (task_id,),
+            )
+    return paths
 
-        return solve_cvxpy(problem)
-    if backend == "ipopt":
-        from .ipopt_backend import solve_ipopt
 
-        return solve_ipopt(problem)
-    raise ValueError(f"unknown backend {backend!r}: expected 'clarabel', 'cvxpy' or 'ipopt'")
+@dataclass(frozen=True)
+class Built:
+    """Stage 2's output: the program and, in witness mode, where the witness lives."""
+
+    problem: Problem
+    layout: WitnessLayout | None = None
+
+
+def build(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]], conflicts: ConflictMode = "witness",
+          max_cycle_length: int | None = None, witness_margin: float | None = None) -> Built:
+    """Stage 2: eq. 12 for ``paths`` plus the relations of the conflict mode (Sec. V)."""
+    problem = build_problem(scenario, paths)
+    link_tasks = add_range_relations(problem)  # [] unless the communication has a range
+    layout = None
+    if conflicts == "witness":
+        layout = add_witness_constraints(problem, WITNESS_MARGIN if witness_margin is None else witness_margin,
+                                         extra=link_tasks)
+    elif conflicts == "lemmas":
+        from .lemmas import add_lemma_constraints
+
+        problem.notes.extend(add_lemma_constraints(problem, _cycle_limit(max_cycle_length)))
+    return Built(problem, layout)
+
+
+def solve(problem: Problem, backend: Backend = DEFAULT_BACKEND) -> SolverResult:
+    """Stage 3: solve the program with a registered backend (a program without variables is
+    solved at once)."""
+    solver = get_backend(backend)
+    if not problem.num_vars:
+        return SolverResult.empty()
+    return solver.solve(problem)
+
+
+def failure(scenario: Scenario, problem: Problem, result: SolverResult, conflicts: ConflictMode,
+            max_cycle_length: int | None = None) -> DecompositionError:
+    """The error that explains a failed solve: a conflict in ψ, the tasks that force an
+    infeasible program (:func:`~.diagnose.diagnose_infeasibility`), or the solver's failure."""
+    names = tuple(problem.paths)
+    status = result.raw_status or result.status.value
+    if result.status.infeasible:
+        if conflicts == "witness":
+            _check_original(scenario, max_cycle_length)
+        if conflicts != "none":
+            from .diagnose import diagnose_infeasibility
+
+            names = diagnose_infeasibility(problem) or names
+        return InfeasibleError(f"the decomposition program is infeasible ({status}) with the "
+                               f"{conflicts} conflict constraints; tasks that force it: "
+                               f"{', '.join(names)}", names)
+    return DecompositionError(f"the solver failed ({status}); tasks involved: {', '.join(names)}", names)
+
+
+@dataclass(frozen=True)
+class Extracted:
+    """Stage 4's output: the box of every sub-task (by id) and notes on any shrinking."""
+
+    boxes: dict[str, Box]
+    notes: tuple[str, ...] = ()
+
+
+def extract(problem: Problem, result: SolverResult) -> Extracted:
+    """Stage 4: the sub-task boxes H(p, ν) of the solution, each path's boxes shrunk until
+    their Minkowski sum passes the exact check of Prop. 3."""
+    boxes = _boxes(problem, result.x)
+    notes = _shrink_into_sets(problem, boxes)
+    return Extracted(boxes, tuple(notes))
+
+
+def assemble(scenario: Scenario, problem: Problem, extracted: Extracted, result: SolverResult,
+             backend: Backend, conflicts: ConflictMode, timings: Timings | None = None,
+             ) -> tuple[Scenario, DecompositionInfo]:
+    """Stage 5: ψ̄ (eq. 6) and its info record (which ψ̄'s ``decomposition:`` section holds)."""
+    boxes = extracted.boxes
+    volumes = {parent: {st.id: boxes[st.id].volume for st in problem.chain(parent)}
+               for parent in problem.paths}
+    info = DecompositionInfo(
+        status=result.status.value,
+        solver=backend,
+        objective=float(sum(1.0 / b.volume for b in boxes.values())),
+        solver_objective=float(result.objective),
+        duality_gap=float(result.duality_gap),
+        iterations=int(result.iterations),
+        paths=dict(problem.paths),
+        volumes=volumes,
+        conflicts=conflicts,
+        notes=(*problem.notes, *extracted.notes),
+        solver_status=result.raw_status,
+        timings=timings,
+    )
+    return _psi_bar(scenario, problem, boxes, info), info
+
+
+def certify(original: Scenario, psi_bar: Scenario, conflicts: ConflictMode,
+            max_cycle_length: int | None = None,
+            witness: dict[float, dict[AgentId, tuple[float, ...]]] | None = None) -> Verdict:
+    """Stage 6: the independent verdict on ψ̄; raises :class:`DecompositionError` if it fails."""
+    verdict = verify(original, psi_bar, conflicts=conflicts != "none",
+                     max_cycle_length=max_cycle_length, witness=witness)
+    if not verdict.ok:
+        tasks = tuple(t.parent for t in psi_bar.tasks if t.parent is not None)
+        raise DecompositionError("the decomposition failed independent verification: "
+                                 + "; ".join(verdict.reasons), tuple(dict.fromkeys(tasks)))
+    return verdict
 
 
 def _boxes(problem: Problem, x: np.ndarray) -> dict[str, Box]:
@@ -126,7 +272,8 @@ def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
     return notes
 
 
-def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box], meta: dict) -> Scenario:
+def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
+             info: DecompositionInfo) -> Scenario:
     """ψ̄ of eq. 6: kept tasks as they are, each decomposed task replaced by its chain."""
     chains: dict[str, list[SubTask]] = {}
     for st in problem.subtasks:
@@ -139,12 +286,12 @@ def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box], meta: 
         for st in chains[task.id]:
             tasks.append(Task(st.operator, boxes[st.id], edge=st.edge, id=st.id, parent=st.parent,
                               path=st.path))
-    return scenario.with_tasks(tasks, name=f"{scenario.name}-decomposed", decomposition=meta)
+    return scenario.with_tasks(tasks, name=f"{scenario.name}-decomposed", decomposition=info.to_dict())
 
 
 def decompose(
     scenario: Scenario,
-    backend: Backend = "clarabel",
+    backend: Backend = DEFAULT_BACKEND,
     conflicts: ConflictMode = "witness",
     max_cycle_length: int | None = None,
     witness_margin: float | None = None,
@@ -173,84 +320,27 @@ def decompose(
     no ``max_distance``), :class:`InfeasibleError` (naming the tasks that force it) or
     :class:`DecompositionError` (the solver failed, or the result did not verify).
     """
-    if conflicts not in ("witness", "lemmas", "none"):
-        raise ValueError(f"unknown conflict mode {conflicts!r}: expected 'witness', 'lemmas' or 'none'")
     t0 = time.perf_counter()
-    if conflicts != "witness":
-        # In witness mode a feasible program proves ψ̄, and so ψ, satisfiable; ψ is examined
-        # only if the program turns out infeasible (below), which is where a conflict in ψ
-        # would show. The other modes cannot tell, so they check ψ first.
-        _check_original(scenario, max_cycle_length)
-    paths = task_paths(scenario, communication_graph(scenario))
-    for task_id in paths:
-        task = scenario.task(task_id)
-        if not task.predicate.is_bounded and scenario.max_distance is None:
-            raise UnboundedError(
-                f"task {task_id} has an unbounded set ({task.predicate.kind}), so eq. 12 is "
-                f"unbounded: set 'max_distance' in the scenario to bound the sub-task boxes",
-                (task_id,),
-            )
-    problem = build_problem(scenario, paths)
-    link_tasks = add_range_relations(problem)  # [] unless the communication has a range
-    layout = None
-    if conflicts == "witness":
-        layout = add_witness_constraints(problem, WITNESS_MARGIN if witness_margin is None else witness_margin,
-                                         extra=link_tasks)
-    elif conflicts == "lemmas":
-        from .lemmas import add_lemma_constraints
-
-        problem.notes.extend(add_lemma_constraints(problem, _cycle_limit(max_cycle_length)))
+    paths = plan(scenario, conflicts, max_cycle_length)
+    built = build(scenario, paths, conflicts, max_cycle_length, witness_margin)
+    problem = built.problem
     t_build = time.perf_counter()
-    if problem.num_vars:
-        x, info = _solve(problem, backend)
-    else:
-        x, info = np.zeros(0), {"status": "Solved", "objective": 0.0, "dual_objective": 0.0,
-                                "duality_gap": 0.0, "iterations": 0, "solver_time": 0.0, "solved": True}
+    result = solve(problem, backend)
     t_solve = time.perf_counter()
-    if not info["solved"]:
-        names = tuple(paths)
-        status = info["status"]
-        if "Infeasible" in str(status):
-            if conflicts == "witness":
-                _check_original(scenario, max_cycle_length)
-            if conflicts != "none":
-                from .diagnose import diagnose_infeasibility
-
-                names = diagnose_infeasibility(problem) or names
-            raise InfeasibleError(f"the decomposition program is infeasible ({status}) with the "
-                                  f"{conflicts} conflict constraints; tasks that force it: "
-                                  f"{', '.join(names)}", names)
-        raise DecompositionError(f"the solver failed ({status}); tasks involved: {', '.join(names)}", names)
-    boxes = _boxes(problem, x)
-    notes = _shrink_into_sets(problem, boxes)
-    volumes = {}
-    for parent in paths:
-        volumes[parent] = {st.id: boxes[st.id].volume for st in problem.chain(parent)}
-    objective = float(sum(1.0 / b.volume for b in boxes.values()))
-    meta: dict[str, object] = {
-        "status": str(info["status"]),
-        "solver": backend,
-        "objective": objective,
-        "solver_objective": float(info["objective"]),  # type: ignore[arg-type]
-        "duality_gap": float(info["duality_gap"]),  # type: ignore[arg-type]
-        "iterations": int(info["iterations"]),  # type: ignore[call-overload]
-        "paths": {k: list(v) for k, v in paths.items()},
-        "volumes": volumes,
-        "conflicts": conflicts,
-        "notes": [*problem.notes, *notes],
-    }
-    result_scenario = _psi_bar(scenario, problem, boxes, meta)
+    if not result.solved:
+        raise failure(scenario, problem, result, conflicts, max_cycle_length)
+    extracted = extract(problem, result)
+    psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
     t_result = time.perf_counter()
-    witness = layout.positions(x) if layout is not None else None
-    verdict = verify(scenario, result_scenario, conflicts=conflicts != "none",
-                     max_cycle_length=max_cycle_length, witness=witness)
+    witness = built.layout.positions(result.x) if built.layout is not None else None
+    verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, witness)
     t_verify = time.perf_counter()
-    if not verdict.ok:
-        raise DecompositionError("the decomposition failed independent verification: "
-                                 + "; ".join(verdict.reasons), tuple(paths))
-    timings = {"build": t_build - t0, "solve": t_solve - t_build, "result": t_result - t_solve,
-               "verify": t_verify - t_result, "total": t_verify - t0,
-               "solver": float(info["solver_time"])}  # type: ignore[arg-type]
-    meta["timings"] = timings
-    return Decomposition(original=scenario, scenario=result_scenario, paths=paths, verdict=verdict,
-                         info=meta, witness=witness)
+    timings = Timings(build=t_build - t0, solve=t_solve - t_build, result=t_result - t_solve,
+                      verify=t_verify - t_result, total=t_verify - t0, solver=result.solve_time)
+    # The returned ψ̄ carries the complete record (the timings include its verification):
+    # a copy of the verified ψ̄ (same tasks, not validated again) with that record stored.
+    info = replace(draft, timings=timings)
+    psi_bar = copy.copy(psi_bar)
+    object.__setattr__(psi_bar, "decomposition", info.to_dict())
+    return Decomposition(original=scenario, scenario=psi_bar, paths=paths, verdict=verdict,
+                         info=info, witness=witness)

@@ -21,21 +21,16 @@ with power cones, g_k <= (Π_i ν_k[i])^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
-
 import numpy as np
 
-from ..conic import ConicProgram, ConicSolution
+from ..conic import ConicProgram
 from ..geometry import Aff, add_box_in, add_le_aff, add_point_in, add_set_in_box
 from ..predicates import Ball, Box, Polytope, Predicate
+from ..solvers import SolverResult
+from .backends import SolverBackend
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["RETRY_STATUSES", "solve_clarabel", "to_conic"]
-
-
-#: Clarabel statuses after which :func:`solve_clarabel` retries with the split objective
-#: cones: the solver stopped without an answer and without a certificate of infeasibility.
-RETRY_STATUSES: tuple[str, ...] = ("InsufficientProgress", "NumericalError", "MaxIterations")
+__all__ = ["BACKEND", "solve_clarabel", "to_conic"]
 
 
 def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProgram, np.ndarray]:
@@ -129,22 +124,28 @@ def _add_split_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, t
     prog.minimise(tau, 1.0 / objective_scale(problem))
 
 
-def solve_clarabel(problem: Problem) -> tuple[np.ndarray, ConicSolution]:
-    """Solve with Clarabel; returns the values of the problem's variables and the solution.
+def solve_clarabel(problem: Problem) -> SolverResult:
+    """Solve with Clarabel: the values of the problem's variables and the certificate.
 
-    If Clarabel stalls (``RETRY_STATUSES``), the program is solved once more with the
-    objective written with power cones; the reported solve time is the sum of both solves.
+    If Clarabel stalls (:attr:`~stldecomp.solvers.SolverStatus.stalled`: neither an answer
+    nor a certificate of infeasibility), the program is solved once more with the objective
+    written with power cones; iterations and solve time are then those of both solves.
     """
     prog, _ = to_conic(problem)
     sol = prog.solve()
-    if sol.status in RETRY_STATUSES and problem.subtasks:
-        first = sol.solve_time
+    iterations, seconds = sol.iterations, sol.solve_time
+    if sol.status.stalled and problem.subtasks:
         prog, _ = to_conic(problem, split_objective=True)
         sol = prog.solve()
-        sol = replace(sol, solve_time=first + sol.solve_time)
+        iterations, seconds = iterations + sol.iterations, seconds + sol.solve_time
     scale = objective_scale(problem) if problem.subtasks else 1.0
-    sol = replace(sol, objective=sol.objective * scale, dual_objective=sol.dual_objective * scale)
-    return sol.x[: problem.num_vars], sol
+    return SolverResult(status=sol.status, raw_status=sol.raw_status, x=sol.x[: problem.num_vars],
+                        objective=sol.objective * scale, dual_objective=sol.dual_objective * scale,
+                        iterations=iterations, solve_time=seconds)
+
+
+BACKEND = SolverBackend("clarabel", "the conic program assembled directly for Clarabel (default)",
+                        solve_clarabel)
 
 
 # ----------------------------------------------------------------------------- batching

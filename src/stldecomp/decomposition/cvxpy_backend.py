@@ -25,24 +25,23 @@ import scipy.sparse as sp
 
 from ..geometry import Aff, enclosing_box
 from ..predicates import Ball, Box, Polytope, Predicate
+from ..solvers import SolverResult, SolverStatus
+from .backends import SolverBackend
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["CVXPY_STATUS", "solve_cvxpy"]
+__all__ = ["BACKEND", "CVXPY_STATUS", "solve_cvxpy"]
 
-#: cvxpy's status -> the status reported in the decomposition's info (Clarabel's vocabulary,
-#: so that every backend reports "Solved", "...Infeasible", ...).
-CVXPY_STATUS: dict[str, str] = {
-    "optimal": "Solved",
-    "optimal_inaccurate": "AlmostSolved",
-    "infeasible": "Infeasible",
-    "infeasible_inaccurate": "AlmostInfeasible",
-    "unbounded": "Unbounded",
-    "unbounded_inaccurate": "AlmostUnbounded",
-    "user_limit": "UserLimit",
-    "solver_error": "SolverError",
+#: cvxpy's status -> the common status.
+CVXPY_STATUS: dict[str, SolverStatus] = {
+    "optimal": SolverStatus.SOLVED,
+    "optimal_inaccurate": SolverStatus.ALMOST_SOLVED,
+    "infeasible": SolverStatus.INFEASIBLE,
+    "infeasible_inaccurate": SolverStatus.ALMOST_INFEASIBLE,
+    "unbounded": SolverStatus.UNBOUNDED,
+    "unbounded_inaccurate": SolverStatus.ALMOST_UNBOUNDED,
+    "user_limit": SolverStatus.MAX_TIME,
+    "solver_error": SolverStatus.FAILED,
 }
-
-_SOLVED = ("optimal", "optimal_inaccurate")
 
 
 def _expr(aff: Aff, x):
@@ -111,13 +110,11 @@ def _constraints(problem: Problem, x) -> list:
     return cons
 
 
-def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
+def solve_cvxpy(problem: Problem) -> SolverResult:
     """Solve eq. 12 written literally in cvxpy (solver Clarabel).
 
-    Returns the values of the problem's variables (NaN when the solver gives none) and the
-    info dict of every backend: ``status``, ``objective``, ``dual_objective``,
-    ``duality_gap`` (|primal - dual| / max(1, |primal|)), ``iterations``, ``solver_time``
-    (Clarabel's own) and ``solved`` (cvxpy's optimal or optimal_inaccurate).
+    ``x`` is NaN when the solver gives no point; the dual objective is Clarabel's own
+    (through cvxpy's documented solve steps), so the duality gap is a real certificate.
     """
     import cvxpy as cp
 
@@ -130,6 +127,7 @@ def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     prob = cp.Problem(cp.Minimize(objective / scale), _constraints(problem, x))
     # The solve is split into its documented steps so that Clarabel's own report (its dual
     # objective, which cvxpy does not pass on) is available for the duality gap.
+    nan = float("nan")
     try:
         data, chain, inverse = prob.get_problem_data(cp.CLARABEL, solver_opts={})
         raw = chain.solver.solve_via_data(data, False, False, {})
@@ -138,28 +136,20 @@ def solve_cvxpy(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
             warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
             prob.unpack_results(raw, chain, inverse)
     except cp.error.SolverError as exc:
-        nan = float("nan")
-        return np.full(problem.num_vars, nan), {
-            "status": f"SolverError: {exc}", "objective": nan, "dual_objective": nan,
-            "duality_gap": nan, "iterations": 0, "solver_time": 0.0, "solved": False}
-    status = str(prob.status)
-    solved = status in _SOLVED
-    if solved and x.value is not None:
+        return SolverResult(SolverStatus.FAILED, f"SolverError: {exc}", np.full(problem.num_vars, nan),
+                            nan, nan, 0, 0.0)
+    word = str(prob.status)
+    status = CVXPY_STATUS.get(word, SolverStatus.FAILED)
+    if status.solved and x.value is not None:
         primal = float(prob.value) * scale
         offset = float(prob.value) - float(raw.obj_val)  # cvxpy's constant offset
         dual = (float(raw.obj_val_dual) + offset) * scale
-        gap = abs(primal - dual) / max(1.0, abs(primal))
         values = np.asarray(x.value, dtype=float)
     else:
-        primal = dual = gap = float("nan")
-        values = np.full(problem.num_vars, float("nan"))
-    info: dict[str, object] = {
-        "status": CVXPY_STATUS.get(status, f"cvxpy status {status}"),
-        "objective": primal,
-        "dual_objective": dual,
-        "duality_gap": gap,
-        "iterations": int(raw.iterations),
-        "solver_time": float(raw.solve_time),
-        "solved": solved,
-    }
-    return values, info
+        primal = dual = nan
+        values = np.full(problem.num_vars, nan)
+    return SolverResult(status, word, values, primal, dual, int(raw.iterations), float(raw.solve_time))
+
+
+BACKEND = SolverBackend("cvxpy", "eq. 12 written literally in cvxpy (vertex constraints), solved by Clarabel",
+                        solve_cvxpy)

@@ -34,9 +34,11 @@ import scipy.sparse as sp
 
 from ..geometry import Aff, enclosing_box
 from ..predicates import Ball, Box, Polytope, Predicate
+from ..solvers import SolverResult, SolverStatus
+from .backends import SolverBackend
 from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
 
-__all__ = ["IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_RETRY_OPTIONS", "IPOPT_SOLVED", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
+__all__ = ["BACKEND", "IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_RETRY_OPTIONS", "IPOPT_STATUS", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
 
 #: Lower bound on every side length ν: the objective (Π ν)^-1 is undefined at ν = 0. It is
 #: absolute and well above IPOPT's bound relaxation (1e-8), and far below any box the
@@ -84,8 +86,19 @@ IPOPT_OPTIONS: dict[str, object] = {
 #: Error_In_Step_Computation, and the adaptive one converges.
 IPOPT_RETRY_OPTIONS: dict[str, object] = {"ipopt.mu_strategy": "adaptive"}
 
-#: IPOPT return statuses that count as solved.
-IPOPT_SOLVED: tuple[str, ...] = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT's return status -> the common status (any other word: FAILED).
+IPOPT_STATUS: dict[str, SolverStatus] = {
+    "Solve_Succeeded": SolverStatus.SOLVED,
+    "Solved_To_Acceptable_Level": SolverStatus.ALMOST_SOLVED,
+    "Infeasible_Problem_Detected": SolverStatus.INFEASIBLE,
+    "Diverging_Iterates": SolverStatus.UNBOUNDED,
+    "Maximum_Iterations_Exceeded": SolverStatus.MAX_ITERATIONS,
+    "Maximum_CpuTime_Exceeded": SolverStatus.MAX_TIME,
+    "Maximum_WallTime_Exceeded": SolverStatus.MAX_TIME,
+    "Restoration_Failed": SolverStatus.NUMERICAL_ERROR,
+    "Error_In_Step_Computation": SolverStatus.NUMERICAL_ERROR,
+    "Search_Direction_Becomes_Too_Small": SolverStatus.INSUFFICIENT_PROGRESS,
+}
 
 
 def _expr(aff: Aff, x):
@@ -222,13 +235,11 @@ def _objective(problem: Problem, x: np.ndarray) -> float:
     return float(np.sum(1.0 / np.prod(x[nu], axis=1))) if len(nu) else 0.0
 
 
-def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
+def solve_ipopt(problem: Problem) -> SolverResult:
     """Solve eq. 12 with CasADi and IPOPT.
 
-    Returns the values of the problem's variables and the info dict of every backend:
-    ``status`` (IPOPT's return status), ``objective``, ``dual_objective`` and
-    ``duality_gap`` (NaN: IPOPT gives no certificate), ``iterations``, ``solver_time``
-    (IPOPT's own wall time from ``stats()``, building not counted) and ``solved``.
+    The dual objective is NaN (IPOPT gives no certificate, so the duality gap is NaN); the
+    solve time is IPOPT's own wall time from ``stats()``, building not counted.
     A failed solve is repeated once with ``IPOPT_RETRY_OPTIONS``; iterations and time are
     then those of both runs, the status that of the second.
     """
@@ -265,7 +276,7 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
     stats = solver.stats()
     status = str(stats["return_status"])
     iterations, seconds = int(stats["iter_count"]), float(stats["t_wall_total"])
-    if status not in IPOPT_SOLVED:
+    if not IPOPT_STATUS.get(status, SolverStatus.FAILED).solved:
         solver = ca.nlpsol("eq12", "ipopt", nlp, {**IPOPT_OPTIONS, **IPOPT_RETRY_OPTIONS})
         sol = solver(**bounds)
         stats = solver.stats()
@@ -273,14 +284,8 @@ def solve_ipopt(problem: Problem) -> tuple[np.ndarray, dict[str, object]]:
         iterations += int(stats["iter_count"])
         seconds += float(stats["t_wall_total"])
     values = np.asarray(sol["x"], dtype=float).reshape(-1)
-    nan = float("nan")
-    info: dict[str, object] = {
-        "status": status,
-        "objective": _objective(problem, values),
-        "dual_objective": nan,
-        "duality_gap": nan,
-        "iterations": iterations,
-        "solver_time": seconds,
-        "solved": status in IPOPT_SOLVED,
-    }
-    return values, info
+    return SolverResult(IPOPT_STATUS.get(status, SolverStatus.FAILED), status, values,
+                        _objective(problem, values), float("nan"), iterations, seconds)
+
+
+BACKEND = SolverBackend("ipopt", "CasADi + IPOPT, the paper's stack (needs casadi)", solve_ipopt)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +12,86 @@ from ..scenario import Scenario
 from ..tasks import AgentId
 from ..verification import Verdict
 
-__all__ = ["Decomposition"]
+__all__ = ["Decomposition", "DecompositionInfo", "Timings"]
+
+
+@dataclass(frozen=True)
+class Timings:
+    """Wall-clock seconds of the stages of :func:`~stldecomp.decomposition.decompose`.
+
+    ``build``: pre-checks, paths and the program; ``solve``: the backend call; ``result``:
+    extraction and ψ̄; ``verify``: the independent check; ``solver``: the solver's own time.
+    """
+
+    build: float = 0.0
+    solve: float = 0.0
+    result: float = 0.0
+    verify: float = 0.0
+    total: float = 0.0
+    solver: float = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return {"build": self.build, "solve": self.solve, "result": self.result,
+                "verify": self.verify, "total": self.total, "solver": self.solver}
+
+
+@dataclass(frozen=True)
+class DecompositionInfo(Mapping[str, Any]):
+    """The solver's report on a decomposition: what ψ̄'s ``decomposition:`` section holds.
+
+    A typed record, also readable as a mapping (``info["objective"]``) with the keys of
+    :meth:`to_dict`, which is what the scenario file stores. Made once, after verification:
+    it is never changed after it was stored in ψ̄.
+
+    ``status`` is the common status word (:class:`~stldecomp.solvers.SolverStatus`),
+    ``solver_status`` the backend's own; ``objective`` is Σ (Π ν)^-1 of the returned boxes
+    (eq. 12a, after any shrinking), ``solver_objective`` the solver's value.
+    """
+
+    status: str
+    solver: str
+    objective: float
+    solver_objective: float
+    duality_gap: float
+    iterations: int
+    paths: Mapping[str, tuple[AgentId, ...]]
+    volumes: Mapping[str, Mapping[str, float]]
+    conflicts: str
+    notes: tuple[str, ...] = ()
+    solver_status: str = ""
+    timings: Timings | None = None
+    _dict: dict[str, Any] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        data: dict[str, Any] = {
+            "status": self.status,
+            "solver": self.solver,
+            "solver_status": self.solver_status,
+            "objective": self.objective,
+            "solver_objective": self.solver_objective,
+            "duality_gap": self.duality_gap,
+            "iterations": self.iterations,
+            "paths": {k: list(v) for k, v in self.paths.items()},
+            "volumes": {k: dict(v) for k, v in self.volumes.items()},
+            "conflicts": self.conflicts,
+            "notes": list(self.notes),
+        }
+        if self.timings is not None:
+            data["timings"] = self.timings.to_dict()
+        object.__setattr__(self, "_dict", data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for the scenario file (a fresh copy of the top level)."""
+        return dict(self._dict)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._dict[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._dict)
+
+    def __len__(self) -> int:
+        return len(self._dict)
 
 
 def _fmt(values: tuple[float, ...]) -> str:
@@ -33,21 +112,21 @@ class Decomposition:
     scenario: Scenario
     paths: Mapping[str, tuple[AgentId, ...]]
     verdict: Verdict
-    info: Mapping[str, Any]
+    info: DecompositionInfo
     witness: Mapping[float, Mapping[AgentId, tuple[float, ...]]] | None = None
 
     @property
     def status(self) -> str:
-        return str(self.info["status"])
+        return self.info.status
 
     @property
     def objective(self) -> float:
         """Σ (Π ν)^-1 over all sub-task boxes of the returned ψ̄ (eq. 12a)."""
-        return float(self.info["objective"])
+        return self.info.objective
 
     @property
     def timings(self) -> Mapping[str, float]:
-        return self.info.get("timings", {})
+        return self.info.timings.to_dict() if self.info.timings is not None else {}
 
     @property
     def subtasks(self) -> tuple:
@@ -76,5 +155,5 @@ class Decomposition:
     def summary(self) -> str:
         t = self.timings
         return (f"status {self.status}, objective {self.objective:.6g}, "
-                f"{len(self.subtasks)} sub-tasks for {len(self.paths)} tasks, solver {self.info['solver']}, "
-                f"duality gap {self.info['duality_gap']:.1e}, total {1000 * t.get('total', 0.0):.1f} ms")
+                f"{len(self.subtasks)} sub-tasks for {len(self.paths)} tasks, solver {self.info.solver}, "
+                f"duality gap {self.info.duality_gap:.1e}, total {1000 * t.get('total', 0.0):.1f} ms")
