@@ -47,7 +47,11 @@ class Case:
 
     ``kind`` is ``"decompose"`` (build, solve, verify of :func:`stldecomp.decompose`),
     ``"simulate"`` (closed loop of :func:`stldecomp.simulate` on the decomposed scenario) or
-    ``"cli"`` (a whole ``stldecomp`` process, ``argv`` after the program name).
+    ``"cli"`` (a whole ``stldecomp`` process, ``argv`` after the program name) or
+    ``"file"`` (the command-line path of a generated scenario: ``stldecomp generate`` writes
+    it, ``stldecomp decompose`` and ``stldecomp verify`` run on the files, each a whole
+    process with its own peak memory, next to the in-process ``decompose`` of the same
+    scenario in the same run).
     ``agents`` is None for the paper example. ``warmup`` runs of the case itself are made
     and discarded before ``repeats`` measured runs; when ``warmup`` is 0 the process is warmed
     up on the paper example instead (for cases too large to run twice in the time budget).
@@ -127,6 +131,10 @@ def full_cases() -> tuple[Case, ...]:
         Case("simulate-paper", "simulate", backends=("clarabel",), repeats=1, warmup=0),
         Case("simulate-generated-100-2d", "simulate", agents=100, dim=2, backends=("clarabel",),
              repeats=1, warmup=0),
+        Case("file-1000-2d", "file", agents=1000, dim=2, backends=("clarabel",), repeats=1,
+             warmup=0),
+        Case("file-10000-2d", "file", agents=10000, dim=2, backends=("clarabel",), repeats=1,
+             warmup=0),
         Case("cli-help", "cli", backends=(), argv=("--help",), repeats=5, warmup=1),
         Case("cli-check-paper", "cli", backends=(), argv=("check", str(PAPER_EXAMPLE)),
              repeats=5, warmup=1),

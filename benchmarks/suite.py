@@ -2,7 +2,7 @@
 
 :func:`run_suite` runs every case of :func:`~.cases.full_cases` (or only the smallest with
 ``quick=True``), each backend in a fresh process (:mod:`.worker`), prints a table and a
-comparison with the targets of issue 5, and writes everything as JSON.
+comparison with the targets of issues 5 and 15, and writes everything as JSON.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .cases import (
+    BENCH_SEED,
     CASE_TIMEOUT,
     IPOPT_MAX_SUBTASKS,
     IPOPT_TIMEOUT,
@@ -61,7 +63,7 @@ FIT_MIN_AGENTS: int = 100
 
 @dataclass(frozen=True)
 class Target:
-    """A target of issue 5: ``measured <= bound`` (``upper``) or ``measured >= bound``."""
+    """A target of issues 5 and 15: ``measured <= bound`` (``upper``) or ``measured >= bound``."""
 
     name: str
     bound: float
@@ -69,13 +71,14 @@ class Target:
     upper: bool = True
 
 
-#: The targets of issue 5, on a 2-core machine, in-process medians.
+#: The targets of issue 5 (tightened by issue 15: 2-D, `check`), on a 2-core machine, in-process
+#: medians unless a whole process is named.
 TARGETS: dict[str, Target] = {
     "paper_total": Target("paper example with conflicts (witness), build+solve+verify", 0.005, "s"),
     "paper_speedup": Target("paper example: IPOPT total / default total", 10.0, "x", upper=False),
-    "total_1000_2d": Target("1,000 agents 2-D, total", 2.0, "s"),
+    "total_1000_2d": Target("1,000 agents 2-D, total", 1.5, "s"),
     "total_1000_3d": Target("1,000 agents 3-D, total", 2.0, "s"),
-    "total_10000_2d": Target("10,000 agents 2-D, total", 30.0, "s"),
+    "total_10000_2d": Target("10,000 agents 2-D, total", 20.0, "s"),
     "total_10000_3d": Target("10,000 agents 3-D, total", 30.0, "s"),
     "memory_10000_2d": Target("10,000 agents 2-D, peak RSS", 4096.0, "MiB"),
     "memory_10000_3d": Target("10,000 agents 3-D, peak RSS", 4096.0, "MiB"),
@@ -85,7 +88,14 @@ TARGETS: dict[str, Target] = {
     "simulation": Target("simulation of the 100-agent scenario, agent-QP steps per second",
                          100_000.0, "1/s", upper=False),
     "cli_help": Target("`stldecomp --help`, whole process", 0.5, "s"),
-    "cli_check": Target("`stldecomp check` on the paper example, whole process", 0.5, "s"),
+    "cli_check": Target("`stldecomp check` on the paper example, whole process", 0.3, "s"),
+    # issue 15: the command line costs what the in-process call costs, verify at scale.
+    "file_1000_2d": Target("`stldecomp decompose` of a 1,000-agent 2-D file / in-process decompose, "
+                           "CPU time (imports, reading and writing included)", 1.5, "x"),
+    "verify_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, whole process",
+                              30.0, "s"),
+    "verify_memory_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, peak RSS",
+                                     2048.0, "MiB"),
 }
 
 
@@ -207,11 +217,72 @@ def _run_cli(case: Case) -> dict[str, Any]:
             "samples": [{"wall": w} for w in walls], "median": {"wall": statistics.median(walls)}}
 
 
+def _run_process(argv: Sequence[str], timeout: float = CASE_TIMEOUT) -> dict[str, Any]:
+    """One whole ``stldecomp`` process: wall time, exit code and its own peak RSS (wait4)."""
+    exe = shutil.which("stldecomp")
+    cmd = [exe, *argv] if exe else [sys.executable, "-m", "stldecomp.cli", *argv]
+    with tempfile.TemporaryFile() as output:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=output, stderr=subprocess.STDOUT)
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() - t0 > timeout:
+                proc.kill()
+                _, status, usage = os.wait4(proc.pid, 0)
+                break
+            time.sleep(0.005)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        output.seek(0)
+        tail = output.read().decode("utf-8", "replace").strip().splitlines()[-2:]
+    return {"command": ["stldecomp", *argv], "exit_code": proc.returncode, "wall": wall,
+            "cpu": usage.ru_utime + usage.ru_stime, "peak_rss_mib": usage.ru_maxrss / 1024.0,
+            "timed_out": wall > timeout, "tail": tail}
+
+
+def _run_file_case(case: Case) -> dict[str, Any]:
+    """The command-line path of a generated scenario, against the in-process call (same run).
+
+    ``stldecomp generate`` writes the scenario, ``stldecomp decompose`` reads it and writes ψ̄,
+    ``stldecomp verify`` reads both; every one a whole process (imports, reading, writing
+    included). The in-process ``decompose`` of the same scenario runs in a worker next to
+    them, so ``cli_over_in_process`` (CPU time of the ``decompose`` process over the CPU time
+    of the in-process call) compares two numbers taken under the same load.
+    """
+    assert case.agents is not None
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario, decomposed = str(Path(tmp) / "scenario.yaml"), str(Path(tmp) / "decomposed.yaml")
+        out["generate"] = _run_process(["generate", "--agents", str(case.agents), "--dim",
+                                        str(case.dim), "--seed", str(BENCH_SEED), "-o", scenario])
+        out["decompose"] = _run_process(["decompose", scenario, "-o", decomposed])
+        out["verify"] = _run_process(["verify", scenario, decomposed])
+        out["file_mib"] = {"scenario": os.path.getsize(scenario) / 2**20,
+                           "decomposed": os.path.getsize(decomposed) / 2**20
+                           if os.path.exists(decomposed) else None}
+    in_process = Case(case.name, "decompose", agents=case.agents, dim=case.dim,
+                      repeats=case.repeats, warmup=case.warmup)
+    out["in_process"] = _run_worker(in_process, "clarabel", CASE_TIMEOUT)
+    out["ok"] = (out["decompose"]["exit_code"] == 0 and out["verify"]["exit_code"] == 0
+                 and bool(out["in_process"].get("ok")))
+    if out["ok"]:
+        # CPU time: on a shared machine it is what the two paths cost, wall time what they waited.
+        inner = out["in_process"]["median"]
+        out["cli_over_in_process"] = out["decompose"]["cpu"] / inner["cpu"]
+        out["cli_over_in_process_wall"] = out["decompose"]["wall"] / inner["wall"]
+    return out
+
+
 def run_case(case: Case) -> dict[str, Any]:
     """Measure one case on each of its backends; returns its JSON-ready record."""
     record: dict[str, Any] = {"case": case.to_dict(), "backends": {}}
     if case.kind == "cli":
         record["cli"] = _run_cli(case)
+        return record
+    if case.kind == "file":
+        record["file"] = _run_file_case(case)
         return record
     done: dict[str, dict[str, Any]] = {}
     for backend in case.backends:
@@ -319,6 +390,14 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
     if sim is not None:
         res = _ok(sim)
         measured["simulation"] = res["agent_qp_steps_per_s"] if res else None
+    rec = _find(records, "file-1000-2d")
+    if rec is not None:
+        measured["file_1000_2d"] = rec["file"].get("cli_over_in_process")
+    rec = _find(records, "file-10000-2d")
+    if rec is not None:
+        ok = rec["file"]["verify"]["exit_code"] == 0
+        measured["verify_10000_2d"] = rec["file"]["verify"]["wall"] if ok else None
+        measured["verify_memory_10000_2d"] = rec["file"]["verify"]["peak_rss_mib"] if ok else None
     for key, name in (("cli_help", "cli-help"), ("cli_check", "cli-check-paper")):
         rec = _find(records, name)
         if rec is not None and rec.get("cli", {}).get("ok"):
@@ -360,6 +439,18 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
             cli = rec["cli"]
             rows.append((case["name"], "process", "-", "-", "-", "-", "-", _ms(cli["median"]["wall"]),
                          "-", "-", f"exit {cli['exit_code']}", "-"))
+            continue
+        if case["kind"] == "file":
+            for step in ("generate", "decompose", "verify"):
+                run = rec["file"][step]
+                rows.append((case["name"], f"stldecomp {step}", str(case["agents"]), "-", "-", "-",
+                             "-", _ms(run["wall"]), _ms(run["cpu"]), f"{run['peak_rss_mib']:.0f}",
+                             f"exit {run['exit_code']}", "-"))
+            ratio = rec["file"].get("cli_over_in_process")
+            rows.append((case["name"], "in-process", str(case["agents"]), "-", "-", "-", "-",
+                         _ms(rec["file"]["in_process"].get("median", {}).get("wall")),
+                         _ms(rec["file"]["in_process"].get("median", {}).get("cpu")), "-",
+                         f"decompose/in-process {ratio:.2f}x CPU" if ratio else "failed", "-"))
             continue
         for backend, res in rec["backends"].items():
             agents = str(case["agents"] or 8)
@@ -440,6 +531,22 @@ def markdown_report(report: dict[str, Any]) -> str:
             cli = rec["cli"]
             lines.append(f"| `stldecomp {' '.join(case['argv'][:1])}` | process | | | | | | "
                          f"{_md_ms(cli['median']['wall'])} | | | exit {cli['exit_code']} | |")
+            continue
+        if case["kind"] == "file":
+            file = rec["file"]
+            for step in ("generate", "decompose", "verify"):
+                run = file[step]
+                lines.append(f"| {name} | `stldecomp {step}` | {case['agents']} | | | | | "
+                             f"**{_md_ms(run['wall'])}** | {_md_ms(run['cpu'])} | "
+                             f"{run['peak_rss_mib']:.0f} | exit {run['exit_code']} | |")
+            inner = file["in_process"]
+            ratio = file.get("cli_over_in_process")
+            lines.append(f"| {name} | in-process decompose | {case['agents']} | "
+                         f"{inner.get('subtasks', '')} | | | | "
+                         f"**{_md_ms(inner.get('median', {}).get('wall'))}** | "
+                         f"{_md_ms(inner.get('median', {}).get('cpu'))} | "
+                         f"{inner.get('peak_rss_mib', 0):.0f} | "
+                         f"{f'file path / in-process {ratio:.2f}× (CPU)' if ratio else 'failed'} | |")
             continue
         for backend, res in rec["backends"].items():
             agents = case["agents"] or 8
@@ -546,7 +653,7 @@ def run_suite(
     echo("Growth of the time with the number of sub-tasks K (log-log least squares):")
     echo(format_fit(fit))
     echo("")
-    echo("Targets (issue 5):")
+    echo("Targets (issues 5 and 15):")
     echo(format_targets(targets))
     path = Path(out) if out is not None else default_output(machine)
     path.parent.mkdir(parents=True, exist_ok=True)

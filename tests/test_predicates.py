@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stldecomp import Ball, Box, Polytope
-from stldecomp.predicates import box_vertices
+from stldecomp.predicates import _is_bounded, _is_bounded_lp, box_vertices, polytopes
 
 SEED = 1234
 
@@ -98,3 +98,50 @@ def test_minkowski_sum_of_boxes_adds_centres_and_sizes() -> None:
 def test_box_vertices_batched() -> None:
     v = box_vertices(np.zeros((3, 2)), np.ones((3, 2)))
     assert v.shape == (3, 4, 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 3), m=st.integers(1, 9), seed=st.integers(0, 2**32 - 1),
+       flat=st.booleans(), dup=st.booleans())
+def test_boundedness_from_the_hull_of_normals_agrees_with_the_lp(n, m, seed, flat, dup) -> None:
+    """0 inside the hull of the unit facet normals iff no recession direction (Gordan)."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(m, n))
+    if flat and n > 1:
+        A[:, -1] = np.abs(A[:, -1])  # every normal in a half-space: a recession direction -e_n
+    if dup:
+        A = np.vstack([A, 2.0 * A[:1]])  # a repeated facet direction
+    assert _is_bounded(A) == _is_bounded_lp(A)
+
+
+def test_boundedness_of_slabs_wedges_and_simplices() -> None:
+    assert not _is_bounded(np.array([[1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]]))   # slab
+    assert not _is_bounded(np.array([[1.0, 1.0], [1.0, -1.0], [1.0, 0.0]]))   # wedge
+    assert _is_bounded(np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]]))      # triangle
+    assert _is_bounded(np.vstack([np.eye(3), -np.eye(3)]))                    # cube
+    assert not _is_bounded(np.vstack([np.eye(3), -np.eye(3)[:2]]))           # open in -z
+
+
+def test_many_polytopes_at_once_are_the_polytopes_one_at_a_time() -> None:
+    rng = np.random.default_rng(SEED)
+    pairs = []
+    for k in range(12):
+        n = 2 + k % 2
+        A = rng.normal(size=(n + 2 + k % 3, n))
+        pairs.append((A, rng.uniform(0.5, 50.0, size=A.shape[0]) * 10.0 ** (k % 4)))
+    pairs.append(([[-1.0, 0.0]], [-5.0]))  # a half-plane: closed form, no LP
+    together = polytopes(pairs)
+    for poly, (A, b) in zip(together, pairs, strict=True):
+        alone = Polytope(A, b)
+        assert (poly.A, poly.b) == (alone.A, alone.b)
+        assert poly.h(poly.interior_point) > 0  # strictly inside
+        # both are Chebyshev centres: the same depth (the centre need not be unique)
+        assert poly.h(poly.interior_point) == pytest.approx(alone.h(alone.interior_point), rel=1e-6)
+        assert poly.is_bounded == alone.is_bounded
+
+
+def test_many_polytopes_with_an_empty_one_raise_like_one() -> None:
+    square = ([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [1.0, 1.0, 1.0, 1.0])
+    empty = ([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]], [0.0, -1.0, 1.0])
+    with pytest.raises(ValueError, match="is empty"):
+        polytopes([square, empty, square])

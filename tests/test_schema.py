@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import textwrap
 from pathlib import Path
 
@@ -219,6 +220,20 @@ INVALID = [
           always: [0, 5]
           halfspaces: {A: [[1, 0], [-1, 0]], b: [1, -1]}
         """), "tasks[0] (id p).halfspaces", "empty interior"),
+    ("polytope empty among several", tasks("""\
+        - id: p
+          agent: 1
+          always: [0, 5]
+          halfspaces: {A: [[1, 0], [-1, 0], [0, 1], [0, -1]], b: [1, 1, 1, 1]}
+        - id: q
+          agent: 2
+          always: [0, 5]
+          halfspaces: {A: [[1, 0], [-1, 0], [0, 1], [0, -1]], b: [1, -2, 1, 1]}
+        - id: r
+          agent: 2
+          always: [0, 5]
+          halfspaces: {A: [[1, 0], [-1, 0], [0, 1], [0, -1]], b: [1, 1, 1, 1]}
+        """), "tasks[1] (id q).halfspaces", "is empty; expected a set with a non-empty interior"),
     ("polytope inf", tasks("""\
         - id: p
           agent: 1
@@ -406,10 +421,11 @@ def test_saved_file_is_readable():
     s = Scenario("r", 2, {1: (0.0, 0.0), 2: (1.0, 0.1)}, ((1, 2),),
                  (Task(Eventually(1, 2, at=1.5), Ball((0.1, 0.2), 0.3), edge=(1, 2), id="x"),))
     text = dump_scenario(s)
+    # libyaml's emitter does not indent a block list under its key; the Python one does.
     assert "  1: [0.0, 0.0]\n" in text
-    assert "  - [1, 2]\n" in text
+    assert re.search(r"^communication:\n( *)- \[1, 2\]\ntasks:\n\1- id: x\n", text, re.MULTILINE)
     assert "ball: {center: [0.1, 0.2], radius: 0.3}" in text
-    assert "eventually: [1.0, 2.0]\n    at: 1.5\n" in text
+    assert re.search(r"eventually: \[1.0, 2.0\]\n *at: 1.5\n", text)
 
 
 def test_save_writes_atomically(tmp_path, monkeypatch):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -42,6 +43,7 @@ __all__ = [
     "Polytope",
     "Predicate",
     "box_vertices",
+    "polytopes",
 ]
 
 #: Tolerance used by :meth:`Predicate.contains_box` and friends when no tolerance is given.
@@ -276,24 +278,19 @@ class Polytope(Predicate):
     b: tuple[float, ...]
 
     def __init__(self, A: ArrayLike, b: ArrayLike) -> None:
-        a = np.asarray(A, dtype=float)
-        if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
-            raise ValueError(f"polytope A must be a non-empty matrix, got shape {a.shape}")
-        bb = np.asarray(b, dtype=float).reshape(-1)
-        if bb.shape[0] != a.shape[0]:
-            raise ValueError(f"polytope A has {a.shape[0]} rows but b has {bb.shape[0]} entries")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(bb))):
-            raise ValueError("polytope A and b must be finite")
-        if np.any(np.all(a == 0.0, axis=1)):
-            raise ValueError("polytope A has a zero row")
-        object.__setattr__(self, "A", tuple(tuple(float(v) for v in row) for row in a))
-        object.__setattr__(self, "b", tuple(float(v) for v in bb))
+        a, bb = _checked_halfspaces(A, b)
         # Chebyshev centre: an interior point, and the proof that the interior is non-empty.
-        centre, radius = _chebyshev(a, bb)
+        self._set(a, bb, *_chebyshev(a, bb))
+
+    def _set(self, a: NDArray[np.float64], bb: NDArray[np.float64], centre: tuple[float, ...],
+             radius: float | None) -> None:
+        """Fill the fields from checked (A, b) and the Chebyshev LP's answer (centre, radius)."""
         if radius is None:
             raise ValueError("polytope A z <= b is empty")
         if radius <= _INTERIOR_TOL * max(1.0, float(np.max(np.abs(bb)))):
             raise ValueError("polytope A z <= b has an empty interior")
+        object.__setattr__(self, "A", tuple(tuple(float(v) for v in row) for row in a))
+        object.__setattr__(self, "b", tuple(float(v) for v in bb))
         object.__setattr__(self, "_interior_point", centre)
 
     @property
@@ -393,6 +390,89 @@ _INTERIOR_TOL: float = 1e-9
 _CHEBYSHEV_CAP: float = 1.0
 
 
+def _checked_halfspaces(A: ArrayLike, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(A, b) as float arrays, or ValueError saying what is wrong with them."""
+    a = np.asarray(A, dtype=float)
+    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
+        raise ValueError(f"polytope A must be a non-empty matrix, got shape {a.shape}")
+    bb = np.asarray(b, dtype=float).reshape(-1)
+    if bb.shape[0] != a.shape[0]:
+        raise ValueError(f"polytope A has {a.shape[0]} rows but b has {bb.shape[0]} entries")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(bb))):
+        raise ValueError("polytope A and b must be finite")
+    if np.any(np.all(a == 0.0, axis=1)):
+        raise ValueError("polytope A has a zero row")
+    return a, bb
+
+
+def polytopes(pairs: Sequence[tuple[ArrayLike, ArrayLike]]) -> list[Polytope]:
+    """``[Polytope(A, b) for A, b in pairs]``, with all Chebyshev LPs solved as one.
+
+    The Chebyshev-centre LPs of the polytopes are independent, so they are stacked into one
+    block-diagonal LP (each block scaled by its own max(1, |b|), so that the blocks are alike
+    to the solver): one solver call instead of one per polytope, which is what reading a
+    scenario file with many polytopes costs (1.7 ms per call). The maximum of a separable sum
+    is the sum of the blocks' maxima, so every block's part of the answer is its own
+    Chebyshev centre. Raises ValueError as ``Polytope(A, b)`` would (then for the first
+    polytope, in order, that is invalid).
+
+    >>> [p.b for p in polytopes([([[1.0], [-1.0]], [1.0, 1.0]), ([[1.0, 0.0]], [2.0])])]
+    [(1.0, 1.0), (2.0,)]
+    """
+    checked = [_checked_halfspaces(A, b) for A, b in pairs]
+    lp = [k for k, (a, _) in enumerate(checked) if not _closed_form_chebyshev(a)]
+    answers: dict[int, tuple[tuple[float, ...], float | None]] = {}
+    if len(lp) > 1:
+        answers = _chebyshev_many([checked[k] for k in lp], lp)
+    out = []
+    for k, (a, bb) in enumerate(checked):
+        poly = object.__new__(Polytope)
+        poly._set(a, bb, *(answers[k] if k in answers else _chebyshev(a, bb)))
+        out.append(poly)
+    return out
+
+
+def _chebyshev_many(checked: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+                    keys: list[int]) -> dict[int, tuple[tuple[float, ...], float | None]]:
+    """The LPs of :func:`_chebyshev` for many (A, b) as one block-diagonal LP.
+
+    Returns {} when the stacked LP is not solved (one block infeasible): the caller then
+    solves them one by one, which names the empty polytope.
+    """
+    from scipy.optimize import linprog
+    from scipy.sparse import block_diag
+
+    blocks, rhs, bounds, cost, starts = [], [], [], [], []
+    start = 0
+    scales = []
+    for a, bb in checked:
+        n = a.shape[1]
+        scale = max(1.0, float(np.max(np.abs(bb))))
+        blocks.append(np.hstack([a, np.linalg.norm(a, axis=1)[:, None]]))
+        rhs.append(bb / scale)
+        bounds += [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP)]
+        cost += [0.0] * n + [-1.0]
+        starts.append(start)
+        scales.append(scale)
+        start += n + 1
+    res = linprog(np.array(cost), A_ub=block_diag(blocks, format="csr"), b_ub=np.concatenate(rhs),
+                  bounds=bounds, method="highs")
+    if res.status != 0:
+        return {}
+    out: dict[int, tuple[tuple[float, ...], float | None]] = {}
+    for key, (a, _), s0, scale in zip(keys, checked, starts, scales, strict=True):
+        n = a.shape[1]
+        x = res.x[s0:s0 + n + 1] * scale
+        out[key] = (tuple(float(v) for v in x[:n]), float(x[n]))
+    return out
+
+
+def _closed_form_chebyshev(A: NDArray[np.float64]) -> bool:
+    """Whether :func:`_chebyshev` answers ``A`` without an LP (at most n independent rows)."""
+    m, n = A.shape
+    return m <= n and int(np.linalg.matrix_rank(A)) == m
+
+
 def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[float, ...], float | None]:
     """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap. None radius: empty.
 
@@ -401,10 +481,10 @@ def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[fl
     constraint has room cap * ||a_i||, the least-norm solution of A c = b - cap ||a||.
     This keeps the common case free of an LP (and of importing scipy.optimize).
     """
-    m, n = A.shape
+    n = A.shape[1]
     norms = np.linalg.norm(A, axis=1)
     scale = max(1.0, float(np.max(np.abs(b))))
-    if m <= n and np.linalg.matrix_rank(A) == m:
+    if _closed_form_chebyshev(A):
         r = _CHEBYSHEV_CAP * scale
         c, *_ = np.linalg.lstsq(A, b - r * norms, rcond=None)
         return tuple(float(v) for v in c), r
@@ -420,14 +500,43 @@ def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[fl
     return tuple(float(v) for v in res.x[:n]), float(res.x[-1])
 
 
+#: 0 must lie at least this far inside the hull of the unit facet normals for
+#: :func:`_is_bounded` to call a polytope bounded (the same margin the LP test uses for a
+#: recession direction).
+_BOUNDED_TOL: float = 1e-9
+
+
 def _is_bounded(A: NDArray[np.float64]) -> bool:
     """{z | A z <= b} (non-empty) is bounded iff its recession cone {d | A d <= 0} is {0}.
 
+    Equivalently (Gordan's alternative) the unit facet normals a_i / ||a_i|| positively span
+    R^n, that is 0 lies in the interior of their convex hull; if 0 is at distance δ inside,
+    then max_i a_i·d / ||a_i|| >= δ ||d|| for every d, so no direction recedes. One convex hull
+    of m points (qhull, ~50 µs) replaces the 2n LPs of :func:`_is_bounded_lp`, which remain
+    for hulls qhull cannot build robustly (nearly flat sets of normals).
     A bounded polytope needs at least n + 1 facets, so fewer rows answer at once.
     """
     m, n = A.shape
     if m <= n:
         return False
+    normals = A / np.linalg.norm(A, axis=1)[:, None]
+    if n == 1:
+        return bool(np.any(normals[:, 0] > 0) and np.any(normals[:, 0] < 0))
+    if np.linalg.matrix_rank(normals) < n:
+        return False  # a direction orthogonal to every row recedes
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(normals)
+    except QhullError:
+        return _is_bounded_lp(A)
+    # hull.equations: unit outward normal w and offset o with w·x + o <= 0 inside.
+    return bool(np.all(hull.equations[:, -1] < -_BOUNDED_TOL))
+
+
+def _is_bounded_lp(A: NDArray[np.float64]) -> bool:
+    """The LP form of :func:`_is_bounded`: no d in [-1, 1]^n with A d <= 0 and d_k != 0."""
+    m, n = A.shape
     from scipy.optimize import linprog
 
     for k in range(n):
@@ -435,6 +544,6 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
             cost = np.zeros(n)
             cost[k] = -sign
             res = linprog(cost, A_ub=A, b_ub=np.zeros(m), bounds=[(-1.0, 1.0)] * n, method="highs")
-            if res.status == 0 and -res.fun > 1e-9:
+            if res.status == 0 and -res.fun > _BOUNDED_TOL:
                 return False
     return True

@@ -38,7 +38,7 @@ from pydantic_core import PydanticCustomError
 
 from .communication import Communication, LinkEvent
 from .errors import ScenarioError
-from .predicates import Ball, Box, Polytope, Predicate
+from .predicates import Ball, Box, Polytope, Predicate, polytopes
 from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module, not the reverse
@@ -231,7 +231,31 @@ def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
 _FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
 
 
-class _Loader(yaml.SafeLoader):
+def _safe_base() -> type:
+    """SafeLoader, with libyaml's scanner and parser (C) when PyYAML was built with libyaml.
+
+    The scanner and parser are where PyYAML spends its time (about 4x faster in C: 0.44 s
+    instead of 1.85 s for a 1,000-agent scenario); the composer, the constructor and the
+    resolver stay PyYAML's Python ones, so that hooks on composing nodes (aliases, depth)
+    and the constructor's checks apply unchanged.
+    """
+    try:
+        from yaml.cyaml import CParser
+    except ImportError:
+        return yaml.SafeLoader
+
+    class CSafeLoader(yaml.composer.Composer, CParser, yaml.constructor.SafeConstructor,
+                      yaml.resolver.Resolver):
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.composer.Composer.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    return CSafeLoader
+
+
+class _Loader(_safe_base()):  # type: ignore[misc]
     """Safe YAML with YAML 1.2 exponent floats and duplicate mapping keys rejected."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
@@ -260,11 +284,26 @@ class _FlowMap(dict):  # type: ignore[type-arg]
     """A mapping written in flow style: ``{center: [0.0, 0.0], radius: 1.0}``."""
 
 
-class _Dumper(yaml.SafeDumper):
-    """Safe YAML that indents block lists and quotes every string the loader would not read back."""
+def _safe_dumper_base() -> type:
+    """SafeDumper, with libyaml's emitter (C) when PyYAML was built with libyaml.
+
+    The emitter is where writing spends its time (5x faster in C: 0.7 s instead of 3.6 s
+    for a decomposed 1,000-agent scenario). libyaml writes block lists inside a mapping
+    without indenting them (``key:`` then ``- item`` in the same column), which reads back
+    the same; the Python emitter, without libyaml, indents them.
+    """
+    try:
+        from yaml.cyaml import CSafeDumper
+    except ImportError:
+        return yaml.SafeDumper
+    return CSafeDumper
+
+
+class _Dumper(_safe_dumper_base()):  # type: ignore[misc]
+    """Safe YAML that quotes every string the loader would not read back."""
 
     def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
-        super().increase_indent(flow, False)
+        super().increase_indent(flow, False)  # the Python emitter: indented block lists
 
 
 for _cls in (_Loader, _Dumper):
@@ -461,7 +500,8 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
             raise ScenarioError(
                 f"expected a pair [i, j] of agent ids, got {list(edge)}", f"communication[{k}]"
             )
-    tasks = tuple(_build_task(t, k, spec.dim) for k, t in enumerate(spec.tasks))
+    prebuilt = _prebuilt_polytopes(spec.tasks)
+    tasks = tuple(_build_task(t, k, spec.dim, prebuilt.get(k)) for k, t in enumerate(spec.tasks))
     network = _build_communication(comm) if comm is not None else None
     return dict(
         name=spec.name if spec.name is not None else default_name,
@@ -475,7 +515,21 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
     )
 
 
-def _build_task(spec: TaskSpec, position: int, dim: int) -> Task:
+def _prebuilt_polytopes(specs: list[TaskSpec]) -> dict[int, Polytope]:
+    """The tasks' polytopes, built at once (one Chebyshev LP for all, ``polytopes``).
+
+    Empty when any of them is invalid: the tasks are then built one by one, which reports
+    the first invalid one with its place in the file. Used only after a task's own checks.
+    """
+    given = [(k, t.halfspaces) for k, t in enumerate(specs) if t.halfspaces is not None]
+    try:
+        built = polytopes([(h.A, h.b) for _, h in given])
+    except ValueError:
+        return {}
+    return {k: poly for (k, _), poly in zip(given, built, strict=True)}
+
+
+def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | None = None) -> Task:
     where = f"tasks[{position}] (id {spec.id})" if spec.id else f"tasks[{position}]"
 
     if (spec.agent is None) == (spec.edge is None):
@@ -502,7 +556,7 @@ def _build_task(spec: TaskSpec, position: int, dim: int) -> Task:
         raise ScenarioError("only collaborative tasks (with 'edge') have a path", f"{where}.path")
 
     operator = _build_operator(spec, where)
-    predicate = _build_predicate(spec, where, dim)
+    predicate = _build_predicate(spec, where, dim, polytope)
     return Task(
         operator=operator,
         predicate=predicate,
@@ -547,7 +601,7 @@ def _build_operator(spec: TaskSpec, where: str) -> TemporalOperator:
     return Eventually(a, b, spec.at)
 
 
-def _build_predicate(spec: TaskSpec, where: str, dim: int) -> Predicate:
+def _build_predicate(spec: TaskSpec, where: str, dim: int, polytope: Polytope | None = None) -> Predicate:
     given = [k for k in PREDICATE_KEYS if getattr(spec, k) is not None]
     if len(given) != 1:
         got = ", ".join(given) if given else "none"
@@ -586,7 +640,7 @@ def _build_predicate(spec: TaskSpec, where: str, dim: int) -> Predicate:
     if len(b) != len(A):
         raise ScenarioError(f"expected {len(A)} numbers (one per row of A), got {len(b)}", f"{at}.b")
     try:
-        return Polytope(A, b)
+        return polytope if polytope is not None else Polytope(A, b)
     except ValueError as exc:
         raise ScenarioError(
             f"{exc}; expected a set with a non-empty interior", at
