@@ -19,9 +19,10 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from . import __version__
-from .errors import StldecompError
+from .errors import ScenarioError, StldecompError
 
 __all__ = ["COMMANDS", "INTERNAL_ERROR_EXIT", "Command", "main"]
 
@@ -50,17 +51,41 @@ def _cycle_length(text: str) -> int:
     return value
 
 
+# ------------------------------------------------------------------ agent models
+#: ``--dynamics``: the model names of ``stldecomp.control.dynamics.MODELS``.
+DYNAMICS_CHOICES: tuple[str, ...] = ("single-integrator", "double-integrator", "unicycle")
+
+
+def _add_dynamics(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dynamics", choices=DYNAMICS_CHOICES, default=None,
+                        help="the agents' model, replacing the file's global 'dynamics' "
+                             "(docs/dynamics.md)")
+
+
+def _load(args: argparse.Namespace) -> Any:
+    """The scenario file, with ``--dynamics`` (if given) as its global model."""
+    from .scenario import DynamicsSpec, load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if getattr(args, "dynamics", None) is not None:
+        try:
+            scenario = scenario.with_dynamics(DynamicsSpec(args.dynamics))
+        except ScenarioError as exc:
+            raise exc.in_file(args.scenario) from None
+    return scenario
+
+
 # --------------------------------------------------------------------------- check
 def _configure_check(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_dynamics(parser)
 
 
 def _run_check(args: argparse.Namespace) -> int:
     from .check import check
-    from .scenario import load_scenario
 
-    report = check(load_scenario(args.scenario))
+    report = check(_load(args))
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
@@ -135,13 +160,13 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
                         help="integration step in seconds (default: 0.05)")
     parser.add_argument("--animate", action="store_true", help="also write animation.gif")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_dynamics(parser)
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
     from .simulation import DEFAULT_DT, simulate
 
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     dt = DEFAULT_DT if args.dt is None else args.dt
     try:
         result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet)

@@ -32,7 +32,44 @@ from .communication import Communication, pair_key
 from .errors import ScenarioError
 from .tasks import AgentId, Task
 
-__all__ = ["Scenario", "edge_key", "load_scenario", "parse_scenario"]
+__all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario",
+           "parse_scenario"]
+
+#: The input bound ||u_i||_inf <= DEFAULT_MAX_SPEED of every agent when a scenario sets no
+#: ``max_speed`` (:attr:`Scenario.speed_bound`). The paper gives no bound; 10 length units per
+#: second is about four times the largest relative speed its example needs (40 units in 10 s,
+#: shared by two agents), so the bound is real but rarely active. One number for the plan
+#: (check, decompose, verify) and for the controller (simulate).
+DEFAULT_MAX_SPEED: float = 10.0
+
+
+@dataclass(frozen=True)
+class DynamicsSpec:
+    """An agent model as a scenario names it: ``{model: double-integrator, max_acceleration: 5}``.
+
+    ``parameters`` are the keys given, as sorted pairs; the ones left out take the model's
+    defaults and ``max_speed`` the scenario's ``max_speed``. The models, their parameters and
+    their meaning live in :mod:`stldecomp.control.dynamics` (``build_model``).
+    """
+
+    model: str
+    parameters: tuple[tuple[str, float], ...] = ()
+
+    @classmethod
+    def of(cls, model: str, **parameters: float) -> DynamicsSpec:
+        return cls(model, tuple(sorted((k, float(v)) for k, v in parameters.items())))
+
+    @classmethod
+    def parse(cls, value: Any) -> Any:
+        """A spec from ``{model: ..., <parameter>: <number>}`` (as a file writes it); a spec or
+        None is returned as it is."""
+        if isinstance(value, Mapping):
+            rest = {k: v for k, v in value.items() if k != "model"}
+            return cls.of(value["model"], **rest)
+        return value
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"model": self.model, **dict(self.parameters)}
 
 
 def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
@@ -61,6 +98,15 @@ class Scenario:
         decomposition, |p_k| + ν_k / 2 <= D; it makes eq. 12 bounded when a task to
         decompose has an unbounded set (a real team has a largest inter-agent distance).
     max_speed : optional bound on each agent's input, ||u_i||_inf <= max_speed.
+    dynamics : the agents' model (:class:`DynamicsSpec`); None: single integrators.
+    agent_dynamics : per-agent models overriding ``dynamics``.
+    initial_velocities : agent -> initial velocity (n numbers), for double integrators
+        (default 0).
+    initial_headings : agent -> initial heading θ(0) [rad], for unicycles (default 0).
+    safety_radius : optional; every pair of agents that sense each other keeps
+        ||x_i - x_j|| >= safety_radius (collision avoidance, :mod:`stldecomp.control.safety`).
+    sensing_radius : optional; the distance within which an agent senses another one's
+        position (default: every agent senses every other agent).
     decomposition : metadata written by :func:`stldecomp.decompose` (status, objective,
         solver, timings); None for a scenario that is not a decomposition output.
     network : the communication model when links depend on range or events (None: the
@@ -77,6 +123,12 @@ class Scenario:
     tasks: tuple[Task, ...] = ()
     max_distance: float | None = None
     max_speed: float | None = None
+    dynamics: DynamicsSpec | Mapping[str, Any] | None = None
+    agent_dynamics: Mapping[AgentId, DynamicsSpec | Mapping[str, Any]] = field(default_factory=dict)
+    initial_velocities: Mapping[AgentId, tuple[float, ...]] = field(default_factory=dict)
+    initial_headings: Mapping[AgentId, float] = field(default_factory=dict)
+    safety_radius: float | None = None
+    sensing_radius: float | None = None
     decomposition: Mapping[str, Any] | None = field(default=None, compare=False)
     network: Communication | None = None
 
@@ -114,13 +166,68 @@ class Scenario:
             stretched = frozenset(edge_key(*e) for e in self.stretched_links())
             if stretched:
                 object.__setattr__(self, "_comm_key_set", self._comm_key_set - stretched)
-        for name in ("max_distance", "max_speed"):
+        for name in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
             value = getattr(self, name)
             if value is not None:
                 value = float(value)
                 if not (math.isfinite(value) and value > 0):
                     raise ScenarioError(f"expected a finite number > 0, got {value}", name)
                 object.__setattr__(self, name, value)
+        if (self.safety_radius is not None and self.sensing_radius is not None
+                and self.sensing_radius <= self.safety_radius):
+            raise ScenarioError(
+                f"expected a sensing radius larger than safety_radius {self.safety_radius:g}, "
+                f"got {self.sensing_radius:g}", "sensing_radius")
+        self._check_dynamics(agents)
+
+    def _check_dynamics(self, agents: Mapping[AgentId, Any]) -> None:
+        """Every agent's model builds; initial velocities and headings fit the models."""
+        object.__setattr__(self, "dynamics", DynamicsSpec.parse(self.dynamics))
+        object.__setattr__(self, "agent_dynamics",
+                           {a: DynamicsSpec.parse(v) for a, v in self.agent_dynamics.items()})
+        object.__setattr__(self, "initial_velocities",
+                           {a: tuple(float(c) for c in v) for a, v in self.initial_velocities.items()})
+        object.__setattr__(self, "initial_headings",
+                           {a: float(v) for a, v in self.initial_headings.items()})
+        if (self.dynamics is None and not self.agent_dynamics and not self.initial_velocities
+                and not self.initial_headings):
+            return
+        from .control.dynamics import build_model
+
+        built: dict[DynamicsSpec | None, Any] = {}
+        for where, spec in [("dynamics", self.dynamics)] + [
+                (f"agents.{a}.dynamics", s) for a, s in self.agent_dynamics.items()]:
+            if spec in built:
+                continue
+            try:
+                built[spec] = build_model(spec, self.dim, self.max_speed)
+            except ValueError as exc:
+                raise ScenarioError(str(exc), where) from None
+        for agent in self.agent_dynamics:
+            if agent not in agents:
+                raise ScenarioError(f"unknown agent {agent!r}", f"agents.{agent}.dynamics")
+        for agent, velocity in self.initial_velocities.items():
+            where = f"agents.{agent}.velocity"
+            model = built[self.agent_dynamics.get(agent, self.dynamics)]
+            if agent not in agents:
+                raise ScenarioError(f"unknown agent {agent!r}", where)
+            if "v0" not in model.state_names:
+                raise ScenarioError(f"a {model.model} has no velocity state (only "
+                                    f"double integrators do)", where)
+            if len(velocity) != self.dim or not all(math.isfinite(v) for v in velocity):
+                raise ScenarioError(f"expected {self.dim} finite numbers (dim)", where)
+            if max(abs(v) for v in velocity) > model.max_speed:
+                raise ScenarioError(f"the initial speed exceeds max_speed {model.max_speed:g}",
+                                    where)
+        for agent, heading in self.initial_headings.items():
+            where = f"agents.{agent}.heading"
+            if agent not in agents:
+                raise ScenarioError(f"unknown agent {agent!r}", where)
+            model = built[self.agent_dynamics.get(agent, self.dynamics)]
+            if "theta" not in model.state_names:
+                raise ScenarioError(f"a {model.model} has no heading (only unicycles do)", where)
+            if not math.isfinite(heading):
+                raise ScenarioError("expected a finite number [rad]", where)
 
     def _links_at_start(self, agents: Mapping[AgentId, tuple[float, ...]]) -> tuple[tuple[AgentId, AgentId], ...]:
         """E_c at the initial states: enabled pairs within range, listed order (else agent order)."""
@@ -281,6 +388,32 @@ class Scenario:
     def horizon(self) -> float:
         """The latest interval end point of ψ (0 when there are no tasks)."""
         return max((t.interval[1] for t in self.tasks), default=0.0)
+
+    def agent_dynamics_spec(self, agent: AgentId) -> DynamicsSpec | None:
+        """The model of ``agent``: its override, else the scenario's ``dynamics`` (None: single
+        integrator)."""
+        return self.agent_dynamics.get(agent, self.dynamics)
+
+    def with_dynamics(self, spec: DynamicsSpec | None) -> Scenario:
+        """A copy with ``spec`` as the global model (the CLI's ``--dynamics``).
+
+        Parameters of the file's global model are kept when ``spec`` names the same model
+        without parameters; per-agent overrides are kept; initial velocities and headings
+        that the new models do not use are dropped.
+        """
+        if (spec is not None and self.dynamics is not None and not spec.parameters
+                and spec.model == self.dynamics.model):
+            spec = self.dynamics
+        def model_of(a: AgentId) -> str:
+            s = self.agent_dynamics.get(a, spec)
+            return "single-integrator" if s is None else s.model
+        return replace(
+            self, dynamics=spec,
+            initial_velocities={a: v for a, v in self.initial_velocities.items()
+                                if model_of(a) == "double-integrator"},
+            initial_headings={a: h for a, h in self.initial_headings.items()
+                              if model_of(a) == "unicycle"},
+        )
 
     def with_tasks(self, tasks: Iterable[Task], **changes: Any) -> Scenario:
         """A copy of this scenario with other tasks (and other fields in ``changes``)."""

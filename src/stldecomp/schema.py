@@ -33,7 +33,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, PlainValidator, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    PlainValidator,
+    Tag,
+    ValidationError,
+    field_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from .communication import Communication, LinkEvent
@@ -196,6 +204,42 @@ class CommunicationSpec(_Spec):
     edges: list[list[AgentIdField]] | None = None
     range: Number | None = None
     events: list[EventSpec] = []
+class DynamicsModelSpec(_Spec):
+    """``dynamics: {model, ...}``: an agent model and its parameters
+    (:mod:`stldecomp.control.dynamics`; which parameters a model takes is checked there)."""
+
+    model: Text
+    max_speed: Number | None = None
+    max_acceleration: Number | None = None
+    max_turn_rate: Number | None = None
+    look_ahead: Number | None = None
+
+
+class AgentSpec(_Spec):
+    """An agent written as a mapping: its position and, where its model needs them, more."""
+
+    position: list[Number]
+    velocity: list[Number] | None = None
+    heading: Number | None = None
+    dynamics: DynamicsModelSpec | None = None
+
+
+def _agent_kind(value: Any) -> str | None:
+    if isinstance(value, list):
+        return "list"
+    if isinstance(value, Mapping):
+        return "mapping"
+    return None
+
+
+#: An agent's entry: its initial position as a list, or an :class:`AgentSpec` mapping.
+AgentEntry = Annotated[
+    Annotated[list[Number], Tag("list")] | Annotated[AgentSpec, Tag("mapping")],
+    Discriminator(
+        _agent_kind, custom_error_type="agent_entry",
+        custom_error_message="expected a position (a list of numbers) or a mapping with "
+                             "'position' (and optionally 'velocity', 'heading', 'dynamics')"),
+]
 
 
 class ScenarioSpec(_Spec):
@@ -203,11 +247,14 @@ class ScenarioSpec(_Spec):
 
     name: Text | None = None
     dim: Integer
-    agents: dict[AgentIdField, list[Number]]
+    agents: dict[AgentIdField, AgentEntry]
     communication: list[list[AgentIdField]] = []
     tasks: list[TaskSpec] = []
     max_distance: Number | None = None
     max_speed: Number | None = None
+    dynamics: DynamicsModelSpec | None = None
+    safety_radius: Number | None = None
+    sensing_radius: Number | None = None
     decomposition: FreeMapping | None = None
 
 
@@ -221,6 +268,12 @@ def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
         return CommunicationSpec
     if loc[0] == "communication" and len(loc) == 3 and loc[1] == "events":
         return EventSpec
+    if loc[0] == "dynamics" and len(loc) == 1:
+        return DynamicsModelSpec
+    if loc[0] == "agents" and len(loc) == 3 and loc[2] == "mapping":
+        return AgentSpec
+    if loc[0] == "agents" and len(loc) == 4 and loc[3] == "dynamics":
+        return DynamicsModelSpec
     if loc[0] == "tasks" and len(loc) == 3:
         return {"ball": BallSpec, "box": BoxSpec, "halfspaces": HalfspacesSpec}.get(loc[2])
     return None
@@ -443,6 +496,8 @@ def _where(loc: tuple[Any, ...], data: Mapping[str, Any]) -> str:
     """``('tasks', 3, 'ball', 'radius')`` -> ``tasks[3] (id phi_58).ball.radius``."""
     text = ""
     for k, part in enumerate(loc):
+        if k == 2 and loc[0] == "agents" and part in ("list", "mapping"):
+            continue  # the tag of the agent entry's form, not a place in the file
         if isinstance(part, int) and not (k == 1 and loc[0] == "agents"):
             text += f"[{part}]"
             if k == 1 and loc[0] == "tasks":
@@ -489,7 +544,7 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
 
 
 def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None) -> dict[str, Any]:
-    for key in ("max_distance", "max_speed"):
+    for key in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
         value = getattr(spec, key)
         if value is not None and value <= 0:
             raise ScenarioError(f"expected a number > 0, got {value!r}", key)
@@ -503,16 +558,39 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
     prebuilt = _prebuilt_polytopes(spec.tasks)
     tasks = tuple(_build_task(t, k, spec.dim, prebuilt.get(k)) for k, t in enumerate(spec.tasks))
     network = _build_communication(comm) if comm is not None else None
+    positions, velocities, headings, models = {}, {}, {}, {}
+    for agent, entry in spec.agents.items():
+        if isinstance(entry, AgentSpec):
+            positions[agent] = tuple(entry.position)
+            if entry.velocity is not None:
+                velocities[agent] = tuple(entry.velocity)
+            if entry.heading is not None:
+                headings[agent] = entry.heading
+            if entry.dynamics is not None:
+                models[agent] = _dynamics_spec(entry.dynamics)
+        else:
+            positions[agent] = tuple(entry)
     return dict(
         name=spec.name if spec.name is not None else default_name,
         dim=spec.dim,
-        agents={agent: tuple(state) for agent, state in spec.agents.items()},
+        agents=positions,
+        dynamics=_dynamics_spec(spec.dynamics) if spec.dynamics is not None else None,
+        agent_dynamics=models,
+        initial_velocities=velocities,
+        initial_headings=headings,
+        safety_radius=spec.safety_radius,
+        sensing_radius=spec.sensing_radius,
         communication=network if network is not None else tuple((e[0], e[1]) for e in spec.communication),
         tasks=tasks,
         max_distance=spec.max_distance,
         max_speed=spec.max_speed,
         decomposition=spec.decomposition,
     )
+
+
+def _dynamics_spec(spec: DynamicsModelSpec) -> dict[str, Any]:
+    """``{model, parameters...}`` with the keys given (Scenario makes a DynamicsSpec of it)."""
+    return {k: v for k, v in spec.model_dump().items() if v is not None}
 
 
 def _prebuilt_polytopes(specs: list[TaskSpec]) -> dict[int, Polytope]:
@@ -682,6 +760,19 @@ def _predicate_to_dict(pred: Predicate) -> dict[str, Any]:
     raise ScenarioError(f"cannot write a predicate of type {type(pred).__name__}")
 
 
+def _agent_to_dict(scenario: Scenario, agent: AgentId) -> Any:
+    """An agent's entry: its position, or a mapping when it has a velocity, heading or model."""
+    position = list(scenario.agents[agent])
+    extra: dict[str, Any] = {}
+    if agent in scenario.initial_velocities:
+        extra["velocity"] = list(scenario.initial_velocities[agent])
+    if agent in scenario.initial_headings:
+        extra["heading"] = scenario.initial_headings[agent]
+    if agent in scenario.agent_dynamics:
+        extra["dynamics"] = scenario.agent_dynamics[agent].to_dict()
+    return {"position": position, **extra} if extra else position
+
+
 def _agent_out(agent: Any) -> AgentId:
     if hasattr(agent, "item") and not isinstance(agent, (int, str)):
         agent = agent.item()  # numpy integer
@@ -726,7 +817,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         out["max_distance"] = scenario.max_distance
     if scenario.max_speed is not None:
         out["max_speed"] = scenario.max_speed
-    out["agents"] = {_agent_out(a): list(state) for a, state in scenario.agents.items()}
+    for key in ("safety_radius", "sensing_radius"):
+        if getattr(scenario, key) is not None:
+            out[key] = getattr(scenario, key)
+    if scenario.dynamics is not None:
+        out["dynamics"] = scenario.dynamics.to_dict()
+    out["agents"] = {_agent_out(a): _agent_to_dict(scenario, a) for a in scenario.agents}
     out["communication"] = (communication_to_dict(scenario.network) if scenario.network is not None
                             else [[_agent_out(i), _agent_out(j)] for i, j in scenario.communication])
     out["tasks"] = [task_to_dict(t) for t in scenario.tasks]
@@ -776,6 +872,13 @@ def dump_scenario(scenario: Scenario) -> str:
                 for ev in comm["events"]]
     else:
         styled["communication"] = [_Flow(e) for e in comm]
+    if "dynamics" in data:
+        styled["dynamics"] = _FlowMap(data["dynamics"])
+    for agent, entry in data["agents"].items():
+        if isinstance(entry, dict):  # {position: [..], heading: .., dynamics: {..}} on one line
+            styled["agents"][agent] = _FlowMap({
+                k: _Flow(v) if isinstance(v, list) else _FlowMap(v) if isinstance(v, dict) else v
+                for k, v in entry.items()})
     for task in styled["tasks"]:
         for key in PREDICATE_KEYS:
             pred = task.get(key)

@@ -1,9 +1,55 @@
-"""Agent dynamics: input-affine models ẋ_i = f(x_i) + g(x_i) u_i (paper eq. 1) with bounded inputs.
+"""Agent dynamics with outputs: ẋ = f(x) + g(x) u (paper eq. 1), y = position, bounded inputs.
 
-The controller needs f and g (to write ḃ in terms of u_i) and the input bounds; the
-simulation needs a step of the closed loop with the input held over the step. The paper's
-example uses single integrators ẋ_i = u_i (:class:`SingleIntegrator`), for which the step is
-exact; any other model satisfying :class:`ControlAffine` can be plugged in.
+In the manner of python-control's input/output systems, every model keeps its *update*
+function ẋ = f(x) + g(x) u apart from its *output* function y = c(x): the tasks of ψ constrain
+positions, not states. A model says what the controller needs about the output:
+
+* ``output(x)`` -- the controlled output y (n components, the scenario's ``dim``), its
+  ``output_jacobian(x)`` ∂y/∂x and its ``relative_degree`` r: the first derivative y^(r) in
+  which the input appears, written ``y^(r) = a(x) + B(x) u`` (``output_derivative``, the Lie
+  derivatives L_f^r c and L_g L_f^(r-1) c);
+* ``position(x)`` -- the robot's real position, on which the tasks are evaluated (for the
+  unicycle it differs from the controlled output, see below);
+* ``input_bounds(x)`` -- the input box, which may depend on the state (the double
+  integrator's speed bound is a bound on its acceleration near the speed limit);
+* ``step(x, u, dt)`` -- the state after ``dt`` with the input held (exact for all three models);
+* ``plan_reach(T)`` -- how far (∞-norm, per coordinate) the output can surely be moved in a
+  time T from rest to rest: the speed-linked plan uses it so that it is trackable by the model.
+
+Models (all vectorised over agents: states (N, state_dim), inputs (N, input_dim)):
+
+* :class:`SingleIntegrator` -- ẋ = u, ‖u‖∞ <= max_speed (the model of the paper's Sec. VI);
+  y = x, relative degree 1, reach v·T.
+* :class:`DoubleIntegrator` -- x = (p, v), ṗ = v, v̇ = u; ‖u‖∞ <= max_acceleration and
+  ‖v‖∞ <= max_speed. y = p, relative degree 2 (ÿ = u). The speed bound is kept by an
+  exponential barrier on each velocity component, which turns into a state-dependent input
+  box u_k ∈ [-κ_v (v̄ + v_k), κ_v (v̄ - v_k)] ∩ [-ā, ā]; with κ_v·dt <= 1 the held input keeps
+  |v_k| <= v̄ exactly (v_k' = v_k + u_k dt). Reach: accelerate at a, cruise at v, brake at a,
+  d(T) = a T²/4 for T <= 2v/a, else v (T - v/a), with a = min(ā, κ_v v̄/2) and
+  v = v̄ - a/κ_v, the fastest speed at which the speed barrier still allows the full a.
+* :class:`Unicycle` -- x = (p, θ), ṗ = v (cos θ, sin θ), θ̇ = ω; |v| <= max_speed (reverse
+  allowed), |ω| <= max_turn_rate. The position p has no well-defined relative degree in
+  (v, ω) (the lateral direction is not actuated), so the controller drives the *look-ahead
+  point* y = p + ℓ (cos θ, sin θ), ℓ = ``look_ahead`` > 0, for which ẏ = R(θ) diag(1, ℓ) (v, ω):
+  relative degree 1 with an invertible B(θ). See "look-ahead and margins" below.
+
+Look-ahead and margins (unicycle). The tasks are evaluated on the real position p, and
+‖p - y‖ = ℓ at all times. Every predicate function of the fragment is 1-Lipschitz in the
+2-norm once its rows are scaled to unit normals (Ball: r - ‖z - c‖; Box faces; scaled
+half-spaces), so h(p) >= h(y) - ℓ for an independent task and h(e_ij) >= h(ẽ_ij) - 2ℓ for a
+collaborative one (both endpoints move by ℓ). A run that keeps a task's barrier at margin m on
+the look-ahead points therefore satisfies the task with robustness >= m - ℓ (resp. m - 2ℓ) on
+the real positions: ℓ must be smaller than half the smallest task margin for the guarantee to
+carry over, and the robustness reported in ``metrics.json`` is the one on the real positions.
+A small ℓ costs lateral agility: the look-ahead point moves sideways at most ℓ·ω̄ until the
+robot has turned, which the plan accounts for by a turning time (below). Default ℓ = 0.05
+length units (``DEFAULT_LOOK_AHEAD``): 2ℓ = 0.1 is below the 0.3 × depth margins of the paper's
+sub-tasks for boxes of side >= 0.67 and the turning time at ω̄ = 4 rad/s is under 0.4 s.
+
+Plan reach of the unicycle (conservative): either the look-ahead point is moved holonomically
+at speed min(v̄, ℓω̄) in any direction, or the robot first turns by at most π/2 (it may drive
+backwards) in π/(2ω̄) and then drives at v̄; reach(T) = max(min(v̄, ℓω̄) T, v̄ (T - π/(2ω̄)))/√2,
+the 1/√2 turning the 2-norm distance into a bound per coordinate (the plan's ∞-norm box).
 
 Examples
 --------
@@ -13,26 +59,63 @@ Examples
 [[0.5, -0.5]]
 >>> model.input_bounds()[1].tolist()
 [1.0, 1.0]
+>>> di = DoubleIntegrator(dim=2, max_speed=2.0, max_acceleration=1.0)
+>>> di.step(np.zeros((1, 4)), np.array([[1.0, 0.0]]), 2.0).tolist()  # p = a t²/2, v = a t
+[[2.0, 0.0, 2.0, 0.0]]
+>>> di.plan_reach(1.0), round(di.plan_reach(10.0), 9)   # a T²/4; v (T - v/a), v = 1.9
+(0.25, 15.39)
+>>> uni = Unicycle(max_speed=1.0, max_turn_rate=2.0, look_ahead=0.5)
+>>> uni.output(np.array([[0.0, 0.0, np.pi / 2]])).round(12).tolist()
+[[0.0, 0.5]]
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DEFAULT_MAX_SPEED", "ControlAffine", "SingleIntegrator", "rk4_step"]
+from ..scenario import DEFAULT_MAX_SPEED, DynamicsSpec
+
+__all__ = [
+    "DEFAULT_LOOK_AHEAD",
+    "DEFAULT_MAX_ACCELERATION",
+    "DEFAULT_MAX_SPEED",
+    "DEFAULT_MAX_TURN_RATE",
+    "MODELS",
+    "SPEED_BARRIER_GAIN",
+    "AgentDynamics",
+    "ControlAffine",
+    "DoubleIntegrator",
+    "DynamicsSpec",
+    "SingleIntegrator",
+    "TeamDynamics",
+    "Unicycle",
+    "build_model",
+    "rk4_step",
+]
 
 Array = NDArray[np.float64]
 
-#: Input bound ||u_i||_inf <= DEFAULT_MAX_SPEED used when a scenario sets no ``max_speed``.
-#: The paper gives no bound; 10 length units per second is about four times the largest
-#: relative speed its example needs (40 units in 10 s, shared by two agents), so the bound is
-#: real but rarely active.
-DEFAULT_MAX_SPEED: float = 10.0
+#: Acceleration bound ā [length/s²] of a double integrator that sets none: the default speed
+#: is reached in 2 s, and the paper's 40-unit moves in 10 s stay feasible with room
+#: (reach(10 s) = v̄ (10 - v̄/ā) = 80 at v̄ = 10).
+DEFAULT_MAX_ACCELERATION: float = 5.0
+
+#: Turn-rate bound ω̄ [rad/s] of a unicycle that sets none (a small ground robot).
+DEFAULT_MAX_TURN_RATE: float = 4.0
+
+#: Look-ahead distance ℓ [length] of a unicycle that sets none (see the module docstring).
+DEFAULT_LOOK_AHEAD: float = 0.05
+
+#: κ_v [1/s] of the double integrator's speed barrier v̄ - |v_k| >= 0 (as an input box). The
+#: simulation's step must satisfy κ_v·dt <= 1 for the speed bound to hold exactly: 1/κ_v = 0.1 s
+#: is twice the default step, and 10 /s lets the agent brake from v̄ within a few steps.
+SPEED_BARRIER_GAIN: float = 10.0
 
 
 @runtime_checkable
@@ -64,6 +147,61 @@ class ControlAffine(Protocol):
     def step(self, x: Array, u: Array, dt: float) -> Array: ...
 
 
+@runtime_checkable
+class AgentDynamics(Protocol):
+    """An agent model with an output: update ẋ = f + g u, output y, its Jacobian and degree.
+
+    ``dim`` is the output (position) dimension n of the scenario, ``state_dim`` that of x.
+    ``state_names`` names the state components after the position (``("v0", "v1")``,
+    ``("theta",)``), as they appear in ``trajectory.csv``.
+    """
+
+    model: ClassVar[str]
+    dim: int
+    max_speed: float
+
+    @property
+    def state_dim(self) -> int: ...
+
+    @property
+    def input_dim(self) -> int: ...
+
+    @property
+    def relative_degree(self) -> int: ...
+
+    @property
+    def state_names(self) -> tuple[str, ...]: ...
+
+    def f(self, x: Array) -> Array: ...
+
+    def g(self, x: Array) -> Array: ...
+
+    def update(self, x: Array, u: Array) -> Array: ...
+
+    def output(self, x: Array) -> Array: ...
+
+    def output_jacobian(self, x: Array) -> Array: ...
+
+    def output_velocity(self, x: Array) -> Array: ...
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]: ...
+
+    def position(self, x: Array) -> Array: ...
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]: ...
+
+    def step(self, x: Array, u: Array, dt: float) -> Array: ...
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array: ...
+
+    def plan_reach(self, duration: float) -> float: ...
+
+    def max_step(self) -> float: ...
+
+    def parameters(self) -> dict[str, float]: ...
+
+
 def rk4_step(model: ControlAffine, x: Array, u: Array, dt: float) -> Array:
     """One classical Runge-Kutta step of ẋ = f(x) + g(x) u with u held constant."""
 
@@ -77,24 +215,61 @@ def rk4_step(model: ControlAffine, x: Array, u: Array, dt: float) -> Array:
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value:g}")
+    return value
+
+
+def _check_dim(dim: int) -> None:
+    if not isinstance(dim, int) or isinstance(dim, bool) or dim < 1:
+        raise ValueError(f"dim must be a positive integer, got {dim!r}")
+
+
+class _Model:
+    """Shared behaviour: update from f and g, and the parameters as a mapping."""
+
+    model: ClassVar[str]
+
+    def update(self, x: Array, u: Array) -> Array:
+        """ẋ = f(x) + g(x) u (python-control's update function)."""
+        x = np.asarray(x, dtype=float)
+        return self.f(x) + np.einsum("inm,im->in", self.g(x), np.asarray(u, dtype=float))  # type: ignore[attr-defined,no-any-return]
+
+    def parameters(self) -> dict[str, float]:
+        """The model's parameters (everything but ``dim``), as written in a scenario file."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "dim"}  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- single integrator
 @dataclass(frozen=True)
-class SingleIntegrator:
+class SingleIntegrator(_Model):
     """ẋ_i = u_i in R^n with ||u_i||_inf <= max_speed (the model of the paper's Sec. VI)."""
 
+    model: ClassVar[str] = "single-integrator"
     dim: int
     max_speed: float = DEFAULT_MAX_SPEED
 
     def __post_init__(self) -> None:
-        if not isinstance(self.dim, int) or self.dim < 1:
-            raise ValueError(f"dim must be a positive integer, got {self.dim!r}")
-        speed = float(self.max_speed)
-        if not (math.isfinite(speed) and speed > 0):
-            raise ValueError(f"max_speed must be a finite number > 0, got {self.max_speed}")
-        object.__setattr__(self, "max_speed", speed)
+        _check_dim(self.dim)
+        object.__setattr__(self, "max_speed", _positive("max_speed", self.max_speed))
+
+    @property
+    def state_dim(self) -> int:
+        return self.dim
 
     @property
     def input_dim(self) -> int:
         return self.dim
+
+    @property
+    def relative_degree(self) -> int:
+        return 1
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return ()
 
     def f(self, x: Array) -> Array:
         return np.zeros_like(np.asarray(x, dtype=float))
@@ -103,10 +278,427 @@ class SingleIntegrator:
         x = np.asarray(x, dtype=float)
         return np.broadcast_to(np.eye(self.dim), (*x.shape[:-1], self.dim, self.dim))
 
-    def input_bounds(self) -> tuple[Array, Array]:
+    def output(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)
+
+    position = output
+
+    def output_jacobian(self, x: Array) -> Array:
+        return self.g(x)
+
+    def output_velocity(self, x: Array) -> Array:
+        """ẏ is the input itself (relative degree 1): no velocity in the state, zeros."""
+        return np.zeros_like(np.asarray(x, dtype=float))
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]:
+        """ẏ = a + B u with a = 0, B = I."""
+        return self.f(x), self.g(x)
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]:
+        """The box [-v̄, v̄]^n, of shape (n,), or (N, n) when states ``x`` are given."""
         bound = np.full(self.dim, self.max_speed)
-        return -bound, bound
+        if x is None:
+            return -bound, bound
+        shape = (np.asarray(x).shape[0], self.dim)
+        return np.broadcast_to(-bound, shape), np.broadcast_to(bound, shape)
 
     def step(self, x: Array, u: Array, dt: float) -> Array:
         """x + dt·u: exact for an input held over the step."""
         return np.asarray(x, dtype=float) + dt * np.asarray(u, dtype=float)
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array:
+        return np.asarray(position, dtype=float)
+
+    def plan_reach(self, duration: float) -> float:
+        return self.max_speed * max(float(duration), 0.0)
+
+    def max_step(self) -> float:
+        """The largest integration step the model's own guarantees need (none: ∞)."""
+        return math.inf
+
+
+# --------------------------------------------------------------------------- double integrator
+@dataclass(frozen=True)
+class DoubleIntegrator(_Model):
+    """ṗ = v, v̇ = u in R^n; ||u||∞ <= max_acceleration, ||v||∞ <= max_speed (a quadrotor's
+    position loop). State x = (p, v), output y = p of relative degree 2."""
+
+    model: ClassVar[str] = "double-integrator"
+    dim: int
+    max_speed: float = DEFAULT_MAX_SPEED
+    max_acceleration: float = DEFAULT_MAX_ACCELERATION
+
+    def __post_init__(self) -> None:
+        _check_dim(self.dim)
+        object.__setattr__(self, "max_speed", _positive("max_speed", self.max_speed))
+        object.__setattr__(self, "max_acceleration",
+                           _positive("max_acceleration", self.max_acceleration))
+
+    @property
+    def state_dim(self) -> int:
+        return 2 * self.dim
+
+    @property
+    def input_dim(self) -> int:
+        return self.dim
+
+    @property
+    def relative_degree(self) -> int:
+        return 2
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(f"v{k}" for k in range(self.dim))
+
+    def f(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        out = np.zeros_like(x)
+        out[..., : self.dim] = x[..., self.dim:]
+        return out
+
+    def g(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        g = np.zeros((2 * self.dim, self.dim))
+        g[self.dim:] = np.eye(self.dim)
+        return np.broadcast_to(g, (*x.shape[:-1], 2 * self.dim, self.dim))
+
+    def output(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)[..., : self.dim]
+
+    position = output
+
+    def output_jacobian(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        c = np.zeros((self.dim, 2 * self.dim))
+        c[:, : self.dim] = np.eye(self.dim)
+        return np.broadcast_to(c, (*x.shape[:-1], self.dim, 2 * self.dim))
+
+    def output_velocity(self, x: Array) -> Array:
+        """ẏ = v."""
+        return np.asarray(x, dtype=float)[..., self.dim:]
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]:
+        """ÿ = a + B u with a = 0, B = I (relative degree 2)."""
+        x = np.asarray(x, dtype=float)
+        shape = (*x.shape[:-1], self.dim)
+        return np.zeros(shape), np.broadcast_to(np.eye(self.dim), (*shape, self.dim))
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]:
+        """The acceleration box, tightened by the speed barrier when states are given.
+
+        Without ``x``: [-ā, ā]^n. With states (N, 2n): u_k in
+        [max(-ā, -κ_v (v̄ + v_k)), min(ā, κ_v (v̄ - v_k))] (:data:`SPEED_BARRIER_GAIN`), never
+        empty while |v_k| <= v̄.
+        """
+        bound = np.full(self.dim, self.max_acceleration)
+        if x is None:
+            return -bound, bound
+        v = np.asarray(x, dtype=float)[..., self.dim:]
+        k = SPEED_BARRIER_GAIN
+        upper = np.minimum(bound, k * (self.max_speed - v))
+        lower = np.maximum(-bound, -k * (self.max_speed + v))
+        # Round-off may leave |v_k| a hair above v̄: keep the box non-empty (brake at 0).
+        return np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+
+    def step(self, x: Array, u: Array, dt: float) -> Array:
+        """Exact for an input held over the step: p + v dt + u dt²/2, v + u dt."""
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        n = self.dim
+        out = np.empty_like(x)
+        out[..., :n] = x[..., :n] + dt * x[..., n:] + (0.5 * dt * dt) * u
+        out[..., n:] = x[..., n:] + dt * u
+        return out
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array:
+        v = np.zeros(self.dim) if velocity is None else np.asarray(velocity, dtype=float)
+        return np.concatenate([np.asarray(position, dtype=float), v])
+
+    def plan_reach(self, duration: float) -> float:
+        """Rest to rest per coordinate: a T²/4 (T <= 2 v/a), else v (T - v/a), for the
+        acceleration a = min(ā, κ_v v̄/2) and cruising speed v = v̄ - a/κ_v, at which the speed
+        barrier's box still allows the full a (so the motion is exactly feasible)."""
+        T = max(float(duration), 0.0)
+        a = min(self.max_acceleration, 0.5 * SPEED_BARRIER_GAIN * self.max_speed)
+        v = self.max_speed - a / SPEED_BARRIER_GAIN
+        if T <= 2.0 * v / a:
+            return a * T * T / 4.0
+        return v * (T - v / a)
+
+    def max_step(self) -> float:
+        """κ_v·dt <= 1 keeps the speed bound exactly (:data:`SPEED_BARRIER_GAIN`)."""
+        return 1.0 / SPEED_BARRIER_GAIN
+
+
+# ------------------------------------------------------------------------------------ unicycle
+@dataclass(frozen=True)
+class Unicycle(_Model):
+    """ṗ = v (cos θ, sin θ), θ̇ = ω in the plane; |v| <= max_speed, |ω| <= max_turn_rate.
+
+    Controlled through the look-ahead point y = p + ℓ (cos θ, sin θ) (module docstring).
+    """
+
+    model: ClassVar[str] = "unicycle"
+    dim: int = 2
+    max_speed: float = DEFAULT_MAX_SPEED
+    max_turn_rate: float = DEFAULT_MAX_TURN_RATE
+    look_ahead: float = DEFAULT_LOOK_AHEAD
+
+    def __post_init__(self) -> None:
+        if self.dim != 2:
+            raise ValueError(f"a unicycle moves in the plane (dim 2), got dim {self.dim!r}")
+        for name in ("max_speed", "max_turn_rate", "look_ahead"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+
+    @property
+    def state_dim(self) -> int:
+        return 3
+
+    @property
+    def input_dim(self) -> int:
+        return 2
+
+    @property
+    def relative_degree(self) -> int:
+        return 1
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return ("theta",)
+
+    def f(self, x: Array) -> Array:
+        return np.zeros_like(np.asarray(x, dtype=float))
+
+    def g(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        th = x[..., 2]
+        g = np.zeros((*x.shape[:-1], 3, 2))
+        g[..., 0, 0] = np.cos(th)
+        g[..., 1, 0] = np.sin(th)
+        g[..., 2, 1] = 1.0
+        return g
+
+    def output(self, x: Array) -> Array:
+        """The look-ahead point p + ℓ (cos θ, sin θ)."""
+        x = np.asarray(x, dtype=float)
+        th = x[..., 2]
+        return x[..., :2] + self.look_ahead * np.stack([np.cos(th), np.sin(th)], axis=-1)
+
+    def position(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)[..., :2]
+
+    def output_jacobian(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        th = x[..., 2]
+        c = np.zeros((*x.shape[:-1], 2, 3))
+        c[..., 0, 0] = c[..., 1, 1] = 1.0
+        c[..., 0, 2] = -self.look_ahead * np.sin(th)
+        c[..., 1, 2] = self.look_ahead * np.cos(th)
+        return c
+
+    def output_velocity(self, x: Array) -> Array:
+        """Relative degree 1: ẏ is set by the input; no output velocity in the state."""
+        return np.zeros(np.asarray(x).shape[:-1] + (2,))
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]:
+        """ẏ = B(θ) u with B = R(θ) diag(1, ℓ) (invertible for ℓ > 0), a = 0."""
+        x = np.asarray(x, dtype=float)
+        th = x[..., 2]
+        c, s = np.cos(th), np.sin(th)
+        B = np.empty((*x.shape[:-1], 2, 2))
+        B[..., 0, 0], B[..., 0, 1] = c, -self.look_ahead * s
+        B[..., 1, 0], B[..., 1, 1] = s, self.look_ahead * c
+        return np.zeros((*x.shape[:-1], 2)), B
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]:
+        bound = np.array([self.max_speed, self.max_turn_rate])
+        if x is None:
+            return -bound, bound
+        shape = (np.asarray(x).shape[0], 2)
+        return np.broadcast_to(-bound, shape), np.broadcast_to(bound, shape)
+
+    def step(self, x: Array, u: Array, dt: float) -> Array:
+        """Exact for (v, ω) held: an arc of radius v/ω (a straight line for ω = 0)."""
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        th, v, w = x[..., 2], u[..., 0], u[..., 1]
+        half = 0.5 * w * dt
+        # Chord of the arc: length v dt sinc(ωdt/2), direction θ + ωdt/2 (exact, also ω -> 0).
+        chord = v * dt * np.sinc(half / np.pi)
+        mid = th + half
+        out = np.empty_like(x)
+        out[..., 0] = x[..., 0] + chord * np.cos(mid)
+        out[..., 1] = x[..., 1] + chord * np.sin(mid)
+        out[..., 2] = th + w * dt
+        return out
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array:
+        return np.array([*np.asarray(position, dtype=float), 0.0 if heading is None else heading])
+
+    def plan_reach(self, duration: float) -> float:
+        """max(min(v̄, ℓω̄) T, v̄ (T - π/(2ω̄))) / √2 (module docstring)."""
+        T = max(float(duration), 0.0)
+        holonomic = min(self.max_speed, self.look_ahead * self.max_turn_rate) * T
+        turn_then_drive = self.max_speed * max(T - math.pi / (2.0 * self.max_turn_rate), 0.0)
+        return max(holonomic, turn_then_drive) / math.sqrt(2.0)
+
+    def max_step(self) -> float:
+        return math.inf
+
+
+#: The model names of a scenario file's ``dynamics: {model: ...}`` and their classes.
+MODELS: Mapping[str, type[SingleIntegrator] | type[DoubleIntegrator] | type[Unicycle]] = {
+    cls.model: cls for cls in (SingleIntegrator, DoubleIntegrator, Unicycle)
+}
+
+
+def model_parameter_names(model: str) -> tuple[str, ...]:
+    """The parameter keys a model accepts (its dataclass fields but ``dim``)."""
+    return tuple(f.name for f in fields(MODELS[model]) if f.name != "dim")
+
+
+def build_model(spec: DynamicsSpec | None, dim: int, max_speed: float | None = None) -> AgentDynamics:
+    """The model a spec names, in dimension ``dim``; None is a single integrator.
+
+    ``max_speed`` (the scenario's) applies when the spec sets none. Raises ``ValueError``
+    naming the model or the parameter that is wrong.
+    """
+    speed = {} if max_speed is None else {"max_speed": float(max_speed)}
+    if spec is None:
+        return SingleIntegrator(dim, **speed)
+    if spec.model not in MODELS:
+        raise ValueError(f"unknown model {spec.model!r}; expected one of: {', '.join(MODELS)}")
+    allowed = model_parameter_names(spec.model)
+    params = dict(spec.parameters)
+    for key in params:
+        if key not in allowed:
+            raise ValueError(f"unknown parameter {key!r} of model {spec.model}; expected one of: "
+                             f"{', '.join(allowed)}")
+    return MODELS[spec.model](dim, **{**speed, **params})  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------------- the team
+class TeamDynamics:
+    """The models of all agents, as one vectorised system on a padded state array.
+
+    Agents are grouped by model; the team state is an array (N, S) with S the largest state
+    dimension (unused trailing columns stay 0) and the team input (N, M) likewise. Every
+    method applies each group's model to its own rows. All groups must have the same relative
+    degree (the controller's barrier conditions are written for one degree; see
+    ``docs/dynamics.md``).
+    """
+
+    def __init__(self, models: Sequence[AgentDynamics]) -> None:
+        if not models:
+            raise ValueError("a team needs at least one agent")
+        self.models = tuple(models)
+        self.dim = models[0].dim
+        if any(m.dim != self.dim for m in models):
+            raise ValueError("all agents' positions must have the same dimension")
+        degrees = {m.relative_degree for m in models}
+        if len(degrees) > 1:
+            raise ValueError(
+                "agents with outputs of relative degree 1 (single integrators, unicycles) and 2 "
+                "(double integrators) cannot be mixed in one team")
+        self.relative_degree = degrees.pop()
+        groups: dict[AgentDynamics, list[int]] = {}
+        for k, m in enumerate(models):
+            groups.setdefault(m, []).append(k)
+        self.groups = tuple((m, np.asarray(idx, dtype=np.intp)) for m, idx in groups.items())
+        self.state_dim = max(m.state_dim for m in models)
+        self.input_dim = max(m.input_dim for m in models)
+        self.uniform = len(self.groups) == 1
+        lo = np.zeros((len(models), self.input_dim))
+        hi = np.zeros((len(models), self.input_dim))
+        for m, idx in self.groups:
+            lower, upper = m.input_bounds()
+            lo[idx, : m.input_dim] = lower
+            hi[idx, : m.input_dim] = upper
+        self._lo, self._hi = lo, hi
+        self._stateful_bounds = any(isinstance(m, DoubleIntegrator) for m in models)
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+    @property
+    def max_speed(self) -> float:
+        return max(m.max_speed for m in self.models)
+
+    def _apply(self, method: str, x: Array, width: int, *extra: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        if self.uniform:
+            m = self.models[0]
+            return getattr(m, method)(x[:, : m.state_dim], *extra)  # type: ignore[no-any-return]
+        out = np.zeros((x.shape[0], width))
+        for m, idx in self.groups:
+            value = getattr(m, method)(x[idx, : m.state_dim], *(e[idx] for e in extra))
+            out[idx, : value.shape[1]] = value
+        return out
+
+    def output(self, x: Array) -> Array:
+        """The controlled outputs y (N, n)."""
+        return self._apply("output", x, self.dim)
+
+    def position(self, x: Array) -> Array:
+        """The real positions (N, n), on which tasks are evaluated."""
+        return self._apply("position", x, self.dim)
+
+    def output_velocity(self, x: Array) -> Array:
+        """ẏ (N, n) for relative degree 2 (zeros for relative degree 1)."""
+        return self._apply("output_velocity", x, self.dim)
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]:
+        """y^(r) = a + B u: a (N, n) and B (N, n, M) (zero columns for padded inputs)."""
+        x = np.asarray(x, dtype=float)
+        if self.uniform:
+            m = self.models[0]
+            return m.output_derivative(x[:, : m.state_dim])
+        a = np.zeros((x.shape[0], self.dim))
+        B = np.zeros((x.shape[0], self.dim, self.input_dim))
+        for m, idx in self.groups:
+            a_g, B_g = m.output_derivative(x[idx, : m.state_dim])
+            a[idx], B[idx, :, : m.input_dim] = a_g, B_g
+        return a, B
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]:
+        """Input boxes (N, M); state-dependent for double integrators."""
+        if x is None or not self._stateful_bounds:
+            return self._lo, self._hi
+        lo, hi = self._lo.copy(), self._hi.copy()
+        x = np.asarray(x, dtype=float)
+        for m, idx in self.groups:
+            if isinstance(m, DoubleIntegrator):
+                lo[idx, : m.input_dim], hi[idx, : m.input_dim] = m.input_bounds(x[idx, : m.state_dim])
+        return lo, hi
+
+    def step(self, x: Array, u: Array, dt: float) -> Array:
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if self.uniform:
+            m = self.models[0]
+            return m.step(x[:, : m.state_dim], u[:, : m.input_dim], dt)
+        out = np.zeros_like(x)
+        for m, idx in self.groups:
+            out[idx, : m.state_dim] = m.step(x[idx, : m.state_dim], u[idx, : m.input_dim], dt)
+        return out
+
+    def initial_state(self, positions: Sequence[Sequence[float]],
+                      velocities: Sequence[Sequence[float] | None] | None = None,
+                      headings: Sequence[float | None] | None = None) -> Array:
+        """The team's initial state (N, S) from positions and optional velocities/headings."""
+        x = np.zeros((len(self.models), self.state_dim))
+        for k, m in enumerate(self.models):
+            v = velocities[k] if velocities is not None else None
+            th = headings[k] if headings is not None else None
+            x[k, : m.state_dim] = m.initial_state(positions[k], v, th)
+        return x
+
+    def max_step(self) -> float:
+        return min(m.max_step() for m in self.models)
+
+    def state_columns(self) -> tuple[tuple[str, ...], ...]:
+        """Per agent, the names of its state columns beyond the position (``v0``, ``theta``)."""
+        return tuple(m.state_names for m in self.models)

@@ -1,0 +1,239 @@
+"""Inter-agent collision avoidance: control barrier functions ‖y_i - y_j‖ >= r between agents
+that sense each other.
+
+An agent senses the *positions* of the agents within ``sensing_radius`` of it (every agent when
+the scenario sets none). Sensing is not communication: the pairs need not be edges of G_c, and
+no task information is exchanged; the controller uses only the sensed positions (and, for
+double integrators, the sensed velocities, which a position sensor differentiates). For every
+sensed pair (i, j) both agents write half of one barrier condition, as for a collaborative
+task (``docs/dynamics.md``), so that when both meet their halves the centralised condition
+holds. The safety rows are hard: in the controller's fallback QP only the task rows get slack
+(safety wins, the task slack is reported); only if the safety rows and the input box alone are
+infeasible do they get slack too, and that is reported separately.
+
+Barriers, with d = y_j - y_i, D = ‖d‖ - r_e, d̂ = d / ‖d‖ and r_e the effective radius:
+
+* relative degree 1 (single integrators, unicycles' look-ahead points): h = ‖d‖ - r_e and
+  ḣ >= -κ_s h, i.e. agent j writes d̂·ẏ_j >= -½ κ_s h and agent i writes -d̂·ẏ_i >= -½ κ_s h.
+  ‖·‖ is convex, so for a single integrator the held input keeps h >= (1 - κ_s dt) h >= 0
+  exactly at the samples (κ_s dt <= 1): no discretisation allowance.
+* relative degree 2 (double integrators, accelerations bounded by ā): the braking-distance
+  barrier h = d̂·ḋ + √(2 α D) (α = ``braking_fraction``·ā, the relative deceleration the pair
+  reserves for avoidance; with both agents braking at ā along d̂ the pair can decelerate at 2ā,
+  so α <= ā keeps room for the tasks). h >= 0 means the pair can still stop before D = 0; it is
+  of relative degree 1 in the accelerations:
+  ḣ = d̂·d̈ + (‖ḋ‖² - (d̂·ḋ)²)/‖d‖ + α (d̂·ḋ)/√(2 α D) >= -κ_s h.
+
+The effective radius is r_e = r + ℓ_i + ℓ_j for unicycles controlled at look-ahead distance ℓ
+(their real positions are within ℓ of the controlled points) and r_e = r otherwise.
+
+Pairs far apart cannot make their row bind: a row is written only for pairs closer than the
+*active range*, beyond which no input in the box violates it (derivation in
+``docs/dynamics.md``): r_e + 2 s/κ_s for relative degree 1 (s the largest output speed), and
+r_e + (V + α/κ_s)²/(2α) for relative degree 2 (V = 2 v̄ √n the largest relative speed).
+Dropping those rows leaves every QP unchanged, so the pruning is exact.
+
+Discretisation allowance (what a sampled run may lose below r, tested): with the input held
+over dt, the output's deviation from its first-order prediction over one step is at most
+e = ½ ÿ_max dt², and h_{k+1} >= (1 - κ_s dt) h_k - (e_i + e_j) at worst, so the samples keep
+‖p_i - p_j|| >= r - (e_i + e_j)/(κ_s dt) (:func:`discretisation_allowance`): 0 for single
+integrators, ½ ω̄ √(v̄² + ℓ² ω̄²) dt² per unicycle, and ā dt² for double integrators (the
+braking barrier's square root is evaluated at the sample, a first-order error of the same size).
+
+>>> import numpy as np
+>>> from stldecomp.control.dynamics import SingleIntegrator
+>>> team = SafetyModel.of([SingleIntegrator(2), SingleIntegrator(2)], radius=1.0)
+>>> rows = team.rows(np.array([[0.0, 0.0], [1.5, 0.0]]), np.zeros((2, 2)))
+>>> rows.agent.tolist(), (rows.G + 0.0).tolist(), rows.rhs.tolist()
+([1, 0], [[1.0, 0.0], [-1.0, 0.0]], [-1.25, -1.25])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .dynamics import AgentDynamics, DoubleIntegrator, Unicycle
+
+__all__ = [
+    "SAFETY_GAIN",
+    "BRAKING_FRACTION",
+    "SafetyModel",
+    "SafetyRows",
+    "discretisation_allowance",
+    "min_pairwise_distance",
+]
+
+Array = NDArray[np.float64]
+
+#: κ_s [1/s] of ḣ >= -κ_s h for the collision barriers: as fast as the task barriers' κ (the
+#: agents may approach each other as briskly as a task boundary), κ_s·dt = 0.25 at the default
+#: step.
+SAFETY_GAIN: float = 5.0
+
+#: α/ā of the double integrator's braking barrier: the pair reserves the deceleration of one
+#: agent's full bound (half of what the two can do together) for avoidance.
+BRAKING_FRACTION: float = 1.0
+
+#: Below this distance two agents' relative direction is undefined: the barrier uses the
+#: direction of their index order instead (a collision already happened).
+_COINCIDENT: float = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyRows:
+    """Collision rows at one instant: agent index, row G (K, n) on y^(r), right-hand side, pair.
+
+    Agent ``agent[k]`` must keep ``G[k] · y^(r)_agent >= rhs[k]`` (y^(r) = ẏ for relative
+    degree 1, ÿ for 2); ``pair[k]`` is (i, j) with ``agent[k]`` one of them.
+    """
+
+    agent: NDArray[np.intp]
+    G: Array
+    rhs: Array
+    pair: NDArray[np.intp]
+
+    @property
+    def count(self) -> int:
+        return int(self.agent.shape[0])
+
+
+def _output_speed(model: AgentDynamics) -> float:
+    """The largest 2-norm of ẏ the model's input box allows (relative degree 1)."""
+    if isinstance(model, Unicycle):
+        return math.hypot(model.max_speed, model.look_ahead * model.max_turn_rate)
+    return model.max_speed * math.sqrt(model.dim)
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyModel:
+    """The collision barriers of a team: radius, sensing radius, gains and per-agent data."""
+
+    radius: float
+    sensing_radius: float
+    relative_degree: int
+    inflation: Array  # per agent ℓ_i (look-ahead) added to the radius
+    active_range: float
+    gain: float = SAFETY_GAIN
+    braking: float = 0.0  # α of the braking barrier (relative degree 2)
+
+    @classmethod
+    def of(cls, models: Sequence[AgentDynamics], radius: float,
+           sensing_radius: float | None = None, gain: float = SAFETY_GAIN,
+           braking_fraction: float = BRAKING_FRACTION) -> SafetyModel:
+        degrees = {m.relative_degree for m in models}
+        if len(degrees) != 1:
+            raise ValueError("collision barriers need one relative degree for the whole team")
+        degree = degrees.pop()
+        inflation = np.array([m.look_ahead if isinstance(m, Unicycle) else 0.0 for m in models])
+        r_e = radius + 2.0 * float(inflation.max(initial=0.0))
+        braking = 0.0
+        if degree == 1:
+            active = r_e + 2.0 * max(_output_speed(m) for m in models) / gain
+        else:
+            accel = min(m.max_acceleration for m in models if isinstance(m, DoubleIntegrator))
+            braking = braking_fraction * accel
+            V = 2.0 * max(m.max_speed for m in models) * math.sqrt(models[0].dim)
+            active = r_e + (V + braking / gain) ** 2 / (2.0 * braking)
+        sensing = math.inf if sensing_radius is None else float(sensing_radius)
+        return cls(float(radius), sensing, degree, inflation, active, gain, braking)
+
+    @property
+    def query_radius(self) -> float:
+        """Pairs closer than this get a row: sensed and within the active range."""
+        return min(self.sensing_radius, self.active_range)
+
+    def pairs(self, positions: Array) -> NDArray[np.intp]:
+        """The pairs (i, j), i < j, of agents closer than :attr:`query_radius` (positions)."""
+        N = positions.shape[0]
+        if N < 2:
+            return np.zeros((0, 2), dtype=np.intp)
+        radius = self.query_radius
+        if N <= 64:
+            i, j = np.triu_indices(N, 1)
+            close = np.linalg.norm(positions[j] - positions[i], axis=1) <= radius
+            return np.stack([i[close], j[close]], axis=1).astype(np.intp)
+        pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+        return np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+
+    def rows(self, y: Array, ydot: Array, positions: Array | None = None) -> SafetyRows:
+        """Both halves of every sensed pair's condition, from outputs y (N, n) and, for
+        relative degree 2, output velocities ẏ (N, n). ``positions`` (real) decide sensing."""
+        pairs = self.pairs(y if positions is None else positions)
+        n = y.shape[1]
+        if pairs.shape[0] == 0:
+            empty = np.zeros(0, dtype=np.intp)
+            return SafetyRows(empty, np.zeros((0, n)), np.zeros(0), np.zeros((0, 2), np.intp))
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = y[j] - y[i]
+        dist = np.linalg.norm(d, axis=1)
+        fallback = np.zeros_like(d)
+        fallback[:, 0] = 1.0
+        unit = np.where(dist[:, None] > _COINCIDENT, d / np.maximum(dist, _COINCIDENT)[:, None],
+                        fallback)
+        r_e = self.radius + self.inflation[i] + self.inflation[j]
+        if self.relative_degree == 1:
+            h = dist - r_e
+            half = -0.5 * self.gain * h
+        else:
+            dd = ydot[j] - ydot[i]
+            closing = np.einsum("kn,kn->k", unit, dd)
+            gap = np.maximum(dist - r_e, 0.0)
+            root = np.sqrt(2.0 * self.braking * gap)
+            h = closing + root
+            # ḣ = d̂·d̈ + (‖ḋ‖² - (d̂·ḋ)²)/‖d‖ + α (d̂·ḋ)/√(2αD); at D = 0 the last term is
+            # taken with D at its floor (the pair is at the radius; it must not close further).
+            tangential = (np.einsum("kn,kn->k", dd, dd) - closing**2) / np.maximum(dist, _COINCIDENT)
+            floor = math.sqrt(2.0 * self.braking * 1e-9)
+            rate = self.braking * closing / np.maximum(root, floor)
+            half = 0.5 * (-self.gain * h - tangential - rate)
+        agent = np.concatenate([j, i])
+        G = np.concatenate([unit, -unit])
+        rhs = np.concatenate([half, half])
+        pair = np.concatenate([pairs, pairs])
+        return SafetyRows(agent.astype(np.intp), G, rhs, pair)
+
+
+def discretisation_allowance(models: Sequence[AgentDynamics], dt: float,
+                             gain: float = SAFETY_GAIN) -> float:
+    """How far below the safety radius two sampled agents may come, at worst (module doc)."""
+    def error(m: AgentDynamics) -> float:
+        if isinstance(m, Unicycle):
+            return 0.5 * m.max_turn_rate * math.hypot(m.max_speed,
+                                                      m.look_ahead * m.max_turn_rate) * dt * dt
+        if isinstance(m, DoubleIntegrator):
+            return m.max_acceleration * dt * dt * math.sqrt(m.dim)
+        return 0.0
+
+    worst = sorted((error(m) for m in models), reverse=True)[:2]
+    return sum(worst) / (gain * dt)
+
+
+def min_pairwise_distance(positions: Array) -> tuple[float, int, int, int]:
+    """The smallest distance between two agents over a trajectory (T, N, n), with the pair
+    (indices) and the sample index; (inf, -1, -1, -1) for a single agent."""
+    T, N, _ = positions.shape
+    if N < 2:
+        return math.inf, -1, -1, -1
+    best = (math.inf, -1, -1, -1)
+    for k in range(T):
+        p = positions[k]
+        if N <= 256:
+            diff = p[:, None, :] - p[None, :, :]
+            dist = np.sqrt(np.einsum("ijn,ijn->ij", diff, diff))
+            np.fill_diagonal(dist, np.inf)
+            flat = int(np.argmin(dist))
+            value = float(dist.flat[flat])
+            i, j = divmod(flat, N)
+        else:
+            value, idx = cKDTree(p).query(p, k=2)
+            a = int(np.argmin(value[:, 1]))
+            value, i, j = float(value[a, 1]), a, int(idx[a, 1])
+        if value < best[0]:
+            best = (value, min(i, j), max(i, j), k)
+    return best
