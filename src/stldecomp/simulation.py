@@ -37,7 +37,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .control import ControlAffine, Gains, QPStatus, TeamController, default_dynamics
+from .control import ControlAffine, Gains, QPStatus, TeamController
+from .control.dynamics import TeamDynamics, initial_team_state
+from .control.safety import min_pairwise_distance
 from .scenario import Scenario
 from .stl import Trajectory, task_robustness
 from .tasks import Task
@@ -83,6 +85,14 @@ class SimulationMetrics:
     control_time: float
     gains: Mapping[str, float] = field(default_factory=dict)
     max_speed: float = math.nan
+    models: Mapping[str, int] = field(default_factory=dict)
+    min_distance: float = math.inf
+    min_distance_pair: tuple[str, str] | None = None
+    min_distance_time: float | None = None
+    safety_radius: float | None = None
+    max_safety_slack: float = 0.0
+    saturation_fraction: float = 0.0
+    max_input_violation: float = 0.0
 
     @property
     def satisfied(self) -> bool:
@@ -104,6 +114,7 @@ class SimulationMetrics:
         data["tasks"] = dict(self.tasks)
         data["subtasks"] = dict(self.subtasks)
         data["gains"] = dict(self.gains)
+        data["models"] = dict(self.models)
         data["satisfied"] = self.satisfied
         data["agent_steps_per_second"] = self.agent_steps_per_second
         return data
@@ -117,17 +128,36 @@ class SimulationMetrics:
              f"QP failures = {self.qp_failures}"),
             (f"dt = {self.dt:g} s, t_end = {self.t_end:g} s, {self.steps} steps, "
              f"{self.agent_steps_per_second:,.0f} agent-QP steps/s"),
+            (f"models: {', '.join(f'{k} x{v}' for k, v in self.models.items())}; "
+             f"inputs saturated in {100 * self.saturation_fraction:.1f}% of agent-steps"),
         ]
+        if self.min_distance_pair is not None:
+            radius = ("" if self.safety_radius is None
+                      else f" (safety radius {self.safety_radius:g})")
+            lines.append(f"min pairwise distance = {self.min_distance:.4g} between "
+                         f"{self.min_distance_pair[0]} and {self.min_distance_pair[1]} at "
+                         f"t = {self.min_distance_time:g}{radius}")
         if not self.clean:
             lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
         return "\n".join(lines)
 
 
-def trajectory_csv(trajectory: Trajectory) -> str:
-    """The trajectory as CSV: ``t`` then ``<agent>:<k>`` per agent and coordinate, full precision."""
+def trajectory_csv(trajectory: Trajectory, states: NDArray[np.float64] | None = None,
+                   names: tuple[tuple[str, ...], ...] | None = None) -> str:
+    """The trajectory as CSV: ``t``, then per agent ``<agent>:<k>`` for its real position
+    components k < n and ``<agent>:<name>`` for its other state components (``v0``, ``theta``;
+    ``states`` (T, N, S) with the position first and ``names`` per agent), full precision."""
     T, N, n = trajectory.states.shape
-    header = ["t"] + [f"{a}:{k}" for a in trajectory.agents for k in range(n)]
-    data = np.hstack([trajectory.times[:, None], trajectory.states.reshape(T, N * n)])
+    header = ["t"]
+    columns = [trajectory.times[:, None]]
+    for k, a in enumerate(trajectory.agents):
+        header += [f"{a}:{c}" for c in range(n)]
+        columns.append(trajectory.states[:, k, :])
+        extra = names[k] if names is not None else ()
+        if extra and states is not None:
+            header += [f"{a}:{name}" for name in extra]
+            columns.append(states[:, k, n: n + len(extra)])
+    data = np.hstack(columns)
     lines = [",".join(header)]
     lines.extend(",".join(repr(float(v)) for v in row) for row in data)
     return "\n".join(lines) + "\n"
@@ -150,6 +180,8 @@ class SimulationResult:
     slack: NDArray[np.float64]
     status: NDArray[np.int8]
     metrics: SimulationMetrics
+    states: NDArray[np.float64] | None = None
+    dynamics: TeamDynamics | None = None
 
     def summary(self) -> str:
         return self.metrics.summary()
@@ -168,7 +200,8 @@ class SimulationResult:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent))
         try:
-            (tmp / "trajectory.csv").write_text(trajectory_csv(self.trajectory))
+            names = self.dynamics.state_columns() if self.dynamics is not None else None
+            (tmp / "trajectory.csv").write_text(trajectory_csv(self.trajectory, self.states, names))
             (tmp / "metrics.json").write_text(json.dumps(_json_safe(self.metrics.to_dict()),
                                                          indent=2) + "\n")
             if self.decomposition is not None:
@@ -239,8 +272,9 @@ def simulate(
     dt : the largest integration step [s] (the step used is t_end / ceil(t_end / dt)).
     quiet : no progress bar (it is shown only for long runs on a terminal anyway).
     gains : barrier and QP gains (:class:`~stldecomp.control.Gains`).
-    dynamics : the agents' model; default single integrators bounded by the scenario's
-        ``max_speed`` (or :data:`~stldecomp.control.DEFAULT_MAX_SPEED`).
+    dynamics : the agents' model (one for all, a :class:`~stldecomp.control.dynamics.TeamDynamics`
+        or a plain ``ControlAffine`` whose state is the position); default the scenario's
+        ``dynamics`` (single integrators bounded by ``max_speed`` when it names none).
 
     Raises
     ------
@@ -267,14 +301,20 @@ def simulate(
 
         decomposition = decompose(scenario)
     controlled = decomposition.scenario if decomposition is not None else scenario
-    model = dynamics or default_dynamics(controlled)
-    team = TeamController(controlled, model, gains)
+    team = TeamController(controlled, dynamics, gains)
+    model = team.team
+    if step > model.max_step() * (1.0 + 1e-9):
+        raise ValueError(f"the agents' models need dt <= {model.max_step():g} (a double "
+                         f"integrator's speed bound), got {step:g}")
 
     N, n, m = len(controlled.agents), controlled.dim, model.input_dim
     times: NDArray[np.float64] = np.arange(steps + 1, dtype=float) * step
     times[-1] = t_end
-    states = np.empty((steps + 1, N, n))
-    states[0] = np.array([controlled.agents[a] for a in controlled.agent_ids])
+    states = np.empty((steps + 1, N, model.state_dim))
+    states[0] = initial_team_state(model, controlled)
+    lower = np.empty((steps, N, m))
+    upper = np.empty((steps, N, m))
+    safety_slack = np.zeros((steps, N))
     inputs = np.empty((steps, N, m))
     slack = np.empty((steps, N))
     status = np.empty((steps, N), dtype=np.int8)
@@ -283,13 +323,28 @@ def simulate(
         for k in range(steps):
             result = team.control(states[k], float(times[k]))
             inputs[k], slack[k], status[k] = result.u, result.slack, result.status
+            lower[k], upper[k] = model.input_bounds(states[k])
+            if result.safety_slack is not None:
+                safety_slack[k] = result.safety_slack
             states[k + 1] = model.step(states[k], result.u, step)
             bar.update()
     control_time = time.perf_counter() - started
     if not np.all(np.isfinite(states)):
         raise FloatingPointError("the simulated states became non-finite")
 
-    trajectory = Trajectory(times, states, controlled.agent_ids)
+    positions = np.stack([model.position(states[k]) for k in range(steps + 1)])
+    trajectory = Trajectory(times, positions, controlled.agent_ids)
+    closest, i, j, at = min_pairwise_distance(positions)
+    ids = controlled.agent_ids
+    # Saturated: some input component at its bound (the static box of the model; a double
+    # integrator's speed-limited box counts too), to within a relative 1e-9.
+    tol = 1e-9 * np.maximum(np.abs(upper), 1.0)
+    saturated = np.any((inputs >= upper - tol) | (inputs <= lower + tol), axis=2)
+    lo_static, hi_static = model.input_bounds()
+    violation = np.maximum(inputs - hi_static[None], lo_static[None] - inputs).max(initial=0.0)
+    counts: dict[str, int] = {}
+    for mdl in model.models:
+        counts[mdl.model] = counts.get(mdl.model, 0) + 1
     rho_psi, task_values = _robustness(scenario.tasks, trajectory)
     rho_bar, sub_values = _robustness(controlled.tasks, trajectory)
     used = status == QPStatus.SLACK
@@ -310,9 +365,18 @@ def simulate(
         decomposed=decomposition is not None,
         control_time=control_time,
         gains=asdict(gains),
-        max_speed=float(np.max(np.abs(model.input_bounds()[1]))),
+        max_speed=model.max_speed,
+        models=counts,
+        min_distance=closest,
+        min_distance_pair=(str(ids[i]), str(ids[j])) if i >= 0 else None,
+        min_distance_time=float(times[at]) if at >= 0 else None,
+        safety_radius=controlled.safety_radius,
+        max_safety_slack=float(safety_slack.max(initial=0.0)),
+        saturation_fraction=float(saturated.mean()) if saturated.size else 0.0,
+        max_input_violation=max(float(violation), 0.0),
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,
         trajectory=trajectory, inputs=inputs, slack=slack, status=status, metrics=metrics,
+        states=states, dynamics=model,
     )

@@ -113,6 +113,12 @@ class Gains:
         ``nominal_max``): the nominal input aims deeper than the barrier's margin m, so that
         the barrier conditions are rarely tight.
     nominal_max : cap [length] on m̂; it also fixes m̂ for unbounded sets.
+    velocity_gain : k_v [1/s] of a double integrator's nominal acceleration k_v (v_nom - ẏ),
+        which tracks the nominal velocity of the single-integrator law.
+    cbf_gain_2 : κ2 [1/s], the second pole of the exponential CBF b̈ + (κ + κ2) ḃ + κ κ2 b >= 0
+        of the task rows of outputs of relative degree 2 (double integrators; ``docs/dynamics.md``).
+    braking_share : α/ā: a double integrator's nominal speed is capped at √(2 α d), d the way
+        still to go, so that its nominal input can always brake in time.
     """
 
     cbf_gain: float = 5.0
@@ -127,6 +133,9 @@ class Gains:
     nominal_gain: float = 5.0
     nominal_fraction: float = 0.6
     nominal_max: float = 1.0
+    cbf_gain_2: float = 10.0
+    velocity_gain: float = 10.0
+    braking_share: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):

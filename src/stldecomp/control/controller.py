@@ -55,7 +55,15 @@ from ..errors import ScenarioError
 from ..scenario import Scenario
 from ..tasks import AgentId
 from .barriers import TIME_TOL, Gains, Rows, initial_level, ramp, ramp_parameters, rows_for
-from .dynamics import ControlAffine, SingleIntegrator
+from .dynamics import (
+    AgentDynamics,
+    ControlAffine,
+    SingleIntegrator,
+    StateOutput,
+    TeamDynamics,
+    as_team,
+)
+from .safety import SafetyModel, SafetyRows
 
 __all__ = [
     "AgentController",
@@ -176,11 +184,13 @@ class Conditions:
 
 @dataclass(frozen=True, eq=False)
 class TeamInput:
-    """The QP results of all agents at one step: inputs (N, m), slacks (N,), statuses (N,)."""
+    """The QP results of all agents at one step: inputs (N, m), task-row slacks (N,),
+    statuses (N,) and collision-row slacks (N,; nonzero only when even safety had to give)."""
 
     u: Array
     slack: Array
     status: NDArray[np.int8]
+    safety_slack: Array | None = None
 
 
 # ------------------------------------------------------------------------------ plans
@@ -260,7 +270,8 @@ class _Memory:
 
 
 def _conditions(
-    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains, values: bool = False
+    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains, values: bool = False,
+    ydot: Array | None = None,
 ) -> tuple[Array, ...]:
     """Rows σ∇h̃ (R, n), right-hand sides s(dℓ/dt - κ b) (R,) and nominal terms (R, n).
 
@@ -290,13 +301,49 @@ def _conditions(
     active = phase == _ACTIVE
     ell, ell_dot = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
                         memory.t_init, memory.duration, t)
-    rhs = rows.share * (ell_dot - gains.cbf_gain * (h - ell))
+    if ydot is None:
+        rhs = rows.share * (ell_dot - gains.cbf_gain * (h - ell))
+    else:
+        rhs = _second_order_rhs(rows, memory, y, ydot, h, grad, ell, ell_dot, t, gains)
     rhs = np.where(active, rhs, -np.inf)
     G = rows.sign[:, None] * grad
     push = np.where(active, gains.nominal_gain * np.maximum(rows.aim - h, 0.0), 0.0)
     if values:  # the barrier values b = h̃ - ℓ, for inspection
         return G, rhs, push[:, None] * G, np.where(active, h - ell, np.nan)
     return G, rhs, push[:, None] * G
+
+
+#: Step [s] of the finite difference that gives d²ℓ/dt² of the ramp for relative degree 2.
+_ELL_DDOT_STEP: float = 1e-4
+
+
+def _second_order_rhs(rows: Rows, memory: _Memory, y: Array, ydot: Array, h: Array, grad: Array,
+                      ell: Array, ell_dot: Array, t: float, gains: Gains) -> Array:
+    """Right-hand sides of the task conditions for outputs of relative degree 2 (ÿ = u).
+
+    The exponential CBF (a higher-order CBF with linear class-K functions) with poles -κ1, -κ2:
+    ψ = ḃ + κ1 b >= 0 and ψ̇ >= -κ2 ψ, i.e. b̈ + (κ1 + κ2) ḃ + κ1 κ2 b >= 0, which reads
+
+        ∇h̃·ë >= ℓ̈ - ėᵀ∇²h̃ ė - (κ1 + κ2) ḃ - κ1 κ2 b,
+
+    of which each agent writes its share (σ∇h̃·ÿ_i >= s·(...); the two halves of an edge add
+    up to the whole). κ1 = ``cbf_gain`` (the same first-order rate as for single integrators),
+    κ2 = ``cbf_gain_2``. Measured on the paper's example with ā = 5, v̄ = 10: κ2 = κ1 = 5 needs
+    slack in 10 agent-steps, κ2 = 10 in none; smaller gains (κ1 <= 3) make the barrier lag the
+    ramp and need more (docs/dynamics.md).
+    """
+    _, ell_dot_next = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
+                           memory.t_init, memory.duration, t + _ELL_DDOT_STEP)
+    ell_ddot = (ell_dot_next - ell_dot) / _ELL_DDOT_STEP
+    d = y - rows.c
+    root = np.sqrt(np.einsum("rk,rk->r", d, d) + rows.eps2)
+    # ẏᵀ∇²h̃ ẏ of h̃ = a·y + β + w (s - sqrt(|y - c|² + ε²))
+    quad = -rows.w * (np.einsum("rk,rk->r", ydot, ydot) / root
+                      - np.einsum("rk,rk->r", d, ydot) ** 2 / root**3)
+    b = h - ell
+    b_dot = np.einsum("rk,rk->r", grad, ydot) - ell_dot
+    k1, k2 = gains.cbf_gain, gains.cbf_gain_2
+    return rows.share * (ell_ddot - quad - (k1 + k2) * b_dot - k1 * k2 * b)
 
 
 class _LocalQP:
@@ -329,7 +376,8 @@ class _LocalQP:
     def solve_qp(self, G: Array, u_nom: Array) -> LocalInput:
         """Call daqp: the hard QP, then (if infeasible) the QP with a slack on every row."""
         f = self.f
-        np.multiply(u_nom, -2.0, out=f)
+        np.matmul(self.H, u_nom, out=f)
+        np.negative(f, out=f)
         x, _, flag, _ = daqp.solve(self.H, f, G, self.upper, self.lower, self.sense)
         if flag >= 1:
             return LocalInput(np.asarray(x), 0.0, QPStatus.SOLVED)
@@ -350,7 +398,8 @@ class _LocalQP:
         A = np.zeros((r, m + r))
         A[:, :m] = G[active]
         A[np.arange(r), m + np.arange(r)] = 1.0
-        H = np.diag(np.r_[np.full(m, 2.0), np.full(r, 2.0 * self.slack_weight)])
+        H = np.diag(np.r_[np.zeros(m), np.full(r, 2.0 * self.slack_weight)])
+        H[:m, :m] = self.H
         f = np.r_[self.f, np.zeros(r)]
         upper = np.r_[hi, np.full(r, np.inf), np.full(r, np.inf)]
         lower = np.r_[lo, np.zeros(r), rhs[active]]
@@ -361,14 +410,25 @@ class _LocalQP:
         return LocalInput(np.clip(np.zeros(m), lo, hi), float("nan"), QPStatus.FAILED)
 
 
-def _input_rows(dynamics: ControlAffine, G: Array, rhs: Array, push: Array,
-                x_owner: Array) -> tuple[Array, Array, Array]:
-    """σ∇h̃·(f + g u) >= rhs as rows in u: G g(x) u >= rhs - G f(x); the nominal term via gᵀ."""
-    if isinstance(dynamics, SingleIntegrator):
-        return G, rhs, push
-    g = dynamics.g(x_owner)  # (R, n, m)
-    drift = np.einsum("rn,rn->r", G, dynamics.f(x_owner))
-    return (np.einsum("rn,rnm->rm", G, g), rhs - drift, np.einsum("rn,rnm->rm", push, g))
+def _nominal(v_nom: Array, ydot: Array | None, a: Array, B: Array, gains: Gains,
+             accel: Array | None = None) -> Array:
+    """The nominal input from the nominal output velocity v_nom (the single-integrator law):
+    y^(r) = a + B u solved for u, with the target ẏ = v_nom (relative degree 1) or
+    ÿ = k_v (v_cap - ẏ) (relative degree 2, ``velocity_gain``), where v_cap is v_nom capped at
+    the speed √(2 α |v_nom|/k) from which the agent brakes within the way to go
+    (α = ``braking_share`` × the acceleration bound ``accel``)."""
+    if ydot is None:
+        target = v_nom
+    else:
+        speed = np.linalg.norm(v_nom, axis=-1)
+        if accel is not None and gains.nominal_gain > 0:
+            cap = np.sqrt(2.0 * gains.braking_share * accel * speed / gains.nominal_gain)
+            v_nom = v_nom * np.minimum(1.0, cap / np.maximum(speed, 1e-300))[..., None]
+        target = gains.velocity_gain * (v_nom - ydot)
+    rhs = target - a
+    if B.shape[1] == B.shape[2]:
+        return np.linalg.solve(B, rhs[..., None])[..., 0]  # type: ignore[no-any-return]
+    return np.einsum("imn,in->im", np.linalg.pinv(B), rhs)  # type: ignore[no-any-return]
 
 
 # ----------------------------------------------------------------------- controllers
@@ -376,14 +436,19 @@ class AgentController:
     """The controller of one agent: reads a :class:`LocalView`, returns its input (Sec. VI).
 
     It keeps the (re)initialisation data of its barrier rows between calls; :meth:`reset`
-    forgets them. Calls must come in increasing time.
+    forgets them. Calls must come in increasing time. All agents in the view are taken to
+    follow ``dynamics`` (a model with an output, or a plain :class:`ControlAffine` whose state
+    is the position).
     """
 
-    def __init__(self, plan: AgentPlan, dynamics: ControlAffine, gains: Gains | None = None) -> None:
+    def __init__(self, plan: AgentPlan, dynamics: ControlAffine | AgentDynamics,
+                 gains: Gains | None = None) -> None:
         self.plan = plan
         self.dynamics = dynamics
+        self.model: AgentDynamics = (dynamics if isinstance(dynamics, AgentDynamics)
+                                     else StateOutput(dynamics))  # type: ignore[assignment]
         self.gains = gains or Gains()
-        lower, upper = dynamics.input_bounds()
+        lower, upper = self.model.input_bounds()
         self._qp = _LocalQP(plan.rows.count, np.asarray(lower, float), np.asarray(upper, float),
                             self.gains.slack_weight)
         self._memory = _Memory(plan.rows.count)
@@ -396,39 +461,70 @@ class AgentController:
 
         (Re)initialises rows whose activation has come, as :meth:`control` does.
         """
-        plan = self.plan
+        plan, model = self.plan, self.model
         if view.agent != plan.agent:
             raise ValueError(f"controller of agent {plan.agent!r} got the view of {view.agent!r}")
-        V = np.stack([view.state(j) for j in plan.slots])
-        y = V[plan.slot_to] - plan.from_mask[:, None] * V[plan.slot_from]
-        G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True)
-        G, rhs, push = _input_rows(self.dynamics, G, rhs, push, np.broadcast_to(V[0], y.shape))
+        X = np.stack([view.state(j) for j in plan.slots])
+        Y = model.output(X)
+        y = Y[plan.slot_to] - plan.from_mask[:, None] * Y[plan.slot_from]
+        ydot = own_velocity = None
+        if model.relative_degree == 2:
+            Yd = model.output_velocity(X)
+            ydot = Yd[plan.slot_to] - plan.from_mask[:, None] * Yd[plan.slot_from]
+            own_velocity = Yd[:1]
+        G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True,
+                                      ydot=ydot)
+        a, B = model.output_derivative(X[:1])
+        lo, hi = model.input_bounds(X[:1])
+        m = self._qp.m
+        self._qp.lower[:m], self._qp.upper[:m] = lo[0], hi[0]
+        self._qp.bounds = (self._qp.lower[:m], self._qp.upper[:m])
+        accel = np.array([getattr(model, "max_acceleration", np.inf)])
+        u_nom = _nominal(push.sum(axis=0)[None], own_velocity, a, B, self.gains, accel)[0]
+        self._qp.H = 2.0 * (B[0].T @ B[0])  # min ||B (u - u_nom)||², as the team controller
         ids = tuple(plan.rows.tasks[k].id for k in plan.rows.task)
-        return Conditions(np.ascontiguousarray(G), rhs, push.sum(axis=0), ids, b)
+        return Conditions(np.ascontiguousarray(G @ B[0]), rhs - G @ a[0], u_nom, ids, b)
 
     def control(self, view: LocalView) -> LocalInput:
         """u_i from the view of agent i (its own and its neighbours' states, and the time)."""
         c = self.conditions(view)
-        return self._qp.solve(c.G, c.u_nominal, c.rhs)
+        result = self._qp.solve(c.G, c.u_nominal, c.rhs)
+        lo, hi = self._qp.bounds
+        return LocalInput(np.clip(result.u, lo, hi), result.slack, result.status)
 
 
 class TeamController:
     """All agents' controllers, vectorised: same maths and information as :class:`AgentController`.
 
-    The barrier rows of every agent are stacked once; at each step the team state is gathered
-    into the agents' local views ``V[i] = x[N̄_c(i)]`` and every row reads its y from its own
-    agent's view only. The QPs are then solved agent by agent (daqp), skipping agents whose
-    nominal input (clipped to the input box) already meets every condition (then it is the
-    optimum).
+    The barrier rows of every agent are stacked once; at each step the team's outputs (the
+    positions the tasks constrain, :mod:`.dynamics`) are gathered into the agents' local views
+    ``V[i] = y[N̄_c(i)]`` and every row reads its y from its own agent's view only. The rows
+    are written on the output derivative of the team's relative degree (ẏ, or ÿ with the
+    exponential CBF of :func:`_second_order_rhs`) and mapped to inputs through
+    y^(r) = a(x) + B(x) u. With a ``safety_radius`` the collision rows of :mod:`.safety` are
+    added (hard: only the task rows get slack). The QPs are then solved agent by agent (daqp),
+    skipping agents whose nominal input (clipped to the input box) already meets every
+    condition (then it is the optimum).
     """
 
-    def __init__(self, scenario: Scenario, dynamics: ControlAffine | None = None,
+    def __init__(self, scenario: Scenario, dynamics: ControlAffine | TeamDynamics | None = None,
                  gains: Gains | None = None) -> None:
         self.scenario = scenario
         self.gains = gains or Gains()
-        self.dynamics = dynamics or default_dynamics(scenario)
-        if self.dynamics.dim != scenario.dim:
-            raise ValueError(f"dynamics have dimension {self.dynamics.dim}, the scenario {scenario.dim}")
+        try:
+            self.team = as_team(dynamics, scenario)
+        except ValueError as exc:
+            raise ScenarioError(str(exc), "dynamics") from None
+        self.dynamics = (dynamics if dynamics is not None
+                         else self.team.models[0] if self.team.uniform else self.team)
+        if self.team.dim != scenario.dim:
+            raise ValueError(f"dynamics have dimension {self.team.dim}, the scenario {scenario.dim}")
+        self._degree = self.team.relative_degree
+        self._accel = np.array([getattr(md, "max_acceleration", np.inf) for md in self.team.models])
+        self._identity = self.team.uniform and isinstance(self.team.models[0], SingleIntegrator)
+        self.safety = (SafetyModel.of(self.team.models, scenario.safety_radius,
+                                      scenario.sensing_radius)
+                       if scenario.safety_radius is not None else None)
         ids = scenario.agent_ids
         index = {a: k for k, a in enumerate(ids)}
         self.plans = tuple(plan_agent(scenario, a, self.gains) for a in ids)
@@ -447,30 +543,35 @@ class TeamController:
         self._flat_to = owner * S + np.concatenate([p.slot_to for p in self.plans]).astype(np.intp)
         self._flat_from = owner * S + np.concatenate([p.slot_from for p in self.plans]).astype(np.intp)
         self._from_mask = np.concatenate([p.from_mask for p in self.plans])[:, None]
-        m = self.dynamics.input_dim
-        lower, upper = (np.asarray(v, float) for v in self.dynamics.input_bounds())
+        m = self.team.input_dim
+        lower, upper = self.team.input_bounds()
         self._m = m
         self._G = np.zeros((self.rows.count, m))
-        # Every agent's lower-bound vector [input bounds, row bounds] lives in one array, so the
-        # row bounds of all agents are written with one scatter per step.
+        # Every agent's bound vectors [input bounds, row bounds] live in one array each, so
+        # the bounds of all agents are written with one scatter per step.
         blocks = m + counts
-        starts = np.concatenate([[0], np.cumsum(blocks)[:-1]])
+        starts = np.concatenate([[0], np.cumsum(blocks)[:-1]]).astype(np.intp)
         self._lower = np.zeros(int(blocks.sum()))
+        self._upper = np.full(int(blocks.sum()), np.inf)
         row_start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
         self._rhs_pos = np.concatenate(
             [starts[k] + m + np.arange(counts[k]) for k in range(N)]).astype(np.intp) \
             if self.rows.count else np.zeros(0, np.intp)
+        self._box_pos = (starts[:, None] + np.arange(m)[None, :]).astype(np.intp)
         self._qps: list[_LocalQP] = []
         self._A: list[Array] = []
         for k in range(N):
             block = self._lower[starts[k]: starts[k] + blocks[k]]
-            block[:m] = lower
-            self._qps.append(_LocalQP(int(counts[k]), lower, upper, self.gains.slack_weight, block))
+            block[:m] = lower[k]
+            qp = _LocalQP(int(counts[k]), lower[k], upper[k], self.gains.slack_weight, block)
+            qp.upper = self._upper[starts[k]: starts[k] + blocks[k]]
+            qp.upper[:m] = upper[k]
+            self._qps.append(qp)
             self._A.append(self._G[row_start[k]: row_start[k] + counts[k]])
         self._with_rows = np.flatnonzero(counts > 0)
         self._row_start = row_start[self._with_rows]
-        self._lo, self._hi = lower, upper
-        self._u_zero = np.clip(np.zeros(m), lower, upper)
+        self._row_count = counts
+        self._row_begin = row_start
         self._memory = _Memory(self.rows.count)
 
     @property
@@ -482,40 +583,132 @@ class TeamController:
         self._memory = _Memory(self.rows.count)
 
     def local_views(self, x: Array) -> Array:
-        """The agents' views V (N, S, n): V[i] holds x_i and x_j for j in N_c(i), nothing else."""
+        """The agents' views V (N, S, ·): V[i] holds the rows of x for i and j in N_c(i) only."""
         return x[self._views]
 
+    def _to_inputs(self, G: Array, rhs: Array, agent: NDArray[np.intp], a: Array,
+                   B: Array) -> tuple[Array, Array]:
+        """Rows G·y^(r) >= rhs of agents ``agent`` as rows in u: (G B) u >= rhs - G a."""
+        if self._identity:
+            return G, rhs
+        return (np.einsum("rn,rnm->rm", G, B[agent]),
+                rhs - np.einsum("rn,rn->r", G, a[agent]))
+
     def control(self, x: Array, t: float) -> TeamInput:
-        """The inputs of all agents at time t from the team state ``x`` (N, n)."""
+        """The inputs of all agents at time t from the team state ``x`` (N, state dim)."""
         x = np.asarray(x, dtype=float)
         N = x.shape[0]
         slack = np.zeros(N)
         status = np.zeros(N, dtype=np.int8)
-        if self.rows.count == 0:
-            return TeamInput(np.broadcast_to(self._u_zero, (N, self._m)).copy(), slack, status)
-        V = self.local_views(x).reshape(-1, x.shape[1])
-        y = V[self._flat_to] - self._from_mask * V[self._flat_from]
-        G, rhs, push = _conditions(self.rows, self._memory, y, float(t), self.gains)
-        G, rhs, push = _input_rows(self.dynamics, G, rhs, push, x[self._owner])
-        u_nom = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
-                          for k in range(self._m)], axis=1)
-        u: Array = np.clip(u_nom, self._lo, self._hi)
-        self._G[...] = G
-        self._lower[self._rhs_pos] = rhs
-        # Agents whose clipped nominal input meets all their conditions are done (optimum).
-        margin = np.einsum("rm,rm->r", G, u[self._owner]) - rhs
-        worst = np.minimum.reduceat(margin, self._row_start)
+        team, n, m = self.team, self.scenario.dim, self._m
+        y = x if self._identity else team.output(x)
+        a, B = (None, None) if self._identity else team.output_derivative(x)
+        ydot = team.output_velocity(x) if self._degree == 2 else None
+        lo, hi = team.input_bounds(x)
+        if self.rows.count:
+            V = self.local_views(y).reshape(-1, n)
+            y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
+            e_dot = None
+            if ydot is not None:
+                W = self.local_views(ydot).reshape(-1, n)
+                e_dot = W[self._flat_to] - self._from_mask * W[self._flat_from]
+            G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
+                                       ydot=e_dot)
+            v_nom = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
+                              for k in range(n)], axis=1)
+            G, rhs = self._to_inputs(G, rhs, self._owner, a, B)  # type: ignore[arg-type]
+        else:
+            G, rhs, v_nom = np.zeros((0, m)), np.zeros(0), np.zeros((N, n))
+        u_nom = self._nominal_input(v_nom, ydot, a, B)
+        safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
+                                 team.position(x))
+                if self.safety is not None else None)
+        if safe is not None and safe.count:
+            Gs, rs = self._to_inputs(safe.G, safe.rhs, safe.agent, a, B)  # type: ignore[arg-type]
+        u: Array = np.clip(u_nom, lo, hi)
+        if team._stateful_bounds:
+            self._lower[self._box_pos] = lo
+            self._upper[self._box_pos] = hi
+        need = np.zeros(N, dtype=bool)
+        if self.rows.count:
+            self._G[...] = G
+            self._lower[self._rhs_pos] = rhs
+            # Agents whose clipped nominal input meets all their conditions are done (optimum).
+            margin = np.einsum("rm,rm->r", G, u[self._owner]) - rhs
+            worst = np.minimum.reduceat(margin, self._row_start)
+            need[self._with_rows[worst < 0.0]] = True
+        safety_slack = np.zeros(N)
+        guarded = np.zeros(N, dtype=bool)
+        if safe is not None and safe.count:
+            guarded[safe.agent] = True
+            margin_s = np.einsum("rm,rm->r", Gs, u[safe.agent]) - rs
+            need[safe.agent[margin_s < 0.0]] = True
         qps, A, solve = self._qps, self._A, daqp.solve
-        for k in self._with_rows[worst < 0.0]:
+        metric = None if self._identity else np.einsum("inm,ink->imk", B, B)
+        for k in np.flatnonzero(need):
             qp = qps[k]
-            np.multiply(u_nom[k], -2.0, out=qp.f)
+            if guarded[k]:
+                if metric is not None:
+                    qp.H = 2.0 * metric[k]
+                mine = safe.agent == k  # type: ignore[union-attr]
+                result = _solve_guarded(qp, A[k], u_nom[k], Gs[mine], rs[mine])
+                u[k], slack[k], status[k], safety_slack[k] = result
+                continue
+            if metric is not None:  # min ||B (u - u_nom)||²: distance in output velocities
+                qp.H = 2.0 * metric[k]
+            np.matmul(qp.H, u_nom[k], out=qp.f)
+            np.negative(qp.f, out=qp.f)
             x_k, _, flag, _ = solve(qp.H, qp.f, A[k], qp.upper, qp.lower, qp.sense)
             if flag >= 1:
                 u[k] = x_k
                 status[k] = QPStatus.SOLVED
                 continue
-            result = qp.solve_slack(A[k])
-            u[k] = result.u
-            slack[k] = result.slack
-            status[k] = result.status
-        return TeamInput(u, slack, status)
+            result_k = qp.solve_slack(A[k])
+            u[k] = result_k.u
+            slack[k] = result_k.slack
+            status[k] = result_k.status
+        # daqp meets the bounds to its tolerance (~1e-13): the inputs applied lie in the box.
+        np.clip(u, lo, hi, out=u)
+        return TeamInput(u, slack, status, safety_slack)
+
+    def _nominal_input(self, v_nom: Array, ydot: Array | None, a: Array | None,
+                       B: Array | None) -> Array:
+        if self._identity:
+            return v_nom
+        return _nominal(v_nom, ydot, a, B, self.gains, self._accel)  # type: ignore[arg-type]
+
+
+def _solve_guarded(qp: _LocalQP, A_task: Array, u_nom: Array, A_safe: Array,
+                   r_safe: Array) -> tuple[Array, float, int, float]:
+    """One agent's QP with its collision rows: hard; else slack on the task rows only (safety
+    wins); else slack on every row (reported as safety slack). Returns u, task slack, status,
+    safety slack."""
+    m = qp.m
+    lo, hi = qp.lower[:m], qp.upper[:m]
+    rhs_t = qp.lower[m:]
+    active = np.isfinite(rhs_t)
+    At, rt = A_task[active], rhs_t[active]
+    k, s = At.shape[0], A_safe.shape[0]
+    f = -qp.H @ u_nom
+    A = np.vstack([At, A_safe])
+    x, _, flag, _ = daqp.solve(qp.H, f, A, np.r_[hi, np.full(k + s, np.inf)],
+                               np.r_[lo, rt, r_safe], np.zeros(m + k + s, dtype=np.int32))
+    if flag >= 1:
+        return np.asarray(x), 0.0, QPStatus.SOLVED, 0.0
+    W = qp.slack_weight
+    for soft_safety in (False, True):
+        soft = k + (s if soft_safety else 0)
+        Aw = np.zeros((k + s, m + soft))
+        Aw[:, :m] = A
+        Aw[np.arange(soft), m + np.arange(soft)] = 1.0
+        H = np.diag(np.r_[np.zeros(m), np.full(soft, 2.0 * W)])
+        H[:m, :m] = qp.H
+        x, _, flag, _ = daqp.solve(
+            H, np.r_[f, np.zeros(soft)], Aw, np.r_[hi, np.full(soft, np.inf), np.full(k + s, np.inf)],
+            np.r_[lo, np.zeros(soft), rt, r_safe], np.zeros(m + soft + k + s, dtype=np.int32))
+        if flag >= 1:
+            z = np.asarray(x)
+            task = max(float(z[m:m + k].max(initial=0.0)), 0.0)
+            safety = max(float(z[m + k:].max(initial=0.0)), 0.0) if soft_safety else 0.0
+            return z[:m].copy(), task, QPStatus.SLACK, safety
+    return np.clip(np.zeros(m), lo, hi), float("nan"), QPStatus.FAILED, 0.0

@@ -79,7 +79,7 @@ from typing import ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from ..scenario import DEFAULT_MAX_SPEED, DynamicsSpec
+from ..scenario import DEFAULT_MAX_SPEED, DynamicsSpec, Scenario
 
 __all__ = [
     "DEFAULT_LOOK_AHEAD",
@@ -95,8 +95,12 @@ __all__ = [
     "SingleIntegrator",
     "TeamDynamics",
     "Unicycle",
+    "StateOutput",
+    "as_team",
     "build_model",
+    "initial_team_state",
     "rk4_step",
+    "team_dynamics",
 ]
 
 Array = NDArray[np.float64]
@@ -702,3 +706,108 @@ class TeamDynamics:
     def state_columns(self) -> tuple[tuple[str, ...], ...]:
         """Per agent, the names of its state columns beyond the position (``v0``, ``theta``)."""
         return tuple(m.state_names for m in self.models)
+
+
+# ------------------------------------------------------------------- plain ControlAffine models
+class StateOutput(_Model):
+    """A plain :class:`ControlAffine` model (f, g, box, step) with y = x: relative degree 1,
+    ẏ = f(x) + g(x) u. Lets any user model of eq. 1 whose state is the position be simulated."""
+
+    model: ClassVar[str] = "state-output"
+
+    def __init__(self, inner: ControlAffine) -> None:
+        self.inner = inner
+        self.dim = int(inner.dim)
+        self.max_speed = float(np.max(np.abs(np.asarray(inner.input_bounds()[1], dtype=float))))
+
+    @property
+    def state_dim(self) -> int:
+        return self.dim
+
+    @property
+    def input_dim(self) -> int:
+        return int(self.inner.input_dim)
+
+    @property
+    def relative_degree(self) -> int:
+        return 1
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return ()
+
+    def f(self, x: Array) -> Array:
+        return np.asarray(self.inner.f(x), dtype=float)
+
+    def g(self, x: Array) -> Array:
+        return np.asarray(self.inner.g(x), dtype=float)
+
+    def output(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)
+
+    position = output
+
+    def output_jacobian(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        return np.broadcast_to(np.eye(self.dim), (*x.shape[:-1], self.dim, self.dim))
+
+    def output_velocity(self, x: Array) -> Array:
+        return np.zeros_like(np.asarray(x, dtype=float))
+
+    def output_derivative(self, x: Array) -> tuple[Array, Array]:
+        return self.f(x), self.g(x)
+
+    def input_bounds(self, x: Array | None = None) -> tuple[Array, Array]:
+        lo, hi = (np.asarray(v, dtype=float) for v in self.inner.input_bounds())
+        if x is None:
+            return lo, hi
+        shape = (np.asarray(x).shape[0], lo.shape[0])
+        return np.broadcast_to(lo, shape), np.broadcast_to(hi, shape)
+
+    def step(self, x: Array, u: Array, dt: float) -> Array:
+        return np.asarray(self.inner.step(x, u, dt), dtype=float)
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array:
+        return np.asarray(position, dtype=float)
+
+    def plan_reach(self, duration: float) -> float:
+        return self.max_speed * max(float(duration), 0.0)
+
+    def max_step(self) -> float:
+        return math.inf
+
+    def parameters(self) -> dict[str, float]:
+        return {}
+
+
+def team_dynamics(scenario: Scenario) -> TeamDynamics:
+    """The models of the scenario's agents (``dynamics`` and per-agent overrides)."""
+    built: dict[DynamicsSpec | None, AgentDynamics] = {}
+    models = []
+    for agent in scenario.agent_ids:
+        spec = scenario.agent_dynamics_spec(agent)
+        if spec not in built:
+            built[spec] = build_model(spec, scenario.dim, scenario.max_speed)
+        models.append(built[spec])
+    return TeamDynamics(models)
+
+
+def as_team(dynamics: object, scenario: Scenario) -> TeamDynamics:
+    """``dynamics`` as the team's models: None -> the scenario's; one model -> every agent's;
+    a plain :class:`ControlAffine` -> wrapped in :class:`StateOutput`."""
+    if dynamics is None:
+        return team_dynamics(scenario)
+    if isinstance(dynamics, TeamDynamics):
+        return dynamics
+    model = dynamics if isinstance(dynamics, _Model) else StateOutput(dynamics)  # type: ignore[arg-type]
+    return TeamDynamics([model] * len(scenario.agents))  # type: ignore[list-item]
+
+
+def initial_team_state(team: TeamDynamics, scenario: Scenario) -> Array:
+    """The team state at t = 0: positions, initial velocities (0) and headings (0)."""
+    ids = scenario.agent_ids
+    return team.initial_state(
+        [scenario.agents[a] for a in ids],
+        [scenario.initial_velocities.get(a) for a in ids],
+        [scenario.initial_headings.get(a) for a in ids])

@@ -1,0 +1,136 @@
+"""The three models in closed loop, and collision avoidance: the acceptance runs of issue 12."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stldecomp import load_scenario, simulate
+from stldecomp.cli import main
+from stldecomp.control.dynamics import DoubleIntegrator, team_dynamics
+from stldecomp.control.safety import SafetyModel, discretisation_allowance, min_pairwise_distance
+from stldecomp.generate import generate_scenario
+from stldecomp.scenario import DynamicsSpec
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+MODELS = ("single-integrator", "double-integrator", "unicycle")
+#: Room for floating point in "inputs within bounds" (the controller clips to the box).
+BOUND_TOL = 1e-12
+#: The paper's safety radius (issue 12's acceptance).
+PAPER_RADIUS = 1.0
+
+
+def _within_bounds(result) -> None:
+    """Every input in its model's box at every step, every double integrator within v̄."""
+    team = result.dynamics
+    lo, hi = team.input_bounds()
+    assert np.all(result.inputs >= lo[None] - BOUND_TOL)
+    assert np.all(result.inputs <= hi[None] + BOUND_TOL)
+    for model, idx in team.groups:
+        if isinstance(model, DoubleIntegrator):
+            speeds = result.states[:, idx, model.dim: 2 * model.dim]
+            assert np.all(np.abs(speeds) <= model.max_speed + BOUND_TOL)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_paper_example_holds_with_every_model_and_agents_keep_the_safety_radius(model) -> None:
+    s = replace(load_scenario(EXAMPLES / "paper_8_agents.yaml"), safety_radius=PAPER_RADIUS)
+    result = simulate(s.with_dynamics(DynamicsSpec(model)))
+    m = result.metrics
+    assert m.rho_psi > 0, m.summary()
+    assert m.clean and m.max_safety_slack == 0.0, m.summary()
+    _within_bounds(result)
+    assert m.min_distance >= PAPER_RADIUS, m.summary()
+    assert m.models == {model: 8}
+
+
+def test_without_a_safety_radius_the_swap_lines_collide_and_with_it_they_do_not() -> None:
+    s = load_scenario(EXAMPLES / "swap.yaml")
+    radius = s.safety_radius
+    assert radius is not None
+    unsafe = simulate(replace(s, safety_radius=None))
+    assert unsafe.metrics.rho_psi > 0
+    assert unsafe.metrics.min_distance < 0.5 * radius   # they pass through each other
+    for model in MODELS:
+        result = simulate(s.with_dynamics(DynamicsSpec(model)))
+        m = result.metrics
+        assert m.rho_psi > 0 and m.clean, (model, m.summary())
+        assert m.min_distance >= radius, (model, m.summary())
+        _within_bounds(result)
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), model=st.sampled_from(MODELS), safe=st.booleans())
+def test_random_scenarios_keep_inputs_in_bounds_and_agents_apart_up_to_the_allowance(
+        seed, model, safe) -> None:
+    s = generate_scenario(5, seed=seed).with_dynamics(DynamicsSpec(model))
+    positions = np.array([s.agents[a] for a in s.agent_ids])
+    start = min_pairwise_distance(positions[None])[0]
+    radius = min(1.0, 0.5 * start)
+    if safe:
+        s = replace(s, safety_radius=radius)
+    dt = 0.05
+    result = simulate(s, t_end=min(s.horizon, 20.0), dt=dt)
+    _within_bounds(result)
+    if safe:
+        allowance = discretisation_allowance(team_dynamics(s).models, dt)
+        assert result.metrics.max_safety_slack == 0.0
+        assert result.metrics.min_distance >= radius - allowance - BOUND_TOL, result.metrics.summary()
+
+
+def test_far_pairs_get_no_row_and_sensing_limits_the_pairs() -> None:
+    from stldecomp.control.dynamics import SingleIntegrator
+
+    models = [SingleIntegrator(2, 1.0)] * 3
+    y = np.array([[0.0, 0.0], [1.5, 0.0], [100.0, 0.0]])
+    everyone = SafetyModel.of(models, radius=1.0)
+    assert everyone.pairs(y).tolist() == [[0, 1]]          # the third is beyond the active range
+    near = SafetyModel.of(models, radius=1.0, sensing_radius=1.2)
+    assert near.pairs(y).tolist() == []                    # senses nobody within 1.2
+    rows = everyone.rows(y, np.zeros_like(y))
+    # both halves of ḣ >= -κ h with h = 0.5: each agent may approach at κ h / 2
+    assert rows.rhs.tolist() == pytest.approx([-0.25 * everyone.gain] * 2)
+
+
+def test_trajectory_csv_keeps_the_position_columns_and_adds_velocity_and_heading(tmp_path) -> None:
+    out = tmp_path / "run"
+    code = main(["simulate", str(EXAMPLES / "swap.yaml"), "--out", str(out), "--quiet",
+                 "--dynamics", "unicycle", "--t-end", "2"])
+    assert code in (0, 1)
+    with open(out / "trajectory.csv") as handle:
+        header = next(csv.reader(handle))
+    assert header[:4] == ["t", "L1:0", "L1:1", "L1:theta"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["models"] == {"unicycle": 8}
+    assert metrics["min_distance_pair"] is not None and metrics["min_distance"] >= 1.0
+    assert 0.0 <= metrics["saturation_fraction"] <= 1.0
+    s = load_scenario(EXAMPLES / "swap.yaml").with_dynamics(DynamicsSpec("double-integrator"))
+    result = simulate(s, t_end=1.0)
+    header = next(csv.reader([_csv_first_line(result)]))
+    assert header[1:5] == ["L1:0", "L1:1", "L1:v0", "L1:v1"]
+
+
+def _csv_first_line(result) -> str:
+    from stldecomp.simulation import trajectory_csv
+
+    return trajectory_csv(result.trajectory, result.states, result.dynamics.state_columns()
+                          ).splitlines()[0]
+
+
+def test_the_unicycle_tasks_are_evaluated_on_the_real_position_not_the_look_ahead_point() -> None:
+    s = load_scenario(EXAMPLES / "swap.yaml").with_dynamics(
+        DynamicsSpec.of("unicycle", look_ahead=0.5))
+    result = simulate(s, t_end=3.0)
+    team = result.dynamics
+    np.testing.assert_allclose(result.trajectory.states, result.states[:, :, :2])
+    gap = np.linalg.norm(team.output(result.states[-1]) - result.trajectory.states[-1], axis=1)
+    np.testing.assert_allclose(gap, 0.5)
+    assert math.isfinite(result.metrics.min_distance)
