@@ -21,7 +21,8 @@ from stldecomp.control.dynamics import (
     rk4_step,
 )
 from stldecomp.scenario import DynamicsSpec, Scenario
-from stldecomp.schema import dump_scenario, parse_scenario
+from stldecomp.scenario import parse_scenario
+from stldecomp.schema import dump_scenario
 
 SEED = 12
 #: Agreement of an exact step with a fine Runge-Kutta integration of the update function.

@@ -123,8 +123,8 @@ class Scenario:
     tasks: tuple[Task, ...] = ()
     max_distance: float | None = None
     max_speed: float | None = None
-    dynamics: DynamicsSpec | Mapping[str, Any] | None = None
-    agent_dynamics: Mapping[AgentId, DynamicsSpec | Mapping[str, Any]] = field(default_factory=dict)
+    dynamics: DynamicsSpec | None = None  # a mapping {model: ..., ...} is read as a spec
+    agent_dynamics: Mapping[AgentId, DynamicsSpec] = field(default_factory=dict)
     initial_velocities: Mapping[AgentId, tuple[float, ...]] = field(default_factory=dict)
     initial_headings: Mapping[AgentId, float] = field(default_factory=dict)
     safety_radius: float | None = None

@@ -427,8 +427,8 @@ def _nominal(v_nom: Array, ydot: Array | None, a: Array, B: Array, gains: Gains,
         target = gains.velocity_gain * (v_nom - ydot)
     rhs = target - a
     if B.shape[1] == B.shape[2]:
-        return np.linalg.solve(B, rhs[..., None])[..., 0]  # type: ignore[no-any-return]
-    return np.einsum("imn,in->im", np.linalg.pinv(B), rhs)  # type: ignore[no-any-return]
+        return np.asarray(np.linalg.solve(B, rhs[..., None])[..., 0], dtype=float)
+    return np.asarray(np.einsum("imn,in->im", np.linalg.pinv(B), rhs), dtype=float)
 
 
 # ----------------------------------------------------------------------- controllers
@@ -614,8 +614,8 @@ class TeamController:
                 e_dot = W[self._flat_to] - self._from_mask * W[self._flat_from]
             G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
                                        ydot=e_dot)
-            v_nom = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
-                              for k in range(n)], axis=1)
+            v_nom: Array = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
+                                     for k in range(n)], axis=1).astype(float)
             G, rhs = self._to_inputs(G, rhs, self._owner, a, B)  # type: ignore[arg-type]
         else:
             G, rhs, v_nom = np.zeros((0, m)), np.zeros(0), np.zeros((N, n))
@@ -644,7 +644,7 @@ class TeamController:
             margin_s = np.einsum("rm,rm->r", Gs, u[safe.agent]) - rs
             need[safe.agent[margin_s < 0.0]] = True
         qps, A, solve = self._qps, self._A, daqp.solve
-        metric = None if self._identity else np.einsum("inm,ink->imk", B, B)
+        metric = None if B is None else np.einsum("inm,ink->imk", B, B)
         for k in np.flatnonzero(need):
             qp = qps[k]
             if guarded[k]:

@@ -161,8 +161,12 @@ class AgentDynamics(Protocol):
     """
 
     model: ClassVar[str]
-    dim: int
-    max_speed: float
+
+    @property
+    def dim(self) -> int: ...
+
+    @property
+    def max_speed(self) -> float: ...
 
     @property
     def state_dim(self) -> int: ...
