@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from stldecomp.errors import ScenarioError
 from matplotlib.patches import Circle, Polygon, Rectangle
 from PIL import Image
 
@@ -390,9 +392,10 @@ def test_a_short_run_gives_one_frame_per_sample(line_1d, tmp_path):
 def test_a_missing_directory_leaves_no_file(line_2d, tmp_path):
     original, decomposed, trajectory = line_2d
     missing = tmp_path / "nowhere" / "graphs.png"
-    with pytest.raises(FileNotFoundError):
+    # stldecomp.files.atomic_write: an OS error becomes a ScenarioError naming the file
+    with pytest.raises(ScenarioError, match="nowhere"):
         plots.plot_graphs(original, decomposed, missing)
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ScenarioError, match="nowhere"):
         plots.animate(original, decomposed, trajectory, tmp_path / "nowhere" / "a.gif",
                       max_frames=2)
     only(tmp_path)
@@ -401,10 +404,10 @@ def test_a_missing_directory_leaves_no_file(line_2d, tmp_path):
 def test_a_failed_write_leaves_no_temporary_file(line_2d, tmp_path):
     original, decomposed, trajectory = line_2d
     target = tmp_path / "taken.png"
-    target.mkdir()  # a directory where the picture should go: the final move fails
-    with pytest.raises(OSError):
+    target.mkdir()  # a directory where the picture should go: refused before anything is written
+    with pytest.raises(ScenarioError, match="is a directory"):
         plots.plot_trajectories(original, decomposed, trajectory, target)
-    with pytest.raises(OSError):
+    with pytest.raises(ScenarioError, match="is a directory"):
         plots.plot_robustness(trajectory, original.tasks, target)
     only(tmp_path, "taken.png")
     assert list(target.iterdir()) == []

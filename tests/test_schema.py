@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, ScenarioError, Task, cli
 from stldecomp.scenario import load_scenario
-from stldecomp.schema import dump_scenario, save_scenario, scenario_to_dict
+from stldecomp.schema import MAX_MAGNITUDE, dump_scenario, save_scenario, scenario_to_dict
 
 HEADER = """\
 name: t
@@ -477,9 +477,9 @@ def _saved(tmp_path: Path, scenario: Scenario) -> Path:
 
 
 # ----------------------------------------------------------------------------- round trip
-finite = st.floats(allow_nan=False, allow_infinity=False)
+finite = st.floats(-MAX_MAGNITUDE, MAX_MAGNITUDE, allow_nan=False)
 moderate = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)
-positive = st.floats(min_value=1e-300, max_value=1e300, allow_nan=False)
+positive = st.floats(min_value=1e-300, max_value=MAX_MAGNITUDE, allow_nan=False)
 agent_ids = st.one_of(
     st.integers(min_value=-(2**63), max_value=2**63),
     st.sampled_from(["a", "1", "1e3", "yes", "null", "~", ".nan", "0x10", "- x", "é", "a: b"]),

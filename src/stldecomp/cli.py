@@ -108,12 +108,16 @@ def _configure_decompose(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-cycle-length", type=_cycle_length, default=None, metavar="L",
                         help="longest cycle examined by the conflict checks")
     parser.add_argument("--quiet", action="store_true", help="print only the summary line")
+    parser.add_argument("--force", action="store_true",
+                        help="allow OUT.yaml to be the input file (it is replaced)")
 
 
 def _run_decompose(args: argparse.Namespace) -> int:
     from .decomposition import decompose
+    from .files import check_outputs
     from .scenario import load_scenario
 
+    check_outputs([args.output], [args.scenario], force=args.force)
     scenario = load_scenario(args.scenario)
     result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
                        max_cycle_length=args.max_cycle_length)
@@ -164,8 +168,10 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    from .files import prepare_run_directory
     from .simulation import DEFAULT_DT, simulate
 
+    prepare_run_directory(args.out, ())  # refuse a directory it may not write, before the work
     scenario = _load(args)
     dt = DEFAULT_DT if args.dt is None else args.dt
     try:
@@ -194,8 +200,10 @@ def _configure_generate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_generate(args: argparse.Namespace) -> int:
+    from .files import check_outputs
     from .generate import generate_scenario
 
+    check_outputs([args.out], [])
     try:
         scenario = generate_scenario(args.agents, dim=args.dim, seed=args.seed, tasks=args.tasks,
                                      cycles=args.cycles)
@@ -304,6 +312,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if run is None:
         parser.print_help(sys.stderr)
         return 2
+    for stream in (sys.stdout, sys.stderr):
+        # A name or id that cannot be encoded for the terminal is escaped, never a crash.
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(errors="backslashreplace")
     try:
         return int(run(args))
     except StldecompError as exc:

@@ -57,6 +57,7 @@ from typing import Any, Literal
 
 import networkx as nx
 import numpy as np
+from numpy.typing import NDArray
 
 from .conic import ConicProgram
 from .errors import ComputationError
@@ -92,6 +93,9 @@ CONFLICT_TOL: float = 1e-7
 #: Steps of the search for a cycle longer than the limit, before the report says that
 #: longer cycles "may" exist instead of "do" or "do not".
 CYCLE_SEARCH_BUDGET: int = 200_000
+#: Room, relative to the length scale, that the point used to skip pairs of sets keeps to
+#: each set it is inside (so that rounding cannot put it outside).
+CENTRAL_MARGIN: float = 1e-6
 #: Cap on the common depth, relative to the length scale, so that programs whose sets are
 #: all unbounded stay bounded.
 DEPTH_CAP: float = 1e3
@@ -314,6 +318,62 @@ def _closure_depth(preds: list[Predicate], signs: list[float]) -> float:
     return float(sol.x[t])
 
 
+def _contain_central_point(preds: Sequence[Predicate]) -> NDArray[np.bool_]:
+    """Which sets contain a point z* chosen to lie inside as many of them as it can.
+
+    z* minimises the total shortfall Σ_k σ_k with h_k(z) >= μ - σ_k, σ_k >= 0 (unit normals,
+    μ = :data:`CENTRAL_MARGIN` times the length scale): an L1 fit, whose optimum leaves most
+    shortfalls exactly 0, so z* lies in every set when they share a region and in all but a
+    few outliers otherwise. The answer is only used to skip pairs that certainly meet
+    (h_x(z*) >= 0 and h_y(z*) >= 0, evaluated exactly); if the program fails, no set counts
+    as containing z* (all pairs are examined).
+    """
+    none = np.zeros(len(preds), dtype=bool)
+    if len(preds) < 3:
+        return none
+    n = preds[0].dim
+    mu = CENTRAL_MARGIN * _length_scale(preds)
+    prog = ConicProgram()
+    z = prog.variables(n)
+    for pred in preds:
+        sigma = int(prog.variables(1)[0])
+        prog.add_le([0], [sigma], [-1.0], [0.0])  # σ >= 0
+        prog.minimise([sigma], [1.0])
+        if isinstance(pred, Ball):
+            # (r - μ + σ, z - c) in SOC: ||z - c|| <= r - μ + σ
+            rows = np.concatenate([[0], np.arange(1, n + 1)])
+            cols = np.concatenate([[sigma], z])
+            vals = np.ones(n + 1)
+            const = np.concatenate([[pred.radius - mu], -np.asarray(pred.center)])
+            prog.add_soc(rows, cols, vals, const, n + 1)
+            continue
+        A, b = pred.halfspaces()  # type: ignore[attr-defined]
+        norms = np.linalg.norm(A, axis=1)
+        A, b = A / norms[:, None], b / norms
+        m = A.shape[0]
+        rows = np.concatenate([np.repeat(np.arange(m), n), np.arange(m)])
+        cols = np.concatenate([np.tile(z, m), np.full(m, sigma)])
+        prog.add_le(rows, cols, np.concatenate([A.reshape(-1), -np.ones(m)]), b - mu)
+    try:
+        sol = prog.solve()
+    except Exception:  # noqa: BLE001 - a failed shortcut only costs time
+        return none
+    if not sol.solved:
+        return none
+    point = np.asarray(sol.x[z], dtype=float)
+    return np.array([float(np.min(p.h(point))) >= 0.0 for p in preds], dtype=bool)
+
+
+def _pairs_to_examine(inside: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Index pairs (x < y) of which at least one set misses the central point, in order."""
+    count = len(inside)
+    outside = np.flatnonzero(~inside)
+    if len(outside) == count:
+        return list(itertools.combinations(range(count), 2))
+    pairs = {(min(o, k), max(o, k)) for o in outside.tolist() for k in range(count) if k != o}
+    return sorted(pairs)
+
+
 # ---------------------------------------------------------------------------------- cycles
 @dataclass(frozen=True)
 class CycleEnumeration:
@@ -457,28 +517,36 @@ def find_conflicts(
     orient = _Orienter()
     conflicts: list[Conflict] = []
     groups: dict[frozenset[AgentId], list[Task]] = {}
+    positions = {t.id: k for k, t in enumerate(scenario.tasks)}
     for task in scenario.tasks:
         groups.setdefault(frozenset(task.agents), []).append(task)
-    # Types 1 and 2: pairs on one edge (or one agent).
+    # Types 1 and 2: pairs on one edge (or one agent). Two sets that both contain the group's
+    # central point meet, so only pairs with a set that misses it are examined: linear work
+    # when the sets of an edge share a point (the usual case), all pairs at worst.
+    pairs: list[tuple[int, int, Conflict]] = []
     for tasks in groups.values():
         first_task = tasks[0]
         where = tuple(first_task.agents)
-        for x, y in itertools.combinations(tasks, 2):
+        preds = [orient.along(t, *where).predicate if len(where) == 2 else t.predicate
+                 for t in tasks]
+        inside = _contain_central_point(preds)
+        for x_at, y_at in _pairs_to_examine(inside):
+            x, y = tasks[x_at], tasks[y_at]
             pattern = pair_pattern(x.operator, y.operator)
             if pattern is None:
                 continue
             kind, instant = pattern
-            px = orient.along(x, *where).predicate if len(where) == 2 else x.predicate
-            py = orient.along(y, *where).predicate if len(where) == 2 else y.predicate
+            px, py = preds[x_at], preds[y_at]
             depth = intersection_depth(px, py)
             if depth < -tol * _length_scale([px, py]):
-                conflicts.append(Conflict(
+                pairs.append((positions[x.id], positions[y.id], Conflict(
                     kind, (x.id, y.id), where, instant,
                     f"tasks {_describe(x)} and {_describe(y)} both require their sets for "
                     f"{_where(where)} at t = {instant:g}, but the sets are disjoint (they miss each "
                     f"other by {-depth:.3g}): conflict of type {kind} (Fact {kind})",
                     depth,
-                ))
+                )))
+    conflicts.extend(c for _, _, c in sorted(pairs, key=lambda item: (item[0], item[1])))
     # Types 3 and 4: cycles of collaborative tasks, every combination of conjuncts (Remark 3).
     edges = [k for k in groups if len(k) == 2]
     enum = bounded_cycles((tuple(k) for k in edges), scenario.agent_ids, max_cycle_length)  # type: ignore[misc]

@@ -6,7 +6,12 @@ valid scenario that cannot be decomposed (:class:`DecompositionError` and its su
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 __all__ = [
+    "QUOTE_LIMIT",
+    "quote",
     "StldecompError",
     "ScenarioError",
     "DisconnectedError",
@@ -16,6 +21,73 @@ __all__ = [
     "ConflictError",
     "ComputationError",
 ]
+
+
+#: Characters of a value an error message quotes at most (then "..."): an error about a huge
+#: (or alias-expanded) value stays one short line and costs no more than the prefix.
+QUOTE_LIMIT: int = 60
+
+
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """A short rendering of ``value`` for an error message: at most about ``limit`` characters.
+
+    Lists and mappings are rendered item by item until the budget is spent, so the cost is
+    bounded by ``limit`` whatever the size of the value (``str`` of the whole value is never
+    computed); huge integers are described by their number of digits.
+
+    >>> quote(list(range(10**6)), 20)
+    '[0, 1, 2, 3, 4, 5, 6...'
+    >>> quote("x" * 100, 10)
+    "'xxxxxxxxxx...'"
+    """
+    out: list[str] = []
+    budget = [limit]
+
+    class _Full(Exception):
+        pass
+
+    def emit(text: str) -> None:
+        if budget[0] <= 0:
+            raise _Full
+        out.append(text)
+        budget[0] -= len(text)
+
+    def render(v: Any) -> None:
+        if isinstance(v, bool) or v is None or isinstance(v, float):
+            emit(repr(v))
+        elif isinstance(v, int):
+            digits = int(v.bit_length() * math.log10(2)) + 1
+            emit(repr(v) if digits <= 40 else f"<an integer of about {digits} digits>")
+        elif isinstance(v, str):
+            room = max(budget[0], 1)
+            text = repr(v[:room])
+            emit(text if len(v) <= room else text[:-1] + "..." + text[-1])
+        elif isinstance(v, (list, tuple)):
+            emit("[")
+            for k, item in enumerate(v):
+                if k:
+                    emit(", ")
+                render(item)
+            emit("]")
+        elif isinstance(v, dict):
+            emit("{")
+            for k, (key, item) in enumerate(v.items()):
+                if k:
+                    emit(", ")
+                render(key)
+                emit(": ")
+                render(item)
+            emit("}")
+        else:
+            emit(f"<{type(v).__name__}>")
+
+    try:
+        render(value)
+    except _Full:
+        out.append("...")
+    except RecursionError:  # a self-referencing list
+        out.append("...")
+    return "".join(out)
 
 
 class StldecompError(Exception):

@@ -53,6 +53,7 @@ from .tasks import Always, Eventually, Task, TemporalOperator
 
 __all__ = [
     "generate_scenario",
+    "check_fits_in_memory",
     "communication_edges",
     "SPACING",
     "MEAN_DEGREE",
@@ -440,6 +441,44 @@ def _cycle_structures(maker: _TaskMaker, team: _Team, count: int) -> None:
             made += 2
 
 
+#: Memory one agent and one task take at most while a scenario is generated and written
+#: (measured with tracemalloc: about 10 KB per task and 4 KB per agent, peak, at 2,000 agents).
+BYTES_PER_AGENT: int = 4096
+BYTES_PER_TASK: int = 12288
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to this process now (MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_fits_in_memory(agents: int, tasks: int, available: int | None = None) -> None:
+    """Refuse a size whose generation would not fit in the memory available (ValueError).
+
+    The need is estimated as ``BYTES_PER_AGENT * agents + BYTES_PER_TASK * tasks`` and
+    compared with half the available memory (``available``, default: MemAvailable now), so
+    that ``generate --agents 100000000`` stops at once with the numbers instead of swapping.
+    """
+    need = BYTES_PER_AGENT * agents + BYTES_PER_TASK * tasks
+    have = _available_memory() if available is None else available
+    if have is not None and need > have // 2:
+        raise ValueError(f"{agents} agents and {tasks} tasks need about {need / 2**30:.3g} GiB "
+                         f"of memory, more than half of the {have / 2**30:.3g} GiB available; "
+                         f"generate fewer")
+
+
 def generate_scenario(
     agents: int,
     dim: int = 2,
@@ -469,7 +508,8 @@ def generate_scenario(
     Raises
     ------
     ValueError
-        If ``agents < 1``, ``dim < 1`` or ``tasks < 0``.
+        If ``agents < 1``, ``dim < 1`` or ``tasks < 0``, or if the scenario would not fit in
+        the memory available (:func:`check_fits_in_memory`).
     """
     if agents < 1:
         raise ValueError(f"a scenario needs at least one agent, got {agents}")
@@ -478,6 +518,7 @@ def generate_scenario(
     total = TASKS_PER_AGENT * agents if tasks is None else int(tasks)
     if total < 0:
         raise ValueError(f"tasks must be >= 0, got {tasks}")
+    check_fits_in_memory(agents, total)
     rng = np.random.default_rng(seed)
     team = _team(rng, agents, dim)
     shapes = _Shapes(rng, dim)

@@ -48,12 +48,9 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -137,21 +134,12 @@ _NODE_SIZE = 330.0  # scatter area of a graph node, points^2
 def _write_atomically(path: str | os.PathLike[str], write: Callable[[str], None]) -> None:
     """Call ``write(tmp)`` for a temporary file next to ``path``, then move it onto ``path``.
 
-    The temporary name keeps the suffix of ``path`` (Pillow picks the GIF format from it). On
-    any error the temporary file is removed and the error propagates; ``path`` is untouched.
+    :func:`stldecomp.files.atomic_write`: the temporary name keeps the suffix of ``path``
+    (Pillow picks the GIF format from it); on any error ``path`` is untouched.
     """
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}",
-                               dir=target.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    from .files import atomic_write
+
+    atomic_write(path, write)
 
 
 def _save_png(fig: Figure, path: str | os.PathLike[str]) -> None:

@@ -218,6 +218,32 @@ def _culprits(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[fl
     return first, tuple(sorted({tid for t, tid in bad if t == first}))
 
 
+def _constant_witness(scenario: Scenario) -> Satisfiability | None:
+    """A witness that stays put: one position per agent inside every task's set, or None.
+
+    Positions w that satisfy every task at once (h > 0, checked exactly) and are reachable
+    from x(0) by the first end point t_1 satisfy every G task on its interval and every F
+    task at its instant, so the task is satisfiable. One program with one constraint per
+    task, instead of one per (end point, active task): linear in the number of tasks, which
+    keeps ``check`` and ``verify`` fast on many tasks that share a region (docs/reliability.md).
+    Returns None when no such w exists or the exact check fails; the full test then decides.
+    """
+    tasks = list(scenario.tasks)
+    if not tasks:
+        return None
+    times = end_points(tasks)
+    first = times[0]
+    depth, wit = _solve({first: tasks}, scenario)
+    if not wit or depth <= SATISFIABILITY_TOL:
+        return None
+    if not (_exact_check({first: tasks}, wit) and _speed_ok(scenario, wit)):
+        return None
+    positions = wit[first]
+    return Satisfiability(True, depth, message=f"satisfiable: witness positions, the same at every "
+                          f"end point, with common depth {depth:.3g}",
+                          witness={t: positions for t in times})
+
+
 def joint_satisfiability(scenario: Scenario, speed: bool = True) -> Satisfiability:
     """Test exactly whether all G tasks (and F tasks at their instants) can hold together.
 
@@ -227,6 +253,9 @@ def joint_satisfiability(scenario: Scenario, speed: bool = True) -> Satisfiabili
     """
     if not speed and scenario.max_speed is not None:
         scenario = replace(scenario, max_speed=None)
+    constant = _constant_witness(scenario)
+    if constant is not None:
+        return constant
     tasks_at = _tasks_at(scenario)
     if not tasks_at:
         return Satisfiability(True, DEPTH_CAP, message="no task requires anything")

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .communication import Communication, pair_key
-from .errors import ScenarioError
+from .errors import QUOTE_LIMIT, ScenarioError, quote
 from .tasks import AgentId, Task
 
 __all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario",
@@ -78,7 +78,8 @@ def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
 
 
 def _task_where(position: int, task: Task) -> str:
-    return f"tasks[{position}] (id {task.id})" if task.id else f"tasks[{position}]"
+    name = task.id if len(task.id) <= QUOTE_LIMIT else task.id[: QUOTE_LIMIT - 3] + "..."
+    return f"tasks[{position}] (id {name})" if task.id else f"tasks[{position}]"
 
 
 @dataclass(frozen=True, eq=True)
@@ -136,7 +137,7 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if not isinstance(self.dim, int) or isinstance(self.dim, bool) or self.dim < 1:
-            raise ScenarioError(f"expected a positive integer, got {self.dim!r}", "dim")
+            raise ScenarioError(f"expected a positive integer, got {quote(self.dim)}", "dim")
         agents: dict[AgentId, tuple[float, ...]] = {}
         for agent, state in dict(self.agents).items():
             values = tuple(float(v) for v in state)
@@ -282,13 +283,13 @@ class Scenario:
             edge = tuple(edge)
             where = f"communication[{k}]"
             if len(edge) != 2:
-                raise ScenarioError(f"an edge joins two agents, got {list(edge)}", where)
+                raise ScenarioError(f"an edge joins two agents, got {quote(list(edge))}", where)
             for agent in edge:
                 if agent not in agents:
-                    raise ScenarioError(f"unknown agent {agent!r}", where)
+                    raise ScenarioError(f"unknown agent {quote(agent)}", where)
             if edge[0] == edge[1]:
                 raise ScenarioError(
-                    f"self-loop [{edge[0]}, {edge[1]}]: every agent talks to itself already", where
+                    f"self-loop [{quote(edge[0])}, {quote(edge[1])}]: every agent talks to itself already", where
                 )
             key = edge_key(*edge)
             if key in seen:
@@ -303,7 +304,7 @@ class Scenario:
         taken = set()
         for position, task in enumerate(self.tasks):
             if task.id and task.id in taken:
-                raise ScenarioError(f"duplicate task id {task.id!r}", f"tasks[{position}].id")
+                raise ScenarioError(f"duplicate task id {quote(task.id)}", f"tasks[{position}].id")
             taken.add(task.id)
         result = []
         for position, task in enumerate(self.tasks):
@@ -311,7 +312,7 @@ class Scenario:
             for agent in task.agents:
                 if agent not in agents:
                     field_name = "edge" if task.is_collaborative else "agent"
-                    raise ScenarioError(f"unknown agent {agent!r}", f"{where}.{field_name}")
+                    raise ScenarioError(f"unknown agent {quote(agent)}", f"{where}.{field_name}")
             if task.predicate.dim != self.dim:
                 raise ScenarioError(
                     f"predicate has dimension {task.predicate.dim}, expected {self.dim} (dim)",
@@ -337,20 +338,20 @@ class Scenario:
             if len(path) < 2 or path[0] != task.edge[0] or path[-1] != task.edge[1]:
                 raise ScenarioError(
                     f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, "
-                    f"got {list(path)}",
+                    f"got {quote(list(path))}",
                     where,
                 )
         elif not any(step == task.edge for step in zip(path, path[1:])):
             # A sub-task: its edge (r, s) is one step of its parent's path.
             raise ScenarioError(
-                f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path {list(path)}",
+                f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path {quote(list(path))}",
                 where,
             )
         if len(set(path)) != len(path):
-            raise ScenarioError(f"a path must not repeat agents, got {list(path)}", where)
+            raise ScenarioError(f"a path must not repeat agents, got {quote(list(path))}", where)
         for r, s in zip(path, path[1:]):
             if r not in agents or s not in agents:
-                raise ScenarioError(f"unknown agent in path {list(path)}", where)
+                raise ScenarioError(f"unknown agent in path {quote(list(path))}", where)
             if edge_key(r, s) not in comm:
                 raise ScenarioError(
                     f"path step [{r}, {s}] is not a communication edge", where

@@ -25,9 +25,7 @@ Examples
 from __future__ import annotations
 
 import math
-import os
 import re
-import secrets
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -45,7 +43,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from .communication import Communication, LinkEvent
-from .errors import ScenarioError
+from .errors import QUOTE_LIMIT, ScenarioError, quote
 from .predicates import Ball, Box, Polytope, Predicate, polytopes
 from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
@@ -68,6 +66,18 @@ PREDICATE_KEYS: tuple[str, ...] = ("ball", "box", "halfspaces")
 OPERATOR_KEYS: tuple[str, ...] = ("always", "eventually")
 
 
+#: Largest magnitude of a number in a scenario file. Lengths and times far beyond it leave no
+#: room for the sums and products of the programs in double precision (a box at 1e300 has no
+#: finite volume); see docs/reliability.md for the scale range that is tested.
+MAX_MAGNITUDE: float = 1e12
+#: Deepest nesting of lists and mappings in a scenario file (a scenario needs 6 levels; the
+#: limit keeps every recursive step of reading far from Python's recursion limit).
+MAX_DEPTH: int = 32
+#: Most nodes that YAML aliases may add to a document when expanded (a file without aliases
+#: adds none): an "alias bomb" of a few lines is refused instead of expanding to gigabytes.
+MAX_ALIAS_EXPANSION: int = 1_000_000
+
+
 # --------------------------------------------------------------------------- scalar types
 def _show(value: Any) -> str:
     """A value as the user wrote it in YAML, for messages."""
@@ -80,10 +90,12 @@ def _show(value: Any) -> str:
         return "null"
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, str):
-        return repr(value)
-    text = repr(value) if not isinstance(value, (list, dict)) else str(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return quote(value)
+
+
+def _short(text: str) -> str:
+    """An id or name as a place in a message: at most QUOTE_LIMIT characters."""
+    return text if len(text) <= QUOTE_LIMIT else text[: QUOTE_LIMIT - 3] + "..."
 
 
 def _number(value: Any) -> float:
@@ -96,6 +108,11 @@ def _number(value: Any) -> float:
     if not math.isfinite(result):
         raise PydanticCustomError(
             "finite", "expected a finite number, got {got}", {"got": _show(value)}
+        )
+    if abs(result) > MAX_MAGNITUDE:
+        raise PydanticCustomError(
+            "magnitude", "expected a number of magnitude at most {limit}, got {got}",
+            {"got": _show(value), "limit": f"{MAX_MAGNITUDE:g}"},
         )
     return result
 
@@ -309,7 +326,48 @@ def _safe_base() -> type:
 
 
 class _Loader(_safe_base()):  # type: ignore[misc]
-    """Safe YAML with YAML 1.2 exponent floats and duplicate mapping keys rejected."""
+    """Safe YAML with YAML 1.2 exponent floats and duplicate mapping keys rejected.
+
+    Bounded: nesting at most :data:`MAX_DEPTH` levels (also after alias expansion), aliases
+    adding at most :data:`MAX_ALIAS_EXPANSION` nodes, no recursive aliases, strings valid
+    Unicode (no lone surrogates) and integers of at most 4300 digits, each refused with the
+    line and column where it starts.
+    """
+
+    _depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None, None, f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+            return super().compose_node(parent, index)  # type: ignore[no-any-return]
+        finally:
+            self._depth -= 1
+
+    def compose_document(self) -> yaml.Node:
+        node = super().compose_document()
+        _check_expansion(node)
+        return node  # type: ignore[no-any-return]
+
+    def construct_scalar(self, node: yaml.Node) -> Any:
+        value = super().construct_scalar(node)  # type: ignore[arg-type]
+        if isinstance(value, str):
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise yaml.constructor.ConstructorError(
+                    None, None, "a string holds a lone surrogate (\\ud800-\\udfff), which is "
+                    "not valid Unicode", node.start_mark) from None
+        return value
+
+    def construct_yaml_int(self, node: yaml.Node) -> int:
+        try:
+            return super().construct_yaml_int(node)  # type: ignore[arg-type,no-any-return]
+        except ValueError:
+            raise yaml.constructor.ConstructorError(
+                None, None, "an integer with too many digits", node.start_mark) from None
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         self.flatten_mapping(node)
@@ -327,6 +385,57 @@ class _Loader(_safe_base()):  # type: ignore[misc]
                     key_node.start_mark,
                 )
         return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
+
+
+def _check_expansion(root: yaml.Node | None) -> None:
+    """Refuse a document whose aliases expand it too far or too deep, or refer to themselves.
+
+    Each distinct node is visited once (its expanded size and height are remembered), so the
+    cost is linear in the file, whatever the aliases would expand to.
+    """
+    if root is None:
+        return
+    memo: dict[int, tuple[int, int]] = {}
+    active: set[int] = set()
+
+    def visit(node: yaml.Node, level: int) -> tuple[int, int]:
+        key = id(node)
+        if key in active:
+            raise yaml.composer.ComposerError(None, None, "an alias refers to a node that contains "
+                                              "it (a recursive structure)", node.start_mark)
+        known = memo.get(key)
+        if known is None:
+            if level > MAX_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None, None, f"aliases nest the document deeper than {MAX_DEPTH} levels",
+                    node.start_mark)
+            active.add(key)
+            size, height = 1, 0
+            children: list[yaml.Node] = []
+            if isinstance(node, yaml.SequenceNode):
+                children = list(node.value)
+            elif isinstance(node, yaml.MappingNode):
+                children = [part for pair in node.value for part in pair]
+            for child in children:
+                child_size, child_height = visit(child, level + 1)
+                size += child_size
+                height = max(height, child_height + 1)
+            active.discard(key)
+            known = memo[key] = (size, height)
+        if level + known[1] > MAX_DEPTH:
+            raise yaml.composer.ComposerError(
+                None, None, f"aliases nest the document deeper than {MAX_DEPTH} levels",
+                node.start_mark)
+        if known[0] - len(memo) > MAX_ALIAS_EXPANSION:
+            raise yaml.composer.ComposerError(
+                None, None, f"aliases expand the document by more than {MAX_ALIAS_EXPANSION} "
+                "values (refused, to bound the work of reading it)", node.start_mark)
+        return known
+
+    visit(root, 1)
 
 
 class _Flow(list):  # type: ignore[type-arg]
@@ -373,6 +482,12 @@ del _cls
 def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
     # YAML reads NEL and the Unicode line separators as line breaks even inside plain or
     # single-quoted scalars; double quotes escape them, so the string reads back unchanged.
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        # The loader refuses lone surrogates; writing one would give a file that cannot be read.
+        raise ScenarioError(f"cannot write {quote(value)}: a string holds a lone surrogate, "
+                            f"which is not valid Unicode") from None
     style = '"' if not value.isprintable() else None
     return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
 
@@ -391,17 +506,10 @@ def load_scenario_file(path: str | Path) -> dict[str, Any]:
         For a missing or unreadable file, a YAML syntax error, or any schema violation; the
         message names the file, the place in it and what was expected.
     """
+    from .files import read_text
+
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("no such file", file=file) from None
-    except IsADirectoryError:
-        raise ScenarioError("is a directory, expected a scenario file", file=file) from None
-    except UnicodeDecodeError:
-        raise ScenarioError("not a UTF-8 text file", file=file) from None
-    except OSError as exc:
-        raise ScenarioError(f"cannot read: {exc.strerror or exc}", file=file) from None
+    text = read_text(path)  # regular files only, bounded size
     try:
         data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
     except yaml.MarkedYAMLError as exc:
@@ -512,7 +620,7 @@ def _id_note(data: Mapping[str, Any], position: int) -> str:
     if isinstance(tasks, list) and 0 <= position < len(tasks) and isinstance(tasks[position], dict):
         task_id = tasks[position].get("id")
         if isinstance(task_id, str) and task_id:
-            return f" (id {task_id})"
+            return f" (id {_short(task_id)})"
     return ""
 
 
@@ -553,7 +661,7 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
     for k, edge in enumerate(spec.communication):
         if len(edge) != 2:
             raise ScenarioError(
-                f"expected a pair [i, j] of agent ids, got {list(edge)}", f"communication[{k}]"
+                f"expected a pair [i, j] of agent ids, got {quote(list(edge))}", f"communication[{k}]"
             )
     prebuilt = _prebuilt_polytopes(spec.tasks)
     tasks = tuple(_build_task(t, k, spec.dim, prebuilt.get(k)) for k, t in enumerate(spec.tasks))
@@ -608,7 +716,7 @@ def _prebuilt_polytopes(specs: list[TaskSpec]) -> dict[int, Polytope]:
 
 
 def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | None = None) -> Task:
-    where = f"tasks[{position}] (id {spec.id})" if spec.id else f"tasks[{position}]"
+    where = f"tasks[{position}] (id {_short(spec.id)})" if spec.id else f"tasks[{position}]"
 
     if (spec.agent is None) == (spec.edge is None):
         got = "both" if spec.agent is not None else "neither"
@@ -621,7 +729,7 @@ def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | No
     if spec.edge is not None:
         if len(spec.edge) != 2:
             raise ScenarioError(
-                f"expected a pair [i, j] of agent ids, got {list(spec.edge)}", f"{where}.edge"
+                f"expected a pair [i, j] of agent ids, got {quote(list(spec.edge))}", f"{where}.edge"
             )
         if spec.edge[0] == spec.edge[1]:
             raise ScenarioError(
@@ -896,23 +1004,9 @@ def save_scenario(scenario: Scenario, path: str | Path) -> None:
     """Write ``scenario`` as YAML to ``path``; :func:`load_scenario_file` reads it back equal.
 
     The text goes to a temporary file in the same directory, which then replaces ``path`` in
-    one step, so no partial file is ever left at ``path``.
+    one step (:func:`stldecomp.files.atomic_write_text`), so no partial file is ever left at
+    ``path``; a symbolic link at ``path`` keeps pointing to the new file.
     """
-    text = dump_scenario(scenario)
-    target = Path(path)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        # 0o666 through os.open honours the user's umask (tempfile would force 0o600).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as handle:
-                handle.write(text)
-                handle.flush()
-                os.fsync(handle.fileno())
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        os.replace(tmp, target)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ScenarioError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
+    from .files import atomic_write_text
+
+    atomic_write_text(path, dump_scenario(scenario))

@@ -192,18 +192,31 @@ class SimulationResult:
         Figures: ``trajectories.png``, ``graphs.png``, ``robustness.png`` and, with
         ``animate``, ``animation.gif``; with a decomposition also ``decomposed.yaml`` (ψ̄).
         Everything is written into a temporary directory first and moved into place only when
-        all of it succeeded, so an error leaves no partial files. Returns the paths written.
+        all of it succeeded, so an error leaves no partial files. ``directory`` must be new,
+        empty, or written by an earlier run (it lists its files in
+        :data:`stldecomp.files.MANIFEST`): the earlier run's files are removed, nothing
+        else is touched, and any other non-empty directory is refused
+        (:func:`stldecomp.files.prepare_run_directory`). Returns the paths written.
         """
         from . import plots
+        from .files import atomic_write_text, commit_run_directory, prepare_run_directory
 
-        out = Path(directory)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent))
+        files = ["trajectory.csv", "metrics.json", "trajectories.png", "graphs.png", "robustness.png"]
+        files += ["decomposed.yaml"] if self.decomposition is not None else []
+        files += ["animation.gif"] if animate else []
+        out = prepare_run_directory(directory, files)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent))
+        except OSError as exc:
+            from .errors import ScenarioError
+
+            raise ScenarioError(f"cannot write: {exc.strerror or exc}", file=os.fspath(directory)) from None
         try:
             names = self.dynamics.state_columns() if self.dynamics is not None else None
-            (tmp / "trajectory.csv").write_text(trajectory_csv(self.trajectory, self.states, names))
-            (tmp / "metrics.json").write_text(json.dumps(_json_safe(self.metrics.to_dict()),
-                                                         indent=2) + "\n")
+            atomic_write_text(tmp / "trajectory.csv", trajectory_csv(self.trajectory, self.states, names))
+            atomic_write_text(tmp / "metrics.json",
+                              json.dumps(_json_safe(self.metrics.to_dict()), indent=2) + "\n")
             if self.decomposition is not None:
                 self.scenario.save(tmp / "decomposed.yaml")
             plots.plot_trajectories(self.original, self.scenario, self.trajectory,
@@ -212,13 +225,7 @@ class SimulationResult:
             plots.plot_robustness(self.trajectory, _tasks_to_plot(self), tmp / "robustness.png")
             if animate:
                 plots.animate(self.original, self.scenario, self.trajectory, tmp / "animation.gif")
-            out.mkdir(parents=True, exist_ok=True)
-            written = []
-            for item in sorted(tmp.iterdir()):
-                target = out / item.name
-                os.replace(item, target)
-                written.append(target)
-            return written
+            return commit_run_directory(out, tmp)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 

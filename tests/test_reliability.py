@@ -1,0 +1,249 @@
+"""Regression tests for hostile and extreme input (issue 13; guarantees in docs/reliability.md).
+
+Every input class of the issue has a test here with its documented outcome: one ``error:``
+line and exit code 2 for invalid input, no traceback, no hang, no output file on failure.
+The complexity of ``check`` and ``verify`` is tested by counting work, never by timing
+(the timing is in ``benchmarks/reliability.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, ScenarioError, Task, cli
+from stldecomp import conflicts as conflicts_module
+from stldecomp import satisfiability as satisfiability_module
+from stldecomp.check import check
+from stldecomp.errors import quote
+from stldecomp.files import MANIFEST, atomic_write_text, read_text
+from stldecomp.scenario import load_scenario
+from stldecomp.schema import MAX_ALIAS_EXPANSION, MAX_DEPTH
+from stldecomp.verification import verify
+
+
+
+def run(capsys, *argv):
+    """``stldecomp argv`` in-process: (exit code, stdout, stderr)."""
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_clean_error(code, err, *needles, exit_code=2):
+    assert code == exit_code
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in err, err
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+BASE = "dim: 2\nagents: {1: [0, 0], 2: [1, 0]}\ncommunication: [[1, 2]]\n"
+
+
+# ------------------------------------------------------------------ bounded work on reading
+def test_an_alias_bomb_is_refused_quickly_with_a_short_message(tmp_path, capsys):
+    levels = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    for k in range(1, 8):  # 10^8 values once expanded
+        levels.append(f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]")
+    for field in ("name: *a7", "agents: {1: *a7}", "tasks: [{edge: *a7}]"):
+        path = write(tmp_path, "bomb.yaml", "x:\n" + "\n".join("  " + line for line in levels)
+                     + "\n" + BASE.replace("agents: {1: [0, 0], 2: [1, 0]}\n", "")
+                     + ("agents: {1: [0, 0]}\n" if "agents" not in field else "") + field + "\n")
+        code, _, err = run(capsys, "check", path)
+        assert_clean_error(code, err, "aliases expand")
+        assert len(err) < 300
+
+
+def test_a_moderate_alias_is_still_read_and_its_message_is_short(tmp_path, capsys):
+    text = ("x: &big [" + ", ".join(["1"] * 1000) + "]\n" + BASE + "name: *big\n")
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
+    assert_clean_error(code, err, "name", "expected a non-empty string")
+    assert len(err) < 250
+
+
+def test_deep_nesting_is_refused_without_recursion_error(tmp_path, capsys):
+    for depth in (MAX_DEPTH + 1, 1000, 100_000):
+        code, _, err = run(capsys, "check", write(tmp_path, "deep.yaml",
+                                                  "name: " + "[" * depth + "]" * depth + "\n"))
+        assert_clean_error(code, err, "nested deeper")
+
+
+def test_aliases_that_nest_deeper_than_the_limit_are_refused(tmp_path, capsys):
+    lines = ["a0: &a0 [[[[[[[[1]]]]]]]]"]
+    for k in range(1, 6):
+        lines.append(f"a{k}: &a{k} [[[[[[[[*a{k - 1}]]]]]]]]")
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", "\n".join(lines) + "\n" + BASE))
+    assert_clean_error(code, err, "deeper than")
+
+
+def test_a_recursive_alias_is_refused(tmp_path, capsys):
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", "x: &a [*a]\n" + BASE))
+    assert_clean_error(code, err, "recursive")
+
+
+def test_the_limits_are_documented_constants():
+    assert MAX_DEPTH >= 8 and MAX_ALIAS_EXPANSION >= 100_000
+
+
+def test_a_fifo_is_refused_without_blocking(tmp_path, capsys):
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    code, _, err = run(capsys, "check", str(fifo))
+    assert_clean_error(code, err, "not a regular file")
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/null", "/dev/urandom"])
+def test_a_device_is_refused(device, capsys):
+    if not os.path.exists(device):
+        pytest.skip(f"{device} does not exist on this system")
+    code, _, err = run(capsys, "check", device)
+    assert_clean_error(code, err, "not a regular file")
+
+
+def test_read_text_refuses_files_beyond_the_limit(tmp_path):
+    path = tmp_path / "big.yaml"
+    path.write_text("x" * 2000)
+    with pytest.raises(ScenarioError, match="larger than the limit"):
+        read_text(path, limit=1000)
+    assert stat.S_ISREG(path.stat().st_mode)
+
+
+def test_a_lone_surrogate_in_a_string_is_refused(tmp_path, capsys):
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", 'name: "\\ud800"\n' + BASE))
+    assert_clean_error(code, err, "surrogate")
+
+
+def test_odd_unicode_in_names_never_crashes_the_output(tmp_path, capsys):
+    text = 'name: "r\\u00f6b\\u2028\\U0001F916 \\x85"\n' + BASE.replace("1: [0, 0]", '"\\u202e": [0, 0]') \
+        .replace("[[1, 2]]", '[["\\u202e", 2]]')
+    code, out, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
+    assert code == 0 and not err
+
+
+def test_a_surrogate_from_the_api_is_refused_when_saving(tmp_path):
+    s = Scenario("\ud800", 1, {1: (0.0,)})
+    with pytest.raises(ScenarioError, match="not valid Unicode"):
+        s.save(tmp_path / "s.yaml")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["1e308", "18446744073709551616", "-1e300", "1e13"])
+def test_numbers_beyond_the_magnitude_limit_are_refused(tmp_path, capsys, value):
+    text = BASE + f"tasks: [{{edge: [1, 2], always: [0, 1], ball: {{center: [{value}, 0], radius: 1}}}}]\n"
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
+    assert_clean_error(code, err, "tasks[0].ball.center[0]", "magnitude")
+
+
+def test_max_distance_1e308_is_a_clear_error(tmp_path, capsys):
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", BASE + "max_distance: 1e308\n"))
+    assert_clean_error(code, err, "max_distance", "magnitude")
+
+
+def test_an_integer_with_thousands_of_digits_is_refused(tmp_path, capsys):
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", BASE + "max_speed: 1" + "0" * 5000 + "\n"))
+    assert_clean_error(code, err, "too many digits")
+    assert len(err) < 200
+
+
+def test_quote_is_bounded_whatever_the_value():
+    assert len(quote(list(range(10**6)))) < 80
+    assert len(quote({"k" * 1000: [[1] * 1000] * 1000})) < 80
+    assert "digits" in quote(10**10000)
+    nested: list = []
+    nested.append(nested)
+    assert quote(nested).endswith("...")
+
+
+def test_long_ids_are_shortened_in_error_places(tmp_path, capsys):
+    text = BASE + f"tasks: [{{id: {'x' * 5000}, edge: [1, 2], always: [0, 1], ball: {{center: [0, 0], radius: -1}}}}]\n"
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
+    assert_clean_error(code, err, "radius")
+    assert len(err) < 300
+
+
+# ------------------------------------------------------------- check and verify near-linear
+def many_tasks(count: int, seed: int = 0) -> Scenario:
+    """``count`` tasks on one communication edge, G and F, balls, boxes and polytopes, in
+    both orientations, whose sets share the point (5, 0) of e_12."""
+    rng = np.random.default_rng(seed)
+    tasks = []
+    for k in range(count):
+        c = rng.uniform(-1, 1, 2) + np.array([5.0, 0.0])
+        a = float(rng.uniform(0, 10))
+        b = a + float(rng.uniform(0, 5))
+        op = Always(a, b) if k % 2 else Eventually(a, b)
+        kind = k % 3
+        pred = (Ball(c, 2.0) if kind == 0 else Box(c, (3.0, 3.0)) if kind == 1 else
+                Polytope([[1, 0], [-1, 0], [0, 1], [0, -1]],
+                         [c[0] + 1.5, -c[0] + 1.5, c[1] + 1.5, -c[1] + 1.5]))
+        edge = (1, 2) if k % 4 else (2, 1)
+        tasks.append(Task(op, pred if k % 4 else pred.flip(), edge=edge, id=f"t{k}"))
+    return Scenario("many", 2, {1: (0, 0), 2: (5, 0)}, ((1, 2),), tuple(tasks))
+
+
+def count_calls(monkeypatch, module, name):
+    calls = [0]
+    original = getattr(module, name)
+
+    def counted(*args, **kwargs):
+        calls[0] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, counted)
+    return calls
+
+
+@pytest.mark.parametrize("count", [60, 240])
+def test_check_examines_no_pair_of_sets_that_share_the_central_point(monkeypatch, count):
+    pairs = count_calls(monkeypatch, conflicts_module, "intersection_depth")
+    points = count_calls(monkeypatch, satisfiability_module, "add_point_in")
+    report = check(many_tasks(count))
+    assert report.ready
+    assert pairs[0] == 0  # all-pairs would be count (count - 1) / 2
+    assert points[0] == count  # one membership constraint per task, not per (instant, task)
+
+
+def test_check_still_finds_a_pair_conflict_among_many_tasks(monkeypatch):
+    s = many_tasks(120)
+    odd = Task(Always(0, 20), Ball((-5.0, 0.0), 0.5), edge=(1, 2), id="odd")
+    s = s.with_tasks((*s.tasks, odd))
+    pairs = count_calls(monkeypatch, conflicts_module, "intersection_depth")
+    report = check(s)
+    assert any("odd" in f.tasks for f in report.conflicts)
+    assert pairs[0] <= 2 * len(s.tasks)  # only the pairs with a set off the central point: linear
+
+
+def test_verify_is_linear_in_kept_tasks(monkeypatch):
+    s = many_tasks(240)
+    pairs = count_calls(monkeypatch, conflicts_module, "intersection_depth")
+    points = count_calls(monkeypatch, satisfiability_module, "add_point_in")
+    assert verify(s, s).ok
+    assert pairs[0] == 0 and points[0] == len(s.tasks)
+
+
+# -------------------------------------------------------------------------------- generate
+def test_generate_refuses_sizes_beyond_memory(tmp_path, capsys):
+    out = tmp_path / "g.yaml"
+    for argv in (["--agents", "100000000"], ["--agents", "10", "--tasks", "1000000000"]):
+        code, _, err = run(capsys, "generate", *argv, "-o", str(out))
+        assert_clean_error(code, err, "GiB")
+    assert not out.exists()
+
+
+def test_check_fits_in_memory_compares_with_the_available_memory():
+    from stldecomp.generate import check_fits_in_memory
+
+    check_fits_in_memory(1000, 2000, available=2**34)
+    with pytest.raises(ValueError, match="GiB"):
+        check_fits_in_memory(1000, 2000, available=2**20)
