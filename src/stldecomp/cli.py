@@ -286,8 +286,13 @@ COMMANDS: tuple[Command, ...] = (
 )
 
 
-def build_parser(commands: Sequence[Command] = COMMANDS) -> argparse.ArgumentParser:
-    """The argument parser with one subparser per command."""
+def build_parser(commands: Sequence[Command] = COMMANDS, only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with one subparser per command.
+
+    With ``only``, just that command's arguments are configured (the others keep their name
+    and help line): configuring ``decompose`` imports the backend registry, and with it the
+    decomposition package, which ``stldecomp check`` does not need at start-up.
+    """
     parser = argparse.ArgumentParser(
         prog="stldecomp",
         description="Communication-constrained STL task decomposition through convex optimization.",
@@ -296,16 +301,20 @@ def build_parser(commands: Sequence[Command] = COMMANDS) -> argparse.ArgumentPar
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for command in commands:
         p = sub.add_parser(command.name, help=command.help, description=command.help)
-        command.configure(p)
+        if only is None or command.name == only:
+            command.configure(p)
         p.set_defaults(_run=command.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    parser = build_parser()
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    names = {command.name for command in COMMANDS}
+    chosen = next((a for a in args_in if not a.startswith("-")), None)
+    parser = build_parser(only=chosen) if chosen in names else build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(args_in)
     except SystemExit as exc:  # --help, --version and usage errors
         return exc.code if isinstance(exc.code, int) else 2
     run = getattr(args, "_run", None)

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .solvers import SolverStatus
 
-__all__ = ["SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "StandardForm", "solve_standard_form"]
+__all__ = ["NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "CscMatrix", "ConicProgram", "ConicSolution", "StandardForm", "solve_standard_form"]
 
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
 SOLVER_TOL: float = 1e-8
@@ -42,6 +42,68 @@ class _Block:
     dims: tuple[int, ...]  # cone dimensions for soc/power, one per cone
     alpha: tuple[float, ...] = ()
     tag: str = ""
+
+
+#: Programs with at most this many nonzeros are put into compressed-column form by numpy
+#: alone (:class:`CscMatrix`), larger ones by scipy.sparse: importing scipy.sparse costs
+#: 0.1-0.3 s, more than a small program's whole solve (``stldecomp check`` on the paper
+#: example), while its conversion is O(nnz) and 4x faster than numpy's sort beyond ~1e5.
+NUMPY_CSC_MAX_NNZ: int = 50_000
+
+
+@dataclass(frozen=True)
+class CscMatrix:
+    """A sparse matrix in compressed-column form, as Clarabel reads it (no scipy needed).
+
+    Duplicates summed and row indices sorted per column, like ``scipy.sparse.csc_matrix``
+    after ``sum_duplicates`` (Clarabel checks ``has_canonical_format``).
+    """
+
+    shape: tuple[int, int]
+    indptr: NDArray[np.int64]
+    indices: NDArray[np.int64]
+    data: NDArray[np.float64]
+    has_canonical_format: bool = True
+    has_sorted_indices: bool = True
+
+    @property
+    def nnz(self) -> int:
+        return int(self.data.size)
+
+    @staticmethod
+    def from_coo(rows: NDArray[np.int64], cols: NDArray[np.int64], vals: NDArray[np.float64],
+                 shape: tuple[int, int]) -> CscMatrix:
+        """The matrix with entries vals at (rows, cols), duplicates added."""
+        m, n = shape
+        key = cols.astype(np.int64) * max(m, 1) + rows
+        order = np.argsort(key, kind="stable")
+        key, vals = key[order], vals[order]
+        if key.size:
+            first = np.empty(key.size, dtype=bool)
+            first[0] = True
+            np.not_equal(key[1:], key[:-1], out=first[1:])
+            starts = np.flatnonzero(first)
+            vals, key = np.add.reduceat(vals, starts), key[starts]
+        col = key // max(m, 1)
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(col, minlength=n), out=indptr[1:])
+        return CscMatrix((m, n), indptr, (key - col * max(m, 1)).astype(np.int64), vals)
+
+    def toarray(self) -> NDArray[np.float64]:
+        out = np.zeros(self.shape)
+        cols = np.repeat(np.arange(self.shape[1]), np.diff(self.indptr))
+        out[self.indices, cols] = self.data
+        return out
+
+
+def _csc(rows: NDArray[np.int64], cols: NDArray[np.int64], vals: NDArray[np.float64],
+         shape: tuple[int, int]) -> Any:
+    """(rows, cols, vals) in compressed-column form; numpy below NUMPY_CSC_MAX_NNZ, else scipy."""
+    if vals.size <= NUMPY_CSC_MAX_NNZ:
+        return CscMatrix.from_coo(rows, cols, vals, shape)
+    import scipy.sparse as sp
+
+    return sp.csc_matrix((vals, (rows, cols)), shape=shape)
 
 
 @dataclass(frozen=True)
@@ -87,7 +149,7 @@ class StandardForm:
     """
 
     q: NDArray[np.float64]
-    A: Any  # scipy.sparse.csc_matrix (m, n)
+    A: Any  # (m, n) compressed columns: scipy.sparse.csc_matrix or CscMatrix (small programs)
     b: NDArray[np.float64]
     cones: tuple[Cone, ...]
     blocks: tuple[tuple[int, int, str], ...] = field(repr=False, default=())
@@ -189,8 +251,6 @@ class ConicProgram:
     def standard_form(self) -> StandardForm:
         """The program in Clarabel's standard form: blocks ordered zero, nonneg, soc, power
         (stable within a kind), adjacent linear blocks of one kind merged into one cone."""
-        import scipy.sparse as sp
-
         order = {"zero": 0, "nonneg": 1, "soc": 2, "power": 3}
         blocks = sorted(self._blocks, key=lambda blk: order[blk.cone])  # stable within a kind
         row_parts, col_parts, val_parts, b_parts = [], [], [], []
@@ -214,12 +274,10 @@ class ConicProgram:
                     cones.append(Cone(blk.cone, m))
             else:
                 cones.extend(Cone(blk.cone, d, blk.alpha) for d in blk.dims)
-        A = sp.csc_matrix(
-            (np.concatenate(val_parts) if val_parts else np.zeros(0),
-             (np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
-              np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64))),
-            shape=(offset, self.n),
-        )
+        A = _csc(np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
+                 np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64),
+                 np.concatenate(val_parts) if val_parts else np.zeros(0),
+                 (offset, self.n))
         b = np.concatenate(b_parts) if b_parts else np.zeros(0)
         q = np.zeros(self.n)
         for cols, vals in self._q:
@@ -242,11 +300,10 @@ def solve_standard_form(
 ) -> ConicSolution:
     """Run Clarabel on a standard form (the only place this package calls Clarabel)."""
     import clarabel
-    import scipy.sparse as sp
 
     cones = [_clarabel_cone(clarabel, cone) for cone in form.cones]
     n = form.num_vars
-    P = sp.csc_matrix((n, n))
+    P = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.max_iter = max_iter

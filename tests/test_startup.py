@@ -1,0 +1,74 @@
+"""Start-up stays light (issue 15): the command line and ``check`` load no solver or plot stack
+until a command needs it, and small conic programs reach Clarabel without scipy.sparse.
+
+Only which modules are imported is checked, never a time (timings are in benchmarks/).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stldecomp.conic import NUMPY_CSC_MAX_NNZ, ConicProgram, CscMatrix
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "examples" / "paper_8_agents.yaml"
+HEAVY = ("clarabel", "cvxpy", "matplotlib", "casadi", "scipy", "networkx", "pydantic")
+
+
+def _imported_after(code: str) -> set[str]:
+    """Top-level packages in sys.modules after running ``code`` in a fresh interpreter."""
+    probe = code + "\nimport json, sys\nprint(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+    env_path = str(ROOT / "src")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": env_path, "PATH": ""}, cwd=ROOT)
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.parametrize("module", ["stldecomp", "stldecomp.cli", "stldecomp.check"])
+def test_importing_the_cli_or_check_loads_no_solver_plot_or_schema_stack(module) -> None:
+    assert not _imported_after(f"import {module}") & set(HEAVY)
+
+
+def test_stldecomp_check_on_the_paper_example_loads_no_scipy_cvxpy_or_matplotlib() -> None:
+    code = ("import sys\nfrom stldecomp import cli\n"
+            f"sys.argv = ['stldecomp', 'check', {str(PAPER)!r}]\n"
+            "try:\n    cli.main()\nexcept SystemExit:\n    pass")
+    loaded = _imported_after(code)
+    assert "clarabel" in loaded  # the exact end-point test did solve its conic program
+    assert not loaded & {"scipy", "cvxpy", "matplotlib", "casadi"}
+
+
+def test_compressed_columns_from_numpy_equal_scipy_with_duplicates_added() -> None:
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(7)
+    rows, cols = rng.integers(0, 40, 500), rng.integers(0, 30, 500)  # many duplicates
+    vals = rng.normal(size=500)
+    ours = CscMatrix.from_coo(rows, cols, vals, (40, 30))
+    ref = sp.csc_matrix((vals, (rows, cols)), shape=(40, 30))
+    ref.sum_duplicates()
+    np.testing.assert_array_equal(ours.indptr, ref.indptr)
+    np.testing.assert_array_equal(ours.indices, ref.indices)
+    np.testing.assert_allclose(ours.data, ref.data, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(ours.toarray(), ref.toarray())
+    empty = CscMatrix.from_coo(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), (3, 2))
+    assert empty.nnz == 0 and empty.indptr.tolist() == [0, 0, 0]
+
+
+def test_a_small_program_is_solved_through_the_numpy_form() -> None:
+    # max x + y  s.t.  ||(x, y)|| <= 1 : optimum sqrt(2) at x = y = 1/sqrt(2)
+    prog = ConicProgram()
+    x = prog.variables(2)
+    prog.add_soc([1, 2], x, [-1.0, -1.0], [1.0, 0.0, 0.0], 3)
+    prog.minimise(x, [-1.0, -1.0])
+    form = prog.standard_form()
+    assert isinstance(form.A, CscMatrix) and form.A.nnz <= NUMPY_CSC_MAX_NNZ
+    sol = prog.solve()
+    assert sol.solved
+    np.testing.assert_allclose(sol.x, [2 ** -0.5, 2 ** -0.5], atol=1e-7)
