@@ -329,8 +329,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(run(args))
     except StldecompError as exc:
-        message = " ".join(str(exc).split())  # always one line
+        # One line, then a formula error's source line with a caret under the column.
+        detail = getattr(exc, "detail", "")
+        message = " ".join(str(exc).removesuffix(f"\n{detail}").split())
         print(f"error: {message}", file=sys.stderr)
+        if detail:
+            print(detail, file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -49,6 +49,7 @@ from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module, not the reverse
     from .scenario import Scenario
+    from .stl import Formula
 
 __all__ = [
     "dump_scenario",
@@ -205,6 +206,7 @@ class TaskSpec(_Spec):
     ball: BallSpec | None = None
     box: BoxSpec | None = None
     halfspaces: HalfspacesSpec | None = None
+    spec: Text | None = None
 
 
 class EventSpec(_Spec):
@@ -496,9 +498,12 @@ _Dumper.add_representer(str, _represent_str)
 
 
 # --------------------------------------------------------------------------- reading
-def load_scenario_file(path: str | Path) -> dict[str, Any]:
+def load_scenario_file(path: str | Path,
+                       monitored: dict[int, tuple[str, Formula]] | None = None) -> dict[str, Any]:
     """Read and validate the scenario file at ``path``: the keyword arguments of
     :class:`~stldecomp.scenario.Scenario` (which :func:`stldecomp.load_scenario` builds).
+
+    ``monitored``: see :func:`parse_scenario`.
 
     Raises
     ------
@@ -519,15 +524,18 @@ def load_scenario_file(path: str | Path) -> dict[str, Any]:
         raise ScenarioError(f"invalid YAML: {problem}", where, file) from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"invalid YAML: {exc}", file=file) from None
-    return parse_scenario(data, file=file, default_name=Path(path).stem)
+    return parse_scenario(data, file=file, default_name=Path(path).stem, monitored=monitored)
 
 
-def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario") -> dict[str, Any]:
+def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario",
+                   monitored: dict[int, tuple[str, Formula]] | None = None) -> dict[str, Any]:
     """Validate plain data (as read from YAML or JSON): the keyword arguments of
     :class:`~stldecomp.scenario.Scenario`, checked as far as the schema goes (the scenario
     checks agents, edges and paths itself).
 
     ``file`` is only used in error messages; ``default_name`` names a scenario without ``name``.
+    A ``spec:`` task outside the fragment of eq. 3 is an error unless ``monitored`` is given:
+    then it goes there (position in ``tasks`` -> (id, formula)) instead of into the tasks.
     """
     try:
         if not isinstance(data, Mapping):
@@ -552,7 +560,7 @@ def parse_scenario(data: Any, file: str | None = None, default_name: str = "scen
             spec = ScenarioSpec.model_validate(top)
         except ValidationError as exc:
             raise _first_error(exc, data) from None
-        return _build(spec, default_name, comm_spec)
+        return _build(spec, default_name, comm_spec, monitored)
     except ScenarioError as exc:
         raise (exc.in_file(file) if file else exc) from None
 
@@ -651,7 +659,8 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
     return Communication(edges=edges, range=spec.range, events=tuple(events))
 
 
-def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None) -> dict[str, Any]:
+def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None,
+           monitored: dict[int, tuple[str, Formula]] | None = None) -> dict[str, Any]:
     for key in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
         value = getattr(spec, key)
         if value is not None and value <= 0:
@@ -664,7 +673,20 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
                 f"expected a pair [i, j] of agent ids, got {quote(list(edge))}", f"communication[{k}]"
             )
     prebuilt = _prebuilt_polytopes(spec.tasks)
-    tasks = tuple(_build_task(t, k, spec.dim, prebuilt.get(k)) for k, t in enumerate(spec.tasks))
+    tasks: list[Task] = []
+    for k, task_spec in enumerate(spec.tasks):
+        built = _build_task(task_spec, k, spec.dim, prebuilt.get(k), monitored is not None)
+        if isinstance(built, Task):
+            tasks.append(built)
+            continue
+        assert monitored is not None
+        from .stl import formula_agents
+
+        where = f"tasks[{k}] (id {task_spec.id})" if task_spec.id else f"tasks[{k}]"
+        for agent in formula_agents(built):
+            if agent not in spec.agents:
+                raise ScenarioError(f"unknown agent {agent!r}", f"{where}.spec")
+        monitored[k] = (task_spec.id or f"tasks[{k}]", built)
     network = _build_communication(comm) if comm is not None else None
     positions, velocities, headings, models = {}, {}, {}, {}
     for agent, entry in spec.agents.items():
@@ -689,7 +711,7 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
         safety_radius=spec.safety_radius,
         sensing_radius=spec.sensing_radius,
         communication=network if network is not None else tuple((e[0], e[1]) for e in spec.communication),
-        tasks=tasks,
+        tasks=tuple(tasks),
         max_distance=spec.max_distance,
         max_speed=spec.max_speed,
         decomposition=spec.decomposition,
@@ -715,8 +737,48 @@ def _prebuilt_polytopes(specs: list[TaskSpec]) -> dict[int, Polytope]:
     return {k: poly for (k, _), poly in zip(given, built, strict=True)}
 
 
-def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | None = None) -> Task:
+#: The keys a ``spec:`` task may have besides ``spec`` (the formula gives the rest).
+SPEC_KEYS: tuple[str, ...] = ("id", "parent", "path", "at")
+
+
+def _build_spec_task(spec: TaskSpec, where: str, dim: int, monitor: bool) -> Task | Formula:
+    """A ``spec:`` task: the formula, as a Task when it is in the fragment of eq. 3."""
+    from .stl import FragmentError, as_task
+    from .stl_text import FormulaSyntaxError, parse
+
+    extra = [k for k in TaskSpec.model_fields if k not in SPEC_KEYS and k != "spec"
+             and getattr(spec, k) is not None]
+    if extra:
+        raise ScenarioError(
+            f"a task written as 'spec' takes its agents, operator and predicate from the "
+            f"formula; leave out {', '.join(repr(k) for k in extra)}", where)
+    assert spec.spec is not None
+    try:
+        formula = parse(spec.spec, dim)
+    except FormulaSyntaxError as exc:
+        raise exc.at(f"{where}.spec") from None
+    try:
+        task = as_task(formula, spec.id or "", spec.at)
+    except FragmentError as exc:
+        if monitor and spec.at is None and spec.path is None and spec.parent is None:
+            return formula
+        raise ScenarioError(
+            f"outside the decomposable fragment (eq. 3, Def. 1): {exc}; a task like this can "
+            "be monitored (stldecomp monitor) but not decomposed or controlled", f"{where}.spec"
+        ) from None
+    except ValueError as exc:
+        raise ScenarioError(str(exc), f"{where}.at") from None
+    if spec.path is not None and task.edge is None:
+        raise ScenarioError("only collaborative tasks (on e[i,j]) have a path", f"{where}.path")
+    return Task(task.operator, task.predicate, agent=task.agent, edge=task.edge, id=task.id,
+                parent=spec.parent, path=tuple(spec.path) if spec.path is not None else None)
+
+
+def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | None = None,
+                monitor: bool = False) -> Task | Formula:
     where = f"tasks[{position}] (id {_short(spec.id)})" if spec.id else f"tasks[{position}]"
+    if spec.spec is not None:
+        return _build_spec_task(spec, where, dim, monitor)
 
     if (spec.agent is None) == (spec.edge is None):
         got = "both" if spec.agent is not None else "neither"
@@ -759,7 +821,8 @@ def _build_operator(spec: TaskSpec, where: str) -> TemporalOperator:
     if len(given) != 1:
         got = "both" if given else "neither"
         raise ScenarioError(
-            f"expected exactly one of 'always: [a, b]' and 'eventually: [a, b]', got {got}", where
+            f"expected exactly one of 'always: [a, b]' and 'eventually: [a, b]' (or a 'spec' "
+            f"formula), got {got}", where
         )
     key = given[0]
     interval = getattr(spec, key)

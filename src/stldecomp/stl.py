@@ -18,12 +18,15 @@ Sec. II-A of the paper:
 Time semantics
 --------------
 The semantics is discrete-time: every max and min above runs over the *samples* t_k that lie in
-the closed window, [t+a-TIME_TOL, t+b+TIME_TOL] (:data:`TIME_TOL` absorbs float noise in the end
-points, so a window [0.3, 0.6] on the grid 0.1*k holds the samples 0.3 and 0.6). Two rules make
-every window non-empty:
+the closed window, [t+a-tol, t+b+tol], where the time tolerance tol (:func:`time_tolerance`:
+:data:`TIME_TOL`, or :data:`TIME_RTOL` times the magnitude of the times when that is larger)
+absorbs float noise in the end points, so a window [0.3, 0.6] on the grid 0.1*k holds the
+samples 0.3 and 0.6, and so does the same window at Unix times. Two rules make every window
+non-empty:
 
 * a window that contains no sample (a punctual F_[t̄,t̄] between two samples, a short window in
-  a gap of the grid) uses the one sample nearest to it; on a tie, the earlier sample;
+  a gap of the grid) uses the one sample nearest to it; on a tie (distances equal within tol),
+  the earlier sample;
 * a window running past the end of the trajectory uses the samples that exist, and a window
   lying wholly after the last sample uses the last sample: the signal is held at its final
   value (a window before the first sample likewise uses the first sample).
@@ -72,7 +75,9 @@ from .predicates import Predicate
 from .tasks import AgentId, Always, Task, check_interval
 
 __all__ = [
+    "TIME_RTOL",
     "TIME_TOL",
+    "FragmentError",
     "And",
     "Atom",
     "F",
@@ -83,14 +88,38 @@ __all__ = [
     "Trajectory",
     "TrueFormula",
     "U",
+    "as_task",
     "conjunction",
+    "parse",
     "task_formula",
     "task_robustness",
+    "time_tolerance",
 ]
 
-#: Absolute tolerance on times: a sample within TIME_TOL of a window end point is in the window,
-#: and :meth:`Formula.robustness` at a time within TIME_TOL of a sample evaluates at that sample.
+#: Absolute floor of the time tolerance: a sample within the tolerance of a window end point is
+#: in the window, and :meth:`Formula.robustness` at a time within it of a sample evaluates at
+#: that sample (see :func:`time_tolerance`).
 TIME_TOL: float = 1e-9
+
+#: Relative part of the time tolerance: float noise in t + a grows with the magnitude of the
+#: times (one unit in the last place of 1.7e9, a Unix time, is 2.4e-7 > TIME_TOL); 64 units of
+#: roundoff of the largest time involved.
+TIME_RTOL: float = 64 * float(np.finfo(float).eps)
+
+
+def time_tolerance(times: ArrayLike, *values: float) -> float:
+    """The time tolerance for the sample times ``times`` and window offsets ``values``.
+
+    max(TIME_TOL, TIME_RTOL * m) with m the largest magnitude among the first and last
+    sample and the values: the absolute TIME_TOL for times of order 1, and a few units of
+    roundoff for large times (at t = 1e8 it is 1.4e-6, far below any sampling step).
+
+    >>> time_tolerance([0.0, 1.0]), time_tolerance([1e8, 1e8 + 1.0]) > 1e-9
+    (1e-09, True)
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    magnitude = max(abs(float(t[0])), abs(float(t[-1])), *(abs(float(v)) for v in values))
+    return max(TIME_TOL, TIME_RTOL * magnitude)
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
@@ -239,16 +268,19 @@ def _windows(times: Array, s: Array, a: float, b: float) -> tuple[Index, Index]:
 
     Applies the rules of the module docstring: a window without samples takes the nearest one
     (the earlier on a tie), which also covers windows before the first or after the last sample.
+    Ends and ties are compared with :func:`time_tolerance`.
     """
     start, end = s + a, s + b
-    lo = np.searchsorted(times, start - TIME_TOL, side="left")
-    hi = np.searchsorted(times, end + TIME_TOL, side="right") - 1
+    tol = time_tolerance(times, float(np.max(np.abs(s))) + b)
+    lo = np.searchsorted(times, start - tol, side="left")
+    hi = np.searchsorted(times, end + tol, side="right") - 1
     empty = lo > hi
     if np.any(empty):
         last = times.size - 1
         before = np.clip(hi[empty], 0, last)  # the sample before the window (or the first)
         after = np.clip(lo[empty], 0, last)  # the sample after the window (or the last)
-        take_before = (start[empty] - times[before]) <= (times[after] - end[empty])
+        # Halfway between two samples the distances differ by float noise only: a tie.
+        take_before = (start[empty] - times[before]) <= (times[after] - end[empty]) + tol
         nearest = np.where(take_before, before, after)
         lo, hi = lo.copy(), hi.copy()
         lo[empty] = nearest
@@ -259,7 +291,7 @@ def _windows(times: Array, s: Array, a: float, b: float) -> tuple[Index, Index]:
 def _nearest_sample(times: Array, t: float) -> int:
     lo, _ = _windows(times, np.array([t]), 0.0, 0.0)
     k = int(lo[0])
-    # A point window may hold several samples closer together than TIME_TOL: take the nearest.
+    # A point window may hold several samples closer together than the tolerance: the nearest.
     if k + 1 < times.size and abs(times[k + 1] - t) < abs(times[k] - t):
         k += 1
     return k
@@ -329,14 +361,14 @@ class Formula(ABC):
     def robustness(self, traj: Trajectory, t: float = 0.0) -> float:
         """ρ^φ(x, t); ρ^φ(x, 0) > 0 implies that ``traj`` satisfies φ.
 
-        A time within :data:`TIME_TOL` of a sample is taken to be that sample, so the value
-        equals the entry of :meth:`robustness_trace` there.
+        A time within :func:`time_tolerance` of a sample is taken to be that sample, so the
+        value equals the entry of :meth:`robustness_trace` there.
         """
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"time must be finite, got {t}")
         k = _nearest_sample(traj.times, t)
-        if abs(traj.times[k] - t) <= TIME_TOL:
+        if abs(traj.times[k] - t) <= time_tolerance(traj.times, t):
             t = float(traj.times[k])
         return float(self._at(traj, t))
 
@@ -596,7 +628,8 @@ class U(_Temporal):
         lo, hi = _windows(times, s, self.a, self.b)
         # First sample of [t, t1]; a window moved back to its nearest sample may end before t,
         # and then [t, t1] is that sample alone.
-        first = np.minimum(np.searchsorted(times, s - TIME_TOL, side="left"), lo)
+        tol = time_tolerance(times, float(np.max(np.abs(s))))
+        first = np.minimum(np.searchsorted(times, s - tol, side="left"), lo)
         base, top = int(first.min()), int(hi.max())
         left = self.left._trace(traj, base, top + 1)
         right_base = int(lo.min())
@@ -658,3 +691,99 @@ def task_robustness(task: Task, traj: Trajectory, t: float = 0.0) -> float:
     Equals ``task_formula(task).robustness(traj, t)``.
     """
     return task_formula(task).robustness(traj, t)
+
+
+class FragmentError(ValueError):
+    """A formula outside the fragment of eq. 3 (Def. 1) that a :class:`Task` can hold.
+
+    ``part`` is the sub-formula that is outside, ``reason`` says why; such a formula can be
+    monitored (its robustness is defined) but not decomposed.
+    """
+
+    def __init__(self, part: Formula, reason: str) -> None:
+        self.part = part
+        self.reason = reason
+        super().__init__(f"{_text_of(part)} is {reason}; a task of the fragment is G[a,b] or "
+                         "F[a,b] over one predicate on x[i] or e[i,j]")
+
+
+def _text_of(phi: Formula) -> str:
+    from .stl_text import to_text
+
+    try:
+        return to_text(phi)
+    except ValueError:
+        return str(phi)
+
+
+def as_task(formula: Formula, id: str = "", at: float | None = None) -> Task:
+    """The task of eq. 3 that ``formula`` is: G_[a,b] μ or F_[a,b] μ over one atom.
+
+    The inverse of :func:`task_formula`; ``at`` is the t̄ of an Eventually task (eq. 10a).
+
+    Raises
+    ------
+    FragmentError
+        Naming the part of ``formula`` outside the fragment: a Boolean operator or U at the
+        top, a nested temporal operator or a negated predicate under G/F, a predicate
+        without a temporal operator.
+
+    >>> from stldecomp.stl import parse
+    >>> as_task(parse("F[2,4] e[1,2] in ball([1], 0.5)"), at=3).describe()
+    'F[2,4] at 3 ball on e(1,2)'
+    >>> as_task(parse("G[0,5] !x[1] in ball([0], 1)"))
+    Traceback (most recent call last):
+    ...
+    stldecomp.stl.FragmentError: !x[1] in ball([0], 1) is a negated predicate, whose set is not convex (Assumption 2); a task of the fragment is G[a,b] or F[a,b] over one predicate on x[i] or e[i,j]
+    """
+    from .tasks import Eventually
+
+    if not isinstance(formula, (G, F)):
+        raise FragmentError(formula, _outside(formula, top=True))
+    child = formula.child
+    if not isinstance(child, Atom):
+        raise FragmentError(child, _outside(child, top=False))
+    if isinstance(formula, G):
+        if at is not None:
+            raise ValueError("'at' is only for eventually (F) tasks")
+        operator: Always | Eventually = Always(formula.a, formula.b)
+    else:
+        operator = Eventually(formula.a, formula.b, at)
+    agents = child.agents
+    if len(agents) == 1:
+        return Task(operator, child.predicate, agent=agents[0], id=id)
+    return Task(operator, child.predicate, edge=(agents[0], agents[1]), id=id)
+
+
+def _outside(phi: Formula, top: bool) -> str:
+    if isinstance(phi, Atom):
+        return "a predicate without G[a,b] or F[a,b] around it"
+    if isinstance(phi, Not):
+        if isinstance(phi.child, Atom):
+            return "a negated predicate, whose set is not convex (Assumption 2)"
+        return "a negation"
+    if isinstance(phi, And):
+        return "a conjunction (write each conjunct as its own task)"
+    if isinstance(phi, Or):
+        return "a disjunction"
+    if isinstance(phi, U):
+        return "an until"
+    if isinstance(phi, TrueFormula):
+        return "the constant true"
+    if not top:
+        return "a temporal operator inside G or F"
+    return "not a task"  # pragma: no cover - every node kind is named above
+
+
+def parse(text: str, dim: int | None = None) -> Formula:
+    """The formula written in ``text`` in the syntax of ``docs/stl_text.md``.
+
+    Same as :func:`stldecomp.stl_text.parse`; ``dim`` is the state dimension when no vector
+    in the formula gives it.
+
+    >>> str(parse("G[10,15] norm(e[5,8] - [-15, 15]) <= 3"))
+    'G[10,15]ball(e_5,8)'
+    """
+    from .stl_text import parse as parse_text
+
+    return parse_text(text, dim)
