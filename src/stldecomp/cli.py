@@ -240,6 +240,51 @@ def _run_bench(args: argparse.Namespace) -> int:
     return subprocess.run(command, cwd=root, check=False).returncode
 
 
+# -------------------------------------------------------------------------- export
+def _configure_export(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="DEC.yaml",
+                        help="a (decomposed) scenario file; its tasks are exported")
+    parser.add_argument("--format", choices=("rtamt", "text"), default="rtamt",
+                        help="rtamt specifications (default) or stldecomp's STL text")
+    parser.add_argument("-o", "--out", metavar="DIR", required=True,
+                        help="directory for one file per agent and index.json")
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    from .export import export, write_export
+    from .schema import load_monitored_file
+
+    scenario, formulas = load_monitored_file(args.scenario)
+    bundle = export(formulas, scenario.agent_ids, scenario.dim, args.format, scenario.name)
+    written = write_export(bundle, args.out)
+    agents = len(written) - 1
+    print(f"wrote {args.out}: {agents} agent file{'s' * (agents != 1)} ({args.format}) "
+          f"for {len(formulas)} tasks, and index.json")
+    return 0
+
+
+# ------------------------------------------------------------------------- monitor
+def _configure_monitor(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", metavar="SPEC_OR_SCENARIO",
+                        help="an STL formula (quoted), a text file of formulas, or a scenario file")
+    parser.add_argument("trajectory", metavar="TRAJ.csv",
+                        help="a trajectory.csv as stldecomp simulate writes it")
+    parser.add_argument("--json", action="store_true",
+                        help='print {"rho": ..., "tasks": {id: value}} as JSON')
+    parser.add_argument("--series", action="store_true",
+                        help="also the robustness of every task at every sample")
+
+
+def _run_monitor(args: argparse.Namespace) -> int:
+    from .monitor import load_formulas, monitor
+    from .simulation import read_trajectory_csv
+
+    trajectory = read_trajectory_csv(args.trajectory)
+    report = monitor(load_formulas(args.spec, trajectory.dim), trajectory, series=args.series)
+    print(json.dumps(report.to_dict(), indent=2) if args.json else report.format())
+    return report.exit_code
+
+
 #: The subcommands, in the order ``--help`` lists them.
 COMMANDS: tuple[Command, ...] = (
     Command(
@@ -269,6 +314,20 @@ COMMANDS: tuple[Command, ...] = (
         "metrics and figures (exit 0 if ψ is satisfied, 1 if not, 2 invalid)",
         _configure_simulate,
         _run_simulate,
+    ),
+    Command(
+        "export",
+        "write per agent the monitor of the tasks it takes part in, as rtamt specifications "
+        "or STL text, with index.json (exit 0 written, 2 invalid)",
+        _configure_export,
+        _run_export,
+    ),
+    Command(
+        "monitor",
+        "robustness of STL formulas (text or a scenario's tasks) on a trajectory.csv; last "
+        "line rho = <value> (exit 0 if rho > 0, 1 if not, 2 invalid)",
+        _configure_monitor,
+        _run_monitor,
     ),
     Command(
         "generate",

@@ -47,7 +47,14 @@ from .tasks import Task
 if TYPE_CHECKING:
     from .decomposition import Decomposition
 
-__all__ = ["DEFAULT_DT", "SimulationMetrics", "SimulationResult", "simulate", "trajectory_csv"]
+__all__ = [
+    "DEFAULT_DT",
+    "SimulationMetrics",
+    "SimulationResult",
+    "read_trajectory_csv",
+    "simulate",
+    "trajectory_csv",
+]
 
 #: Default integration step [s]: 20 QP steps per second, small against the tasks' intervals
 #: (seconds) and with κ·dt = 0.25 for the default barrier gain κ = 5.
@@ -161,6 +168,67 @@ def trajectory_csv(trajectory: Trajectory, states: NDArray[np.float64] | None = 
     lines = [",".join(header)]
     lines.extend(",".join(repr(float(v)) for v in row) for row in data)
     return "\n".join(lines) + "\n"
+
+
+def read_trajectory_csv(path: str | os.PathLike[str]) -> Trajectory:
+    """The trajectory in a file written by :func:`trajectory_csv` (``stldecomp simulate``).
+
+    Columns ``t`` then ``<agent>:<k>`` for every agent and coordinate k = 0 .. n-1; an agent
+    name made of digits is the integer agent id (as in scenario files).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, and the line or column at fault.
+    """
+    from .errors import ScenarioError
+
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("no such file", file=file) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read: {getattr(exc, 'strerror', None) or exc}",
+                            file=file) from None
+    lines = [line for line in text.splitlines() if line.strip()]
+    if not lines:
+        raise ScenarioError("empty file, expected a trajectory.csv header", file=file)
+    header = [h.strip() for h in lines[0].split(",")]
+    if header[0] != "t" or len(header) < 2:
+        raise ScenarioError("expected a header 't,<agent>:<k>,...' (stldecomp simulate's "
+                            "trajectory.csv)", "line 1", file)
+    columns: dict[Any, list[int]] = {}
+    for col, name in enumerate(header[1:], start=1):
+        agent, sep, k = name.rpartition(":")
+        if not sep or not agent or not k.isdigit():
+            raise ScenarioError(f"column {col + 1} is {name!r}, expected '<agent>:<k>'",
+                                "line 1", file)
+        key: Any = int(agent) if agent.lstrip("-").isdigit() else agent
+        if int(k) != len(columns.setdefault(key, [])):
+            raise ScenarioError(f"column {name!r}: coordinates of agent {agent} must come "
+                                f"in order 0, 1, ...", "line 1", file)
+        columns[key].append(col)
+    dims = {len(c) for c in columns.values()}
+    if len(dims) != 1:
+        raise ScenarioError("every agent needs the same number of coordinates", "line 1", file)
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise ScenarioError(f"expected {len(header)} values, got {len(cells)}",
+                                f"line {number}", file)
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            raise ScenarioError("expected numbers", f"line {number}", file) from None
+    if not rows:
+        raise ScenarioError("no samples after the header", file=file)
+    data = np.asarray(rows)
+    try:
+        return Trajectory.from_mapping(data[:, 0], {a: data[:, c] for a, c in columns.items()})
+    except ValueError as exc:
+        raise ScenarioError(str(exc), file=file) from None
 
 
 @dataclass(frozen=True, eq=False)

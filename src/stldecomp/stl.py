@@ -90,6 +90,7 @@ __all__ = [
     "U",
     "as_task",
     "conjunction",
+    "formula_agents",
     "parse",
     "task_formula",
     "task_robustness",
@@ -691,6 +692,27 @@ def task_robustness(task: Task, traj: Trajectory, t: float = 0.0) -> float:
     Equals ``task_formula(task).robustness(traj, t)``.
     """
     return task_formula(task).robustness(traj, t)
+
+
+def formula_agents(formula: Formula) -> tuple[AgentId, ...]:
+    """The agents the atoms of ``formula`` depend on, in the order they first appear.
+
+    >>> formula_agents(parse("G[0,1] (e[3,1] in ball([0], 1) & x[2][0] <= 0)"))
+    (3, 1, 2)
+    """
+    found: dict[AgentId, None] = {}
+    stack = [formula]
+    while stack:
+        phi = stack.pop()
+        if isinstance(phi, Atom):
+            found.update(dict.fromkeys(phi.agents))
+        elif isinstance(phi, (Not, _Bounded)):
+            stack.append(phi.child)
+        elif isinstance(phi, U):
+            stack.extend((phi.right, phi.left))
+        elif isinstance(phi, _NAry):
+            stack.extend(reversed(phi.children))
+    return tuple(found)
 
 
 class FragmentError(ValueError):
