@@ -10,7 +10,8 @@ tasks whose atoms depend on x_i, in one of two formats:
   ``trajectory.csv``); e_ij = x_j - x_i is written out per coordinate. A ball's h is
   ``r - sqrt(pow(z_0 - c_0, 2) + ...)``, a box's the conjunction of ``ν_k/2 - abs(z_k - p_k)``
   (eq. 9a), a polytope's the conjunction of its rows ``b_r - a_r z``; the paper's closed until
-  φ1 U φ2 is rtamt's ``φ1 until (φ1 and φ2)`` (rtamt's until is half-open). Interval bounds
+  φ1 U φ2 is rtamt's ``φ1 until (φ1 and φ2)`` (rtamt's until is half-open). Every sum is
+  parenthesised step by step, as rtamt 0.4 reads ``x - 1 + 1`` as ``x - (1 + 1)``. Interval bounds
   are in the trajectory's time unit: a discrete-time rtamt monitor needs them to be multiples
   of its sampling period (``spec.set_sampling_period(dt, 's')``).
 * ``text``: ``id = formula`` lines in the syntax of :mod:`stldecomp.stl_text`, which
@@ -23,7 +24,7 @@ Examples
 --------
 >>> from stldecomp.stl import parse
 >>> rtamt_formula(parse("G[10,15] e[5,8] in ball([-15, 15], 3)"))
-'always[10:15]((3 - sqrt(pow((x8_0 - x5_0) + 15, 2) + pow((x8_1 - x5_1) - 15, 2))) >= 0)'
+'always[10:15]((3 - sqrt((pow((x8_0 - x5_0) + 15, 2) + pow((x8_1 - x5_1) - 15, 2)))) >= 0)'
 """
 
 from __future__ import annotations
@@ -118,7 +119,10 @@ def _minus(z: str, c: float) -> str:
 
 
 def _ball_rt(p: Any, z: list[str]) -> str:
-    squares = " + ".join(f"pow({_minus(zk, ck)}, 2)" for zk, ck in zip(z, p.center))
+    squares = ""
+    for zk, ck in zip(z, p.center):  # nested sums: see _polytope_rt
+        square = f"pow({_minus(zk, ck)}, 2)"
+        squares = f"({squares} + {square})" if squares else square
     return f"({_num(p.radius)} - sqrt({squares})) >= 0"
 
 
@@ -131,14 +135,14 @@ def _box_rt(p: Any, z: list[str]) -> str:
 def _polytope_rt(p: Any, z: list[str]) -> str:
     rows = []
     for a, b in zip(p.A, p.b):
-        terms = [(coef, zk) for coef, zk in zip(a, z) if coef != 0.0]
-        text = ""
-        for coef, zk in terms:
-            sign = "-" if coef < 0 else "+"
-            mag = abs(coef)
-            term = zk if mag == 1.0 else f"{_num(mag)} * {zk}"
-            text = (f"-{term}" if sign == "-" else term) if not text else f"{text} {sign} {term}"
-        rows.append(f"({_num(b)} - ({text})) >= 0")
+        # b - a.z expanded term by term (rtamt has no unary minus on a variable), every step
+        # in parentheses: rtamt 0.4 reads x - 1 + 1 as x - (1 + 1).
+        text = _num(b)
+        for coef, zk in zip(a, z):
+            if coef != 0.0:
+                term = zk if abs(coef) == 1.0 else f"{_num(abs(coef))} * {zk}"
+                text = f"({text} - {term})" if coef > 0 else f"({text} + {term})"
+        rows.append(f"{text} >= 0")
     return rows[0] if len(rows) == 1 else " and ".join(f"({r})" for r in rows)
 
 
