@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from stldecomp import generate_scenario, load_scenario, simulate
 from stldecomp.cli import main
 from stldecomp.export import export, rtamt_formula, write_export
-from stldecomp.schema import load_monitored_file
+from stldecomp.monitor import load_monitored_file
 from stldecomp.stl import And, Atom, Formula, Trajectory, task_formula
 from stldecomp.stl_text import parse_specification
 

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, Task
 from stldecomp.predicates import Predicate
 from stldecomp.stl import (
+    TIME_RTOL,
     TIME_TOL,
     And,
     Atom,
@@ -27,6 +28,7 @@ from stldecomp.stl import (
     conjunction,
     task_formula,
     task_robustness,
+    time_tolerance,
 )
 
 
@@ -565,3 +567,44 @@ def test_long_trajectories_with_many_agents_are_fast():
     assert trace[0] == psi.robustness(traj) == min(task_robustness(t, traj) for t in tasks)
     until = Atom(Ball((0.0, 0.0), 3.0), (0,)).until(Atom(Ball((0.0, 0.0), 0.5), (1,)), 0, 1.0)
     assert until.robustness_trace(traj).shape == (T,)
+
+
+# ------------------------------------------------------- float edges of the time semantics
+def test_a_window_halfway_between_two_samples_takes_the_earlier_at_every_time():
+    """F[0.3,0.3] on the grid 0.2*k: t + 0.3 lies halfway between two samples up to float
+    noise; the tie goes to the earlier sample everywhere (the last sample: rule 3)."""
+    times = np.arange(11) * 0.2
+    traj = scalar_trajectory(times, x=np.arange(11.0))
+    trace = F(ge("x", 0.0), 0.3, 0.3).robustness_trace(traj)
+    assert trace.tolist() == [*range(1, 11), 10]  # x(t_k + 0.2) = k + 1, held at the end
+
+
+@pytest.mark.parametrize("t0", [0.0, 1e8, 1.7e9])
+def test_windows_hold_the_same_samples_at_unix_times(t0):
+    """Every window [t + 0.1 i, t + 0.1 (i + w)] on the grid t0 + 0.1*k holds the samples
+    k + i .. k + i + w, also where the absolute TIME_TOL is below the float spacing."""
+    n = 30
+    values = np.random.default_rng(7).normal(size=n)
+    traj = scalar_trajectory(t0 + 0.1 * np.arange(n), x=values)
+    for i in range(8):
+        for w in range(5):
+            expected = [values[min(k + i, n - 1): min(k + i + w, n - 1) + 1].min() for k in range(n)]
+            trace = G(ge("x", 0.0), 0.1 * i, 0.1 * (i + w)).robustness_trace(traj)
+            assert trace.tolist() == expected, (t0, i, w)
+
+
+def test_the_time_tolerance_grows_with_the_magnitude_of_the_times():
+    assert time_tolerance([0.0, 10.0]) == TIME_TOL
+    assert time_tolerance([1.7e9, 1.7e9 + 1]) == pytest.approx(TIME_RTOL * (1.7e9 + 1))
+    assert 1e-7 < time_tolerance([1.7e9]) < 1e-4  # above the float spacing, far below a step
+
+
+def test_one_sample_traces_keep_answering():
+    """rtamt 0.4 fails on a signal of one sample; every operator here holds that sample."""
+    traj = scalar_trajectory([3.0], x=[2.0], y=[-1.0])
+    x, y = ge("x", 0.0), ge("y", 0.0)
+    for phi, value in [(x, 2.0), (~x, -2.0), (x & y, -1.0), (x | y, 2.0), (G(x, 0, 5), 2.0),
+                       (F(y, 1, 2), -1.0), (U(x, y, 0, 3), -1.0), (TrueFormula(), math.inf)]:
+        assert phi.robustness_trace(traj).tolist() == [value]
+        assert phi.robustness(traj, 3.0) == value
+        assert phi.robustness(traj) == value  # t = 0 lies before the only sample

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, ScenarioError, load_scenario
-from stldecomp.schema import load_monitored_file
+from stldecomp.monitor import load_monitored_file
 from stldecomp.stl import (
     And,
     Atom,

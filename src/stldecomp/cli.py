@@ -252,7 +252,7 @@ def _configure_export(parser: argparse.ArgumentParser) -> None:
 
 def _run_export(args: argparse.Namespace) -> int:
     from .export import export, write_export
-    from .schema import load_monitored_file
+    from .monitor import load_monitored_file
 
     scenario, formulas = load_monitored_file(args.scenario)
     bundle = export(formulas, scenario.agent_ids, scenario.dim, args.format, scenario.name)

@@ -172,7 +172,7 @@ def export(formulas: Mapping[str, Formula], agents: tuple[AgentId, ...], dim: in
     """Per agent, the specification of the formulas (tasks) that depend on its state.
 
     ``formulas`` is task id -> formula (the tasks of ψ̄, see
-    :func:`stldecomp.schema.load_monitored_file`), ``agents`` every agent of the team (an agent
+    :func:`stldecomp.monitor.load_monitored_file`), ``agents`` every agent of the team (an agent
     without tasks gets no file), ``dim`` the state dimension n, ``name`` the scenario's name
     for the comments.
     """

@@ -21,7 +21,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +29,10 @@ from numpy.typing import NDArray
 from .errors import ScenarioError
 from .stl import Formula, Trajectory, formula_agents
 
-__all__ = ["MonitorReport", "load_formulas", "monitor"]
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+__all__ = ["MonitorReport", "load_formulas", "load_monitored_file", "monitor"]
 
 #: File name endings read as scenario files; any other existing file is a text specification.
 SCENARIO_SUFFIXES: tuple[str, ...] = (".yaml", ".yml")
@@ -52,8 +55,6 @@ def load_formulas(spec: str, dim: int | None = None) -> dict[str, Formula]:
     path = Path(spec)
     is_file = _is_file(path)
     if is_file and path.suffix.lower() in SCENARIO_SUFFIXES:
-        from .schema import load_monitored_file
-
         _, formulas = load_monitored_file(path)
         if not formulas:
             raise ScenarioError("the scenario has no tasks to monitor", "tasks", str(path))
@@ -74,6 +75,40 @@ def load_formulas(spec: str, dim: int | None = None) -> dict[str, Formula]:
         return {SINGLE_ID: parse(spec, dim)}
     except FormulaSyntaxError as exc:
         raise exc.at("formula") from None
+
+
+def load_monitored_file(path: str | Path) -> tuple[Scenario, dict[str, Formula]]:
+    """A scenario file read for monitoring: the scenario and the formula of every task.
+
+    Unlike :func:`stldecomp.load_scenario`, ``tasks`` may hold ``spec:`` formulas outside the
+    fragment of eq. 3 (``G[0,5] (x[1][0] >= 0 | x[2][0] >= 0)``): they are monitored, never
+    decomposed, so they are left out of the returned :class:`~stldecomp.scenario.Scenario` and
+    appear only in the mapping task id -> formula (in file order; a task without id is
+    ``tasks[k]``).
+    """
+    from .scenario import Scenario
+    from .schema import load_scenario_file
+    from .stl import task_formula
+
+    file = str(path)
+    monitored: dict[int, tuple[str, Formula]] = {}
+    fields = load_scenario_file(path, monitored=monitored)
+    try:
+        scenario = Scenario(**fields)
+    except ScenarioError as exc:
+        raise exc.in_file(file) from None
+    formulas: dict[str, Formula] = {}
+    fragment = iter(scenario.tasks)
+    for position in range(len(scenario.tasks) + len(monitored)):
+        if position in monitored:
+            name, formula = monitored[position]
+        else:
+            task = next(fragment)
+            name, formula = task.id, task_formula(task)
+        if name in formulas:
+            raise ScenarioError(f"duplicate task id {name!r}", f"tasks[{position}].id", file)
+        formulas[name] = formula
+    return scenario, formulas
 
 
 def _is_file(path: Path) -> bool:
