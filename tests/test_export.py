@@ -20,7 +20,6 @@ from stldecomp.export import export, rtamt_formula, write_export
 from stldecomp.monitor import load_monitored_file
 from stldecomp.stl import And, Atom, Formula, Trajectory, task_formula
 from stldecomp.stl_text import parse_specification
-
 from test_stl_text import formulas as text_formulas
 
 ROOT = Path(__file__).resolve().parents[1]

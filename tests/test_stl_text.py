@@ -27,7 +27,6 @@ from stldecomp.stl import (
     task_formula,
 )
 from stldecomp.stl_text import FormulaSyntaxError, parse_specification, to_text
-
 from strategies import predicates
 
 BALL_58 = Atom(Ball((-15.0, 15.0), 3.0), (5, 8))
@@ -135,7 +134,7 @@ def _error(text: str, dim: int | None = None) -> FormulaSyntaxError:
     ("x[1][0] <= 1 U[0,1] x[1][0] <= 1 U[0,1] x[1][0] <= 1", 34, "unexpected 'U'"),
 ])
 def test_errors_name_the_column_and_draw_a_caret_under_it(text, column, words):
-    error = _error(text, dim=None if "needs the state" in words else None)
+    error = _error(text)
     assert error.column == column, str(error)
     assert words in error.message
     assert f"column {column}" in str(error)
@@ -245,7 +244,7 @@ def _write(tmp_path, text, name="s.yaml"):
 
 def test_spec_tasks_are_the_tasks_of_the_structured_fields(tmp_path):
     scenario = load_scenario(_write(tmp_path, SCENARIO))
-    near, reach, far = scenario.tasks
+    near, reach, _ = scenario.tasks
     assert (near.id, near.edge, near.operator, near.predicate) == (
         "near", (1, 3), Always(10, 15), Ball((-15.0, 15.0), 3.0))
     assert (reach.id, reach.agent, reach.operator) == ("phi_2", 2, Eventually(0, 5, 3))

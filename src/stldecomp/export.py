@@ -41,7 +41,7 @@ from typing import Any
 
 from .errors import ScenarioError
 from .predicates import Ball, Box, Polytope
-from .stl import F, Formula, G, Not, Or, TrueFormula, U, And, Atom, formula_agents
+from .stl import And, Atom, F, Formula, G, Not, Or, TrueFormula, U, formula_agents
 from .stl_text import _num, agent_text, to_text
 from .tasks import AgentId
 
@@ -52,10 +52,7 @@ FORMATS: Mapping[str, str] = {"rtamt": ".rtamt", "text": ".stl"}
 
 #: Words rtamt's parser reserves (operators, functions, types, time units): never names.
 RTAMT_RESERVED: frozenset[str] = frozenset(
-    "always eventually historically once since until unless and or not implies iff xor rise "
-    "fall prev next abs sqrt exp pow s ms us ns ps topic import input output internal const "
-    "real float long complex int bool assertion specification from G F H O U S X R true "
-    "false".split()
+    ["always", "eventually", "historically", "once", "since", "until", "unless", "and", "or", "not", "implies", "iff", "xor", "rise", "fall", "prev", "next", "abs", "sqrt", "exp", "pow", "s", "ms", "us", "ns", "ps", "topic", "import", "input", "output", "internal", "const", "real", "float", "long", "complex", "int", "bool", "assertion", "specification", "from", "G", "F", "H", "O", "U", "S", "X", "R", "true", "false"]
 )
 
 Variable = Callable[[AgentId, int], str]
@@ -101,7 +98,7 @@ def _rt(phi: Formula, var: Variable) -> str:
         return f"(({left}) until[{_num(phi.a)}:{_num(phi.b)}] (({left}) and ({right})))"
     if isinstance(phi, TrueFormula):
         raise ValueError("rtamt has no constant true")
-    raise ValueError(f"no rtamt form for a formula of type {type(phi).__name__}")
+    raise TypeError(f"no rtamt form for a formula of type {type(phi).__name__}")
 
 
 def _coordinates(agents: tuple[AgentId, ...], n: int, var: Variable) -> list[str]:

@@ -77,11 +77,11 @@ from .tasks import AgentId, Always, Task, check_interval
 __all__ = [
     "TIME_RTOL",
     "TIME_TOL",
-    "FragmentError",
     "And",
     "Atom",
     "F",
     "Formula",
+    "FragmentError",
     "G",
     "Not",
     "Or",

@@ -55,7 +55,7 @@ from lark.exceptions import (
 
 from .errors import ScenarioError
 from .predicates import Ball, Box, Polytope, Predicate
-from .stl import F, Formula, G, Not, Or, TrueFormula, U, And, Atom
+from .stl import And, Atom, F, Formula, G, Not, Or, TrueFormula, U
 from .tasks import AgentId
 
 __all__ = [
@@ -142,7 +142,7 @@ COMMENT: /#[^\n]*/
 
 #: Words the grammar reserves; an agent id or task id spelt like one must be quoted.
 KEYWORDS: frozenset[str] = frozenset(
-    "implies or and until U not always G eventually F true false ball box norm x e in".split()
+    ["implies", "or", "and", "until", "U", "not", "always", "G", "eventually", "F", "true", "false", "ball", "box", "norm", "x", "e", "in"]
 )
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -225,7 +225,7 @@ def parse_specification(text: str, dim: int | None = None) -> dict[str, Formula]
     for definition in tree.children:
         assert isinstance(definition, Tree)
         id_tree, body = definition.children
-        assert isinstance(id_tree, Tree)
+        assert isinstance(id_tree, Tree) and isinstance(body, Tree)
         token = id_tree.children[0]
         assert isinstance(token, Token)
         name = _unquote(token)
@@ -298,9 +298,8 @@ def _position(item: Any) -> tuple[int, int]:
 
 def _dimension(tree: Tree[Token], text: str, dim: int | None) -> int | None:
     """n from ``dim`` or the vectors of the formula; an error at the first that disagrees."""
-    if dim is not None:
-        if isinstance(dim, bool) or not isinstance(dim, int) or dim < 1:
-            raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
+    if dim is not None and (isinstance(dim, bool) or not isinstance(dim, int) or dim < 1):
+        raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
     found = dim
     for node in tree.iter_subtrees_topdown():
         if node.data != "vector":
