@@ -97,7 +97,7 @@ def _rt(phi: Formula, var: Variable) -> str:
         # rtamt holds φ1 on [t, t1); the paper's closed [t, t1] adds φ1 at t1.
         return f"(({left}) until[{_num(phi.a)}:{_num(phi.b)}] (({left}) and ({right})))"
     if isinstance(phi, TrueFormula):
-        raise ValueError("rtamt has no constant true")
+        raise ValueError("rtamt has no constant true")  # noqa: TRY004 - a value, not a type error
     raise TypeError(f"no rtamt form for a formula of type {type(phi).__name__}")
 
 
