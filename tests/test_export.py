@@ -202,9 +202,10 @@ def _integer_intervals(phi: Formula) -> Formula:
 # ------------------------------------------------------------------------------ files
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
+    """ψ̄ of the paper's example as ``stldecomp simulate`` writes it (without the figures)."""
     out = tmp_path_factory.mktemp("run")
-    assert main(["simulate", str(ROOT / "examples" / "paper_8_agents.yaml"), "--out", str(out),
-                 "--dt", str(DT), "--quiet"]) == 0
+    result = simulate(load_scenario(ROOT / "examples" / "paper_8_agents.yaml"), dt=DT)
+    result.scenario.save(out / "decomposed.yaml")
     return out
 
 
