@@ -55,6 +55,13 @@ def test_the_csv_that_simulate_writes_reads_back_equal(files):
     np.testing.assert_array_equal(traj.states, TRAJ.states)
 
 
+def test_other_state_components_in_the_csv_are_skipped(tmp_path):
+    path = tmp_path / "unicycle.csv"
+    path.write_text("t,1:0,1:1,1:theta\n0,1.5,2,0.3\n0.5,2.5,2,0.4\n")
+    traj = read_trajectory_csv(path)
+    assert traj.agents == (1,) and traj.states.tolist() == [[[1.5, 2.0]], [[2.5, 2.0]]]
+
+
 def test_a_scenario_gives_rho_per_task_and_their_minimum(files, capsys):
     code, out, _ = _run(capsys, files[1], files[0])
     lines = out.strip().split("\n")

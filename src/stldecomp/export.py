@@ -273,7 +273,12 @@ def write_export(bundle: Export, directory: str | os.PathLike[str]) -> list[Path
     They are written into a temporary directory beside it first and moved in only when all
     of them are, so an error leaves no partial export. Returns the paths written.
     """
+    from .files import atomic_write_text
+
     out = Path(directory)
+    for file in bundle.files:
+        if (out / file).is_dir():
+            raise ScenarioError(f"{file} in the output directory is a directory", file=str(out))
     try:
         if out.exists() and not out.is_dir():
             raise ScenarioError("exists and is not a directory", file=str(out))
@@ -281,7 +286,7 @@ def write_export(bundle: Export, directory: str | os.PathLike[str]) -> list[Path
         tmp = Path(tempfile.mkdtemp(prefix=".export-", dir=out.parent))
         try:
             for file, text in bundle.files.items():
-                (tmp / file).write_text(text, encoding="utf-8")
+                atomic_write_text(tmp / file, text)
             out.mkdir(exist_ok=True)
             written = []
             for file in bundle.files:

@@ -60,11 +60,9 @@ def load_formulas(spec: str, dim: int | None = None) -> dict[str, Formula]:
             raise ScenarioError("the scenario has no tasks to monitor", "tasks", str(path))
         return formulas
     if is_file:
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"cannot read: {getattr(exc, 'strerror', None) or exc}",
-                                file=str(path)) from None
+        from .files import read_text
+
+        text = read_text(path)
         try:
             return _formulas_of(text, dim)
         except FormulaSyntaxError as exc:

@@ -682,7 +682,7 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
         assert monitored is not None
         from .stl import formula_agents
 
-        where = f"tasks[{k}] (id {task_spec.id})" if task_spec.id else f"tasks[{k}]"
+        where = f"tasks[{k}] (id {_short(task_spec.id)})" if task_spec.id else f"tasks[{k}]"
         for agent in formula_agents(built):
             if agent not in spec.agents:
                 raise ScenarioError(f"unknown agent {agent!r}", f"{where}.spec")

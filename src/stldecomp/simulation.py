@@ -173,8 +173,10 @@ def trajectory_csv(trajectory: Trajectory, states: NDArray[np.float64] | None = 
 def read_trajectory_csv(path: str | os.PathLike[str]) -> Trajectory:
     """The trajectory in a file written by :func:`trajectory_csv` (``stldecomp simulate``).
 
-    Columns ``t`` then ``<agent>:<k>`` for every agent and coordinate k = 0 .. n-1; an agent
-    name made of digits is the integer agent id (as in scenario files).
+    Columns ``t`` then ``<agent>:<k>`` for every agent and position component k = 0 .. n-1
+    (the output tasks constrain); columns ``<agent>:<name>`` of other state components
+    (``v0``, ``theta``) are skipped. An agent name made of digits is the integer agent id
+    (as in scenario files).
 
     Raises
     ------
@@ -182,15 +184,10 @@ def read_trajectory_csv(path: str | os.PathLike[str]) -> Trajectory:
         Naming the file, and the line or column at fault.
     """
     from .errors import ScenarioError
+    from .files import read_text
 
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("no such file", file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read: {getattr(exc, 'strerror', None) or exc}",
-                            file=file) from None
+    text = read_text(path)
     lines = [line for line in text.splitlines() if line.strip()]
     if not lines:
         raise ScenarioError("empty file, expected a trajectory.csv header", file=file)
@@ -201,14 +198,18 @@ def read_trajectory_csv(path: str | os.PathLike[str]) -> Trajectory:
     columns: dict[Any, list[int]] = {}
     for col, name in enumerate(header[1:], start=1):
         agent, sep, k = name.rpartition(":")
-        if not sep or not agent or not k.isdigit():
+        if not sep or not agent or not k:
             raise ScenarioError(f"column {col + 1} is {name!r}, expected '<agent>:<k>'",
                                 "line 1", file)
+        if not k.isdigit():
+            continue  # another state component (velocity, heading): not a position
         key: Any = int(agent) if agent.lstrip("-").isdigit() else agent
         if int(k) != len(columns.setdefault(key, [])):
             raise ScenarioError(f"column {name!r}: coordinates of agent {agent} must come "
                                 f"in order 0, 1, ...", "line 1", file)
         columns[key].append(col)
+    if not columns:
+        raise ScenarioError("no position columns '<agent>:<k>'", "line 1", file)
     dims = {len(c) for c in columns.values()}
     if len(dims) != 1:
         raise ScenarioError("every agent needs the same number of coordinates", "line 1", file)
