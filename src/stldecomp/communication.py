@@ -91,16 +91,20 @@ class Communication:
     edges : pairs that may talk; None for every pair (then ``range`` must be given).
     range : R, a pair talks only while ||x_i - x_j|| <= R; None for no range limit.
     events : scripted drops and adds, applied at their time (for t >= at).
+    off : for every-pair models, pairs that cannot talk at the start even within range (a
+        model in force after a drop, :func:`stldecomp.replanning.network_at`).
     """
 
     edges: tuple[Pair, ...] | None = None
     range: float | None = None
     events: tuple[LinkEvent, ...] = field(default=())
+    off: tuple[Pair, ...] = ()
 
     def __post_init__(self) -> None:
         if self.edges is not None:
             object.__setattr__(self, "edges", tuple(tuple(e) for e in self.edges))
         object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.at)))
+        object.__setattr__(self, "off", tuple(tuple(p) for p in self.off))
         if self.range is not None:
             object.__setattr__(self, "range", float(self.range))
 
@@ -129,6 +133,10 @@ class Communication:
                     raise ScenarioError(f"edge {list(edge)} is listed twice", f"communication.edges[{k}]")
                 enabled.add(key)
         dropped: set[frozenset[AgentId]] = set()  # for every-pair models: the pairs switched off
+        if self.off and self.edges is not None:
+            raise ScenarioError("'off' is only for every-pair models (without 'edges')", "communication.off")
+        for k, pair in enumerate(self.off):
+            dropped.add(_checked_pair(pair, known, f"communication.off[{k}]"))
         for k, event in enumerate(self.events):
             where = f"communication.events[{k}]"
             if not math.isfinite(event.at):
@@ -172,7 +180,7 @@ class Communication:
     def _switches(self, t: float) -> tuple[set[frozenset[AgentId]], set[frozenset[AgentId]]]:
         """Pairs added and dropped by the events at or before ``t`` (the last word wins)."""
         added: set[frozenset[AgentId]] = set()
-        dropped: set[frozenset[AgentId]] = set()
+        dropped: set[frozenset[AgentId]] = {pair_key(*p) for p in self.off}
         for event in self.events:
             if event.at > t:
                 break

@@ -223,6 +223,9 @@ class CommunicationSpec(_Spec):
     edges: list[list[AgentIdField]] | None = None
     range: Number | None = None
     events: list[EventSpec] = []
+    off: list[list[AgentIdField]] = []
+
+
 class DynamicsModelSpec(_Spec):
     """``dynamics: {model, ...}``: an agent model and its parameters
     (:mod:`stldecomp.control.dynamics`; which parameters a model takes is checked there)."""
@@ -656,7 +659,8 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
     if any(b.at < a.at for a, b in zip(events, events[1:])):
         raise ScenarioError("expected events in the order of their times", "communication.events")
     edges = _pairs(spec.edges, "communication.edges") if spec.edges is not None else None
-    return Communication(edges=edges, range=spec.range, events=tuple(events))
+    return Communication(edges=edges, range=spec.range, events=tuple(events),
+                         off=_pairs(spec.off, "communication.off"))
 
 
 def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None,
@@ -968,6 +972,8 @@ def communication_to_dict(model: Communication) -> dict[str, Any]:
         out["edges"] = [[_agent_out(i), _agent_out(j)] for i, j in model.edges]
     if model.range is not None:
         out["range"] = model.range
+    if model.off:
+        out["off"] = [[_agent_out(i), _agent_out(j)] for i, j in model.off]
     if model.events:
         events = []
         for ev in model.events:

@@ -20,14 +20,14 @@ Further checks (conflicts of Sec. V, joint satisfiability) add their findings th
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .predicates import Box
 from .scenario import Scenario, edge_key
-from .tasks import Always, Eventually, Task
+from .tasks import AgentId, Always, Eventually, Task
 
 __all__ = ["Verdict", "verify", "chain_sum"]
 
@@ -157,6 +157,10 @@ def verify(
     max_cycle_length: int | None = None,
     witness: dict | None = None,
     extra_checks: Iterable[Callable[[Scenario, Scenario], tuple[list[str], list[str]]]] = (),
+    *,
+    t0: float | None = None,
+    states: Mapping[AgentId, Sequence[float]] | None = None,
+    met: Iterable[str] = (),
 ) -> Verdict:
     """Check independently that ``decomposed`` (ψ̄) implies ``original`` (ψ) (Thm. 1).
 
@@ -167,6 +171,11 @@ def verify(
     point, as produced by the witness mode of :func:`stldecomp.decompose`) is checked exactly
     as a certificate of satisfiability; without one, or if it fails, the convex test runs.
     """
+    if t0 is not None or states is not None:
+        # What remains of ψ at t0 from x(t0), in the frame τ = t - t0 of a re-decomposition.
+        from .replanning import remaining_at
+
+        original = remaining_at(original, 0.0 if t0 is None else float(t0), states, met)
     reasons: list[str] = []
     checked: list[str] = []
     notes: list[str] = []

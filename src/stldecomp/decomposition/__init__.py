@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -295,6 +296,10 @@ def decompose(
     conflicts: ConflictMode = "witness",
     max_cycle_length: int | None = None,
     witness_margin: float | None = None,
+    *,
+    t0: float | None = None,
+    states: Mapping[AgentId, Sequence[float]] | None = None,
+    met: Iterable[str] = (),
 ) -> Decomposition:
     """Decompose every task on an edge that cannot communicate (Problem 1, eq. 6-12).
 
@@ -311,6 +316,9 @@ def decompose(
         may contain conflicts; they are listed in the verdict's notes).
     max_cycle_length : cycle length limit for the conflict checks and Lemmas 4-5.
     witness_margin : room kept at the witness (default ``WITNESS_MARGIN``).
+    t0, states, met : decompose what remains of ψ at time t0 from ``states`` (default the
+        initial states), the F tasks named in ``met`` being already met
+        (:func:`stldecomp.replanning.remaining_at`); ψ̄ is then in the frame τ = t - t0.
 
     Returns a :class:`Decomposition` whose ``scenario`` is ψ̄; it has passed
     :func:`stldecomp.verify` (soundness, and for ``"witness"``/``"lemmas"`` freedom from
@@ -320,7 +328,11 @@ def decompose(
     no ``max_distance``), :class:`InfeasibleError` (naming the tasks that force it) or
     :class:`DecompositionError` (the solver failed, or the result did not verify).
     """
-    t0 = time.perf_counter()
+    if t0 is not None or states is not None:
+        from ..replanning import remaining_at
+
+        scenario = remaining_at(scenario, 0.0 if t0 is None else float(t0), states, met)
+    started = time.perf_counter()
     paths = plan(scenario, conflicts, max_cycle_length)
     built = build(scenario, paths, conflicts, max_cycle_length, witness_margin)
     problem = built.problem
@@ -335,8 +347,8 @@ def decompose(
     witness = built.layout.positions(result.x) if built.layout is not None else None
     verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, witness)
     t_verify = time.perf_counter()
-    timings = Timings(build=t_build - t0, solve=t_solve - t_build, result=t_result - t_solve,
-                      verify=t_verify - t_result, total=t_verify - t0, solver=result.solve_time)
+    timings = Timings(build=t_build - started, solve=t_solve - t_build, result=t_result - t_solve,
+                      verify=t_verify - t_result, total=t_verify - started, solver=result.solve_time)
     # The returned ψ̄ carries the complete record (the timings include its verification):
     # a copy of the verified ψ̄ (same tasks, not validated again) with that record stored.
     info = replace(draft, timings=timings)
