@@ -184,7 +184,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     print(result.summary())
     result.save(args.out, animate=args.animate)
     print(f"wrote {args.out}")
-    return 0 if result.metrics.satisfied else 1
+    return 0 if result.metrics.satisfied and result.metrics.communication_ok else 1
 
 
 # ------------------------------------------------------------------------ generate

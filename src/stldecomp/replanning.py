@@ -157,10 +157,12 @@ def redecompose(
     states: Mapping[AgentId, Sequence[float]],
     met: Iterable[str] = (),
     extra_affected: Iterable[str] = (),
+    bar_start: float = 0.0,
 ) -> Redecomposition:
     """Re-decompose, at t0 from ``states``, the tasks of ``original`` that ``bar`` no longer serves.
 
-    ``bar`` is the ψ̄ the controllers run (absolute time); ``met`` the F tasks already met.
+    ``bar`` is the ψ̄ the controllers run, in the frame τ = t - ``bar_start`` (0: absolute
+    time); ``met`` the F tasks already met.
     Keeps every unaffected chain and kept task, decomposes the affected tasks on G_c at t0,
     and verifies the new ψ̄ exactly against the remaining ψ. Never raises for a task that
     cannot be met: the result names it with the reason, and the new ψ̄ leaves it out (the
@@ -173,10 +175,11 @@ def redecompose(
     started = time.perf_counter()
     psi_rest = remaining_at(original, t0, states, met)
     remaining = {t.id for t in psi_rest.tasks}
-    affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, t0, met),
+    local = t0 - bar_start  # t0 in the frame of bar
+    affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
                                    *(t for t in extra_affected if t in remaining)]))
     rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
-                   and (rest := remaining_task(t, t0, t.id in met)) is not None]
+                   and (rest := remaining_task(t, local, t.id in met)) is not None]
     failed: list[tuple[str, str]] = []
     for _ in range(len(affected) + 1):
         keep = [t for t in rest_of_bar if (t.parent or t.id) not in affected
@@ -209,3 +212,46 @@ def _failure(t0: float, affected: list[str], started: float, reason: str,
              failed: list[tuple[str, str]]) -> Redecomposition:
     return Redecomposition(t0, tuple(affected), 1000.0 * (time.perf_counter() - started), False, None,
                            reason=reason, failed=tuple(failed))
+
+
+def met_eventually(scenario: Scenario, times: Sequence[float], states: object, upto: int) -> set[str]:
+    """Ids of the F tasks of ``scenario`` met robustly (h > 0) at a sample t_k, k < ``upto``,
+    inside their window; ``states`` is the (K, N, n) array of the run so far."""
+    import numpy as np
+
+    x = np.asarray(states)
+    t = np.asarray(times[:upto])
+    col = {a: k for k, a in enumerate(scenario.agent_ids)}
+    out = set()
+    for task in scenario.tasks:
+        if not task.is_eventually:
+            continue
+        a, b = task.interval
+        window = np.flatnonzero((t >= a - TIME_EPS) & (t <= b + TIME_EPS))
+        if window.size == 0:
+            continue
+        z = x[window, col[task.agents[0]]]
+        if task.edge is not None:
+            z = x[window, col[task.edge[1]]] - z
+        if np.any(task.predicate.h(z) > 0.0):
+            out.add(task.id)
+    return out
+
+
+def shifted_task(task: Task, dt: float) -> Task:
+    """``task`` with its interval moved by dt (from the frame of a re-decomposition to absolute time)."""
+    op = task.operator
+    if isinstance(op, Always):
+        return replace(task, operator=Always(op.a + dt, op.b + dt))
+    return replace(task, operator=Eventually(op.a + dt, op.b + dt,
+                                             None if op.at is None else op.at + dt))
+
+
+def clipped_until(task: Task, t_end: float) -> Task | None:
+    """The part of ``task`` required up to t_end (for the robustness of a ψ̄ that ran until then)."""
+    op = task.operator
+    if isinstance(op, Always):
+        if op.a > t_end + TIME_EPS:
+            return None
+        return replace(task, operator=Always(op.a, min(op.b, t_end)))
+    return task if op.target <= t_end + TIME_EPS else None

@@ -100,11 +100,25 @@ class SimulationMetrics:
     max_safety_slack: float = 0.0
     saturation_fraction: float = 0.0
     max_input_violation: float = 0.0
+    #: Communication (docs/communication.md): scripted events seen, online re-decompositions
+    #: (time, tasks, solve ms, verified), the worst distance / range of every relied-on link,
+    #: and the tasks no decomposition could serve any more (task, time, reason).
+    events: tuple[Mapping[str, Any], ...] = ()
+    redecompositions: tuple[Mapping[str, Any], ...] = ()
+    link_ratios: Mapping[str, float] = field(default_factory=dict)
+    unserved: tuple[Mapping[str, Any], ...] = ()
 
     @property
     def satisfied(self) -> bool:
         """Whether ρ^ψ(x, 0) > 0, which implies that the trajectory satisfies ψ."""
         return self.rho_psi > 0.0
+
+    @property
+    def communication_ok(self) -> bool:
+        """Every relied-on link stayed within range, every re-decomposition verified and no task
+        was left unserved."""
+        return (all(r <= 1.0 for r in self.link_ratios.values()) and not self.unserved
+                and all(bool(r.get("verified")) for r in self.redecompositions))
 
     @property
     def clean(self) -> bool:
@@ -122,6 +136,8 @@ class SimulationMetrics:
         data["subtasks"] = dict(self.subtasks)
         data["gains"] = dict(self.gains)
         data["models"] = dict(self.models)
+        data["link_ratios"] = dict(self.link_ratios)
+        data["communication_ok"] = self.communication_ok
         data["satisfied"] = self.satisfied
         data["agent_steps_per_second"] = self.agent_steps_per_second
         return data
@@ -146,6 +162,17 @@ class SimulationMetrics:
                          f"t = {self.min_distance_time:g}{radius}")
         if not self.clean:
             lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
+        for r in self.redecompositions:
+            lines.append(f"t = {r['time']:g}: re-decomposed {', '.join(r['tasks']) or 'nothing'} in "
+                         f"{r['solve_ms']:.1f} ms, {'verified' if r['verified'] else 'NOT verified'}"
+                         + (f" ({r['trigger']})" if r.get("trigger") else ""))
+        if self.link_ratios:
+            name, worst = max(self.link_ratios.items(), key=lambda kv: kv[1])
+            beyond = [k for k, v in self.link_ratios.items() if v > 1.0]
+            lines.append(f"relied-on links: worst distance/range {worst:.3f} (link {name})"
+                         + (f"; BEYOND RANGE: {', '.join(beyond)}" if beyond else ""))
+        for u in self.unserved:
+            lines.append(f"UNSERVED: task {u['task']} from t = {u['time']:g}: {u['reason']}")
         return "\n".join(lines)
 
 
@@ -299,6 +326,16 @@ class SimulationResult:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _communication_metrics(online: Any, times: NDArray[np.float64], states: NDArray[np.float64]) -> dict[str, Any]:
+    return {
+        "events": tuple(online.events),
+        "redecompositions": tuple({**r.to_dict(), "trigger": why}
+                                  for r, why in zip(online.redecompositions, online.triggers)),
+        "link_ratios": online.link_ratios(times, states),
+        "unserved": tuple(online.unserved.values()),
+    }
+
+
 def _tasks_to_plot(result: SimulationResult) -> list[Task]:
     """The original tasks, then the sub-tasks of ψ̄ that replace some of them."""
     tasks = list(result.original.tasks)
@@ -377,7 +414,12 @@ def simulate(
 
         decomposition = decompose(scenario)
     controlled = decomposition.scenario if decomposition is not None else scenario
-    team = TeamController(controlled, dynamics, gains)
+    online = None
+    if scenario.network is not None:
+        from .online import OnlineCommunication
+
+        online = OnlineCommunication.start(scenario, controlled)
+    team = TeamController(online.control_scenario if online else controlled, dynamics, gains)
     model = team.team
     if step > model.max_step() * (1.0 + 1e-9):
         raise ValueError(f"the agents' models need dt <= {model.max_step():g} (a double "
@@ -394,10 +436,19 @@ def simulate(
     inputs = np.empty((steps, N, m))
     slack = np.empty((steps, N))
     status = np.empty((steps, N), dtype=np.int8)
+    # The positions so far, for the communication (range, F tasks met) during the run.
+    seen = np.empty((steps + 1, N, n)) if online is not None else None
     started = time.perf_counter()
     with _progress(steps, N, quiet) as bar:
         for k in range(steps):
-            result = team.control(states[k], float(times[k]))
+            offset = 0.0
+            if online is not None and seen is not None:
+                seen[k] = model.position(states[k])
+                swapped = online.update(k, times, seen)
+                if swapped is not None:
+                    team = TeamController(swapped, dynamics, gains)  # same states, new ψ̄
+                offset = online.offset
+            result = team.control(states[k], float(times[k]) - offset)
             inputs[k], slack[k], status[k] = result.u, result.slack, result.status
             lower[k], upper[k] = model.input_bounds(states[k])
             if result.safety_slack is not None:
@@ -422,7 +473,8 @@ def simulate(
     for mdl in model.models:
         counts[mdl.model] = counts.get(mdl.model, 0) + 1
     rho_psi, task_values = _robustness(scenario.tasks, trajectory)
-    rho_bar, sub_values = _robustness(controlled.tasks, trajectory)
+    bar_tasks = tuple(online.bar_tasks()) if online is not None else controlled.tasks
+    rho_bar, sub_values = _robustness(bar_tasks, trajectory)
     used = status == QPStatus.SLACK
     failed = status == QPStatus.FAILED
     metrics = SimulationMetrics(
@@ -450,6 +502,7 @@ def simulate(
         max_safety_slack=float(safety_slack.max(initial=0.0)),
         saturation_fraction=float(saturated.mean()) if saturated.size else 0.0,
         max_input_violation=max(float(violation), 0.0),
+        **(_communication_metrics(online, times, positions) if online is not None else {}),
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,

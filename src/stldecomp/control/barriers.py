@@ -53,6 +53,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from ..graphs import LINK_TASK_PREFIX
 from ..predicates import Ball, Box, Polytope, Predicate
 from ..tasks import Task
 
@@ -412,6 +413,10 @@ class Rows:
                     if index else np.zeros(0, np.intp), **arrays)
 
 
+#: The nominal depth of a link barrier row, as a fraction of its ball's radius.
+LINK_AIM_FRACTION: float = 0.02
+
+
 def rows_for(tasks: Sequence[Task], signs: Sequence[float], psi_bar: Sequence[Task], gains: Gains,
              dim: int) -> Rows:
     """The barrier rows of ``tasks`` as seen by one agent, with its sign in each task's ẏ."""
@@ -429,8 +434,15 @@ def rows_for(tasks: Sequence[Task], signs: Sequence[float], psi_bar: Sequence[Ta
         chunks["c"].append(pieces.c)
         chunks["s"].append(pieces.s)
         chunks["eps2"].append(pieces.eps2)
-        chunks["margin"].append(np.full(m, task_margin(pieces, gains)))
-        chunks["aim"].append(np.full(m, nominal_margin(pieces, gains)))
+        if task.id.startswith(LINK_TASK_PREFIX):
+            # A link barrier (docs/communication.md) is a constraint, not a goal: margin 0
+            # (its ball is already (1 - LINK_BARRIER_MARGIN) R) and a nominal depth just above
+            # it, so the nominal input pulls the two agents together only at the boundary.
+            chunks["margin"].append(np.zeros(m))
+            chunks["aim"].append(np.full(m, LINK_AIM_FRACTION * pieces.depth))
+        else:
+            chunks["margin"].append(np.full(m, task_margin(pieces, gains)))
+            chunks["aim"].append(np.full(m, nominal_margin(pieces, gains)))
         chunks["activation"].append(np.full(m, sched.activation))
         chunks["target"].append(np.full(m, sched.target))
         chunks["release"].append(np.full(m, sched.release))
