@@ -21,21 +21,21 @@ communication:
 tasks:
   - id: open_1_6
     edge: [1, 6]
-    always: [12, 20]
-    ball: {center: [-7.8, 0.0], radius: 0.5}
+    always: [16, 24]
+    ball: {center: [-7.8, 0.0], radius: 0.9}
   - id: open_6_8
     edge: [6, 8]
-    always: [12, 20]
-    ball: {center: [2.6948, -3.7091], radius: 0.5}
+    always: [16, 24]
+    ball: {center: [2.6948, -3.7091], radius: 0.9}
   - id: open_8_10
     edge: [8, 10]
-    always: [12, 20]
-    ball: {center: [4.3603, 1.4168], radius: 0.5}
+    always: [16, 24]
+    ball: {center: [4.3603, 1.4168], radius: 0.9}
   - id: hub
     agent: 1
-    always: [0, 20]
+    always: [0, 24]
     ball: {center: [3.0, 0.0], radius: 1.2}
   - id: east
     agent: 6
-    eventually: [12, 20]
+    eventually: [16, 24]
     ball: {center: [-3.0, 0.0], radius: 0.6}

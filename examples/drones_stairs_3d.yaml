@@ -19,17 +19,17 @@ communication:
 tasks:
   - id: climb                   # the last drone 6 m up and 7 m along from the first
     edge: [1, 10]
-    always: [14, 20]
-    ball: {center: [7.0, 0.0, 6.0], radius: 0.6}
+    always: [18, 24]
+    ball: {center: [7.0, 0.0, 6.0], radius: 1.2}
   - id: fold                    # the middle drone 2 m to the side of the first
     edge: [1, 5]
-    always: [23, 28]
-    ball: {center: [3.0, 2.0, 2.5], radius: 0.6}
+    always: [27, 32]
+    ball: {center: [3.0, 2.0, 2.5], radius: 1.0}
   - id: base
     agent: 1
-    always: [0, 28]
+    always: [0, 32]
     ball: {center: [0.0, 0.0, 0.0], radius: 0.5}
   - id: lookout
     agent: 10
-    eventually: [16, 20]
+    eventually: [20, 24]
     box: {center: [7.0, 0.0, 6.5], size: [2.0, 2.0, 1.0]}

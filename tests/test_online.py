@@ -1,0 +1,128 @@
+"""Link maintenance, events and online re-decomposition during a run (docs/communication.md)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stldecomp import Always, Ball, Scenario, Task, cli, decompose, simulate, verify
+from stldecomp.communication import Communication, LinkEvent
+from stldecomp.errors import StldecompError
+from stldecomp.graphs import relied_links
+from stldecomp.replanning import redecompose, remaining_at, remaining_task
+from stldecomp.scenario import load_scenario
+from stldecomp.tasks import Eventually
+
+from strategies import scenarios
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def test_the_remaining_task_is_clipped_to_what_is_left():
+    g = Task(Always(10, 15), Ball((0.0, 0.0), 1.0), agent=1)
+    f = Task(Eventually(10, 15, at=11), Ball((0.0, 0.0), 1.0), agent=1)
+    assert remaining_task(g, 12.0).interval == (0.0, 3.0)  # in progress: from now on
+    assert remaining_task(g, 16.0) is None  # over
+    assert remaining_task(g, 4.0).interval == (6.0, 11.0)  # ahead: shifted
+    assert remaining_task(f, 12.0, met=True) is None  # already met
+    rest = remaining_task(f, 12.0)
+    assert rest.interval == (0.0, 3.0) and rest.operator.at == 0.0  # its instant passed: now
+
+
+def test_the_paper_example_recovers_from_losing_link_1_4_inside_its_task():
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    run = simulate(s, dt=0.1)
+    m = run.metrics
+    assert [e["links"] for e in m.events] == [[[1, 4]]] and m.events[0]["seen_at"] == 12.0
+    (red,) = m.redecompositions
+    assert red["time"] == 12.0 and red["tasks"] == ["phi_43"] and red["verified"]
+    assert m.rho_psi > 0 and m.communication_ok
+    # the new ψ̄ (from t = 12) no longer uses the lost link
+    last = run.metrics.subtasks
+    assert any(k.startswith("phi_43/") and k.endswith("@12") for k in last)
+    assert not any("4-1@12" in k or "1-4@12" in k for k in last)
+
+
+def test_redecompose_from_the_states_at_the_loss_verifies_against_the_remaining_task():
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    d = decompose(s)
+    x = {a: np.asarray(d.witness[10.0][a]) if a in d.witness[10.0] else np.asarray(s.agents[a])
+         for a in s.agent_ids}
+    red = redecompose(s, d.scenario, 12.0, x)
+    assert red.verified and red.tasks == ("phi_43",)
+    # the public API says the same
+    again = decompose(s, t0=12.0, states=x)
+    assert verify(s, again.scenario, t0=12.0, states=x, witness=again.witness).ok
+    # and a ψ̄ that still uses the lost link does not verify from t = 12
+    stale = remaining_at(d.scenario, 12.0, x)
+    assert not verify(s, replace(stale, name="stale"), t0=12.0, states=x, conflicts=False).ok
+
+
+def test_a_loss_that_disconnects_a_task_names_it_and_exits_1(tmp_path, capsys):
+    text = """\
+name: cut
+dim: 2
+agents: {1: [0, 0], 2: [1, 0], 3: [2, 0]}
+communication:
+  edges: [[1, 2], [2, 3]]
+  events:
+    - {at: 2.0, drop: [[2, 3]]}
+tasks:
+  - {id: far, edge: [1, 3], always: [1, 5], ball: {center: [2, 0], radius: 0.5}}
+  - {id: near, edge: [1, 2], always: [1, 5], ball: {center: [1, 0], radius: 0.5}}
+"""
+    path = tmp_path / "cut.yaml"
+    path.write_text(text)
+    run = simulate(load_scenario(path), dt=0.1)
+    (u,) = run.metrics.unserved
+    assert u["task"] == "far" and u["time"] == 2.0 and "path" in u["reason"]
+    assert run.metrics.tasks["near"] > 0 and not run.metrics.communication_ok
+    assert "UNSERVED: task far" in run.summary()
+    assert cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--dt", "0.1"]) == 1
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["unserved"][0]["task"] == "far" and metrics["communication_ok"] is False
+
+
+def test_a_range_limited_mission_keeps_every_relied_link_in_range():
+    s = load_scenario(EXAMPLES / "drones_relay_2d.yaml")
+    run = simulate(s, dt=0.1)
+    ratios = run.metrics.link_ratios
+    assert set(ratios) >= {f"{i}-{j}" for i, j, _ in relied_links(run.scenario).values()}
+    assert max(ratios.values()) <= 1.0 and run.metrics.rho_psi > 0
+
+
+@st.composite
+def losses(draw):
+    scenario = draw(scenarios(max_agents=6))
+    bar = decompose(scenario).scenario
+    relied = sorted(relied_links(bar).values(), key=str)
+    if not relied:
+        return scenario, bar, None, 0.0
+    i, j, end = draw(st.sampled_from(relied))
+    t = draw(st.floats(0.0, max(end, 0.0)))
+    return scenario, bar, (i, j), t
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(losses())
+def test_random_link_losses_verify_or_name_the_impossible_task(case):
+    scenario, bar, pair, t = case
+    if pair is None:
+        return
+    model = Communication(edges=scenario.communication, events=(LinkEvent(max(t, 1e-3), drop=(pair,)),))
+    try:
+        s = replace(scenario, network=model)
+    except StldecompError:
+        return  # the event time lies beyond the horizon: nothing to lose
+    red = redecompose(s, bar, max(t, 1e-3), dict(s.agents))
+    assert red.verified or red.failed or red.reason
+    for task_id, reason in red.failed:
+        assert task_id in {u.id for u in s.tasks} and reason
+    if red.verified:
+        assert not any(sub.edge is not None and frozenset(sub.edge) == frozenset(pair)
+                       for sub in red.scenario.tasks)
