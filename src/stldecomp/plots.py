@@ -1077,7 +1077,8 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
     """Write an animated GIF of the run.
 
     Each frame shows the trails so far, the agents (with their ids) and their communication
-    links (edges of G_c, grey), and the sets of the tasks of ψ whose interval [a, b] contains
+    links (edges of G_c, grey; under a communication model the links of that instant, and in
+    dashed red those lost since the previous frame), and the sets of the tasks of ψ whose interval [a, b] contains
     t: a collaborative set B_ij placed at x_i(t), an independent set in place. The trajectory
     is subsampled evenly to at most ``max_frames`` frames (first and last sample included).
     For n >= 3 the frames show the projection onto the first two coordinates, for n = 1 the
@@ -1128,6 +1129,9 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
     links = LineCollection([], colors="0.6", linewidths=0.8, zorder=1.5)
     ax.add_collection(links)
     comm = [(trajectory.index(u), trajectory.index(v)) for u, v in original.communication]
+    shown = list(comm)
+    broken = LineCollection([], colors="tab:red", linewidths=1.6, linestyles="--", zorder=1.6)
+    ax.add_collection(broken)
     trails, dots, names = [], [], []
     for a, agent in enumerate(trajectory.agents):
         color = colors[agent]
@@ -1152,6 +1156,17 @@ def animate(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
         active = [task for task in collaborative if _active(task, t)]
         for item in _collaborative_sets(active, trajectory, lambda _task: t):
             moving_artists.extend(_draw_placed(ax, item, colors, limits))
+        if original.network is not None:
+            # G_c changes with range and events: the links of this frame, and in red the
+            # links lost since the previous frame.
+            from .graphs import links_at
+
+            now = [(trajectory.index(u), trajectory.index(v)) for u, v in links_at(
+                original, t, {a: trajectory.states[k, n] for n, a in enumerate(trajectory.agents)})]
+            lost = [e for e in shown if e not in now and e[::-1] not in now]
+            shown[:] = now
+            comm[:] = now
+            broken.set_segments([(planar[k, u], planar[k, v]) for u, v in lost])
         links.set_segments([(planar[k, u], planar[k, v]) for u, v in comm])
         for a in range(len(trajectory.agents)):
             trails[a].set_data(planar[: k + 1, a, 0], planar[: k + 1, a, 1])

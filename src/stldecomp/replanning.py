@@ -190,7 +190,14 @@ def redecompose(
         try:
             d = decompose(problem)
         except StldecompError as exc:
-            names = [n for n in getattr(exc, "tasks", ()) if n in affected and n not in {f for f, _ in failed}]
+            named = [(n.split("/")[0] if "/" in n else n) for n in getattr(exc, "tasks", ())]
+            names = [n for n in named if n in affected and n not in {f for f, _ in failed}]
+            if named and not names:
+                # The kept part of ψ̄ itself cannot go on from these states (the agents are
+                # behind it): no choice of new paths helps, and every affected task fails.
+                why = f"{type(exc).__name__}: {exc}"
+                failed.extend((t.id, why) for t in todo)
+                return _failure(t0, affected, started, why, failed)
             culprit = names[0] if names else next((t.id for t in todo), None)
             if culprit is None:
                 return _failure(t0, affected, started, f"{type(exc).__name__}: {exc}", failed)

@@ -278,6 +278,8 @@ class SimulationResult:
     metrics: SimulationMetrics
     states: NDArray[np.float64] | None = None
     dynamics: TeamDynamics | None = None
+    #: (i, j, from, to): every link a ψ̄ of the run relied on, and when (communication models).
+    relied: tuple[tuple[Any, Any, float, float], ...] = ()
 
     def summary(self) -> str:
         return self.metrics.summary()
@@ -285,7 +287,9 @@ class SimulationResult:
     def save(self, directory: str | os.PathLike[str], animate: bool = False) -> list[Path]:
         """Write ``trajectory.csv``, ``metrics.json`` and the figures into ``directory``.
 
-        Figures: ``trajectories.png``, ``graphs.png``, ``robustness.png`` and, with
+        Figures: ``trajectories.png``, ``graphs.png``, ``robustness.png``, for a communication
+        model ``communication.png`` (G_c at the start and after each event) and ``links.png``
+        (distance / range of the relied-on links over time), and, with
         ``animate``, ``animation.gif``; with a decomposition also ``decomposed.yaml`` (ψ̄).
         Everything is written into a temporary directory first and moved into place only when
         all of it succeeded, so an error leaves no partial files. ``directory`` must be new,
@@ -318,6 +322,13 @@ class SimulationResult:
             plots.plot_trajectories(self.original, self.scenario, self.trajectory,
                                     tmp / "trajectories.png")
             plots.plot_graphs(self.original, self.scenario, tmp / "graphs.png")
+            if self.original.network is not None:
+                from . import link_plots
+
+                link_plots.plot_graph_over_time(self.original, self.trajectory, self.relied,
+                                                tmp / "communication.png")
+                link_plots.plot_link_ratios(self.original, self.trajectory, self.relied,
+                                            tmp / "links.png")
             plots.plot_robustness(self.trajectory, _tasks_to_plot(self), tmp / "robustness.png")
             if animate:
                 plots.animate(self.original, self.scenario, self.trajectory, tmp / "animation.gif")
@@ -508,4 +519,5 @@ def simulate(
         original=scenario, scenario=controlled, decomposition=decomposition,
         trajectory=trajectory, inputs=inputs, slack=slack, status=status, metrics=metrics,
         states=states, dynamics=model,
+        relied=tuple(online.relied_spans(t_end)) if online is not None else (),
     )

@@ -26,7 +26,7 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,11 +49,16 @@ class WitnessLayout:
 
     times: tuple[float, ...]
     index: dict[tuple[int, AgentId], np.ndarray]
+    #: Witness points that the speed bound pins to the initial state (an instant at t = 0,
+    #: as in a re-decomposition from the current state): reported as that state exactly,
+    #: not as the solver's value within its tolerance of it.
+    pinned: dict[tuple[int, AgentId], tuple[float, ...]] = field(default_factory=dict)
 
     def positions(self, x: np.ndarray) -> dict[float, dict[AgentId, tuple[float, ...]]]:
         out: dict[float, dict[AgentId, tuple[float, ...]]] = {t: {} for t in self.times}
         for (k, agent), idx in self.index.items():
-            out[self.times[k]][agent] = tuple(float(v) for v in x[idx])
+            fixed = self.pinned.get((k, agent))
+            out[self.times[k]][agent] = fixed if fixed is not None else tuple(float(v) for v in x[idx])
         return out
 
 
@@ -146,8 +151,12 @@ def add_witness_constraints(
             index[(k, agent)] = idx
         return idx
 
+    pinned_start = scenario.max_speed is not None and bool(times) and abs(times[0]) <= TIME_EPS
     for k, t in enumerate(times):
         at = f"at t={t:g}"
+        # At t = 0 the speed bound pins the witness to x(0): the tasks already required then
+        # (G tasks in progress when re-decomposing) need h(x(0)) >= 0, no room beyond it.
+        room = 0.0 if (k == 0 and pinned_start) else 1.0
         for item in np.flatnonzero((lo - TIME_EPS <= t) & (t <= hi + TIME_EPS)):
             obj = items[item]
             agents = ends[item]
@@ -158,15 +167,17 @@ def add_witness_constraints(
             else:
                 z = Aff(first[:, None], ones, zero)
             if isinstance(obj, Task):
-                relations.append(PointInSet(obj.predicate, z, margin * depths[id(obj.predicate)],
+                relations.append(PointInSet(obj.predicate, z, room * margin * depths[id(obj.predicate)],
                                             f"witness {obj.id} {at}", (obj.id,)))
             else:
                 center, size = boxes[obj.id]
-                relations.append(PointInBox(z, center, size, margin,
+                relations.append(PointInBox(z, center, size, room * margin,
                                             f"witness {obj.id} {at}", (obj.parent,)))
     if scenario.max_speed is not None:
         _speed_relations(problem, index, times)
-    return WitnessLayout(tuple(times), index)
+    pinned = ({key: tuple(float(v) for v in scenario.agents[key[1]]) for key in index if key[0] == 0}
+              if pinned_start else {})
+    return WitnessLayout(tuple(times), index, pinned)
 
 
 def _kept_depths(kept: list[Task]) -> dict[int, float]:
