@@ -169,7 +169,9 @@ def verify(
     without, those findings are reported as notes only. ``extra_checks`` are functions
     (original, decomposed) -> (failures, passed checks). A ``witness`` (positions per end
     point, as produced by the witness mode of :func:`stldecomp.decompose`) is checked exactly
-    as a certificate of satisfiability; without one, or if it fails, the convex test runs.
+    as a certificate of satisfiability; without one, the witness saved in ψ̄'s
+    ``decomposition:`` section (:mod:`stldecomp.certificate`) is; without either, or if it
+    fails, the convex test runs.
     """
     if t0 is not None or states is not None:
         # What remains of ψ at t0 from x(t0), in the frame τ = t - t0 of a re-decomposition.
@@ -224,6 +226,8 @@ def verify(
     extra = [t.id for t in decomposed.tasks if t.id not in accounted and t.parent is None]
     if extra:
         notes.append(f"ψ̄ has tasks that are not in ψ (they only strengthen ψ̄): {extra}")
+    if witness is None:
+        witness = _saved_witness(decomposed, notes)
     fails, passes = _conflict_checks(decomposed, max_cycle_length, witness)
     if conflicts:
         reasons.extend(fails)
@@ -298,6 +302,20 @@ def _path_of(task: Task, chain: list[Task]) -> list[object]:
     return [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
 
 
+def _saved_witness(decomposed: Scenario, notes: list[str]) -> dict | None:
+    """The certificate saved with ψ̄, if any (a malformed one is noted and not used)."""
+    from .certificate import WITNESS_KEY, witness_from_data
+
+    data = (decomposed.decomposition or {}).get(WITNESS_KEY)
+    if data is None:
+        return None
+    try:
+        return witness_from_data(data, decomposed.dim)
+    except ValueError as exc:
+        notes.append(f"the saved witness (decomposition.{WITNESS_KEY}) is not used: {exc}")
+        return None
+
+
 def _conflict_checks(
     decomposed: Scenario, max_cycle_length: int | None, witness: dict | None = None
 ) -> tuple[list[str], list[str]]:
@@ -316,17 +334,26 @@ def _conflict_checks(
                       f"(common depth {certified.depth:.3g}), so no conjunction of ψ̄ conflicts "
                       f"(Def. 2), in particular none of types 1-4")
         return fails, passes
-    report = find_conflicts(decomposed, limit)
-    if report.conflicts:
-        fails.extend(f"conflict of type {c.kind}: {c.message}" for c in report.conflicts)
-    else:
-        passes.append(f"no conflicting conjunctions of types 1-4 (cycles up to length {limit})")
     sat = joint_satisfiability(decomposed, speed=False)  # Def. 2: does any trajectory satisfy ψ̄?
-    if sat.satisfiable:
-        passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
-        if decomposed.max_speed is not None and not joint_satisfiability(decomposed).satisfiable:
-            passes.append(f"(note: not reachable at max_speed {decomposed.max_speed:g} from the "
-                          "initial states; the witness mode of decompose takes the speed into account)")
+    if sat.satisfiable and not sat.degenerate and sat.depth > 0.0:
+        # Its witness passed the exact check: ψ̄ is satisfiable, so no conjunction conflicts
+        # (Def. 2) and the search for the patterns of types 1-4 (cycles up to the limit,
+        # most of the time of a large verify) cannot find one.
+        passes.append(f"satisfiable: witness positions hold exactly at every end point (common "
+                      f"depth {sat.depth:.3g}), so no conjunction of ψ̄ conflicts (Def. 2), in "
+                      f"particular none of types 1-4")
     else:
-        fails.append(sat.message)
+        report = find_conflicts(decomposed, limit)
+        if report.conflicts:
+            fails.extend(f"conflict of type {c.kind}: {c.message}" for c in report.conflicts)
+        else:
+            passes.append(f"no conflicting conjunctions of types 1-4 (cycles up to length {limit})")
+        if sat.satisfiable:
+            passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
+        else:
+            fails.append(sat.message)
+    if sat.satisfiable and decomposed.max_speed is not None and certify(decomposed, sat.witness) is None \
+            and not joint_satisfiability(decomposed).satisfiable:
+        passes.append(f"(note: not reachable at max_speed {decomposed.max_speed:g} from the "
+                      "initial states; the witness mode of decompose takes the speed into account)")
     return fails, passes

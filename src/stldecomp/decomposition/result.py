@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ..certificate import WITNESS_KEY, witness_to_data
 from ..predicates import Box
 from ..scenario import Scenario
 from ..tasks import AgentId
@@ -133,8 +134,17 @@ class Decomposition:
         return tuple(t for t in self.scenario.tasks if t.parent is not None)
 
     def save(self, path: str | Path) -> None:
-        """Write ψ̄ as a scenario file with its ``decomposition:`` section."""
-        self.scenario.save(path)
+        """Write ψ̄ as a scenario file with its ``decomposition:`` section.
+
+        In the witness mode the section also holds the witness (:mod:`stldecomp.certificate`),
+        so that ``stldecomp verify`` checks the same certificate exactly as the in-process
+        verification did.
+        """
+        scenario = self.scenario
+        if self.witness is not None:
+            section = {**dict(scenario.decomposition or {}), WITNESS_KEY: witness_to_data(self.witness)}
+            scenario = replace(scenario, decomposition=section)
+        scenario.save(path)
 
     def table(self) -> str:
         """The sub-tasks in the manner of the paper's Table I: task, path, edge, p, ν, interval."""
