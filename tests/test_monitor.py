@@ -62,6 +62,13 @@ def test_other_state_components_in_the_csv_are_skipped(tmp_path):
     assert traj.agents == (1,) and traj.states.tolist() == [[[1.5, 2.0]], [[2.5, 2.0]]]
 
 
+def test_a_one_sample_trajectory_is_monitored(tmp_path, capsys):
+    path = tmp_path / "one.csv"
+    path.write_text("t,1:0\n0,2.0\n")
+    code, out, _ = _run(capsys, "G[0,5] x[1][0] >= 1 & F[1,2] x[1][0] <= 3", path)
+    assert out.strip().split("\n")[-1] == "rho = 1.0" and code == 0
+
+
 def test_a_scenario_gives_rho_per_task_and_their_minimum(files, capsys):
     code, out, _ = _run(capsys, files[1], files[0])
     lines = out.strip().split("\n")

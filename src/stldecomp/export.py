@@ -183,6 +183,12 @@ def export(formulas: Mapping[str, Formula], agents: tuple[AgentId, ...], dim: in
         return f"{variables[agent]}_{k}"
 
     involved = {t: formula_agents(phi) for t, phi in formulas.items()}
+    tasks_of: dict[AgentId, list[str]] = {a: [] for a in agents}
+    for t, team in involved.items():  # one pass: export stays linear in the team size
+        for a in team:
+            if a not in tasks_of:
+                raise ValueError(f"task {t!r} is on agent {a!r}, which is not in the team")
+            tasks_of[a].append(t)
     files: dict[str, str] = {}
     index: dict[str, Any] = {"format": format, "scenario": name, "dim": dim, "agents": [],
                              "tasks": {}}
@@ -192,7 +198,7 @@ def export(formulas: Mapping[str, Formula], agents: tuple[AgentId, ...], dim: in
             entry["name"], entry["rtamt"] = task_names[t], rtamt_formula(phi, var)
         index["tasks"][t] = entry
     for agent in agents:
-        own = [t for t in formulas if agent in involved[t]]
+        own = tasks_of[agent]
         record: dict[str, Any] = {"id": agent, "tasks": own, "file": None}
         if own:
             file = stems[agent] + FORMATS[format]
