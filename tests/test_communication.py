@@ -12,8 +12,7 @@ from stldecomp import Always, Ball, Scenario, Task, check, cli
 from stldecomp.communication import Communication, LinkEvent, links_at
 from stldecomp.graphs import communication_graph, relied_links
 from stldecomp.graphs import links_at as graph_links_at
-from stldecomp.scenario import load_scenario
-from stldecomp.scenario import parse_scenario
+from stldecomp.scenario import load_scenario, parse_scenario
 from stldecomp.schema import dump_scenario
 
 HEAD = """\

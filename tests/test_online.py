@@ -10,14 +10,13 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stldecomp import Always, Ball, Scenario, Task, cli, decompose, simulate, verify
+from stldecomp import Always, Ball, Task, cli, decompose, simulate, verify
 from stldecomp.communication import Communication, LinkEvent
 from stldecomp.errors import StldecompError
 from stldecomp.graphs import relied_links
 from stldecomp.replanning import redecompose, remaining_at, remaining_task
 from stldecomp.scenario import load_scenario
 from stldecomp.tasks import Eventually
-
 from strategies import scenarios
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

@@ -29,14 +29,14 @@ from typing import TYPE_CHECKING
 
 from .communication import Communication, LinkEvent, pair_key
 from .errors import StldecompError
-from .scenario import Scenario, edge_key
+from .scenario import Scenario
 from .tasks import TIME_EPS, AgentId, Always, Eventually, Task
 
 if TYPE_CHECKING:
     from .decomposition import Decomposition
     from .verification import Verdict
 
-__all__ = ["remaining_at", "remaining_task", "network_at", "Redecomposition", "redecompose"]
+__all__ = ["Redecomposition", "network_at", "redecompose", "remaining_at", "remaining_task"]
 
 
 def remaining_task(task: Task, t0: float, met: bool = False) -> Task | None:
@@ -204,10 +204,10 @@ def redecompose(
             failed.append((culprit, f"{type(exc).__name__}: {exc}"))
             continue
         parents = {t.id: t for t in keep}
-        restored = [parents[t.id] if t.id in parents else t for t in d.scenario.tasks]
+        restored = [parents.get(t.id, t) for t in d.scenario.tasks]
         new_bar = d.scenario.with_tasks(restored)
         target = psi_rest.with_tasks([t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}])
-        verdict = verify(target, new_bar, witness=d.witness)
+        verdict = verify(target, new_bar, witness=dict(d.witness) if d.witness is not None else None)
         ms = 1000.0 * (time.perf_counter() - started)
         return Redecomposition(t0, tuple(affected), ms, verdict.ok, new_bar if verdict.ok else None,
                                verdict, "" if verdict.ok else "; ".join(verdict.reasons),
