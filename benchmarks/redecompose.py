@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from collections import Counter
@@ -97,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
               f"({100 * case['ratio']:.1f} %), affected {len(case['affected'])} task(s), "
               f"verified {case['verified']}")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"machine": machine_info(), "cases": cases}, indent=2) + "\n")
+    machine = {**machine_info(), "load_average": list(os.getloadavg())}
+    args.output.write_text(json.dumps({"machine": machine, "cases": cases}, indent=2) + "\n")
     print(f"wrote {args.output}")
     return 0
 
