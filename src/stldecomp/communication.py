@@ -149,26 +149,21 @@ class Communication:
                                     f"{event.at:g}", f"{where}.at")
             if not event.drop and not event.add:
                 raise ScenarioError("expected 'drop' or 'add' (a list of pairs)", where)
-            for n, pair in enumerate(event.drop):
-                key = _checked_pair(pair, known, f"{where}.drop[{n}]")
-                present = key in enabled if enabled is not None else key not in dropped
-                if not present:
-                    raise ScenarioError(f"cannot drop link {list(pair)}: it does not exist at "
-                                        f"t={event.at:g}", f"{where}.drop[{n}]")
-                if enabled is not None:
-                    enabled.discard(key)
-                else:
-                    dropped.add(key)
-            for n, pair in enumerate(event.add):
-                key = _checked_pair(pair, known, f"{where}.add[{n}]")
-                present = key in enabled if enabled is not None else key not in dropped
-                if present:
-                    raise ScenarioError(f"cannot add link {list(pair)}: it exists already at "
-                                        f"t={event.at:g}", f"{where}.add[{n}]")
-                if enabled is not None:
-                    enabled.add(key)
-                else:
-                    dropped.discard(key)
+            # A drop needs the link to exist at that time, an add needs it absent.
+            for kind, pairs, must_exist in (("drop", event.drop, True), ("add", event.add, False)):
+                for n, pair in enumerate(pairs):
+                    at = f"{where}.{kind}[{n}]"
+                    key = _checked_pair(pair, known, at)
+                    present = key in enabled if enabled is not None else key not in dropped
+                    if present != must_exist:
+                        state = "does not exist" if must_exist else "exists already"
+                        raise ScenarioError(f"cannot {kind} link {list(pair)}: it {state} at "
+                                            f"t={event.at:g}", at)
+                    switched_on = not must_exist
+                    if enabled is not None:
+                        (enabled.add if switched_on else enabled.discard)(key)
+                    else:
+                        (dropped.discard if switched_on else dropped.add)(key)
 
     def changes_at(self, t: float) -> tuple[LinkEvent, ...]:
         """The events with time exactly ``t``."""
