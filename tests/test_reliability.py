@@ -247,3 +247,197 @@ def test_check_fits_in_memory_compares_with_the_available_memory():
     check_fits_in_memory(1000, 2000, available=2**34)
     with pytest.raises(ValueError, match="GiB"):
         check_fits_in_memory(1000, 2000, available=2**20)
+
+
+# ------------------------------------------------------------------------- exact verification
+LINE4 = dict(name="line4", dim=2, agents={1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0), 4: (3.0, 0.0)},
+             communication=((1, 2), (2, 3), (3, 4)))
+
+
+def _chain(parent, centers, size, path=(1, 2, 3, 4), interval=(0.0, 5.0)):
+    return tuple(Task(Always(*interval), Box((x, 0.0), (size, size)), edge=(r, s),
+                      id=f"{parent}/{r}-{s}", parent=parent, path=path)
+                 for x, (r, s) in zip(centers, zip(path, path[1:])))
+
+
+def test_cancelling_centres_cannot_make_a_false_accept():
+    # Float sums of 1e17, 10.3 and -1e17 give 16 (inside the ball around 16); the exact sum
+    # is 10.3 + (1e17 rounded) - 1e17 = 10.3, which lies 4.7 - 1 outside it.
+    task = Task(Always(0, 5), Ball((16.0, 0.0), 1.0), edge=(1, 4), id="far")
+    original = Scenario(**LINE4, tasks=(task,))
+    decomposed = Scenario(**LINE4, tasks=_chain("far", (1e17, 10.3, -1e17), 1e-3))
+    assert float(np.sum([1e17, 10.3, -1e17])) == 16.0  # the float evaluation would accept
+    verdict = verify(original, decomposed, conflicts=False)
+    assert not verdict.ok
+    assert any("exact arithmetic" in r for r in verdict.reasons)
+
+
+def test_an_exact_fit_at_large_magnitude_is_accepted():
+    # Σ centres = 10.3 exactly representable after cancellation of 2**60: the box sum is
+    # H((2**60 + 10.25) - 2**60, ...) = H(10.25, 3e-3) inside the box around 10.25.
+    task = Task(Always(0, 5), Box((10.25, 0.0), (1.0, 1.0)), edge=(1, 4), id="far")
+    original = Scenario(**LINE4, tasks=(task,))
+    decomposed = Scenario(**LINE4, tasks=_chain("far", (2.0**60, 10.25, -(2.0**60)), 1e-3))
+    assert verify(original, decomposed, conflicts=False).ok
+
+
+def test_exact_membership_of_points_and_boxes_decides_borderline_cases():
+    from stldecomp.exact import box_sum_in_set, points_in_set
+
+    square = Polytope([[1, 0], [-1, 0], [0, 1], [0, -1]], [1, 1, 1, 1])
+    # 0.1 + 0.2 > 0.3 exactly as floats: a box from 0.1 + 0.2 - 0.3 to the face at 1.
+    assert box_sum_in_set(square, np.array([[0.5, 0.0], [0.0, 0.0]]), np.array([[1.0, 1.0], [0.0, 0.0]]))
+    assert not box_sum_in_set(square, np.array([[0.5, 0.0], [1e-16, 0.0]]),
+                              np.array([[1.0, 1.0], [0.0, 0.0]]))
+    assert points_in_set(Ball((0.0, 0.0), 5.0), np.array([[3.0, 4.0]]), None)
+    assert not points_in_set(Ball((0.0, 0.0), 5.0), np.array([[3.0, 4.0 + 2**-50]]), None)
+    assert points_in_set(Box((0.0, 0.0), (2.0, 2.0)), np.array([[1e17 + 1.0, 0.0]]), np.array([[1e17, 0.0]]))
+
+
+def test_verify_checks_the_path_field_of_every_sub_task():
+    task = Task(Always(0, 5), Ball((3.0, 0.0), 1.0), edge=(1, 4), id="far")
+    original = Scenario(**LINE4, tasks=(task,))
+    good = _chain("far", (1.0, 1.0, 1.0), 0.2)
+    assert verify(original, Scenario(**LINE4, tasks=good), conflicts=False).ok
+    from dataclasses import replace
+
+    wrong = (replace(good[0], path=(1, 2)), *good[1:])
+    verdict = verify(original, Scenario(**LINE4, tasks=wrong), conflicts=False)
+    assert not verdict.ok and any("gives the path" in r for r in verdict.reasons)
+
+
+def test_a_kept_task_written_on_the_mirrored_edge_is_the_same_task():
+    task = Task(Always(0, 5), Ball((1.0, 0.0), 0.5), edge=(1, 2), id="near")
+    original = Scenario(**LINE4, tasks=(task,))
+    mirrored = Scenario(**LINE4, tasks=(task.reversed(),))
+    assert mirrored.tasks[0].edge == (2, 1)
+    assert verify(original, mirrored).ok
+
+
+# ------------------------------------------------------------------------------ sub-task ids
+def test_sub_task_ids_cannot_collide_whatever_the_agent_names():
+    from stldecomp import decompose
+
+    s = Scenario("ids", 2, {"a-b": (0, 0), "a": (1, 0), "b-a": (2, 0), "b": (3, 0)},
+                 (("a-b", "a"), ("a", "b-a"), ("b-a", "b")),
+                 (Task(Always(0, 5), Ball((3.0, 0.0), 1.0), edge=("a-b", "b"), id="far"),))
+    d = decompose(s)
+    ids = [t.id for t in d.subtasks]
+    assert ids == ["far/a%2Db-a", "far/a-b%2Da", "far/b%2Da-b"]
+    assert len(set(ids)) == 3
+
+
+def test_a_user_id_equal_to_a_generated_one_keeps_its_task():
+    from stldecomp import decompose
+
+    s = Scenario(**LINE4, tasks=(Task(Always(0, 5), Ball((3.0, 0.0), 1.0), edge=(1, 4), id="far"),
+                                 Task(Always(0, 5), Ball((1.0, 0.0), 0.5), edge=(1, 2), id="far/1-2")))
+    d = decompose(s)
+    ids = [t.id for t in d.scenario.tasks]
+    assert "far/1-2" in ids and "far/1-2~2" in ids
+    assert d.scenario.task("far/1-2").parent is None  # the user's task, kept
+
+
+def test_agent_labels_are_injective():
+    from stldecomp.decomposition.problem import agent_label
+
+    names = [1, "1", -1, "-1", "a-b", "a%2Db", "a/b", "a~2", "'1'", "%27", 0, "0"]
+    labels = [agent_label(a) for a in names]
+    assert len(set(labels)) == len(names)
+    assert all("-" not in x and "/" not in x and "~" not in x for x in labels)
+
+
+# ------------------------------------------------------------------------------ safe outputs
+def test_decompose_refuses_to_overwrite_its_input_unless_forced(tmp_path, capsys, paper_file):
+    before = paper_file.read_text()
+    code, _, err = run(capsys, "decompose", str(paper_file), "-o", str(paper_file))
+    assert_clean_error(code, err, "overwrite the input", "--force")
+    link = tmp_path / "link.yaml"
+    link.symlink_to(paper_file)
+    code, _, err = run(capsys, "decompose", str(paper_file), "-o", str(link))
+    assert_clean_error(code, err, "overwrite the input")
+    assert paper_file.read_text() == before
+    code, _, _ = run(capsys, "decompose", str(paper_file), "-o", str(paper_file), "--force", "--quiet")
+    assert code == 0 and "decomposition:" in paper_file.read_text()
+
+
+def test_an_empty_output_name_is_refused(tmp_path, capsys, paper_file):
+    code, _, err = run(capsys, "decompose", str(paper_file), "-o", "")
+    assert_clean_error(code, err, "empty output")
+    code, _, err = run(capsys, "generate", "--agents", "3", "-o", "")
+    assert_clean_error(code, err, "empty output")
+
+
+def test_writing_through_a_symlink_replaces_its_target_and_keeps_the_link(tmp_path):
+    target = tmp_path / "real.txt"
+    target.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(target)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.txt", "real.txt"]
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+
+    def fail(tmp):
+        with open(tmp, "w") as handle:
+            handle.write("partial")
+        raise RuntimeError("disk on fire")
+
+    from stldecomp.files import atomic_write
+
+    with pytest.raises(RuntimeError):
+        atomic_write(target, fail)
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_simulate_refuses_a_file_or_a_foreign_directory(tmp_path, capsys, paper_file):
+    existing = tmp_path / "file.txt"
+    existing.write_text("x")
+    code, _, err = run(capsys, "simulate", str(paper_file), "--out", str(existing), "--t-end", "1")
+    assert_clean_error(code, err, "not a directory")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    code, _, err = run(capsys, "simulate", str(paper_file), "--out", str(foreign), "--t-end", "1")
+    assert_clean_error(code, err, "not empty")
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+
+
+def test_simulate_replaces_only_the_files_of_its_previous_run(tmp_path, capsys, paper_file):
+    out = tmp_path / "run"
+    code, _, _ = run(capsys, "simulate", str(paper_file), "--out", str(out), "--t-end", "1",
+                     "--dt", "0.1", "--quiet", "--animate")
+    assert code in (0, 1)
+    assert (out / "animation.gif").exists() and (out / MANIFEST).exists()
+    (out / "mine.txt").write_text("a user's file")  # not listed in the manifest: kept
+    code, _, _ = run(capsys, "simulate", str(paper_file), "--out", str(out), "--t-end", "1",
+                     "--dt", "0.1", "--quiet")
+    assert code in (0, 1)
+    names = {p.name for p in out.iterdir()}
+    assert "animation.gif" not in names  # the previous run's, not written again: removed
+    assert {"trajectory.csv", "metrics.json", "mine.txt", MANIFEST} <= names
+
+
+def test_simulate_refuses_when_an_output_name_is_a_directory(tmp_path, capsys, paper_file):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / MANIFEST).write_text('{"files": ["trajectory.csv"]}')
+    (out / "trajectory.csv").mkdir()
+    code, _, err = run(capsys, "simulate", str(paper_file), "--out", str(out), "--t-end", "1",
+                       "--dt", "0.1", "--quiet")
+    assert_clean_error(code, err, "trajectory.csv")
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "trajectory.csv"]
+
+
+@pytest.fixture
+def paper_file(tmp_path):
+    from pathlib import Path
+
+    source = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
+    path = tmp_path / "paper.yaml"
+    path.write_text(source.read_text())
+    return path

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -146,7 +147,32 @@ def _exact_depth(tasks_at: dict[float, list[Task]], witness: dict) -> float:
 
 
 def _exact_check(tasks_at: dict[float, list[Task]], witness: dict) -> bool:
-    return _exact_depth(tasks_at, witness) >= 0.0
+    """Whether every active task's relative state at the witness lies in its set, exactly.
+
+    :func:`stldecomp.exact.points_in_set` (rational arithmetic where floating point is not
+    conclusive), one call per task on all its instants.
+    """
+    from .exact import points_in_set
+
+    points: dict[int, tuple[Task, list[Any], list[Any]]] = {}
+    for t, tasks in tasks_at.items():
+        pos = witness.get(t)
+        if pos is None:
+            return False
+        for task in tasks:
+            if any(a not in pos for a in task.agents):
+                return False
+            entry = points.setdefault(id(task), (task, [], []))
+            if task.edge is not None:
+                entry[1].append(pos[task.edge[1]])
+                entry[2].append(pos[task.edge[0]])
+            else:
+                entry[1].append(pos[task.agents[0]])
+    for task, heads, tails in points.values():
+        if not points_in_set(task.predicate, np.asarray(heads, dtype=float),
+                             np.asarray(tails, dtype=float) if tails else None):
+            return False
+    return True
 
 
 def _speed_ok(scenario: Scenario, witness: dict) -> bool:
@@ -186,7 +212,7 @@ def certify(scenario: Scenario, witness: dict[float, dict[AgentId, tuple[float, 
     active task (h >= 0) and the speed bound. Returns the verdict, or None if it fails."""
     tasks_at = _tasks_at(scenario)
     depth = _exact_depth(tasks_at, witness) if tasks_at else DEPTH_CAP
-    if depth < 0.0 or not _speed_ok(scenario, witness):
+    if depth < 0.0 or not _speed_ok(scenario, witness) or not _exact_check(tasks_at, witness):
         return None
     return Satisfiability(True, depth, message=f"satisfiable: the witness certificate holds exactly "
                           f"(common depth {depth:.3g})", witness=witness)

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import quote
+from .exact import box_sum_in_set
 from .predicates import Box
 from .scenario import Scenario, edge_key
 from .tasks import AgentId, Always, Eventually, Task
@@ -73,8 +75,13 @@ def chain_sum(chain: Iterable[Task]) -> Box:
 
 
 def _same_task(a: Task, b: Task) -> bool:
-    return (a.operator == b.operator and a.predicate == b.predicate and a.agent == b.agent
-            and a.edge == b.edge)
+    """Equal tasks, or a collaborative task written on [j, i] with the mirrored set (e_ji = -e_ij)."""
+    if a.operator != b.operator or a.agent != b.agent:
+        return False
+    if a.edge == b.edge and a.predicate == b.predicate:
+        return True
+    return a.edge is not None and b.edge is not None and a.edge == b.edge[::-1] \
+        and a.predicate == b.predicate.flip()
 
 
 def _oriented_chain(task: Task, chain: list[Task]) -> tuple[list[Task] | None, str]:
@@ -142,12 +149,29 @@ def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[st
             if reach > bound:
                 reasons.append(f"sub-task {sub.id} of {task.id} reaches {reach:.6g}, beyond "
                                f"max_distance {bound:g}")
-    total = chain_sum(ordered)
-    if not task.predicate.contains_box(total):
+    path = [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
+    for sub in chain:
+        if sub.path is None or (list(sub.path) != path and list(sub.path) != path[::-1]):
+            reasons.append(f"sub-task {sub.id} of {task.id} gives the path "
+                           f"{quote(list(sub.path or ()))}, but its chain runs along {quote(path)}")
+    if not chain_in_set(task, ordered):
+        total = chain_sum(ordered)
         worst = float(np.min(task.predicate.h(total.vertices())))
-        reasons.append(f"the Minkowski sum of the boxes of {task.id} leaves its set "
-                       f"(min h over the 2^n vertices = {worst:.3g} < 0, Prop. 3)")
+        reasons.append(f"the Minkowski sum of the boxes of {task.id} leaves its set, decided in "
+                       f"exact arithmetic (min h over the 2^n vertices in floating point = "
+                       f"{worst:.3g}, Prop. 3)")
     return reasons
+
+
+def chain_in_set(task: Task, ordered: Sequence[Task]) -> bool:
+    """Whether the Minkowski sum of the oriented chain's boxes lies in the task's set, exactly.
+
+    :func:`stldecomp.exact.box_sum_in_set` on the boxes' float centres and sizes: no
+    cancellation in the sums (centres 1e17, 10.3, -1e17) can make a miss look like a fit.
+    """
+    centers = np.array([t.predicate.center for t in ordered], dtype=float)  # type: ignore[attr-defined]
+    sizes = np.array([t.predicate.size for t in ordered], dtype=float)  # type: ignore[attr-defined]
+    return box_sum_in_set(task.predicate, centers, sizes)
 
 
 def verify(

@@ -37,6 +37,7 @@ from ..predicates import Box
 from ..scenario import Scenario
 from ..solvers import SolverResult
 from ..tasks import AgentId, Task
+from ..exact import box_sum_in_set
 from ..verification import Verdict, verify
 from .backends import DEFAULT_BACKEND, backend_names, get_backend
 from .links import add_range_relations
@@ -256,10 +257,10 @@ def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
             sized = ({st.id: boxes[st.id] for st in chain} if factor == 0.0 else
                      {st.id: Box(boxes[st.id].center, np.asarray(boxes[st.id].size) * (1.0 - factor))
                       for st in chain})
-            total = sized[chain[0].id]
-            for st in chain[1:]:
-                total = total.minkowski_sum(sized[st.id])
-            if task.predicate.contains_box(total):
+            # the verifier's exact test (stldecomp.exact), so that what passes here verifies
+            centers = np.array([sized[st.id].center for st in chain], dtype=float)
+            sizes = np.array([sized[st.id].size for st in chain], dtype=float)
+            if box_sum_in_set(task.predicate, centers, sizes):
                 boxes.update(sized)
                 if factor:
                     notes.append(f"{parent}: boxes shrunk by a factor {factor:.1e} to pass the exact check")

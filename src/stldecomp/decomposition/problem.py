@@ -16,6 +16,8 @@ relations into its own constraints; :mod:`stldecomp.decomposition.conflicts` and
 
 from __future__ import annotations
 
+import re
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,9 +158,40 @@ def subtask_operator(task: Task) -> TemporalOperator:
     return Always(op.a, op.b)
 
 
-def subtask_id(parent: str, r: AgentId, s: AgentId) -> str:
-    """The id of the sub-task of ``parent`` on path edge (r, s)."""
-    return f"{parent}/{r}-{s}"
+#: Characters of an agent's name that are percent-encoded inside a sub-task id: the
+#: separators of the id scheme and the escape character itself.
+_ID_ESCAPED = "%-/~'"
+_INT_TEXT = re.compile(r"-?[0-9]+")
+
+
+def agent_label(agent: AgentId) -> str:
+    """An agent's name as written in sub-task ids: injective, and free of ``-``, ``/`` and ``~``.
+
+    ``%``, ``-``, ``/``, ``~`` and ``'`` are percent-encoded (``a-b`` -> ``a%2Db``); a string
+    name that reads like an integer is put in quotes, so that agent ``"1"`` and agent ``1``
+    differ (``'1'`` and ``1``).
+    """
+    text = "".join(f"%{ord(c):02X}" if c in _ID_ESCAPED else c for c in str(agent))
+    if isinstance(agent, str) and _INT_TEXT.fullmatch(agent):
+        return f"'{text}'"
+    return text
+
+
+def subtask_id(parent: str, r: AgentId, s: AgentId, taken: Collection[str] = ()) -> str:
+    """The id ``<parent>/<r>-<s>`` of the sub-task of ``parent`` on path edge (r, s).
+
+    The scheme cannot collide (docs/decomposition.md): r and s are written by
+    :func:`agent_label`, which never contains ``-``, ``/`` or ``~``, so ``<r>-<s>`` names one
+    edge, and the text after the last ``/`` tells where the parent's id ends. Only an id
+    that a user gave to another task can be equal; then ``~2``, ``~3``, ... is appended
+    until the id is not in ``taken``.
+    """
+    base = f"{parent}/{agent_label(r)}-{agent_label(s)}"
+    candidate, k = base, 2
+    while candidate in taken:
+        candidate = f"{base}~{k}"
+        k += 1
+    return candidate
 
 
 def set_scale(pred: Predicate) -> float:
@@ -176,6 +209,7 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
     """Variables and constraints of eq. 12 for every task in ``paths`` (id -> π_i^j)."""
     n = scenario.dim
     problem = Problem(scenario=scenario, paths=paths, subtasks=[])
+    taken = {t.id for t in scenario.tasks}  # a user's id equal to a generated one keeps its own
     for task in scenario.tasks:
         path = paths.get(task.id)
         if path is None:
@@ -187,7 +221,9 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
             nu = problem.new_vars(n)
             for k in nu:
                 problem.lower_bounds[int(k)] = 0.0
-            chain.append(SubTask(subtask_id(task.id, r, s), task.id, (r, s), path, op, p, nu))
+            sub_id = subtask_id(task.id, r, s, taken)
+            taken.add(sub_id)
+            chain.append(SubTask(sub_id, task.id, (r, s), path, op, p, nu))
         problem.subtasks.extend(chain)
         center = Aff.sum_of(np.stack([st.p for st in chain]))
         size = Aff.sum_of(np.stack([st.nu for st in chain]))
