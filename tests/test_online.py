@@ -125,3 +125,26 @@ def test_random_link_losses_verify_or_name_the_impossible_task(case):
     if red.verified:
         assert not any(sub.edge is not None and frozenset(sub.edge) == frozenset(pair)
                        for sub in red.scenario.tasks)
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), fraction=st.floats(0.05, 0.95))
+def test_random_link_losses_during_a_run_never_escape(seed, fraction):
+    from stldecomp.generate import generate_scenario
+
+    s = generate_scenario(6, dim=2, seed=seed)
+    bar = decompose(s).scenario
+    relied = sorted(relied_links(bar).values(), key=str)
+    if not relied:
+        return
+    i, j, end = relied[seed % len(relied)]
+    at = max(fraction * min(end, s.horizon), 1e-3)
+    lossy = replace(s, network=Communication(edges=s.communication, events=(LinkEvent(at, drop=((i, j),)),)))
+    run = simulate(lossy, dt=0.2)  # no exception escapes
+    m = run.metrics
+    assert [e["links"] for e in m.events] == [[[i, j]]]
+    for red in m.redecompositions:
+        assert red["verified"] or red["failed"] or red["reason"]
+    named = {u["task"] for u in m.unserved}
+    assert named <= {t.id for t in s.tasks}
+    assert m.communication_ok == (not named and all(r["verified"] for r in m.redecompositions))
