@@ -2,7 +2,7 @@
 # climbs into a staircase to 6 m height, then its first half folds sideways, relayed drone to drone.
 name: drones-stairs-3d
 dim: 3
-max_speed: 1.0
+max_speed: 2.0
 agents:
   1: [0.0, 0.0, 0.0]
   2: [1.2, 0.0, 0.0]
@@ -20,14 +20,14 @@ tasks:
   - id: climb                   # the last drone 6 m up and 7 m along from the first
     edge: [1, 10]
     always: [18, 24]
-    ball: {center: [7.0, 0.0, 6.0], radius: 1.2}
+    ball: {center: [7.0, 0.0, 6.0], radius: 1.8}
   - id: fold                    # the middle drone 2 m to the side of the first
     edge: [1, 5]
-    always: [27, 32]
-    ball: {center: [3.0, 2.0, 2.5], radius: 1.0}
+    always: [30, 36]
+    ball: {center: [3.0, 2.0, 2.5], radius: 1.4}
   - id: base
     agent: 1
-    always: [0, 32]
+    always: [0, 36]
     ball: {center: [0.0, 0.0, 0.0], radius: 0.5}
   - id: lookout
     agent: 10

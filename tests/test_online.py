@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -87,12 +88,15 @@ tasks:
     assert metrics["unserved"][0]["task"] == "far" and metrics["communication_ok"] is False
 
 
-def test_a_range_limited_mission_keeps_every_relied_link_in_range():
-    s = load_scenario(EXAMPLES / "drones_relay_2d.yaml")
-    run = simulate(s, dt=0.1)
+@pytest.mark.parametrize("name", ["drones_relay_2d", "drones_ring_2d", "drones_stairs_3d"])
+def test_range_limited_drone_missions_keep_every_relied_link_in_range(name):
+    s = load_scenario(EXAMPLES / f"{name}.yaml")
+    assert len(s.agents) == 10 and s.network is not None and 1.5 <= s.network.range <= 3.0
+    run = simulate(s)
     ratios = run.metrics.link_ratios
     assert set(ratios) >= {f"{i}-{j}" for i, j, _ in relied_links(run.scenario).values()}
     assert max(ratios.values()) <= 1.0 and run.metrics.rho_psi > 0
+    assert run.metrics.max_slack == 0.0 and run.metrics.qp_failures == 0
 
 
 @st.composite
