@@ -61,8 +61,8 @@ from numpy.typing import NDArray
 
 from .conic import ConicProgram
 from .errors import ComputationError
-from .geometry import Aff, add_point_in
-from .predicates import Ball, Box, Predicate
+from .geometry import Aff, add_points_in
+from .predicates import Predicate
 from .scenario import Scenario, edge_key
 from .tasks import TIME_EPS, AgentId, Always, Eventually, Task, TemporalOperator
 
@@ -235,16 +235,7 @@ def cycle_pattern(ops: Sequence[TemporalOperator]) -> tuple[ConflictKind, float]
 # -------------------------------------------------------------------------------- geometry
 def _length_scale(preds: Iterable[Predicate]) -> float:
     """max(1, the largest coordinate magnitude of the sets): the unit of the tolerances."""
-    scale = 1.0
-    for pred in preds:
-        if isinstance(pred, Ball):
-            scale = max(scale, float(np.max(np.abs(pred.center))) + pred.radius)
-        elif isinstance(pred, Box):
-            scale = max(scale, float(np.max(np.abs(pred.lower))), float(np.max(np.abs(pred.upper))))
-        else:
-            A, b = pred.halfspaces()  # type: ignore[attr-defined]
-            scale = max(scale, float(np.max(np.abs(b) / np.linalg.norm(A, axis=1))))
-    return scale
+    return max([1.0, *(pred.extent() for pred in preds)])
 
 
 def closure_depth(predicates: Sequence[Predicate]) -> float:
@@ -279,36 +270,18 @@ def _closure_depth(preds: list[Predicate], signs: list[float]) -> float:
         raise ValueError("closure_depth needs at least one set")
     K = len(preds)
     cap = DEPTH_CAP * _length_scale(preds)
-    if all(isinstance(p, Box) for p in preds) or all(isinstance(p, Ball) for p in preds):
-        centres = np.array([s * np.asarray(p.center)  # type: ignore[attr-defined]
-                            for p, s in zip(preds, signs)])
-        if isinstance(preds[0], Box):
-            sizes = np.array([p.size for p in preds])  # type: ignore[attr-defined]
-            # e_k ∈ H(p_k, ν_k - 2t) with Σ e_k = 0  iff  |Σ p_k| <= Σ ν_k / 2 - K t,
-            # and t <= ν_k / 2
-            closing = float(np.min(sizes.sum(axis=0) / 2.0 - np.abs(centres.sum(axis=0)))) / K
-            return min(closing, float(np.min(sizes)) / 2.0, cap)
-        radii = np.array([p.radius for p in preds])  # type: ignore[attr-defined]
-        # e_k ∈ ball(c_k, r_k - t) with Σ e_k = 0  iff  ||Σ c_k|| <= Σ r_k - K t, and t <= r_k
-        closing = (float(radii.sum()) - float(np.linalg.norm(centres.sum(axis=0)))) / K
-        return min(closing, float(radii.min()), cap)
+    kind = type(preds[0])
+    if all(type(p) is kind for p in preds):
+        closed = kind.closure_closed_form(preds, signs)  # boxes alone, balls alone
+        if closed is not None:
+            return min(closed, cap)
     n = preds[0].dim
     prog = ConicProgram()
     e = prog.variables(K, n)
     t = int(prog.variables(1)[0])
-    for k, (pred, sign) in enumerate(zip(preds, signs)):
-        if isinstance(pred, Ball):
-            ball = pred if sign > 0 else Ball(-np.asarray(pred.center), pred.radius)
-            add_point_in(prog, ball, Aff.var(e[k]), margin_var=t)
-            continue
-        A, b = pred.halfspaces()  # type: ignore[attr-defined]
-        norms = np.linalg.norm(A, axis=1)
-        A, b = sign * A / norms[:, None], b / norms
-        m = A.shape[0]
-        rows = np.concatenate([np.repeat(np.arange(m), n), np.arange(m)])
-        cols = np.concatenate([np.tile(e[k], m), np.full(m, t)])
-        vals = np.concatenate([A.reshape(-1), np.ones(m)])
-        prog.add_le(rows, cols, vals, b)  # A e_k + t <= b
+    # h_k(e_k) >= t, with h a length for every kind (unit normals): sign_k B_k is B_k flipped
+    sets = [(pred if sign > 0 else pred.flip()).unit() for pred, sign in zip(preds, signs)]
+    add_points_in(prog, sets, [Aff.var(e[k]) for k in range(K)], 0.0, np.full(K, t))
     prog.add_eq(np.repeat(np.arange(n), K), e.T.reshape(-1), 1.0, np.zeros(n))  # Σ e_k = 0
     prog.add_le([0], [t], [1.0], [cap])
     prog.minimise([t], [-1.0])

@@ -3,19 +3,20 @@
 The decomposition program (eq. 12), the conflict constraints of Lemmas 2-5 and the exact
 conflict checks all reduce to a few set relations between boxes and predicate sets B:
 
-* a point in B with margin δ:             h(z) >= δ
-* a box H(P, S) in B with margin δ:       h(v) >= δ at the 2^n vertices v (Prop. 3)
-* a set B inside a box H(P, S)
+* a point in B with margin δ:             h(z) >= δ                     (:func:`add_points_in`)
+* a box H(P, S) in B with margin δ:       h(v) >= δ at the 2^n vertices v (Prop. 3; :func:`add_boxes_in`)
+* a point in a box H(P, S) with room:     |z - P| <= (1 - f) S / 2        (:func:`add_points_in_boxes`)
 
-For the three predicate kinds these are written exactly and compactly:
+Each is written once, batched over many relations, from the predicate's conic form, exactly
+and compactly:
 
 * polyhedral B = {A z <= b} (Box, Polytope): the box lies in B iff for every row a_i,
   a_i P + |a_i| S / 2 <= b_i, the largest value of a_i v over the vertices (one row per facet
   instead of 2^n vertex rows; equivalent to Prop. 3 for linear h);
-* a ball ||z - c|| <= r: the box lies in it iff its farthest vertex does, i.e.
-  || |P - c| + S/2 || <= r, written with w >= |P - c| as one second-order cone and 2n rows
-  (again equivalent to the 2^n vertex conditions of Prop. 3);
-* a bounded B lies in H(P, S) iff its bounding box does.
+* a norm ball ||M (z - c)|| <= s with diagonal M (a Ball, an axis-aligned Ellipsoid): the box
+  lies in it iff its farthest vertex does, i.e. || M (|P - c| + S/2) || <= s, written with
+  w >= |P - c| as one second-order cone and 2n rows (again equivalent to Prop. 3);
+* any other norm ball: one cone per vertex (Prop. 3 as it stands).
 
 Affine vectors z = M x + c over program variables are :class:`Aff` values.
 
@@ -31,23 +32,28 @@ False
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .conic import ConicProgram
 from .errors import ComputationError
-from .predicates import Ball, Box, Polytope, Predicate
+from .predicates import Box, NormForm, PolyhedralForm, Predicate
 
 __all__ = [
     "GEOMETRY_TOL",
     "Aff",
+    "AffBatch",
     "add_box_in",
+    "add_boxes_in",
     "add_point_in",
-    "add_set_in_box",
+    "add_points_in",
+    "add_points_in_boxes",
     "bounding_box",
-    "enclosing_box",
     "inner_box",
     "intersection_depth",
     "intersects",
@@ -122,17 +128,280 @@ class Aff:
 
 
 
-def _margin_terms(margin: float | None, margin_var: int | None, m: int):
-    """COO extras for '+ δ' on m rows: a constant or a variable δ."""
+# ------------------------------------------------------------------------ row writers
+# One writer per relation, batched: every program of the package (eq. 12 on the default
+# backend, the diagnosis with its slacks, the witness, the satisfiability test, the conflict
+# checks) writes its "point in set", "box in set" and "point in box" rows here, through the
+# predicate's conic form (:class:`~stldecomp.predicates.PolyhedralForm` or
+# :class:`~stldecomp.predicates.NormForm`). A single relation is a batch of one.
+
+
+@dataclass(frozen=True)
+class AffBatch:
+    """R affine vectors of one dimension n as padded arrays: cols, vals (R, n, K), const (R, n)."""
+
+    cols: NDArray[np.int64]
+    vals: NDArray[np.float64]
+    const: NDArray[np.float64]
+
+    @staticmethod
+    def of(affs: Sequence[Aff]) -> AffBatch:
+        n = affs[0].dim
+        width = max(a.cols.shape[1] for a in affs)
+        cols = np.zeros((len(affs), n, width), np.int64)
+        vals = np.zeros((len(affs), n, width))
+        by_width: dict[int, list[int]] = {}
+        for r, a in enumerate(affs):
+            by_width.setdefault(a.cols.shape[1], []).append(r)
+        for k, members in by_width.items():
+            if k:
+                idx = np.asarray(members)
+                # np.array of equal-shape arrays is np.stack, about three times faster here
+                cols[idx, :, :k] = np.array([affs[r].cols for r in members])
+                vals[idx, :, :k] = _same_or_stacked([affs[r].vals for r in members])
+        const = np.empty((len(affs), n))
+        const[:] = _same_or_stacked([a.const for a in affs])
+        return AffBatch(cols, vals, const)
+
+    @staticmethod
+    def var(idx: NDArray[np.int64]) -> AffBatch:
+        """The vectors of variables ``idx`` (shape (R, n))."""
+        return AffBatch(idx[:, :, None], np.ones(idx.shape + (1,)), np.zeros(idx.shape))
+
+    @property
+    def size(self) -> int:
+        return int(self.const.shape[0])
+
+    @property
+    def dim(self) -> int:
+        return int(self.const.shape[1])
+
+    def __add__(self, other: AffBatch) -> AffBatch:
+        return AffBatch(np.concatenate([self.cols, other.cols], axis=2),
+                        np.concatenate([self.vals, other.vals], axis=2), self.const + other.const)
+
+    def scaled(self, s: ArrayLike) -> AffBatch:
+        """Scaled by ``s``: a scalar or an array that broadcasts to (R, n)."""
+        f = np.broadcast_to(np.asarray(s, dtype=float), self.const.shape)
+        return AffBatch(self.cols, self.vals * f[..., None], self.const * f)
+
+    def times(self, A: NDArray[np.float64], owner: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """Terms and constants of the rows A_m · z_owner(m): cols, vals (M, n K) and const (M,)."""
+        M = A.shape[0]
+        return (self.cols[owner].reshape(M, -1), (A[:, :, None] * self.vals[owner]).reshape(M, -1),
+                np.einsum("mi,mi->m", A, self.const[owner]))
+
+
+def _same_or_stacked(arrays: list[NDArray[Any]]) -> NDArray[Any]:
+    """The arrays stacked, or the one array when all are the same object (broadcast later).
+
+    Witness relations share their coefficient and constant arrays; not copying them one by
+    one saves most of the stacking time on large programs."""
+    first = arrays[0]
+    if all(a is first for a in arrays):
+        return first
+    return np.array(arrays)
+
+
+def _batch(z: Aff | Sequence[Aff] | AffBatch) -> AffBatch:
+    if isinstance(z, AffBatch):
+        return z
+    return AffBatch.of([z] if isinstance(z, Aff) else list(z))
+
+
+def _add_rows_le(prog: ConicProgram, cols: NDArray[np.int64], vals: NDArray[np.float64],
+                 rhs: NDArray[np.float64], tag: str) -> None:
+    """Rows sum_t vals[m, t] x[cols[m, t]] <= rhs[m] (cols, vals of shape (M, T)), zeros dropped."""
+    M = rhs.size
+    cols = cols.reshape(M, -1)
+    vals = vals.reshape(M, -1)
+    rows = np.broadcast_to(np.arange(M)[:, None], cols.shape)
+    keep = vals != 0.0
+    prog.add_le(rows[keep], cols[keep], vals[keep], rhs, tag=tag)
+
+
+def _with_vars(cols: NDArray[np.int64], vals: NDArray[np.float64], var: NDArray[np.int64] | None,
+               coef: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Append the term coef · x[var[m]] to every row m (nothing when var is None)."""
+    if var is None:
+        return cols, vals
+    return (np.hstack([cols, var.reshape(-1, 1)]),
+            np.hstack([vals, np.full((var.size, 1), coef)]))
+
+
+def _groups(preds: Sequence[Predicate]) -> tuple[list[int], list[int]]:
+    """Indices of the polyhedral and of the norm-form predicates."""
+    poly, norm = [], []
+    for r, pred in enumerate(preds):
+        (poly if isinstance(pred.conic_form(), PolyhedralForm) else norm).append(r)
+    return poly, norm
+
+
+def _pick(batch: AffBatch, idx: list[int]) -> AffBatch:
+    if len(idx) == batch.size:
+        return batch
+    i = np.asarray(idx)
+    return AffBatch(batch.cols[i], batch.vals[i], batch.const[i])
+
+
+def _stacked_halfspaces(preds: Sequence[Predicate]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """All rows (A, b) of polyhedral predicates stacked, with the index of the predicate of each row."""
+    cache: dict[int, PolyhedralForm] = {}
+    A_parts, b_parts, owner = [], [], []
+    for r, pred in enumerate(preds):
+        form = cache.get(id(pred))
+        if form is None:
+            form = cache[id(pred)] = pred.conic_form()  # type: ignore[assignment]
+        assert isinstance(form, PolyhedralForm)
+        A_parts.append(form.A)
+        b_parts.append(form.b)
+        owner.append(np.full(len(form.b), r))
+    return np.vstack(A_parts), np.concatenate(b_parts), np.concatenate(owner)
+
+
+def _vars(margin_var: ArrayLike | None, count: int) -> NDArray[np.int64] | None:
     if margin_var is None:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), float(margin or 0.0)
-    return np.arange(m), np.full(m, margin_var, np.int64), np.ones(m), 0.0
+        return None
+    return np.broadcast_to(np.asarray(margin_var, dtype=np.int64), (count,))
 
 
-def _polyhedron(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    if isinstance(pred, (Box, Polytope)):
-        return pred.halfspaces()
-    return None
+def add_points_in(
+    prog: ConicProgram,
+    preds: Sequence[Predicate],
+    z: Aff | Sequence[Aff] | AffBatch,
+    margin: ArrayLike = 0.0,
+    margin_var: ArrayLike | None = None,
+    tag: str = "point in set",
+) -> None:
+    """Require h_r(z_r) >= δ_r for every r: δ_r = ``margin[r]`` + the variable ``margin_var[r]``.
+
+    Polyhedral sets: A z + t <= b - δ; norm balls: (s - δ - t, M (z - c)) in a second-order cone.
+    """
+    zs = _batch(z)
+    R = zs.size
+    margins = np.broadcast_to(np.asarray(margin, dtype=float), (R,))
+    tvars = _vars(margin_var, R)
+    poly, norm = _groups(preds)
+    if poly:
+        part = _pick(zs, poly)
+        A, b, owner = _stacked_halfspaces([preds[r] for r in poly])
+        cols, vals, const = part.times(A, owner)
+        cols, vals = _with_vars(cols, vals, None if tvars is None else tvars[np.asarray(poly)][owner], 1.0)
+        _add_rows_le(prog, cols, vals, b - const - margins[np.asarray(poly)][owner], tag)
+    if norm:
+        idx = np.asarray(norm)
+        _norm_socs(prog, [preds[r].conic_form() for r in norm], _pick(zs, norm), margins[idx],  # type: ignore[misc]
+                   None if tvars is None else tvars[idx], tag)
+
+
+def _norm_socs(prog: ConicProgram, forms: Sequence[NormForm], z: AffBatch, margins: NDArray[np.float64],
+               tvars: NDArray[np.int64] | None, tag: str, centred: bool = False) -> None:
+    """(s - δ - t, M (z - c)) in SOC for every r (``centred``: c = 0)."""
+    R, n, K = z.cols.shape
+    s = np.asarray([f.s for f in forms])
+    if all(f.identity for f in forms):  # a ball: M = I, the rows of z themselves
+        cols, vals = z.cols, z.vals
+        centres = np.zeros((R, n)) if centred else np.stack([f.c for f in forms])
+        mz_const = z.const - centres
+        rows = (np.arange(R)[:, None, None] * (n + 1) + 1 + np.arange(n)[None, :, None]) + np.zeros((1, 1, K), np.int64)
+    else:
+        M = np.stack([f.M for f in forms])  # (R, n, n)
+        centres = np.zeros((R, n)) if centred else np.stack([f.c for f in forms])
+        cols = np.broadcast_to(z.cols[:, None, :, :], (R, n, n, K)).reshape(R, n, n * K)
+        vals = (M[:, :, :, None] * z.vals[:, None, :, :]).reshape(R, n, n * K)
+        mz_const = np.einsum("rij,rj->ri", M, z.const - centres)
+        rows = (np.arange(R)[:, None, None] * (n + 1) + 1 + np.arange(n)[None, :, None]) + np.zeros((1, 1, n * K), np.int64)
+    const = np.concatenate([(s - margins)[:, None], mz_const], axis=1)
+    keep = vals != 0.0
+    r_all, c_all, v_all = rows[keep], cols[keep], vals[keep]
+    if tvars is not None:
+        r_all = np.concatenate([r_all, np.arange(R) * (n + 1)])
+        c_all = np.concatenate([c_all, tvars])
+        v_all = np.concatenate([v_all, -np.ones(R)])
+    prog.add_soc(r_all, c_all, v_all, const.reshape(-1), n + 1, tag=tag)
+
+
+def add_boxes_in(
+    prog: ConicProgram,
+    preds: Sequence[Predicate],
+    center: Aff | Sequence[Aff] | AffBatch,
+    size: Aff | Sequence[Aff] | AffBatch,
+    margin: ArrayLike = 0.0,
+    margin_var: ArrayLike | None = None,
+    tag: str = "box in set",
+) -> None:
+    """Require H(P_r, S_r) ⊆ {h_r >= δ_r} exactly (Prop. 3: h >= δ at every vertex).
+
+    * polyhedral: a_i P + |a_i| S / 2 <= b_i - δ, the largest value of a_i v over the vertices
+      (one row per facet instead of 2^n vertex rows);
+    * a norm ball with diagonal M (a ball): the farthest vertex, w >= |P - c| and
+      (s - δ, M (w + S/2)) in SOC (2n rows and one cone instead of 2^n cones);
+    * any other norm ball (an ellipsoid with tilted axes): one cone per vertex P + σ ⊙ S/2.
+    """
+    P, S = _batch(center), _batch(size)
+    R = P.size
+    margins = np.broadcast_to(np.asarray(margin, dtype=float), (R,))
+    tvars = _vars(margin_var, R)
+    poly, norm = _groups(preds)
+    if poly:
+        pi = np.asarray(poly)
+        Pp, Sp = _pick(P, poly), _pick(S, poly)
+        A, b, owner = _stacked_halfspaces([preds[r] for r in poly])
+        c1, v1, k1 = Pp.times(A, owner)
+        c2, v2, k2 = Sp.times(np.abs(A) / 2.0, owner)
+        cols, vals = _with_vars(np.hstack([c1, c2]), np.hstack([v1, v2]),
+                                None if tvars is None else tvars[pi][owner], 1.0)
+        _add_rows_le(prog, cols, vals, b - k1 - k2 - margins[pi][owner], tag)
+    diagonal = [r for r in norm if preds[r].conic_form().diagonal]  # type: ignore[union-attr]
+    general = [r for r in norm if not preds[r].conic_form().diagonal]  # type: ignore[union-attr]
+    if diagonal:
+        di = np.asarray(diagonal)
+        forms: list[NormForm] = [preds[r].conic_form() for r in diagonal]  # type: ignore[misc]
+        Pd, Sd = _pick(P, diagonal), _pick(S, diagonal)
+        D, n = len(diagonal), P.dim
+        w = prog.variables(D, n)
+        centres = np.stack([f.c for f in forms])
+        for sign in (1.0, -1.0):  # sign (P - c) - w <= 0
+            cols = np.concatenate([Pd.cols, w[:, :, None]], axis=2)
+            vals = np.concatenate([sign * Pd.vals, -np.ones((D, n, 1))], axis=2)
+            _add_rows_le(prog, cols, vals, (sign * (centres - Pd.const)).reshape(-1), tag)
+        tips = AffBatch.var(w) + Sd.scaled(0.5)
+        _norm_socs(prog, forms, tips, margins[di], None if tvars is None else tvars[di], tag, centred=True)
+    if general:
+        gi = np.asarray(general)
+        Pg, Sg = _pick(P, general), _pick(S, general)
+        n = P.dim
+        for sigma in itertools.product((-0.5, 0.5), repeat=n):
+            vertex = Pg + Sg.scaled(np.asarray(sigma)[None, :])
+            add_points_in(prog, [preds[r] for r in general], vertex, margins[gi],
+                          None if tvars is None else tvars[gi], tag)
+
+
+def add_points_in_boxes(
+    prog: ConicProgram,
+    z: Aff | Sequence[Aff] | AffBatch,
+    center: Aff | Sequence[Aff] | AffBatch,
+    size: Aff | Sequence[Aff] | AffBatch,
+    fraction: ArrayLike = 0.0,
+    slack_var: ArrayLike | None = None,
+    tag: str = "point in box",
+) -> None:
+    """Require |z_r - P_r| <= (1 - f_r) S_r / 2 + σ_r component-wise (σ_r: the variable
+    ``slack_var[r]``, or 0): z - P - h - σ <= 0 and -z + P - h - σ <= 0, h = (1 - f) S / 2."""
+    zb, cb, sb = _batch(z), _batch(center), _batch(size)
+    R, n = zb.size, zb.dim
+    f = np.broadcast_to(0.5 * (1.0 - np.asarray(fraction, dtype=float)), (R,))[:, None]
+    svars = _vars(slack_var, R)
+    cols = np.concatenate([zb.cols, cb.cols, sb.cols], axis=2)
+    if svars is not None:
+        cols = np.concatenate([cols, np.broadcast_to(svars[:, None, None], (R, n, 1))], axis=2)
+    for sign in (1.0, -1.0):
+        parts = [sign * zb.vals, -sign * cb.vals, -f[:, :, None] * sb.vals]
+        if svars is not None:
+            parts.append(-np.ones((R, n, 1)))
+        vals = np.concatenate(parts, axis=2)
+        const = sign * zb.const - sign * cb.const - f * sb.const
+        _add_rows_le(prog, cols, vals, -const.reshape(-1), tag)
 
 
 def add_point_in(
@@ -143,32 +412,8 @@ def add_point_in(
     margin_var: int | None = None,
     tag: str = "",
 ) -> None:
-    """Require h(z) >= δ, δ = ``margin`` or the variable ``margin_var``."""
-    poly = _polyhedron(pred)
-    if poly is not None:
-        A, b = poly
-        rows, cols, vals, const = z.dot_rows(A)
-        mr, mc, mv, mconst = _margin_terms(margin, margin_var, A.shape[0])
-        prog.add_le(
-            np.concatenate([rows, mr]), np.concatenate([cols, mc]), np.concatenate([vals, mv]),
-            b - const - mconst, tag=tag,
-        )
-        return
-    if isinstance(pred, Ball):
-        # (r - δ, z - c) in SOC
-        n = pred.dim
-        K = z.cols.shape[1]
-        rows = np.repeat(np.arange(1, n + 1), K)
-        cols = z.cols.reshape(-1)
-        vals = z.vals.reshape(-1)
-        c = np.concatenate([[pred.radius - float(margin or 0.0)], z.const - np.asarray(pred.center)])
-        if margin_var is not None:
-            rows = np.concatenate([[0], rows])
-            cols = np.concatenate([[margin_var], cols])
-            vals = np.concatenate([[-1.0], vals])
-        prog.add_soc(rows, cols, vals, c, n + 1, tag=tag)
-        return
-    raise TypeError(f"unsupported predicate {type(pred).__name__}")
+    """Require h(z) >= δ, δ = ``margin`` + the variable ``margin_var`` (:func:`add_points_in`)."""
+    add_points_in(prog, [pred], [z], margin, None if margin_var is None else [margin_var], tag)
 
 
 def add_box_in(
@@ -181,60 +426,12 @@ def add_box_in(
     tag: str = "",
 ) -> None:
     """Require H(center, size) ⊆ {h >= δ}: h(v) >= δ at every vertex v (Prop. 3), exactly."""
-    poly = _polyhedron(pred)
-    if poly is not None:
-        A, b = poly
-        r1, c1, v1, k1 = center.dot_rows(A)
-        r2, c2, v2, k2 = size.dot_rows(np.abs(A) / 2.0)
-        mr, mc, mv, mconst = _margin_terms(margin, margin_var, A.shape[0])
-        prog.add_le(
-            np.concatenate([r1, r2, mr]), np.concatenate([c1, c2, mc]),
-            np.concatenate([v1, v2, mv]), b - k1 - k2 - mconst, tag=tag,
-        )
-        return
-    if isinstance(pred, Ball):
-        n = pred.dim
-        w = prog.variables(n)
-        W = Aff.var(w)
-        c = np.asarray(pred.center)
-        # P - c <= w and c - P <= w
-        add_le_aff(prog, center + (-W), c, tag=tag)
-        add_le_aff(prog, -center + (-W), -c, tag=tag)
-        add_point_in(prog, Ball(np.zeros(n), pred.radius), W + size.scaled(0.5),
-                     margin=margin, margin_var=margin_var, tag=tag)
-        return
-    raise TypeError(f"unsupported predicate {type(pred).__name__}")
-
-
-def add_le_aff(prog: ConicProgram, z: Aff, d: ArrayLike, tag: str = "") -> None:
-    """Require z <= d component-wise."""
-    n, K = z.cols.shape
-    rows = np.repeat(np.arange(n), K)
-    prog.add_le(rows, z.cols.reshape(-1), z.vals.reshape(-1), np.asarray(d, float) - z.const, tag=tag)
+    add_boxes_in(prog, [pred], [center], [size], margin, None if margin_var is None else [margin_var], tag)
 
 
 def bounding_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """The smallest axis-aligned box (lower, upper) containing B; None if B is unbounded."""
     return pred.bounds()
-
-
-def enclosing_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The bounding box (lower, upper) of B; ValueError for an unbounded B, which no box contains."""
-    bb = pred.bounds()
-    if bb is None:
-        raise ValueError("an unbounded set lies in no box")
-    return bb
-
-
-def add_set_in_box(prog: ConicProgram, pred: Predicate, center: Aff, size: Aff, tag: str = "") -> None:
-    """Require B ⊆ H(center, size): exact through the bounding box of B.
-
-    Raises ValueError for an unbounded B, which no box contains.
-    """
-    lo, hi = enclosing_box(pred)
-    half = size.scaled(0.5)
-    add_le_aff(prog, center + half.scaled(-1.0), lo, tag=tag)  # P - S/2 <= lo
-    add_le_aff(prog, -center + half.scaled(-1.0), -hi, tag=tag)  # hi <= P + S/2
 
 
 def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[float, NDArray[np.float64]]:
@@ -258,8 +455,8 @@ def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[f
 
 def intersects(p: Predicate, q: Predicate, tol: float = GEOMETRY_TOL) -> bool:
     """Whether the super-level sets of ``p`` and ``q`` meet (up to ``tol``)."""
-    if isinstance(p, Ball) and isinstance(q, Ball):
-        gap = np.linalg.norm(np.asarray(p.center) - np.asarray(q.center)) - p.radius - q.radius
+    gap = p.gap_to(q)
+    if gap is not None:
         return bool(gap <= tol)
     depth, _ = intersection_depth([p, q])
     return depth >= -tol
@@ -271,11 +468,9 @@ def inner_box(pred: Predicate, bound: float | None = None) -> Box:
     Maximises (prod ν)^(1/n) subject to H(p, ν) ⊆ B. ``bound`` caps every coordinate of the
     box (|p_k| + ν_k/2 <= bound), which an unbounded B needs.
     """
-    if isinstance(pred, Box):
-        return pred
-    if isinstance(pred, Ball):
-        side = 2.0 * pred.radius / np.sqrt(pred.dim)
-        return Box(pred.center, np.full(pred.dim, side))
+    closed = pred.largest_inner_box()
+    if closed is not None:
+        return closed
     n = pred.dim
     if not pred.is_bounded and bound is None:
         raise ValueError("an unbounded set has no largest inner box without a bound")

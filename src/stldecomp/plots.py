@@ -61,11 +61,11 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.markers import MarkerStyle
-from matplotlib.patches import Circle, FancyArrowPatch, Patch, Polygon, Rectangle
+from matplotlib.patches import Circle, Ellipse, FancyArrowPatch, Patch, Polygon, Rectangle
 from matplotlib.path import Path as MplPath
 from numpy.typing import ArrayLike, NDArray
 
-from .predicates import Ball, Box, Polytope, Predicate
+from .predicates import Polytope, Predicate
 from .scenario import Scenario, edge_key
 from .stl import Trajectory, task_robustness
 from .tasks import AgentId, Task
@@ -408,18 +408,14 @@ Limits = tuple[tuple[float, float], tuple[float, float]]
 
 def _reference_point(predicate: Predicate) -> NDArray[np.float64]:
     """A point inside B to draw connectors to: the centre, or the Chebyshev centre."""
-    if isinstance(predicate, (Ball, Box)):
-        return np.asarray(predicate.center, dtype=float)
-    if isinstance(predicate, Polytope):
-        return predicate.interior_point
-    return np.zeros(predicate.dim)
+    return predicate.reference_point()
 
 
 def _halfspaces(predicate: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    if isinstance(predicate, (Box, Polytope)):
-        A, b = predicate.halfspaces()
-        return np.asarray(A, dtype=float), np.asarray(b, dtype=float)
-    return None
+    hs = predicate.polyhedron()
+    if hs is None:
+        return None
+    return np.asarray(hs[0], dtype=float), np.asarray(hs[1], dtype=float)
 
 
 def _polygon_2d(
@@ -471,13 +467,15 @@ def draw_predicate(
 ) -> Artist | None:
     """Draw the set B = {z | h(z) >= 0} shifted by ``offset``, projected on (z_0, z_1).
 
-    A ball is a circle (the projection of an n-ball is a disc of the same radius), a box a
+    A ball is a circle (the projection of an n-ball is a disc of the same radius), an
+    ellipsoid an ellipse (the projection of its shape), a box a
     rectangle, a polytope a polygon; an unbounded polytope (a half-plane, say) is clipped to
     ``limits`` grown by :data:`CLIP_MARGIN`, so pass the view's limits and set them on ``ax``
     afterwards. ``style`` goes to the matplotlib patch. Returns the patch, or None when the
     set does not reach into ``limits``.
 
     >>> from matplotlib.figure import Figure
+    >>> from stldecomp.predicates import Ball
     >>> ax = Figure().subplots()
     >>> draw_predicate(ax, Ball((1.0, 2.0), 0.5), offset=(1.0, 0.0)).center
     (2.0, 2.0)
@@ -489,13 +487,17 @@ def draw_predicate(
     shift = np.zeros(n) if offset is None else np.asarray(offset, dtype=float).reshape(n)
     style = {"zorder": 1, **style}
     patch: Artist
-    if isinstance(predicate, Ball):
-        c = np.asarray(predicate.center) + shift
-        patch = Circle((float(c[0]), float(c[1]) if n > 1 else 0.0), predicate.radius, **style)
-    elif isinstance(predicate, Box) and n >= 2:
-        lower = predicate.lower + shift
-        patch = Rectangle((float(lower[0]), float(lower[1])), predicate.size[0],
-                          predicate.size[1], **style)
+    outline = predicate.outline()
+    if outline.shape == "circle":
+        c = np.asarray(outline.center) + _pad(shift)[:2]
+        patch = Circle((float(c[0]), float(c[1])), outline.width / 2.0, **style)
+    elif outline.shape == "rectangle" and n >= 2:
+        lower = np.asarray(outline.center) + shift[:2]
+        patch = Rectangle((float(lower[0]), float(lower[1])), outline.width, outline.height, **style)
+    elif outline.shape == "ellipse" and n >= 2:
+        c = np.asarray(outline.center) + shift[:2]
+        patch = Ellipse((float(c[0]), float(c[1])), outline.width, outline.height,
+                        angle=outline.angle, **style)
     else:
         hs = _halfspaces(predicate)
         if hs is None:
@@ -772,14 +774,19 @@ def _embed(predicate: Predicate) -> Predicate:
     coordinate (the planar view of n = 1 puts every state on the line y = 0)."""
     if predicate.dim >= 2:
         return predicate
-    if isinstance(predicate, Ball):
-        c, r = predicate.center[0], predicate.radius
-        return Polytope([[1.0, 0.0], [-1.0, 0.0]], [c + r, r - c])
     hs = _halfspaces(predicate)
-    if hs is None:
-        raise TypeError(f"cannot draw a predicate of kind {predicate.kind!r}")
+    if hs is None:  # a round set: its interval [lo, hi]
+        lo, hi = _bounds_of(predicate)
+        return Polytope([[1.0, 0.0], [-1.0, 0.0]], [hi[0], -lo[0]])
     A, b = hs
     return Polytope(np.c_[A, np.zeros(len(A))], b)
+
+
+def _bounds_of(predicate: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    bb = predicate.bounds()
+    if bb is None:
+        raise TypeError(f"cannot draw a predicate of kind {predicate.kind!r}")
+    return bb
 
 
 def _pad(offset: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -879,12 +886,10 @@ def _window_title(t0: float, t1: float, first: bool) -> str:
 
 def _band_1d(predicate: Predicate, shift: float) -> tuple[float, float]:
     """The interval shift + B of a 1-D set (end points may be infinite)."""
-    if isinstance(predicate, Ball):
-        c = predicate.center[0] + shift
-        return c - predicate.radius, c + predicate.radius
     hs = _halfspaces(predicate)
-    if hs is None:
-        raise TypeError(f"cannot draw a predicate of kind {predicate.kind!r}")
+    if hs is None:  # a round set: its interval
+        low, high = _bounds_of(predicate)
+        return float(low[0]) + shift, float(high[0]) + shift
     lo, hi = -np.inf, np.inf
     for row, rhs in zip(hs[0][:, 0], hs[1]):  # row * (z - shift) <= rhs
         bound = rhs / row + shift

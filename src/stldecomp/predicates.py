@@ -5,12 +5,23 @@ B = {z | h(z) >= 0} (eq. 4). Every predicate here is convex (h concave, Assumpti
 vectorised over many points: ``h`` takes an array of shape ``(..., n)`` and returns
 shape ``(...)``.
 
-Three kinds are provided:
+Four kinds are provided:
 
-* :class:`Ball`     -- h(z) = r - ||z - c||_2
-* :class:`Box`      -- the hyper-rectangle H(p, nu) of Def. 1,
+* :class:`Ball`      -- h(z) = r - ||z - c||_2
+* :class:`Box`       -- the hyper-rectangle H(p, nu) of Def. 1,
   h(z) = min_k (nu[k]/2 - |z[k] - p[k]|)  (eq. 9a)
-* :class:`Polytope` -- {z | A z <= b}, h(z) = min(b - A z); may be unbounded.
+* :class:`Polytope`  -- {z | A z <= b}, h(z) = min(b - A z); may be unbounded.
+* :class:`Ellipsoid` -- {z | (z - c)^T Q (z - c) <= 1}, h(z) = ρ (1 - sqrt((z - c)^T Q (z - c)))
+  with ρ = λ_max(Q)^(-1/2), its smallest semi-axis (so that h, like a ball's, is 1-Lipschitz).
+
+One kind, one place: everything the rest of the package needs to know about a kind is a
+method of its class -- h, flip, bounds and vertices, the closed-form depth and extent, the
+conic form (:class:`PolyhedralForm` or :class:`NormForm`, from which :mod:`stldecomp.geometry`
+and every backend write the exact rows of Prop. 3), closed-form inner boxes and closure tests,
+the 2-D outline that :mod:`stldecomp.plots` draws, and the file form (``FILE_FIELDS``,
+:meth:`Predicate.from_file`, :meth:`Predicate.to_file`) that :mod:`stldecomp.schema` reads and
+writes. :data:`PREDICATE_KINDS` maps each file key to its class; a new kind is one class here
+(and its tests), registered there.
 
 Examples
 --------
@@ -29,17 +40,26 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ScenarioError
+
 __all__ = [
     "CONTAINMENT_TOL",
+    "PREDICATE_KINDS",
     "Ball",
     "Box",
+    "ConicForm",
+    "Ellipsoid",
+    "NormForm",
+    "Outline",
+    "PolyhedralForm",
     "Polytope",
     "Predicate",
     "box_vertices",
@@ -76,8 +96,53 @@ def box_vertices(center: ArrayLike, size: ArrayLike) -> NDArray[np.float64]:
     return p[..., None, :] + signs * (nu[..., None, :] / 2.0)
 
 
+@dataclass(frozen=True, eq=False)
+class PolyhedralForm:
+    """B = {z | A z <= b} with h(z) = min_i (b_i - a_i z): rows as stored (not normalised)."""
+
+    A: NDArray[np.float64]
+    b: NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class NormForm:
+    """B = {z | ||M (z - c)||_2 <= s} with h(z) = s - ||M (z - c)||_2 (M invertible).
+
+    ``diagonal`` says M is diagonal, which makes the box-in-set rows compact (the farthest
+    vertex of a box is then known: |P - c| + S/2 component-wise).
+    """
+
+    M: NDArray[np.float64]
+    c: NDArray[np.float64]
+    s: float
+    identity: bool = False
+    diagonal: bool = False
+
+
+ConicForm = PolyhedralForm | NormForm
+
+
+@dataclass(frozen=True)
+class Outline:
+    """The projection of B on (z_0, z_1), as one of four shapes :mod:`stldecomp.plots` draws.
+
+    ``shape`` is ``circle`` (centre, radius), ``rectangle`` (lower corner, width, height),
+    ``ellipse`` (centre, width, height, angle in degrees) or ``polygon`` (clipped from the
+    halfspaces of :meth:`Predicate.polyhedron`).
+    """
+
+    shape: str
+    center: tuple[float, float] = (0.0, 0.0)
+    width: float = 0.0
+    height: float = 0.0
+    angle: float = 0.0
+
+
 class Predicate(ABC):
     """A convex predicate μ: true where the concave predicate function h is >= 0."""
+
+    #: The fields of the kind's mapping in scenario files, each "number", "vector" or "matrix".
+    FILE_FIELDS: ClassVar[dict[str, str]] = {}
 
     @property
     @abstractmethod
@@ -133,6 +198,98 @@ class Predicate(ABC):
         if n != self.dim:
             raise ValueError(f"dimension mismatch: predicate has n={self.dim}, got n={n}")
 
+    # ------------------------------------------------------------------ the kind's facts
+    def conic_form(self) -> ConicForm:
+        """B as a polyhedron or a norm ball: what every convex program writes (Prop. 3).
+
+        Every kind of this module has one; a predicate without it (say, one made only to be
+        evaluated by the STL semantics) can be evaluated but not decomposed."""
+        raise NotImplementedError(f"predicate kind {self.kind!r} has no conic form")
+
+    def polyhedron(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """(A, b) with B = {A z <= b} for a polyhedral kind, else None."""
+        form = self.conic_form()
+        return (form.A, form.b) if isinstance(form, PolyhedralForm) else None
+
+    def closed_depth(self) -> float | None:
+        """max_z h(z) when it has a closed form (None: it takes a program, as for a polytope)."""
+        form = self.conic_form()
+        return float(form.s) if isinstance(form, NormForm) else None
+
+    def extent(self) -> float:
+        """The largest coordinate magnitude of B: the length unit of tolerances about it."""
+        bb = self.bounds()
+        if bb is None:
+            raise ValueError("an unbounded set has no extent")
+        return float(max(np.max(np.abs(bb[0])), np.max(np.abs(bb[1]))))
+
+    def unit(self) -> Predicate:
+        """The same set with an h whose value is a length (polytope rows at unit normals)."""
+        return self
+
+    def largest_inner_box(self) -> Box | None:
+        """The largest-volume box inside B when it has a closed form (Remark 4), else None."""
+        return None
+
+    def inner_cube(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """A centre and side lengths of some box inside B, in closed form (no solver)."""
+        form = self.conic_form()
+        assert isinstance(form, NormForm), "polyhedral kinds override inner_cube"
+        # the ball {||z - c|| <= s / σ_max(M)} lies in B; the cube inscribed in it
+        radius = form.s / float(np.linalg.norm(form.M, 2))
+        return form.c.copy(), np.full(self.dim, 2.0 * radius / np.sqrt(self.dim))
+
+    def reference_point(self) -> NDArray[np.float64]:
+        """A point inside B (its centre, or an interior point)."""
+        form = self.conic_form()
+        if isinstance(form, NormForm):
+            return form.c.copy()
+        raise NotImplementedError  # polyhedral kinds override
+
+    def outline(self) -> Outline:
+        """The 2-D shape of the projection of B on (z_0, z_1) (n >= 2)."""
+        return Outline("polygon")
+
+    def sum_exact(self, other: Predicate) -> Predicate | None:
+        """The Minkowski sum B ⊕ B' when it is a set of a known kind (else None)."""
+        return None
+
+    def gap_to(self, other: Predicate) -> float | None:
+        """The distance between B and B' (negative: overlap) when closed-form, else None."""
+        return None
+
+    @classmethod
+    def closure_closed_form(cls, preds: Sequence[Predicate], signs: Sequence[float]) -> float | None:
+        """The closure depth of eq. 11 for sets sign_k B_k all of this kind, in closed form
+        (max t with e_k, h_k(e_k) >= t, Σ e_k = 0), or None when it takes a program."""
+        return None
+
+    # ------------------------------------------------------------------ file form
+    def to_file(self) -> dict[str, Any]:
+        """The mapping written in scenario files under the key :attr:`kind`."""
+        raise ScenarioError(f"cannot write a predicate of type {type(self).__name__}")
+
+    @classmethod
+    def from_file(cls, fields: Mapping[str, Any], where: str, dim: int,
+                  prebuilt: Predicate | None = None) -> Predicate:
+        """Build from the (type-checked) file mapping; ScenarioError names ``where.field``.
+
+        ``prebuilt`` is the predicate :meth:`build_many` made from the same fields: returned
+        once the fields have passed the checks that name their place in the file."""
+        raise ScenarioError(f"predicate kind {cls.__name__} cannot be read from a file", where)
+
+    @classmethod
+    def build_many(cls, fields: Sequence[Mapping[str, Any]]) -> list[Predicate] | None:
+        """Many predicates of this kind at once, where that is cheaper than one by one;
+        None when it is not (or when one of them is invalid: :meth:`from_file` then says which)."""
+        return None
+
+
+def _file_vector(values: Sequence[float], where: str, dim: int) -> tuple[float, ...]:
+    if len(values) != dim:
+        raise ScenarioError(f"expected {dim} numbers (dim), got {len(values)}", where)
+    return tuple(values)
+
 
 @dataclass(frozen=True)
 class Ball(Predicate):
@@ -180,6 +337,57 @@ class Ball(Predicate):
     @property
     def is_bounded(self) -> bool:
         return True
+
+    FILE_FIELDS: ClassVar[dict[str, str]] = {"center": "vector", "radius": "number"}
+
+    @cached_property
+    def _form(self) -> NormForm:
+        return NormForm(np.eye(self.dim), self._c, self.radius, identity=True, diagonal=True)
+
+    def conic_form(self) -> NormForm:
+        return self._form
+
+    def extent(self) -> float:
+        return float(np.max(np.abs(self._c))) + self.radius
+
+    def largest_inner_box(self) -> Box:
+        return Box(self.center, np.full(self.dim, 2.0 * self.radius / np.sqrt(self.dim)))
+
+    def outline(self) -> Outline:
+        return Outline("circle", (self.center[0], self.center[1] if self.dim > 1 else 0.0),
+                       2.0 * self.radius, 2.0 * self.radius)
+
+    def sum_exact(self, other: Predicate) -> Predicate | None:
+        if not isinstance(other, Ball):
+            return None
+        return Ball(self._c + other._c, self.radius + other.radius)
+
+    def gap_to(self, other: Predicate) -> float | None:
+        if not isinstance(other, Ball):
+            return None
+        return float(np.linalg.norm(self._c - other._c)) - self.radius - other.radius
+
+    @classmethod
+    def closure_closed_form(cls, preds: Sequence[Predicate], signs: Sequence[float]) -> float | None:
+        balls = [p for p in preds if isinstance(p, Ball)]
+        if len(balls) < len(preds):
+            return None
+        centres = np.array([s * b._c for b, s in zip(balls, signs)])
+        radii = np.array([b.radius for b in balls])
+        # e_k ∈ ball(c_k, r_k - t) with Σ e_k = 0  iff  ||Σ c_k|| <= Σ r_k - K t, and t <= r_k
+        closing = (float(radii.sum()) - float(np.linalg.norm(centres.sum(axis=0)))) / len(balls)
+        return min(closing, float(radii.min()))
+
+    def to_file(self) -> dict[str, Any]:
+        return {"center": list(self.center), "radius": self.radius}
+
+    @classmethod
+    def from_file(cls, fields: Mapping[str, Any], where: str, dim: int,
+                  prebuilt: Predicate | None = None) -> Ball:
+        center = _file_vector(fields["center"], f"{where}.center", dim)
+        if fields["radius"] <= 0:
+            raise ScenarioError(f"expected a radius > 0, got {fields['radius']!r}", f"{where}.radius")
+        return Ball(center, fields["radius"])
 
 
 @dataclass(frozen=True)
@@ -258,6 +466,55 @@ class Box(Predicate):
         b = np.concatenate([self.upper, -self.lower])
         return A, b
 
+    FILE_FIELDS: ClassVar[dict[str, str]] = {"center": "vector", "size": "vector"}
+
+    def conic_form(self) -> PolyhedralForm:
+        return PolyhedralForm(*self.halfspaces())
+
+    def closed_depth(self) -> float:
+        return float(min(self.size)) / 2.0
+
+    def largest_inner_box(self) -> Box:
+        return self
+
+    def inner_cube(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self._p.copy(), np.asarray(self.size)
+
+    def reference_point(self) -> NDArray[np.float64]:
+        return self._p.copy()
+
+    def outline(self) -> Outline:
+        lower = self.lower
+        return Outline("rectangle", (float(lower[0]), float(lower[1])), self.size[0], self.size[1])
+
+    def sum_exact(self, other: Predicate) -> Predicate | None:
+        return self.minkowski_sum(other) if isinstance(other, Box) else None
+
+    @classmethod
+    def closure_closed_form(cls, preds: Sequence[Predicate], signs: Sequence[float]) -> float | None:
+        boxes = [p for p in preds if isinstance(p, Box)]
+        if len(boxes) < len(preds):
+            return None
+        centres = np.array([s * b._p for b, s in zip(boxes, signs)])
+        sizes = np.array([b.size for b in boxes])
+        # e_k ∈ H(p_k, ν_k - 2t) with Σ e_k = 0  iff  |Σ p_k| <= Σ ν_k / 2 - K t,
+        # and t <= ν_k / 2
+        closing = float(np.min(sizes.sum(axis=0) / 2.0 - np.abs(centres.sum(axis=0)))) / len(boxes)
+        return min(closing, float(np.min(sizes)) / 2.0)
+
+    def to_file(self) -> dict[str, Any]:
+        return {"center": list(self.center), "size": list(self.size)}
+
+    @classmethod
+    def from_file(cls, fields: Mapping[str, Any], where: str, dim: int,
+                  prebuilt: Predicate | None = None) -> Box:
+        center = _file_vector(fields["center"], f"{where}.center", dim)
+        size = _file_vector(fields["size"], f"{where}.size", dim)
+        for k, value in enumerate(size):
+            if value <= 0:
+                raise ScenarioError(f"expected a side length > 0, got {value!r}", f"{where}.size[{k}]")
+        return Box(center, size)
+
     def minkowski_sum(self, other: Box) -> Box:
         """The Minkowski sum of two boxes: centres add and sizes add (Prop. 2)."""
         self._check_dim(other.dim)
@@ -318,6 +575,10 @@ class Polytope(Predicate):
         return np.min(self._b - z @ self._A.T, axis=-1)
 
     def flip(self) -> Polytope:
+        return self._flipped
+
+    @cached_property
+    def _flipped(self) -> Polytope:
         # {-z | A z <= b} = {z | -A z <= b}: the interior point, boundedness and vertices
         # of the flipped set are those of this one negated, so no LP is solved again.
         return self._derived(-self._A, self._b, -self.interior_point, -1.0, np.zeros(self.dim))
@@ -380,6 +641,201 @@ class Polytope(Predicate):
     def interior_point(self) -> NDArray[np.float64]:
         """A point strictly inside the polytope (its Chebyshev centre, possibly capped)."""
         return np.asarray(self._interior_point)
+
+    FILE_FIELDS: ClassVar[dict[str, str]] = {"A": "matrix", "b": "vector"}
+
+    def conic_form(self) -> PolyhedralForm:
+        return PolyhedralForm(self._A, self._b)
+
+    def extent(self) -> float:
+        # the distance of its facets from the origin (also for an unbounded polytope)
+        return float(np.max(np.abs(self._b) / np.linalg.norm(self._A, axis=1)))
+
+    def unit(self) -> Polytope:
+        """The polytope with rows scaled to unit normals (h becomes a signed distance)."""
+        return self._unit
+
+    @cached_property
+    def _unit(self) -> Polytope:
+        norms = np.linalg.norm(self._A, axis=1)
+        return self._scaled_rows(1.0 / norms)
+
+    def _scaled_rows(self, scale: NDArray[np.float64]) -> Polytope:
+        """The same set with row i multiplied by scale_i > 0 (interior, boundedness and
+        vertices carry over)."""
+        out = self._derived(self._A * scale[:, None], self._b * scale, self.interior_point, 1.0,
+                            np.zeros(self.dim))
+        return out
+
+    def inner_cube(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        c = self.interior_point
+        # the largest ball at c inside {A z <= b}, and the cube inscribed in it
+        radius = float(np.min((self._b - self._A @ c) / np.linalg.norm(self._A, axis=1)))
+        return c, np.full(self.dim, 2.0 * radius / np.sqrt(self.dim))
+
+    def reference_point(self) -> NDArray[np.float64]:
+        return self.interior_point
+
+    def outline(self) -> Outline:
+        return Outline("polygon")
+
+    def to_file(self) -> dict[str, Any]:
+        return {"A": [list(row) for row in self.A], "b": list(self.b)}
+
+    @classmethod
+    def from_file(cls, fields: Mapping[str, Any], where: str, dim: int,
+                  prebuilt: Predicate | None = None) -> Polytope:
+        A, b = fields["A"], fields["b"]
+        if not A:
+            raise ScenarioError("expected at least one row (one inequality a z <= b)", f"{where}.A")
+        for k, row in enumerate(A):
+            if len(row) != dim:
+                raise ScenarioError(f"expected {dim} numbers (dim), got {len(row)}", f"{where}.A[{k}]")
+            if not any(row):
+                raise ScenarioError("expected a row with a non-zero entry, got all zeros", f"{where}.A[{k}]")
+        if len(b) != len(A):
+            raise ScenarioError(f"expected {len(A)} numbers (one per row of A), got {len(b)}", f"{where}.b")
+        if isinstance(prebuilt, Polytope):
+            return prebuilt
+        try:
+            return Polytope(A, b)
+        except ValueError as exc:
+            raise ScenarioError(f"{exc}; expected a set with a non-empty interior", where) from None
+
+    @classmethod
+    def build_many(cls, fields: Sequence[Mapping[str, Any]]) -> list[Predicate] | None:
+        try:  # one Chebyshev LP for all (polytopes)
+            return list(polytopes([(f["A"], f["b"]) for f in fields]))
+        except ValueError:
+            return None
+
+
+@dataclass(frozen=True)
+class Ellipsoid(Predicate):
+    """The ellipsoid {z | (z - c)^T Q (z - c) <= 1}, Q symmetric positive definite.
+
+    h(z) = ρ (1 - ||L (z - c)||) with Q = L^T L and ρ = λ_max(Q)^(-1/2), the smallest
+    semi-axis: the same zero set as 1 - (z - c)^T Q (z - c), concave, 1-Lipschitz (so a
+    margin on h is a length, as for the other kinds), and for Q = I / r² exactly the h of
+    ``Ball(c, r)``. Its conic form is the norm ball ||ρ L (z - c)|| <= ρ.
+
+    >>> e = Ellipsoid((0.0, 0.0), [[0.25, 0.0], [0.0, 1.0]])   # semi-axes 2 and 1
+    >>> e.contains([1.9, 0.0]).item(), e.contains([0.0, 1.1]).item()
+    (True, False)
+    >>> [float(v) for v in e.bounds()[1]]
+    [2.0, 1.0]
+    """
+
+    center: tuple[float, ...]
+    Q: tuple[tuple[float, ...], ...]
+
+    def __init__(self, center: ArrayLike, Q: ArrayLike) -> None:
+        c = _vector(center, "ellipsoid center")
+        q = np.asarray(Q, dtype=float)
+        n = len(c)
+        if q.shape != (n, n):
+            raise ValueError(f"ellipsoid Q must be a {n} x {n} matrix, got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("ellipsoid Q must be finite")
+        if not np.allclose(q, q.T, rtol=0.0, atol=_SYMMETRY_TOL * max(1.0, float(np.max(np.abs(q))))):
+            raise ValueError("ellipsoid Q must be symmetric")
+        q = (q + q.T) / 2.0
+        eig = np.linalg.eigvalsh(q)
+        if eig[0] <= _DEFINITE_TOL * eig[-1] or eig[-1] <= 0:
+            raise ValueError("ellipsoid Q must be positive definite")
+        object.__setattr__(self, "center", c)
+        object.__setattr__(self, "Q", tuple(tuple(float(v) for v in row) for row in q))
+
+    FILE_FIELDS: ClassVar[dict[str, str]] = {"center": "vector", "Q": "matrix"}
+
+    @property
+    def dim(self) -> int:
+        return len(self.center)
+
+    @property
+    def kind(self) -> str:
+        return "ellipsoid"
+
+    @cached_property
+    def _c(self) -> NDArray[np.float64]:
+        return np.asarray(self.center)
+
+    @cached_property
+    def _q(self) -> NDArray[np.float64]:
+        return np.asarray(self.Q)
+
+    @cached_property
+    def _form(self) -> NormForm:
+        L = np.linalg.cholesky(self._q).T  # upper: Q = L^T L
+        rho = 1.0 / float(np.sqrt(np.linalg.eigvalsh(self._q)[-1]))
+        M = rho * L
+        return NormForm(M, self._c, rho, diagonal=bool(np.all(M == np.diag(np.diag(M)))))
+
+    def conic_form(self) -> NormForm:
+        return self._form
+
+    def h(self, z: ArrayLike) -> NDArray[np.float64]:
+        z = np.asarray(z, dtype=float)
+        form = self._form
+        return form.s - np.linalg.norm((z - self._c) @ form.M.T, axis=-1)
+
+    def flip(self) -> Ellipsoid:
+        return Ellipsoid(tuple(-v for v in self.center), self.Q)
+
+    def vertices(self) -> None:
+        return None
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        half = np.sqrt(np.diag(np.linalg.inv(self._q)))  # max of z_k over the ellipsoid
+        return self._c - half, self._c + half
+
+    @property
+    def is_bounded(self) -> bool:
+        return True
+
+    def outline(self) -> Outline:
+        if self.dim == 1:  # an interval, drawn on the line y = 0
+            half = 1.0 / float(np.sqrt(self._q[0, 0]))
+            return Outline("circle", (self.center[0], 0.0), 2.0 * half, 2.0 * half)
+        # the projection on (z_0, z_1) is the ellipse of the top-left 2 x 2 block of Q^-1
+        sigma = np.linalg.inv(self._q)[:2, :2]
+        values, vectors = np.linalg.eigh(sigma)
+        angle = float(np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1])))
+        return Outline("ellipse", (self.center[0], self.center[1]), 2.0 * float(np.sqrt(values[1])),
+                       2.0 * float(np.sqrt(values[0])), angle)
+
+    def to_file(self) -> dict[str, Any]:
+        return {"center": list(self.center), "Q": [list(row) for row in self.Q]}
+
+    @classmethod
+    def from_file(cls, fields: Mapping[str, Any], where: str, dim: int,
+                  prebuilt: Predicate | None = None) -> Ellipsoid:
+        center = _file_vector(fields["center"], f"{where}.center", dim)
+        Q = fields["Q"]
+        if len(Q) != dim:
+            raise ScenarioError(f"expected {dim} rows (dim), got {len(Q)}", f"{where}.Q")
+        for k, row in enumerate(Q):
+            if len(row) != dim:
+                raise ScenarioError(f"expected {dim} numbers (dim), got {len(row)}", f"{where}.Q[{k}]")
+        try:
+            return Ellipsoid(center, Q)
+        except ValueError as exc:
+            raise ScenarioError(f"{exc}", f"{where}.Q") from None
+
+
+#: An ellipsoid's Q may differ from its transpose by this much (relative to its largest entry).
+_SYMMETRY_TOL: float = 1e-12
+#: An ellipsoid's Q with λ_min / λ_max at or below this is treated as singular (a flat set).
+_DEFINITE_TOL: float = 1e-12
+
+#: The predicate kinds by their key in scenario files (``ball: {...}``), in the order the
+#: schema lists them.
+PREDICATE_KINDS: dict[str, type[Predicate]] = {
+    "ball": Ball,
+    "box": Box,
+    "halfspaces": Polytope,
+    "ellipsoid": Ellipsoid,
+}
 
 
 #: A polytope whose largest inscribed ball has radius below this (relative to |b|) is

@@ -38,13 +38,14 @@ from pydantic import (
     PlainValidator,
     Tag,
     ValidationError,
+    create_model,
     field_validator,
 )
 from pydantic_core import PydanticCustomError
 
 from .communication import Communication, LinkEvent
 from .errors import QUOTE_LIMIT, ScenarioError, quote
-from .predicates import Ball, Box, Polytope, Predicate, polytopes
+from .predicates import PREDICATE_KINDS, Predicate
 from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module, not the reverse
@@ -60,8 +61,8 @@ __all__ = [
     "task_to_dict",
 ]
 
-#: Keys that select a predicate in a task, in the order they are tried.
-PREDICATE_KEYS: tuple[str, ...] = ("ball", "box", "halfspaces")
+#: Keys that select a predicate in a task, in the order they are tried (the registry's).
+PREDICATE_KEYS: tuple[str, ...] = tuple(PREDICATE_KINDS)
 
 #: Keys that select a temporal operator in a task.
 OPERATOR_KEYS: tuple[str, ...] = ("always", "eventually")
@@ -171,28 +172,20 @@ class _Spec(BaseModel):
         return value
 
 
-class BallSpec(_Spec):
-    """``ball: {center, radius}``: ‖z − c‖₂ ≤ r."""
+#: The file types of a predicate kind's fields (``Predicate.FILE_FIELDS``).
+_FIELD_TYPES: dict[str, Any] = {"number": Number, "vector": list[Number], "matrix": list[list[Number]]}
 
-    center: list[Number]
-    radius: Number
-
-
-class BoxSpec(_Spec):
-    """``box: {center, size}``: the hyper-rectangle H(p, ν) of Def. 1."""
-
-    center: list[Number]
-    size: list[Number]
-
-
-class HalfspacesSpec(_Spec):
-    """``halfspaces: {A, b}``: the polyhedron A z ≤ b (may be unbounded)."""
-
-    A: list[list[Number]]
-    b: list[Number]
+#: One strict model per predicate kind, made from the kind's ``FILE_FIELDS`` (file key -> model).
+PREDICATE_SPECS: dict[str, type[_Spec]] = {
+    key: create_model(  # type: ignore[call-overload]
+        f"{kind.__name__}Spec", __base__=_Spec,
+        **{name: (_FIELD_TYPES[t], ...) for name, t in kind.FILE_FIELDS.items()},
+    )
+    for key, kind in PREDICATE_KINDS.items()
+}
 
 
-class TaskSpec(_Spec):
+class _TaskFields(_Spec):
     """One entry of ``tasks``."""
 
     id: Text | None = None
@@ -203,10 +196,14 @@ class TaskSpec(_Spec):
     always: list[Number] | None = None
     eventually: list[Number] | None = None
     at: Number | None = None
-    ball: BallSpec | None = None
-    box: BoxSpec | None = None
-    halfspaces: HalfspacesSpec | None = None
     spec: Text | None = None
+
+
+#: One entry of ``tasks``: the fields above and one optional key per predicate kind.
+TaskSpec: type[_TaskFields] = create_model(  # type: ignore[call-overload]
+    "TaskSpec", __base__=_TaskFields,
+    **{key: (spec | None, None) for key, spec in PREDICATE_SPECS.items()},
+)
 
 
 class EventSpec(_Spec):
@@ -297,7 +294,7 @@ def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
     if loc[0] == "agents" and len(loc) == 4 and loc[3] == "dynamics":
         return DynamicsModelSpec
     if loc[0] == "tasks" and len(loc) == 3:
-        return {"ball": BallSpec, "box": BoxSpec, "halfspaces": HalfspacesSpec}.get(loc[2])
+        return PREDICATE_SPECS.get(loc[2])
     return None
 
 
@@ -676,7 +673,7 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
             raise ScenarioError(
                 f"expected a pair [i, j] of agent ids, got {quote(list(edge))}", f"communication[{k}]"
             )
-    prebuilt = _prebuilt_polytopes(spec.tasks)
+    prebuilt = _prebuilt_predicates(spec.tasks)
     tasks: list[Task] = []
     for k, task_spec in enumerate(spec.tasks):
         built = _build_task(task_spec, k, spec.dim, prebuilt.get(k), monitored is not None)
@@ -727,25 +724,29 @@ def _dynamics_spec(spec: DynamicsModelSpec) -> dict[str, Any]:
     return {k: v for k, v in spec.model_dump().items() if v is not None}
 
 
-def _prebuilt_polytopes(specs: list[TaskSpec]) -> dict[int, Polytope]:
-    """The tasks' polytopes, built at once (one Chebyshev LP for all, ``polytopes``).
+def _prebuilt_predicates(specs: list[_TaskFields]) -> dict[int, Predicate]:
+    """The tasks' predicates of kinds that build many at once cheaper than one by one
+    (``Predicate.build_many``: the polytopes, with one Chebyshev LP for all).
 
-    Empty when any of them is invalid: the tasks are then built one by one, which reports
+    Left out when any of a kind is invalid: the tasks are then built one by one, which reports
     the first invalid one with its place in the file. Used only after a task's own checks.
     """
-    given = [(k, t.halfspaces) for k, t in enumerate(specs) if t.halfspaces is not None]
-    try:
-        built = polytopes([(h.A, h.b) for _, h in given])
-    except ValueError:
-        return {}
-    return {k: poly for (k, _), poly in zip(given, built, strict=True)}
+    out: dict[int, Predicate] = {}
+    for key, kind in PREDICATE_KINDS.items():
+        given = [(k, getattr(t, key)) for k, t in enumerate(specs) if getattr(t, key) is not None]
+        if not given:
+            continue
+        built = kind.build_many([spec.model_dump() for _, spec in given])
+        if built is not None:
+            out.update({k: pred for (k, _), pred in zip(given, built, strict=True)})
+    return out
 
 
 #: The keys a ``spec:`` task may have besides ``spec`` (the formula gives the rest).
 SPEC_KEYS: tuple[str, ...] = ("id", "parent", "path", "at")
 
 
-def _build_spec_task(spec: TaskSpec, where: str, dim: int, monitor: bool) -> Task | Formula:
+def _build_spec_task(spec: _TaskFields, where: str, dim: int, monitor: bool) -> Task | Formula:
     """A ``spec:`` task: the formula, as a Task when it is in the fragment of eq. 3."""
     from .stl import FragmentError, as_task
     from .stl_text import FormulaSyntaxError, parse
@@ -778,7 +779,7 @@ def _build_spec_task(spec: TaskSpec, where: str, dim: int, monitor: bool) -> Tas
                 parent=spec.parent, path=tuple(spec.path) if spec.path is not None else None)
 
 
-def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | None = None,
+def _build_task(spec: _TaskFields, position: int, dim: int, prebuilt: Predicate | None = None,
                 monitor: bool = False) -> Task | Formula:
     where = f"tasks[{position}] (id {_short(spec.id)})" if spec.id else f"tasks[{position}]"
     if spec.spec is not None:
@@ -808,7 +809,7 @@ def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | No
         raise ScenarioError("only collaborative tasks (with 'edge') have a path", f"{where}.path")
 
     operator = _build_operator(spec, where)
-    predicate = _build_predicate(spec, where, dim, polytope)
+    predicate = _build_predicate(spec, where, dim, prebuilt)
     return Task(
         operator=operator,
         predicate=predicate,
@@ -820,7 +821,7 @@ def _build_task(spec: TaskSpec, position: int, dim: int, polytope: Polytope | No
     )
 
 
-def _build_operator(spec: TaskSpec, where: str) -> TemporalOperator:
+def _build_operator(spec: _TaskFields, where: str) -> TemporalOperator:
     given = [k for k in OPERATOR_KEYS if getattr(spec, k) is not None]
     if len(given) != 1:
         got = "both" if given else "neither"
@@ -854,50 +855,14 @@ def _build_operator(spec: TaskSpec, where: str) -> TemporalOperator:
     return Eventually(a, b, spec.at)
 
 
-def _build_predicate(spec: TaskSpec, where: str, dim: int, polytope: Polytope | None = None) -> Predicate:
+def _build_predicate(spec: _TaskFields, where: str, dim: int, prebuilt: Predicate | None = None) -> Predicate:
     given = [k for k in PREDICATE_KEYS if getattr(spec, k) is not None]
     if len(given) != 1:
         got = ", ".join(given) if given else "none"
-        raise ScenarioError(
-            f"expected exactly one predicate ('ball', 'box' or 'halfspaces'), got {got}", where
-        )
+        names = ", ".join(f"'{k}'" for k in PREDICATE_KEYS[:-1]) + f" or '{PREDICATE_KEYS[-1]}'"
+        raise ScenarioError(f"expected exactly one predicate ({names}), got {got}", where)
     key = given[0]
-    at = f"{where}.{key}"
-
-    def vector(values: list[float], name: str) -> tuple[float, ...]:
-        if len(values) != dim:
-            raise ScenarioError(f"expected {dim} numbers (dim), got {len(values)}", f"{at}.{name}")
-        return tuple(values)
-
-    if isinstance(spec.ball, BallSpec):
-        center = vector(spec.ball.center, "center")
-        if spec.ball.radius <= 0:
-            raise ScenarioError(f"expected a radius > 0, got {spec.ball.radius!r}", f"{at}.radius")
-        return Ball(center, spec.ball.radius)
-    if isinstance(spec.box, BoxSpec):
-        center = vector(spec.box.center, "center")
-        size = vector(spec.box.size, "size")
-        for k, value in enumerate(size):
-            if value <= 0:
-                raise ScenarioError(f"expected a side length > 0, got {value!r}", f"{at}.size[{k}]")
-        return Box(center, size)
-    assert spec.halfspaces is not None
-    A, b = spec.halfspaces.A, spec.halfspaces.b
-    if not A:
-        raise ScenarioError("expected at least one row (one inequality a z <= b)", f"{at}.A")
-    for k, row in enumerate(A):
-        if len(row) != dim:
-            raise ScenarioError(f"expected {dim} numbers (dim), got {len(row)}", f"{at}.A[{k}]")
-        if not any(row):
-            raise ScenarioError("expected a row with a non-zero entry, got all zeros", f"{at}.A[{k}]")
-    if len(b) != len(A):
-        raise ScenarioError(f"expected {len(A)} numbers (one per row of A), got {len(b)}", f"{at}.b")
-    try:
-        return polytope if polytope is not None else Polytope(A, b)
-    except ValueError as exc:
-        raise ScenarioError(
-            f"{exc}; expected a set with a non-empty interior", at
-        ) from None
+    return PREDICATE_KINDS[key].from_file(getattr(spec, key).model_dump(), f"{where}.{key}", dim, prebuilt)
 
 
 # --------------------------------------------------------------------------- writing
@@ -926,13 +891,7 @@ def task_to_dict(task: Task) -> dict[str, Any]:
 
 
 def _predicate_to_dict(pred: Predicate) -> dict[str, Any]:
-    if isinstance(pred, Ball):
-        return {"center": list(pred.center), "radius": pred.radius}
-    if isinstance(pred, Box):
-        return {"center": list(pred.center), "size": list(pred.size)}
-    if isinstance(pred, Polytope):
-        return {"A": [list(row) for row in pred.A], "b": list(pred.b)}
-    raise ScenarioError(f"cannot write a predicate of type {type(pred).__name__}")
+    return pred.to_file()
 
 
 def _agent_to_dict(scenario: Scenario, agent: AgentId) -> Any:

@@ -22,6 +22,10 @@ Smooth pieces (the predicate functions of eq. 4 are concave but not all differen
   ν_k/2 ∓ (y_k - p_k); every face >= m implies the box's h = min over faces >= m (eq. 9a).
 * :class:`~stldecomp.predicates.Polytope` -- face by face, rows scaled to unit normals:
   (b_k - A_k y)/||A_k||, the signed distance to face k.
+* :class:`~stldecomp.predicates.Ellipsoid` (any set whose conic form is a norm ball
+  ||M (y - c)|| <= s) -- the smoothed ball of radius s / σ_max(M) at c, the largest ball at
+  the centre (radius ρ, the smallest semi-axis): sound, since it lies in the set and h is
+  1-Lipschitz, and conservative for elongated ellipsoids (the controller aims at the inner ball).
 
 All pieces are stored in one row layout, h̃(y) = a·y + β + w (s - sqrt(||y - c||² + ε²)),
 with w = 0 for faces and w = 1 (a = 0, β = 0, s = sqrt(r² + ε²)) for balls, so the rows of many
@@ -53,8 +57,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ComputationError
 from ..graphs import LINK_TASK_PREFIX
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..predicates import NormForm, Predicate
 from ..tasks import Task
 
 __all__ = [
@@ -176,6 +181,7 @@ class Pieces:
 def smooth_pieces(predicate: Predicate, ball_smoothing: float = Gains.ball_smoothing) -> Pieces:
     """The smooth pieces of a predicate: a smoothed ball, or the faces of a box or polytope.
 
+    >>> from stldecomp.predicates import Ball, Box
     >>> p = smooth_pieces(Box((0.0, 0.0), (2.0, 4.0)))
     >>> p.count, p.depth
     (4, 1.0)
@@ -184,23 +190,25 @@ def smooth_pieces(predicate: Predicate, ball_smoothing: float = Gains.ball_smoot
     0.0
     """
     n = predicate.dim
-    if isinstance(predicate, Ball):
-        r = predicate.radius
+    form = predicate.conic_form()
+    if isinstance(form, NormForm):
+        # h = s - ||M (y - c)||: the ball ||y - c|| <= r, r = s / σ_max(M), lies in the set (for
+        # a ball it is the set; for an ellipsoid its largest ball at the centre when M = ρ L),
+        # and its smoothed h̃ >= m implies h >= m (h is 1-Lipschitz).
+        r = form.s / float(np.linalg.norm(form.M, 2))
         eps = ball_smoothing * r
         s = math.sqrt(r * r + eps * eps)
         return Pieces(
             a=np.zeros((1, n)), beta=np.zeros(1), w=np.ones(1),
-            c=np.asarray(predicate.center, dtype=float)[None, :], s=np.array([s]),
+            c=np.asarray(form.c, dtype=float)[None, :], s=np.array([s]),
             eps2=np.array([eps * eps]), depth=s - eps,
         )
-    if isinstance(predicate, Box):
-        A, b = predicate.halfspaces()
-        depth = float(np.min(predicate.size)) / 2.0
-    elif isinstance(predicate, Polytope):
-        A, b = predicate.halfspaces()
-        depth = _chebyshev_depth(A, b) if predicate.is_bounded else math.inf
+    A, b = form.A, form.b
+    closed = predicate.closed_depth()
+    if closed is not None:
+        depth = closed
     else:
-        raise TypeError(f"no barrier for predicate kind {type(predicate).__name__}")
+        depth = _chebyshev_depth(A, b) if predicate.is_bounded else math.inf
     norms = np.linalg.norm(A, axis=1)
     m = A.shape[0]
     return Pieces(
@@ -220,7 +228,7 @@ def _chebyshev_depth(A: Array, b: Array) -> float:
     res = linprog(cost, A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
                   bounds=[(None, None)] * n + [(0.0, None)], method="highs")
     if res.status != 0:
-        raise ValueError("could not compute the depth of a bounded polytope")
+        raise ComputationError("barrier: could not compute the depth of a bounded polytope")
     return float(res.x[-1])
 
 

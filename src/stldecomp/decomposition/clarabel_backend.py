@@ -10,8 +10,8 @@ leaves: every inner node m with children x, y has m² <= x y (the cone
 about half the iterations it needs on one (n+2)-dimensional generalised power cone per box,
 which stalls (InsufficientProgress) on many programs with witness constraints
 (``docs/performance.md``).
-The relations become the exact cone rows of :mod:`stldecomp.geometry`, added kind by kind
-as stacked blocks (the same rows, vectorised over all relations of a kind).
+The relations become the exact cone rows of the batched writers of :mod:`stldecomp.geometry`,
+one block per relation kind and dimension (:func:`add_relations`).
 
 If Clarabel still stalls, :func:`solve_clarabel` solves again with the objective written
 with power cones, g_k <= (Π_i ν_k[i])^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >= 1 (i.e.
@@ -24,13 +24,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..conic import ConicProgram
-from ..geometry import Aff, add_box_in, add_le_aff, add_point_in, add_set_in_box
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..geometry import add_boxes_in, add_points_in, add_points_in_boxes
 from ..solvers import SolverResult
 from .backends import SolverBackend
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, Relation, objective_scale
 
-__all__ = ["BACKEND", "solve_clarabel", "to_conic"]
+__all__ = ["BACKEND", "add_relations", "solve_clarabel", "to_conic"]
 
 
 def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProgram, np.ndarray]:
@@ -51,19 +50,7 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
         _add_split_objective(prog, problem, nu, tau)
     elif K:
         _add_soc_objective(prog, problem, nu, tau)
-    for rel in _add_batched(prog, problem.relations):
-        if isinstance(rel, BoxInSet):
-            add_box_in(prog, rel.pred, rel.center, rel.size, margin=rel.margin, tag=rel.tag)
-        elif isinstance(rel, SetInBox):
-            add_set_in_box(prog, rel.pred, rel.center, rel.size, tag=rel.tag)
-        elif isinstance(rel, PointInSet):
-            add_point_in(prog, rel.pred, rel.z, margin=rel.margin, tag=rel.tag)
-        elif isinstance(rel, PointInBox):
-            half = rel.size.scaled(0.5 * (1.0 - rel.fraction))
-            add_le_aff(prog, rel.z + (-rel.center) + (-half), np.zeros(rel.z.dim), tag=rel.tag)
-            add_le_aff(prog, -rel.z + rel.center + (-half), np.zeros(rel.z.dim), tag=rel.tag)
-        else:  # pragma: no cover - exhaustive
-            raise TypeError(type(rel).__name__)
+    add_relations(prog, problem.relations)
     return prog, tau
 
 
@@ -148,175 +135,28 @@ BACKEND = SolverBackend("clarabel", "the conic program assembled directly for Cl
                         solve_clarabel)
 
 
-# ----------------------------------------------------------------------------- batching
-# The relations of a large program are mostly of a few kinds (a witness point in a sub-task
-# box, a kept set at a witness, a path's boxes in its set). Adding them one by one costs tens
-# of microseconds of numpy overhead each; here every kind is stacked into arrays and added as
-# one block, with exactly the rows the per-relation functions of :mod:`stldecomp.geometry`
-# write (same coefficients, zeros dropped).
-
-
-def _stack(affs: Sequence[Aff]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Affine vectors of one dimension n as padded arrays cols, vals (R, n, K) and const (R, n)."""
-    n = affs[0].dim
-    width = max(a.cols.shape[1] for a in affs)
-    cols = np.zeros((len(affs), n, width), np.int64)
-    vals = np.zeros((len(affs), n, width))
-    by_width: dict[int, list[int]] = {}
-    for r, a in enumerate(affs):
-        by_width.setdefault(a.cols.shape[1], []).append(r)
-    for k, members in by_width.items():
-        if k:
-            idx = np.asarray(members)
-            # np.array of equal-shape arrays is np.stack, about three times faster here
-            cols[idx, :, :k] = np.array([affs[r].cols for r in members])
-            vals[idx, :, :k] = _same_or_stacked([affs[r].vals for r in members])
-    const = np.empty((len(affs), n))
-    const[:] = _same_or_stacked([a.const for a in affs])
-    return cols, vals, const
-
-
-def _same_or_stacked(arrays: list[np.ndarray]) -> np.ndarray:
-    """The arrays stacked, or the one array when all are the same object (broadcast later).
-
-    Witness relations share their coefficient and constant arrays; not copying them one by
-    one saves most of the stacking time on large programs."""
-    first = arrays[0]
-    if all(a is first for a in arrays):
-        return first
-    return np.array(arrays)
-
-
-def _add_rows_le(prog: ConicProgram, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray, tag: str) -> None:
-    """Rows sum_t vals[m, t] x[cols[m, t]] <= rhs[m] (cols, vals of shape (M, T))."""
-    M = rhs.size
-    cols = cols.reshape(M, -1)
-    vals = vals.reshape(M, -1)
-    rows = np.broadcast_to(np.arange(M)[:, None], cols.shape)
-    keep = vals != 0.0
-    prog.add_le(rows[keep], cols[keep], vals[keep], rhs, tag=tag)
-
-
-def _halfspace_rows(preds: Sequence[Predicate]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All rows (A, b) of the predicates stacked, with the index of the predicate of each row."""
-    cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    A_parts, b_parts, owner = [], [], []
-    for r, pred in enumerate(preds):
-        key = id(pred)
-        if key not in cache:
-            cache[key] = pred.halfspaces()  # type: ignore[attr-defined]
-        A, b = cache[key]
-        A_parts.append(A)
-        b_parts.append(b)
-        owner.append(np.full(len(b), r))
-    return np.vstack(A_parts), np.concatenate(b_parts), np.concatenate(owner)
-
-
-def _times_rows(A: np.ndarray, owner: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Terms of the rows A_m · z_owner(m): cols and vals of shape (M, n * K)."""
-    M = A.shape[0]
-    return cols[owner].reshape(M, -1), (A[:, :, None] * vals[owner]).reshape(M, -1)
-
-
-def _point_in_box_rows(prog: ConicProgram, rels: Sequence[PointInBox]) -> None:
-    """|z - c| <= (1 - fraction) S / 2 as z - c - h <= 0 and -z + c - h <= 0 (h = (1-f) S/2)."""
-    zc, zv, zk = _stack([r.z for r in rels])
-    cc, cv, ck = _stack([r.center for r in rels])
-    sc, sv, sk = _stack([r.size for r in rels])
-    f = np.asarray([0.5 * (1.0 - r.fraction) for r in rels])[:, None]
-    cols = np.concatenate([zc, cc, sc], axis=2)
-    for sign in (1.0, -1.0):
-        vals = np.concatenate([sign * zv, -sign * cv, -f[:, :, None] * sv], axis=2)
-        const = sign * zk - sign * ck - f * sk
-        _add_rows_le(prog, cols, vals, -const.reshape(-1), "point in box")
-
-
-def _point_in_set_rows(prog: ConicProgram, rels: Sequence[PointInSet]) -> None:
-    """h(z) >= δ: A z <= b - δ for polyhedra, (r - δ, z - c) in SOC for balls."""
-    poly = [r for r in rels if not isinstance(r.pred, Ball)]
-    balls = [r for r in rels if isinstance(r.pred, Ball)]
-    if poly:
-        zc, zv, zk = _stack([r.z for r in poly])
-        A, b, owner = _halfspace_rows([r.pred for r in poly])
-        margin = np.asarray([r.margin for r in poly])
-        cols, vals = _times_rows(A, owner, zc, zv)
-        _add_rows_le(prog, cols, vals, b - np.einsum("mi,mi->m", A, zk[owner]) - margin[owner], "point in set")
-    if balls:
-        centers, radii, margins = _ball_params(balls)
-        _ball_socs(prog, [r.z for r in balls], centers, radii, margins, "point in ball")
-
-
-def _ball_socs(prog: ConicProgram, zs: Sequence[Aff], centers: np.ndarray, radii: np.ndarray,
-               margins: np.ndarray, tag: str) -> None:
-    """(r - δ, z - c) in SOC for every z (centres (R, n), radii and margins (R,))."""
-    zc, zv, zk = _stack(zs)
-    R, n, K = zc.shape
-    const = np.concatenate([(radii - margins)[:, None], zk - centers], axis=1)
-    rows = (np.arange(R)[:, None, None] * (n + 1) + 1 + np.arange(n)[None, :, None]) + np.zeros((1, 1, K), np.int64)
-    keep = zv != 0.0
-    prog.add_soc(rows[keep], zc[keep], zv[keep], const.reshape(-1), n + 1, tag=tag)
-
-
-def _ball_params(rels: Sequence[BoxInSet | PointInSet]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    centers = np.stack([np.asarray(r.pred.center) for r in rels])  # type: ignore[union-attr]
-    radii = np.asarray([r.pred.radius for r in rels])  # type: ignore[union-attr]
-    return centers, radii, np.asarray([r.margin for r in rels], dtype=float)
-
-
-def _box_in_set_rows(prog: ConicProgram, rels: Sequence[BoxInSet]) -> None:
-    """H(P, S) ⊆ {h >= δ} exactly, as :func:`~stldecomp.geometry.add_box_in` writes it."""
-    poly = [r for r in rels if not isinstance(r.pred, Ball)]
-    balls = [r for r in rels if isinstance(r.pred, Ball)]
-    if poly:
-        pc, pv, pk = _stack([r.center for r in poly])
-        sc, sv, sk = _stack([r.size for r in poly])
-        A, b, owner = _halfspace_rows([r.pred for r in poly])
-        margin = np.asarray([r.margin for r in poly])
-        c1, v1 = _times_rows(A, owner, pc, pv)
-        half = np.abs(A) / 2.0
-        c2, v2 = _times_rows(half, owner, sc, sv)
-        rhs = (b - np.einsum("mi,mi->m", A, pk[owner]) - np.einsum("mi,mi->m", half, sk[owner])
-               - margin[owner])
-        _add_rows_le(prog, np.hstack([c1, c2]), np.hstack([v1, v2]), rhs, "box in set")
-    if balls:
-        # w >= |P - c| (2n rows), then (r - δ, w + S/2) in SOC: the farthest vertex in the ball.
-        R, n = len(balls), balls[0].center.dim
-        w = prog.variables(R, n)
-        pc, pv, pk = _stack([r.center for r in balls])
-        centers, radii, margins = _ball_params(balls)
-        for sign in (1.0, -1.0):  # sign (P - c) - w <= 0
-            cols = np.concatenate([pc, w[:, :, None]], axis=2)
-            vals = np.concatenate([sign * pv, -np.ones((R, n, 1))], axis=2)
-            _add_rows_le(prog, cols, vals, (sign * (centers - pk)).reshape(-1), "box in ball")
-        tips = [Aff.var(w[k]) + rel.size.scaled(0.5) for k, rel in enumerate(balls)]
-        _ball_socs(prog, tips, np.zeros((R, n)), radii, margins, "box in ball")
-
-
-def _add_batched(prog: ConicProgram, relations: Sequence[object]) -> list[object]:
-    """Add the relations that have a batched form; return the others, in order."""
-    groups: dict[str, list] = {"pib": [], "pis": [], "bis": []}
-    rest: list[object] = []
+# ---------------------------------------------------------------------------- relations
+def add_relations(prog: ConicProgram, relations: Sequence[Relation]) -> None:
+    """Write the relations as exact cone rows, one batch per relation kind and dimension, in
+    the order point in box, point in set, box in set (:mod:`stldecomp.geometry` writers)."""
+    groups: dict[tuple[type, int], list[Relation]] = {}
     for rel in relations:
-        if isinstance(rel, PointInBox):
-            groups["pib"].append(rel)
-        elif isinstance(rel, PointInSet) and isinstance(rel.pred, (Ball, Box, Polytope)):
-            groups["pis"].append(rel)
-        elif isinstance(rel, BoxInSet) and isinstance(rel.pred, (Ball, Box, Polytope)):
-            groups["bis"].append(rel)
+        dim = rel.center.dim if isinstance(rel, BoxInSet) else rel.z.dim
+        groups.setdefault((type(rel), dim), []).append(rel)
+    for (kind, _), rels in sorted(groups.items(), key=lambda item: _ORDER[item[0][0]]):
+        if kind is PointInBox:
+            pib: list[PointInBox] = rels  # type: ignore[assignment]
+            add_points_in_boxes(prog, [r.z for r in pib], [r.center for r in pib], [r.size for r in pib],
+                                [r.fraction for r in pib], tag="point in box")
+        elif kind is PointInSet:
+            pis: list[PointInSet] = rels  # type: ignore[assignment]
+            add_points_in(prog, [r.pred for r in pis], [r.z for r in pis], [r.margin for r in pis],
+                          tag="point in set")
         else:
-            rest.append(rel)
-    by_dim = lambda rels, attr: _by_dim(rels, attr)  # noqa: E731
-    for part in by_dim(groups["pib"], "z"):
-        _point_in_box_rows(prog, part)
-    for part in by_dim(groups["pis"], "z"):
-        _point_in_set_rows(prog, part)
-    for part in by_dim(groups["bis"], "center"):
-        _box_in_set_rows(prog, part)
-    return rest
+            bis: list[BoxInSet] = rels  # type: ignore[assignment]
+            add_boxes_in(prog, [r.pred for r in bis], [r.center for r in bis], [r.size for r in bis],
+                         [r.margin for r in bis], tag="box in set")
 
 
-def _by_dim(rels: Sequence, attr: str) -> list[list]:
-    parts: dict[int, list] = {}
-    for rel in rels:
-        parts.setdefault(getattr(rel, attr).dim, []).append(rel)
-    return list(parts.values())
+#: The order in which relation kinds are written (stable within a kind and dimension).
+_ORDER: dict[type, int] = {PointInBox: 0, PointInSet: 1, BoxInSet: 2}

@@ -6,9 +6,8 @@ none of that code: it writes every relation of the :class:`~.problem.Problem` li
 
 * the objective of eq. 12a as Σ_k ``cp.inv_prod(ν_k)`` = Σ_k (Π_i ν_k[i])^-1;
 * H(P, S) ⊆ {h >= δ} (Prop. 3) at each of the 2^n vertices v = P + σ ⊙ S/2, σ ∈ {-1, 1}^n:
-  ||v - c|| <= r - δ for a ball, A v <= b - δ for a box or polytope {A z <= b};
-* B ⊆ H(P, S) through the bounding box [lo, hi] of B (c ± r for a ball):
-  P - S/2 <= lo and hi <= P + S/2;
+  ||M (v - c)|| <= s - δ for a norm ball (a ball: M = I, s = r; an ellipsoid), A v <= b - δ
+  for a box or polytope {A z <= b} (the predicate's conic form);
 * h(z) >= δ for a point, and |z - P| <= (1 - f) S/2 for a point in a box,
 
 and hands it to Clarabel through cvxpy. Agreement of the two backends' optima checks the
@@ -23,11 +22,11 @@ import warnings
 import numpy as np
 import scipy.sparse as sp
 
-from ..geometry import Aff, enclosing_box
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..geometry import Aff
+from ..predicates import NormForm, Predicate
 from ..solvers import SolverResult, SolverStatus
 from .backends import SolverBackend
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, objective_scale
 
 __all__ = ["BACKEND", "CVXPY_STATUS", "solve_cvxpy"]
 
@@ -65,22 +64,15 @@ def _vertices(center, size, n: int):
     return P + cp.multiply(signs / 2.0, S)
 
 
-def _halfspaces(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(pred, (Box, Polytope)):
-        return pred.halfspaces()
-    raise TypeError(f"unsupported predicate {type(pred).__name__}")
-
-
 def _points_in(pred: Predicate, Z, margin: float) -> list:
-    """h(z) >= margin for every row z of the (m, n) expression Z."""
+    """h(z) >= margin for every row z of the (m, n) expression Z, from the set's conic form."""
     import cvxpy as cp
 
-    if isinstance(pred, Ball):
-        c = np.asarray(pred.center)[None, :]
-        return [cp.norm(Z - np.ones((Z.shape[0], 1)) @ c, 2, axis=1) <= pred.radius - margin]
-    A, b = _halfspaces(pred)
-    return [Z @ A.T <= np.tile(b - margin, (Z.shape[0], 1))]
-
+    form = pred.conic_form()
+    if isinstance(form, NormForm):  # ||M (z - c)|| <= s - margin
+        D = Z - np.ones((Z.shape[0], 1)) @ form.c[None, :]
+        return [cp.norm(D if form.identity else D @ form.M.T, 2, axis=1) <= form.s - margin]
+    return [Z @ form.A.T <= np.tile(form.b - margin, (Z.shape[0], 1))]
 
 
 def _constraints(problem: Problem, x) -> list:
@@ -91,10 +83,6 @@ def _constraints(problem: Problem, x) -> list:
         if isinstance(rel, BoxInSet):
             V = _vertices(_expr(rel.center, x), _expr(rel.size, x), rel.center.dim)
             cons += _points_in(rel.pred, V, rel.margin)
-        elif isinstance(rel, SetInBox):
-            lo, hi = enclosing_box(rel.pred)
-            P, S = _expr(rel.center, x), _expr(rel.size, x)
-            cons += [P - S / 2.0 <= lo, hi <= P + S / 2.0]
         elif isinstance(rel, PointInSet):
             z = cp.reshape(_expr(rel.z, x), (1, rel.z.dim), order="C")
             cons += _points_in(rel.pred, z, rel.margin)

@@ -6,7 +6,6 @@ is infeasible, :func:`diagnose_infeasibility` re-solves it with every *conflict 
 relaxed by its own slack s >= 0 and the sum of the slacks minimised:
 
 * a box in a set, ``BoxInSet``: h(v) >= margin - s at the vertices (Prop. 3);
-* a set in a box, ``SetInBox``: the box may miss the set's bounding box by s per side;
 * a point in a set, ``PointInSet``: h(z) >= margin - s;
 * a point in a box, ``PointInBox``: |z - center| <= (1 - fraction) size / 2 + s.
 
@@ -24,8 +23,8 @@ from collections.abc import Callable
 import numpy as np
 
 from ..conic import ConicProgram
-from ..geometry import Aff, add_box_in, add_le_aff, add_point_in, bounding_box
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, Relation, SetInBox
+from ..geometry import add_box_in, add_point_in, add_points_in_boxes
+from .problem import BoxInSet, PointInBox, Problem, Relation
 
 __all__ = ["DIAGNOSE_TOL", "EQ12_TAGS", "diagnose_infeasibility", "is_conflict_relation"]
 
@@ -42,38 +41,22 @@ def is_conflict_relation(rel: Relation) -> bool:
 
 
 def _add(prog: ConicProgram, rel: Relation, slack: int | None) -> None:
-    """Add ``rel`` to ``prog``, relaxed by the variable ``slack`` when one is given."""
-    if isinstance(rel, (BoxInSet, PointInSet)):
-        margin_var = None
-        if slack is not None:
-            # δ = margin - s, and the relation asks h >= δ
-            margin_var = int(prog.variables(1)[0])
-            prog.add_eq([0, 0], [margin_var, slack], [1.0, 1.0], [rel.margin], tag=rel.tag)
-        margin = rel.margin if slack is None else 0.0
-        if isinstance(rel, BoxInSet):
-            add_box_in(prog, rel.pred, rel.center, rel.size, margin=margin, margin_var=margin_var, tag=rel.tag)
-        else:
-            add_point_in(prog, rel.pred, rel.z, margin=margin, margin_var=margin_var, tag=rel.tag)
-        return
-    if isinstance(rel, SetInBox):
-        bb = bounding_box(rel.pred)
-        if bb is None:
-            raise ValueError(f"{rel.tag}: an unbounded set lies in no box")
-        lo, hi = bb
-        n = rel.center.dim
-        s = Aff.var(np.full(n, slack)).scaled(-1.0) if slack is not None else Aff.constant(np.zeros(n))
-        half = rel.size.scaled(0.5)
-        add_le_aff(prog, rel.center + half.scaled(-1.0) + s, lo, tag=rel.tag)
-        add_le_aff(prog, -rel.center + half.scaled(-1.0) + s, -hi, tag=rel.tag)
-        return
+    """Add ``rel`` to ``prog`` with the writers every program uses, relaxed by the variable
+    ``slack`` when one is given."""
     if isinstance(rel, PointInBox):
-        n = rel.z.dim
-        s = Aff.var(np.full(n, slack)).scaled(-1.0) if slack is not None else Aff.constant(np.zeros(n))
-        half = rel.size.scaled(0.5 * (1.0 - rel.fraction))
-        add_le_aff(prog, rel.z + (-rel.center) + (-half) + s, np.zeros(n), tag=rel.tag)
-        add_le_aff(prog, -rel.z + rel.center + (-half) + s, np.zeros(n), tag=rel.tag)
+        add_points_in_boxes(prog, [rel.z], [rel.center], [rel.size], rel.fraction,
+                            None if slack is None else [slack], tag=rel.tag)
         return
-    raise TypeError(f"diagnose_infeasibility does not know the relation kind {type(rel).__name__}")
+    margin_var = None
+    if slack is not None:
+        # δ = margin - s, and the relation asks h >= δ
+        margin_var = int(prog.variables(1)[0])
+        prog.add_eq([0, 0], [margin_var, slack], [1.0, 1.0], [rel.margin], tag=rel.tag)
+    margin = rel.margin if slack is None else 0.0
+    if isinstance(rel, BoxInSet):
+        add_box_in(prog, rel.pred, rel.center, rel.size, margin=margin, margin_var=margin_var, tag=rel.tag)
+    else:
+        add_point_in(prog, rel.pred, rel.z, margin=margin, margin_var=margin_var, tag=rel.tag)
 
 
 def diagnose_infeasibility(

@@ -32,11 +32,11 @@ import itertools
 import numpy as np
 import scipy.sparse as sp
 
-from ..geometry import Aff, enclosing_box
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..geometry import Aff
+from ..predicates import NormForm, PolyhedralForm, Predicate
 from ..solvers import SolverResult, SolverStatus
 from .backends import SolverBackend
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, SetInBox, objective_scale
+from .problem import BoxInSet, PointInBox, PointInSet, Problem, objective_scale
 
 __all__ = ["BACKEND", "IPOPT_OPTIONS", "IPOPT_REGULARIZATION", "IPOPT_RETRY_OPTIONS", "IPOPT_STATUS", "IPOPT_TOL", "NU_LOWER_BOUND", "ROW_DIRECTION_DECIMALS", "START_FRACTION", "VERTEX_MERGE_TOL", "initial_point", "solve_ipopt"]
 
@@ -113,20 +113,14 @@ def _expr(aff: Aff, x):
     return ca.mtimes(ca.DM(M), x) + ca.DM(aff.const)
 
 
-def _halfspaces(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(pred, (Box, Polytope)):
-        return pred.halfspaces()
-    raise TypeError(f"unsupported predicate {type(pred).__name__}")
-
-
-def _distinct_rows(pred: Predicate, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def _distinct_rows(form: PolyhedralForm, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """The rows a_i z <= b_i - margin of {A z <= b} with one row per facet direction.
 
     Rows with the same direction (up to ``ROW_DIRECTION_DECIMALS``) give dependent
     constraint gradients, on which IPOPT fails; of each such group only the tightest row
     (smallest (b_i - margin) / ||a_i||) is kept, so the set is the same.
     """
-    A, b = _halfspaces(pred)
+    A, b = form.A, form.b
     norms = np.linalg.norm(A, axis=1)
     offsets = (b - margin) / norms
     keys = np.round(A / norms[:, None], ROW_DIRECTION_DECIMALS)
@@ -143,10 +137,12 @@ def _point_rows(pred: Predicate, z, margin: float) -> list:
     """Expressions g(z) <= 0 meaning h(z) >= margin."""
     import casadi as ca
 
-    if isinstance(pred, Ball):
-        return [ca.sumsqr(z - ca.DM(pred.center)) - (pred.radius - margin) ** 2]
-    A, d = _distinct_rows(pred, margin)
-    return [ca.mtimes(ca.DM(A), z) - ca.DM(d)]
+    form = pred.conic_form()
+    if isinstance(form, NormForm):  # ||M (z - c)||² <= (s - margin)²
+        d = z - ca.DM(form.c)
+        return [ca.sumsqr(d if form.identity else ca.mtimes(ca.DM(form.M), d)) - (form.s - margin) ** 2]
+    A, dd = _distinct_rows(form, margin)
+    return [ca.mtimes(ca.DM(A), z) - ca.DM(dd)]
 
 
 def _vertex_rows(A: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -177,18 +173,15 @@ def _constraints(problem: Problem, x) -> list:
 
     rows = []
     for rel in problem.relations:
-        if isinstance(rel, BoxInSet) and isinstance(rel.pred, Ball):
+        if isinstance(rel, BoxInSet):
             P, S = _expr(rel.center, x), _expr(rel.size, x)
-            for sigma in itertools.product((-0.5, 0.5), repeat=rel.center.dim):
-                rows += _point_rows(rel.pred, P + ca.DM(list(sigma)) * S, rel.margin)
-        elif isinstance(rel, BoxInSet):
-            P, S = _expr(rel.center, x), _expr(rel.size, x)
-            A_P, A_S, d = _vertex_rows(*_distinct_rows(rel.pred, rel.margin))
-            rows += [ca.mtimes(ca.DM(A_P), P) + ca.mtimes(ca.DM(A_S), S) - ca.DM(d)]
-        elif isinstance(rel, SetInBox):
-            lo, hi = enclosing_box(rel.pred)
-            P, S = _expr(rel.center, x), _expr(rel.size, x)
-            rows += [P - S / 2 - ca.DM(lo), ca.DM(hi) - P - S / 2]
+            form = rel.pred.conic_form()
+            if isinstance(form, NormForm):  # Prop. 3 at every vertex
+                for sigma in itertools.product((-0.5, 0.5), repeat=rel.center.dim):
+                    rows += _point_rows(rel.pred, P + ca.DM(list(sigma)) * S, rel.margin)
+            else:
+                A_P, A_S, d = _vertex_rows(*_distinct_rows(form, rel.margin))
+                rows += [ca.mtimes(ca.DM(A_P), P) + ca.mtimes(ca.DM(A_S), S) - ca.DM(d)]
         elif isinstance(rel, PointInSet):
             rows += _point_rows(rel.pred, _expr(rel.z, x), rel.margin)
         elif isinstance(rel, PointInBox):
@@ -200,26 +193,12 @@ def _constraints(problem: Problem, x) -> list:
     return rows
 
 
-def _inner_cube(pred: Predicate) -> tuple[np.ndarray, np.ndarray]:
-    """A centre and side lengths of a box inside B (no solver: closed forms)."""
-    n = pred.dim
-    if isinstance(pred, Ball):
-        return np.asarray(pred.center), np.full(n, 2.0 * pred.radius / np.sqrt(n))
-    if isinstance(pred, Box):
-        return np.asarray(pred.center), np.asarray(pred.size)
-    A, b = _halfspaces(pred)
-    c = pred.interior_point if isinstance(pred, Polytope) else np.zeros(n)
-    # the largest ball at c inside {A z <= b}, and the cube inscribed in it
-    radius = float(np.min((b - A @ c) / np.linalg.norm(A, axis=1)))
-    return c, np.full(n, 2.0 * radius / np.sqrt(n))
-
-
 def initial_point(problem: Problem) -> np.ndarray:
     """Small boxes at the centre of each task's set, split equally along its path."""
     x0 = np.zeros(problem.num_vars)
     for parent in problem.paths:
         chain = problem.chain(parent)
-        centre, side = _inner_cube(problem.scenario.task(parent).predicate)
+        centre, side = problem.scenario.task(parent).predicate.inner_cube()
         nu = START_FRACTION * side / len(chain)
         if problem.scenario.max_distance is not None:
             nu = np.minimum(nu, START_FRACTION * problem.scenario.max_distance)

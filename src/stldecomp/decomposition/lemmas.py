@@ -69,8 +69,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..conflicts import acts_as_always, bounded_cycles, cycle_pattern, pair_pattern
-from ..geometry import Aff, bounding_box, inner_box
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..geometry import Aff, inner_box
+from ..predicates import Box, Predicate
 from ..scenario import edge_key
 from ..tasks import AgentId, Always, TemporalOperator
 from .problem import BoxInSet, PointInBox, Problem, Relation, set_scale
@@ -118,7 +118,6 @@ class _Sets:
     def __init__(self, bound: float) -> None:
         self.bound = bound
         self._flip: dict[str, Predicate] = {}
-        self._unit: dict[tuple[str, tuple[AgentId, AgentId]], Predicate] = {}
         self._inner: dict[tuple[str, tuple[AgentId, AgentId]], Box] = {}
 
     def along(self, item: _Item, u: AgentId, v: AgentId) -> _Item:
@@ -135,14 +134,7 @@ class _Sets:
         """The item's set with polytope rows scaled to unit normals (margins become lengths)."""
         pred = item.pred
         assert pred is not None
-        if not isinstance(pred, Polytope):
-            return pred
-        key = (item.id, item.edge)
-        if key not in self._unit:
-            A, b = pred.halfspaces()
-            norms = np.linalg.norm(A, axis=1)
-            self._unit[key] = Polytope(A / norms[:, None], b / norms)
-        return self._unit[key]
+        return pred.unit()
 
     def inner(self, item: _Item) -> Box:
         """The largest box inside the item's set (Remark 4), cut to the bound if unbounded."""
@@ -176,13 +168,9 @@ def _inner_box_bound(problem: Problem) -> float:
         return scenario.max_distance
     largest = 1.0
     for task in scenario.tasks:
-        pred = task.predicate
-        if pred.is_bounded:
-            lo, hi = bounding_box(pred)  # type: ignore[misc]
-            largest = max(largest, float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
-        else:  # the distance of its facets from the origin, so that the cube meets the set
-            A, b = pred.halfspaces()  # type: ignore[attr-defined]
-            largest = max(largest, float(np.max(np.abs(b) / np.linalg.norm(A, axis=1))))
+        # the largest coordinate of a bounded set; for an unbounded one the distance of its
+        # facets from the origin, so that the cube meets the set
+        largest = max(largest, task.predicate.extent())
     return INNER_BOX_BOUND_FACTOR * largest
 
 
@@ -246,12 +234,14 @@ def _kept_sum(sets: _Sets, kept: Sequence[_Item]) -> tuple[Predicate, bool]:
     preds = [item.pred for item in kept]
     if len(kept) == 1:
         return sets.unit(kept[0]), False
-    if all(isinstance(p, Ball) for p in preds):
-        centre = np.sum([p.center for p in preds], axis=0)  # type: ignore[union-attr]
-        return Ball(centre, sum(p.radius for p in preds)), False  # type: ignore[union-attr]
-    boxes = [p if isinstance(p, Box) else sets.inner(item) for p, item in zip(preds, kept)]
+    exact: Predicate | None = preds[0]
+    for pred in preds[1:]:  # a known sum (balls alone, boxes alone), else None
+        exact = exact.sum_exact(pred) if exact is not None and pred is not None else None
+    if exact is not None:
+        return exact, False
+    boxes = [sets.inner(item) for item in kept]
     total = functools.reduce(Box.minkowski_sum, boxes)
-    return total, not all(isinstance(p, Box) for p in preds)
+    return total, True
 
 
 def _cycle_relations(

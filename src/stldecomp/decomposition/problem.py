@@ -31,7 +31,6 @@ from ..tasks import AgentId, Always, Eventually, Task, TemporalOperator
 __all__ = [
     "SubTask",
     "BoxInSet",
-    "SetInBox",
     "PointInSet",
     "PointInBox",
     "Relation",
@@ -74,17 +73,6 @@ class BoxInSet:
 
 
 @dataclass(frozen=True)
-class SetInBox:
-    """B_pred ⊆ H(center, size)."""
-
-    pred: Predicate
-    center: Aff
-    size: Aff
-    tag: str
-    tasks: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
 class PointInSet:
     """h_pred(z) >= margin."""
 
@@ -107,7 +95,7 @@ class PointInBox:
     tasks: tuple[str, ...] = ()
 
 
-Relation = BoxInSet | SetInBox | PointInSet | PointInBox
+Relation = BoxInSet | PointInSet | PointInBox
 
 
 @dataclass

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..conic import ConicProgram
 from ..geometry import Aff, add_point_in, intersection_depth
-from ..predicates import Ball, Box, Predicate
+from ..predicates import Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task, end_points
 from .problem import PointInBox, PointInSet, Problem, SubTask
 
@@ -64,10 +64,9 @@ class WitnessLayout:
 
 def set_depth(pred: Predicate, cap: float) -> float:
     """max_z h(z): how deep the set is (capped at ``cap`` for unbounded sets)."""
-    if isinstance(pred, Ball):
-        return pred.radius
-    if isinstance(pred, Box):
-        return float(min(pred.size)) / 2.0
+    closed = pred.closed_depth()  # r for a ball, min ν/2 for a box, ...
+    if closed is not None:
+        return closed
     if not pred.is_bounded:
         return cap
     depth, _ = intersection_depth([pred], cap=cap)
@@ -186,12 +185,12 @@ def _kept_depths(kept: list[Task]) -> dict[int, float]:
     bounded = [t.predicate for t in kept if t.predicate.is_bounded]
     polytopes: dict[int, Predicate] = {}
     for pred in bounded:
-        if not isinstance(pred, (Ball, Box)):
+        if pred.closed_depth() is None:
             polytopes.setdefault(id(pred), pred)
     uncapped = dict(zip(polytopes, _polytope_depths(list(polytopes.values()), 1e6)))
 
     def depth(pred: Predicate, cap: float) -> float:
-        if isinstance(pred, (Ball, Box)):
+        if pred.closed_depth() is not None:
             return set_depth(pred, cap)
         if not pred.is_bounded:
             return cap
