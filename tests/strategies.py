@@ -17,6 +17,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, Task
+from stldecomp.predicates import Ellipsoid
 from stldecomp.predicates import Predicate
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "boxes",
     "connected_graphs",
     "coordinates",
+    "ellipsoids",
     "half_spaces",
     "polytopes",
     "predicates",
@@ -34,7 +36,7 @@ __all__ = [
 ]
 
 #: The bounded predicate kinds (as in scenario files); "halfspace" (unbounded) is opt-in.
-PREDICATE_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces")
+PREDICATE_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces", "ellipsoid")
 #: Formation points and initial states lie in [-COORDINATE_RANGE, COORDINATE_RANGE]^n.
 COORDINATE_RANGE: float = 20.0
 #: Sizes of the drawn sets (radii, half-sides, facet offsets from the anchor point).
@@ -132,11 +134,34 @@ def half_spaces(draw: st.DrawFn, anchor: np.ndarray) -> Polytope:
     return Polytope(a[None, :], [float(a @ anchor) + draw(_floats(*SET_SIZE))])
 
 
-_KINDS = {"ball": balls, "box": boxes, "halfspaces": polytopes, "halfspace": half_spaces}
+@st.composite
+def rotations(draw: st.DrawFn, dim: int) -> np.ndarray:
+    """An orthogonal matrix (the Q of the QR factorisation of a random, well-conditioned matrix)."""
+    m = np.array(draw(st.lists(_floats(-1.0, 1.0), min_size=dim * dim, max_size=dim * dim))).reshape(dim, dim)
+    m = m + 2.0 * np.eye(dim)  # diagonally dominant: invertible
+    q, _ = np.linalg.qr(m)
+    return q
+
+
+@st.composite
+def ellipsoids(draw: st.DrawFn, anchor: np.ndarray) -> Ellipsoid:
+    """An ellipsoid with random axes (semi-axes in SET_SIZE, tilted at random) that contains
+    ``anchor`` at depth >= ρ/2, ρ its smallest semi-axis."""
+    n = anchor.size
+    axes = np.array(draw(st.lists(_floats(*SET_SIZE), min_size=n, max_size=n)))
+    rot = draw(rotations(n)) if draw(st.booleans()) else np.eye(n)  # also axis-aligned ones
+    Q = rot @ np.diag(1.0 / axes**2) @ rot.T
+    # h is 1-Lipschitz with max ρ at the centre: a centre within ρ/2 of the anchor
+    return Ellipsoid(anchor + _offset(draw, n) * float(np.min(axes)) / np.sqrt(n), (Q + Q.T) / 2.0)
+
+
+_KINDS = {"ball": balls, "box": boxes, "halfspaces": polytopes, "ellipsoid": ellipsoids,
+          "halfspace": half_spaces}
 
 
 def predicates(anchor: np.ndarray, kinds: tuple[str, ...] = PREDICATE_KINDS) -> st.SearchStrategy[Predicate]:
-    """A predicate of one of ``kinds`` ("ball", "box", "halfspaces", "halfspace") containing ``anchor``."""
+    """A predicate of one of ``kinds`` ("ball", "box", "halfspaces", "ellipsoid", "halfspace")
+    containing ``anchor``."""
     return st.one_of(*[_KINDS[k](anchor) for k in kinds])
 
 

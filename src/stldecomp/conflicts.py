@@ -308,25 +308,12 @@ def _contain_central_point(preds: Sequence[Predicate]) -> NDArray[np.bool_]:
     mu = CENTRAL_MARGIN * _length_scale(preds)
     prog = ConicProgram()
     z = prog.variables(n)
-    for pred in preds:
-        sigma = int(prog.variables(1)[0])
-        prog.add_le([0], [sigma], [-1.0], [0.0])  # σ >= 0
-        prog.minimise([sigma], [1.0])
-        if isinstance(pred, Ball):
-            # (r - μ + σ, z - c) in SOC: ||z - c|| <= r - μ + σ
-            rows = np.concatenate([[0], np.arange(1, n + 1)])
-            cols = np.concatenate([[sigma], z])
-            vals = np.ones(n + 1)
-            const = np.concatenate([[pred.radius - mu], -np.asarray(pred.center)])
-            prog.add_soc(rows, cols, vals, const, n + 1)
-            continue
-        A, b = pred.halfspaces()  # type: ignore[attr-defined]
-        norms = np.linalg.norm(A, axis=1)
-        A, b = A / norms[:, None], b / norms
-        m = A.shape[0]
-        rows = np.concatenate([np.repeat(np.arange(m), n), np.arange(m)])
-        cols = np.concatenate([np.tile(z, m), np.full(m, sigma)])
-        prog.add_le(rows, cols, np.concatenate([A.reshape(-1), -np.ones(m)]), b - mu)
+    K = len(preds)
+    # τ_k = -σ_k <= 0 and h_k(z) >= μ + τ_k; maximising Σ τ_k minimises the total shortfall
+    tau = prog.variables(K)
+    prog.add_le(np.arange(K), tau, 1.0, np.zeros(K))
+    prog.minimise(tau, -1.0)
+    add_points_in(prog, [pred.unit() for pred in preds], [Aff.var(z)] * K, mu, tau)
     try:
         sol = prog.solve()
     except Exception:  # noqa: BLE001 - a failed shortcut only costs time
