@@ -23,6 +23,7 @@ from stldecomp.predicates import Predicate
 __all__ = [
     "COORDINATE_RANGE",
     "PREDICATE_KINDS",
+    "SCENARIO_KINDS",
     "balls",
     "boxes",
     "connected_graphs",
@@ -35,8 +36,12 @@ __all__ = [
     "temporal_operators",
 ]
 
-#: The bounded predicate kinds (as in scenario files); "halfspace" (unbounded) is opt-in.
-PREDICATE_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces", "ellipsoid")
+#: The bounded predicate kinds with an STL text form (as in scenario files); "halfspace"
+#: (unbounded) is opt-in.
+PREDICATE_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces")
+#: The bounded kinds random scenarios draw from: those and the ellipsoid (which has no STL
+#: text form yet, so the formula strategies of test_stl_text leave it out).
+SCENARIO_KINDS: tuple[str, ...] = (*PREDICATE_KINDS, "ellipsoid")
 #: Formation points and initial states lie in [-COORDINATE_RANGE, COORDINATE_RANGE]^n.
 COORDINATE_RANGE: float = 20.0
 #: Sizes of the drawn sets (radii, half-sides, facet offsets from the anchor point).
@@ -182,7 +187,7 @@ def temporal_operators(draw: st.DrawFn) -> Always | Eventually:
 def scenarios(
     draw: st.DrawFn,
     dims: tuple[int, ...] = (2, 3),
-    kinds: tuple[str, ...] = PREDICATE_KINDS,
+    kinds: tuple[str, ...] = SCENARIO_KINDS,
     max_agents: int = 7,
     max_decomposed_edges: int = 3,
     max_conjuncts: int = 3,
