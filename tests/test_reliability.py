@@ -13,17 +13,16 @@ import stat
 
 import numpy as np
 import pytest
+from benchmarks.reliability import many_tasks
 
-from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, ScenarioError, Task, cli
+from stldecomp import Always, Ball, Box, Polytope, Scenario, ScenarioError, Task, cli
 from stldecomp import conflicts as conflicts_module
 from stldecomp import satisfiability as satisfiability_module
 from stldecomp.check import check
 from stldecomp.errors import quote
 from stldecomp.files import MANIFEST, atomic_write_text, read_text
-from stldecomp.scenario import load_scenario
 from stldecomp.schema import MAX_ALIAS_EXPANSION, MAX_DEPTH
 from stldecomp.verification import verify
-
 
 
 def run(capsys, *argv):
@@ -173,25 +172,6 @@ def test_long_ids_are_shortened_in_error_places(tmp_path, capsys):
 
 
 # ------------------------------------------------------------- check and verify near-linear
-def many_tasks(count: int, seed: int = 0) -> Scenario:
-    """``count`` tasks on one communication edge, G and F, balls, boxes and polytopes, in
-    both orientations, whose sets share the point (5, 0) of e_12."""
-    rng = np.random.default_rng(seed)
-    tasks = []
-    for k in range(count):
-        c = rng.uniform(-1, 1, 2) + np.array([5.0, 0.0])
-        a = float(rng.uniform(0, 10))
-        b = a + float(rng.uniform(0, 5))
-        op = Always(a, b) if k % 2 else Eventually(a, b)
-        kind = k % 3
-        pred = (Ball(c, 2.0) if kind == 0 else Box(c, (3.0, 3.0)) if kind == 1 else
-                Polytope([[1, 0], [-1, 0], [0, 1], [0, -1]],
-                         [c[0] + 1.5, -c[0] + 1.5, c[1] + 1.5, -c[1] + 1.5]))
-        edge = (1, 2) if k % 4 else (2, 1)
-        tasks.append(Task(op, pred if k % 4 else pred.flip(), edge=edge, id=f"t{k}"))
-    return Scenario("many", 2, {1: (0, 0), 2: (5, 0)}, ((1, 2),), tuple(tasks))
-
-
 def count_calls(monkeypatch, module, name):
     calls = [0]
     original = getattr(module, name)
@@ -441,3 +421,12 @@ def paper_file(tmp_path):
     path = tmp_path / "paper.yaml"
     path.write_text(source.read_text())
     return path
+
+
+def test_simulate_a_scenario_without_tasks(tmp_path, capsys):
+    # found by tests/fuzz: the robustness figure had no panel to put the time axis on
+    path = write(tmp_path, "s.yaml", BASE)
+    code, _, err = run(capsys, "simulate", path, "--out", str(tmp_path / "run"), "--t-end", "0.4",
+                       "--dt", "0.2", "--quiet")
+    assert code in (0, 1) and "error" not in err
+    assert (tmp_path / "run" / "robustness.png").exists()

@@ -1027,7 +1027,10 @@ def robustness_figure(trajectory: Trajectory, tasks: Sequence[Task]) -> Figure:
         ax.set_visible(False)
     # The lowest visible panel of each column carries the time axis.
     for column in range(columns):
-        lowest = axes[column:len(shown):columns][-1]
+        panels = axes[column:len(shown):columns]
+        if len(panels) == 0:  # fewer tasks than columns, or none at all
+            continue
+        lowest = panels[-1]
         lowest.xaxis.set_tick_params(labelbottom=True)
         lowest.set_xlabel("$t$", fontsize=8)
     for ax in axes[::columns]:

@@ -168,7 +168,7 @@ def agent_label(agent: AgentId) -> str:
 def subtask_id(parent: str, r: AgentId, s: AgentId, taken: Collection[str] = ()) -> str:
     """The id ``<parent>/<r>-<s>`` of the sub-task of ``parent`` on path edge (r, s).
 
-    The scheme cannot collide (docs/decomposition.md): r and s are written by
+    The scheme cannot collide (docs/reliability.md): r and s are written by
     :func:`agent_label`, which never contains ``-``, ``/`` or ``~``, so ``<r>-<s>`` names one
     edge, and the text after the last ``/`` tells where the parent's id ends. Only an id
     that a user gave to another task can be equal; then ``~2``, ``~3``, ... is appended
