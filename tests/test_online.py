@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stldecomp import Always, Ball, Task, cli, decompose, simulate, verify
+from stldecomp import Always, Ball, Scenario, Task, cli, decompose, simulate, verify
 from stldecomp.communication import Communication, LinkEvent
 from stldecomp.errors import StldecompError
 from stldecomp.graphs import relied_links
@@ -86,6 +86,8 @@ tasks:
     assert cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--dt", "0.1"]) == 1
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["unserved"][0]["task"] == "far" and metrics["communication_ok"] is False
+    assert (tmp_path / "run" / "communication.png").stat().st_size > 0  # G_c after the event
+    assert (tmp_path / "run" / "links.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("name", ["drones_relay_2d", "drones_ring_2d", "drones_stairs_3d"])
@@ -152,3 +154,23 @@ def test_random_link_losses_during_a_run_never_escape(seed, fraction):
     named = {u["task"] for u in m.unserved}
     assert named <= {t.id for t in s.tasks}
     assert m.communication_ok == (not named and all(r["verified"] for r in m.redecompositions))
+
+
+def test_a_relied_link_leaving_range_triggers_a_re_decomposition():
+    from stldecomp.online import OnlineCommunication
+
+    s = Scenario("line", 2, {1: (0.0, 0.0), 2: (1.2, 0.0), 3: (2.4, 0.0)}, Communication(range=1.5),
+                 (Task(Always(5, 10), Ball((2.4, 0.0), 0.3), edge=(1, 3), id="far"),))
+    bar = decompose(s).scenario
+    online = OnlineCommunication.start(s, bar)
+    times = np.array([0.0, 1.0, 2.0])
+    states = np.array([[s.agents[a] for a in s.agent_ids]] * 3)
+    assert online.update(0, times, states) is None  # nothing changed
+    states[1, 2] = (3.0, 0.0)  # agent 3 drifts 1.8 from agent 2: the relied-on link 2-3 is lost
+    swapped = online.update(1, times, states)  # no other path: the rest goes on without "far"
+    assert swapped is not None and not any(t.parent == "far" for t in swapped.tasks)
+    (red,) = online.redecompositions
+    assert "relied-on links lost: 2-3" in online.triggers[0] and red.tasks == ("far",)
+    assert online.unserved["far"]["time"] == 1.0
+    states[2] = states[1]
+    assert online.update(2, times, states) is None and len(online.redecompositions) == 1  # not again
