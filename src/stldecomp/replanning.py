@@ -206,7 +206,8 @@ def redecompose(
         parents = {t.id: t for t in keep}
         restored = [parents.get(t.id, t) for t in d.scenario.tasks]
         new_bar = d.scenario.with_tasks(restored)
-        target = psi_rest.with_tasks([t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}])
+        target = psi_rest if not failed else psi_rest.with_tasks(
+            [t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}])
         verdict = verify(target, new_bar, witness=dict(d.witness) if d.witness is not None else None)
         ms = 1000.0 * (time.perf_counter() - started)
         return Redecomposition(t0, tuple(affected), ms, verdict.ok, new_bar if verdict.ok else None,
