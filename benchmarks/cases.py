@@ -10,15 +10,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = [
-    "Case",
-    "full_cases",
-    "quick_cases",
-    "PAPER_EXAMPLE",
     "BENCH_SEED",
+    "CASE_TIMEOUT",
     "IPOPT_MAX_SUBTASKS",
     "IPOPT_SINGLE_RUN_AGENTS",
     "IPOPT_TIMEOUT",
-    "CASE_TIMEOUT",
+    "PAPER_EXAMPLE",
+    "Case",
+    "full_cases",
+    "quick_cases",
 ]
 
 #: The paper's 8-agent example shipped with the project.

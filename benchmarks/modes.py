@@ -71,10 +71,10 @@ def run(seeds: int = SEEDS, agents: int = AGENTS, dims: tuple[int, ...] = (2, 3)
 
 
 def table(result: dict) -> str:
-    lines = [f"conflict modes on {result['seeds']} generated scenarios x dims {result['dims']} "
-             f"({result['agents']} agents, cycles and shared edges)",
-             f"{'mode':8}  {'feasible':>9}  {'satisfiable':>11}  {'objective / none (median, max)':>31}  "
-             f"{'time (median)':>13}"]
+    lines = [(f"conflict modes on {result['seeds']} generated scenarios x dims {result['dims']} "
+             f"({result['agents']} agents, cycles and shared edges)"),
+             (f"{'mode':8}  {'feasible':>9}  {'satisfiable':>11}  {'objective / none (median, max)':>31}  "
+             f"{'time (median)':>13}")]
     for mode, s in result["summary"].items():
         ratio = ("-" if s["objective_ratio_median"] is None
                  else f"{s['objective_ratio_median']:.4f}, {s['objective_ratio_max']:.4f}")

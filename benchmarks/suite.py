@@ -37,16 +37,16 @@ from .cases import (
 )
 
 __all__ = [
-    "run_suite",
-    "machine_info",
-    "fit_exponent",
-    "evaluate_targets",
-    "format_table",
-    "markdown_report",
-    "default_output",
-    "Target",
-    "TARGETS",
     "RESULTS_DIR",
+    "TARGETS",
+    "Target",
+    "default_output",
+    "evaluate_targets",
+    "fit_exponent",
+    "format_table",
+    "machine_info",
+    "markdown_report",
+    "run_suite",
 ]
 
 #: Where the committed results live, one JSON file per machine.

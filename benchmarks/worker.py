@@ -21,7 +21,7 @@ from typing import Any
 
 from .cases import BENCH_SEED, PAPER_EXAMPLE, Case
 
-__all__ = ["measure", "build_scenario", "peak_rss_mib"]
+__all__ = ["build_scenario", "measure", "peak_rss_mib"]
 
 #: The phases reported for a decomposition, as in ``Decomposition.timings``.
 PHASES: tuple[str, ...] = ("build", "solve", "result", "verify", "total", "solver", "wall", "cpu")

@@ -17,8 +17,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, Task
-from stldecomp.predicates import Ellipsoid
-from stldecomp.predicates import Predicate
+from stldecomp.predicates import Ellipsoid, Predicate
 
 __all__ = [
     "COORDINATE_RANGE",

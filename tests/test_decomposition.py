@@ -7,10 +7,22 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stldecomp import (Always, Ball, Box, ConflictError, Eventually, InfeasibleError, Polytope,
-                       Scenario, Task, UnboundedError, decompose, verify)
-from stldecomp.satisfiability import joint_satisfiability
 from paper_example import paper_scenario
+from stldecomp import (
+    Always,
+    Ball,
+    Box,
+    ConflictError,
+    Eventually,
+    InfeasibleError,
+    Polytope,
+    Scenario,
+    Task,
+    UnboundedError,
+    decompose,
+    verify,
+)
+from stldecomp.satisfiability import joint_satisfiability
 
 SEED = 7
 

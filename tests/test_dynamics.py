@@ -20,8 +20,7 @@ from stldecomp.control.dynamics import (
     build_model,
     rk4_step,
 )
-from stldecomp.scenario import DynamicsSpec, Scenario
-from stldecomp.scenario import parse_scenario
+from stldecomp.scenario import DynamicsSpec, Scenario, parse_scenario
 from stldecomp.schema import dump_scenario
 
 SEED = 12

@@ -12,7 +12,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stldecomp import Always, Ball, Box, Eventually, Scenario, Task, check, decompose, load_scenario, verify
+from stldecomp import (
+    Always,
+    Ball,
+    Box,
+    Eventually,
+    Scenario,
+    Task,
+    check,
+    decompose,
+    load_scenario,
+    verify,
+)
 from stldecomp.conflicts import find_conflicts, intersection_depth
 from stldecomp.geometry import inner_box, intersects
 from stldecomp.predicates import PREDICATE_KINDS, Ellipsoid
@@ -49,7 +60,7 @@ def test_h_is_nonnegative_exactly_on_the_quadratic_set_and_one_lipschitz() -> No
 
 def test_bounds_are_tight_and_flip_is_h_of_minus_z() -> None:
     e = tilted()
-    lo, hi = e.bounds()
+    _lo, hi = e.bounds()
     half = np.sqrt(np.diag(np.linalg.inv(np.asarray(e.Q))))
     np.testing.assert_allclose(hi - np.asarray(e.center), half)
     z = np.random.default_rng(SEED).normal(size=(50, 2)) * 3

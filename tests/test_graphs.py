@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
+
 import networkx as nx
 import pytest
 
+from paper_example import paper_scenario
 from stldecomp import Always, Ball, DisconnectedError, Scenario, Task
 from stldecomp.graphs import communication_graph, shortest_path, task_graph, task_paths
-from paper_example import paper_scenario
 
 
 def test_paper_paths_are_the_papers() -> None:
@@ -31,7 +33,7 @@ def test_shortest_path_matches_networkx_length() -> None:
     for i, j in [(nodes[0], nodes[-1]), (nodes[3], nodes[10])]:
         p = shortest_path(g, i, j, nodes)
         assert len(p) == nx.shortest_path_length(g, i, j) + 1
-        assert all(g.has_edge(a, b) for a, b in zip(p, p[1:]))
+        assert all(g.has_edge(a, b) for a, b in itertools.pairwise(p))
 
 
 def test_user_fixed_path_is_used() -> None:

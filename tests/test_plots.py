@@ -9,8 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from stldecomp.errors import ScenarioError
 from matplotlib.patches import Circle, Polygon, Rectangle
 from PIL import Image
 
@@ -26,6 +24,7 @@ from stldecomp import (
     load_scenario,
     plots,
 )
+from stldecomp.errors import ScenarioError
 from stldecomp.scenario import edge_key
 from stldecomp.stl import Trajectory, task_robustness
 

@@ -51,7 +51,7 @@ def test_invalid_polytopes_are_rejected(A, b, match) -> None:
         Polytope(A, b)
 
 
-@pytest.mark.parametrize("bad", [dict(radius=0.0), dict(radius=-1.0), dict(radius=float("nan"))])
+@pytest.mark.parametrize("bad", [{"radius": 0.0}, {"radius": -1.0}, {"radius": float("nan")}])
 def test_ball_radius_must_be_positive(bad) -> None:
     with pytest.raises(ValueError):
         Ball((0.0, 0.0), **bad)

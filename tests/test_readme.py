@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.DOTALL)
 
 
 def test_the_readme_has_python_examples() -> None:
@@ -19,4 +19,4 @@ def test_the_readme_has_python_examples() -> None:
 def test_readme_example_runs(index: int, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "examples").symlink_to(ROOT / "examples")
-    exec(compile(BLOCKS[index], f"README.md[{index}]", "exec"), {})
+    exec(compile(BLOCKS[index], f"README.md[{index}]", "exec"), {})  # noqa: S102 - the README's own examples

@@ -8,6 +8,7 @@ The complexity of ``check`` and ``verify`` is tested by counting work, never by 
 
 from __future__ import annotations
 
+import itertools
 import os
 import stat
 
@@ -126,7 +127,7 @@ def test_a_lone_surrogate_in_a_string_is_refused(tmp_path, capsys):
 def test_odd_unicode_in_names_never_crashes_the_output(tmp_path, capsys):
     text = 'name: "r\\u00f6b\\u2028\\U0001F916 \\x85"\n' + BASE.replace("1: [0, 0]", '"\\u202e": [0, 0]') \
         .replace("[[1, 2]]", '[["\\u202e", 2]]')
-    code, out, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
+    code, _out, err = run(capsys, "check", write(tmp_path, "s.yaml", text))
     assert code == 0 and not err
 
 
@@ -230,14 +231,14 @@ def test_check_fits_in_memory_compares_with_the_available_memory():
 
 
 # ------------------------------------------------------------------------- exact verification
-LINE4 = dict(name="line4", dim=2, agents={1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0), 4: (3.0, 0.0)},
-             communication=((1, 2), (2, 3), (3, 4)))
+LINE4 = {"name": "line4", "dim": 2, "agents": {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0), 4: (3.0, 0.0)},
+             "communication": ((1, 2), (2, 3), (3, 4))}
 
 
 def _chain(parent, centers, size, path=(1, 2, 3, 4), interval=(0.0, 5.0)):
     return tuple(Task(Always(*interval), Box((x, 0.0), (size, size)), edge=(r, s),
                       id=f"{parent}/{r}-{s}", parent=parent, path=path)
-                 for x, (r, s) in zip(centers, zip(path, path[1:])))
+                 for x, (r, s) in zip(centers, itertools.pairwise(path)))
 
 
 def test_cancelling_centres_cannot_make_a_false_accept():

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from paper_example import paper_scenario
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, Task
 from stldecomp.satisfiability import certify, joint_satisfiability
-from paper_example import paper_scenario
 
 
 def _scenario(tasks, comm=((1, 2), (2, 3), (1, 3)), **kw) -> Scenario:

@@ -50,6 +50,7 @@ __all__ = [
     "Box",
     "CheckReport",
     "ConflictError",
+    "Decomposition",
     "DecompositionError",
     "DisconnectedError",
     "Eventually",
@@ -58,12 +59,21 @@ __all__ = [
     "Predicate",
     "Scenario",
     "ScenarioError",
+    "SimulationResult",
     "StldecompError",
     "Task",
+    "Trajectory",
     "UnboundedError",
+    "Verdict",
     "check",
+    "communication_graph",
+    "decompose",
+    "generate_scenario",
     "load_scenario",
-    *_LAZY,
+    "simulate",
+    "task_graph",
+    "verify",
+    # (every name of _LAZY: imported on first use)
 ]
 
 

@@ -59,15 +59,15 @@ def witness_from_data(data: Any, dim: int) -> dict[float, dict[AgentId, tuple[fl
     saying what is malformed."""
     if not isinstance(data, Mapping) or not isinstance(data.get("agents"), list) \
             or not isinstance(data.get("instants"), list):
-        raise ValueError("expected a mapping with lists 'agents' and 'instants'")
+        raise ValueError("expected a mapping with lists 'agents' and 'instants'")  # noqa: TRY004 - malformed data, reported as a value
     agents = data["agents"]
     out: dict[float, dict[AgentId, tuple[float, ...]]] = {}
     for j, entry in enumerate(data["instants"]):
         if not isinstance(entry, Mapping) or not isinstance(entry.get("positions"), str):
-            raise ValueError(f"instants[{j}]: expected 't' and a string 'positions'")
+            raise ValueError(f"instants[{j}]: expected 't' and a string 'positions'")  # noqa: TRY004
         t = entry.get("t")
         if isinstance(t, bool) or not isinstance(t, (int, float)):
-            raise ValueError(f"instants[{j}].t: expected a number")
+            raise ValueError(f"instants[{j}].t: expected a number")  # noqa: TRY004
         try:
             values = np.array(entry["positions"].split(), dtype=float)
         except ValueError:

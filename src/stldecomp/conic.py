@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .solvers import SolverStatus
 
-__all__ = ["NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "CscMatrix", "ConicProgram", "ConicSolution", "StandardForm", "solve_standard_form"]
+__all__ = ["NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "CscMatrix", "StandardForm", "solve_standard_form"]
 
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
 SOLVER_TOL: float = 1e-8

@@ -11,15 +11,15 @@ from typing import Any
 
 __all__ = [
     "QUOTE_LIMIT",
-    "quote",
-    "StldecompError",
-    "ScenarioError",
-    "DisconnectedError",
-    "DecompositionError",
-    "InfeasibleError",
-    "UnboundedError",
-    "ConflictError",
     "ComputationError",
+    "ConflictError",
+    "DecompositionError",
+    "DisconnectedError",
+    "InfeasibleError",
+    "ScenarioError",
+    "StldecompError",
+    "UnboundedError",
+    "quote",
 ]
 
 

@@ -189,7 +189,7 @@ def check_outputs(outputs: Iterable[str | os.PathLike[str]],
             continue
         target = Path(name)
         for source in inputs:
-            if _same_file(target, source) or target.resolve() == source.resolve():
+            if _same_file(target, Path(source)) or target.resolve() == Path(source).resolve():
                 raise ScenarioError(f"the output would overwrite the input {os.fspath(source)}; "
                                     f"choose another output or pass --force", file=name)
 

@@ -52,17 +52,17 @@ from .scenario import Scenario
 from .tasks import Always, Eventually, Task, TemporalOperator
 
 __all__ = [
-    "generate_scenario",
-    "check_fits_in_memory",
-    "communication_edges",
-    "SPACING",
-    "MEAN_DEGREE",
-    "PHASES",
     "MAX_SPEED",
+    "MEAN_DEGREE",
     "MOVE",
-    "TIME_STEP",
+    "PHASES",
+    "SPACING",
     "TASKS_PER_AGENT",
     "TASK_MIX",
+    "TIME_STEP",
+    "check_fits_in_memory",
+    "communication_edges",
+    "generate_scenario",
 ]
 
 #: Mean distance between an agent and its nearest neighbours at the start: the initial

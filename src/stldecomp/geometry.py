@@ -231,7 +231,8 @@ def _with_vars(cols: NDArray[np.int64], vals: NDArray[np.float64], var: NDArray[
 
 def _groups(preds: Sequence[Predicate]) -> tuple[list[int], list[int]]:
     """Indices of the polyhedral and of the norm-form predicates."""
-    poly, norm = [], []
+    poly: list[int] = []
+    norm: list[int] = []
     for r, pred in enumerate(preds):
         (poly if isinstance(pred.conic_form(), PolyhedralForm) else norm).append(r)
     return poly, norm

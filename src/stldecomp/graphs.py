@@ -30,15 +30,15 @@ from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
 
 __all__ = [
+    "LINK_TASK_PREFIX",
     "communication_graph",
     "is_connected",
+    "link_requirements",
     "links_at",
     "relied_links",
     "shortest_path",
     "task_graph",
     "task_paths",
-    "link_requirements",
-    "LINK_TASK_PREFIX",
 ]
 
 #: Id prefix of the link requirements (they are never part of ψ̄ itself).

@@ -86,7 +86,7 @@ class OnlineCommunication:
     def control_scenario(self) -> Scenario:
         return with_link_barriers(self.segments[-1].scenario)
 
-    def update(self, k: int, times: Sequence[float], states: np.ndarray) -> Scenario | None:
+    def update(self, k: int, times: Sequence[float] | np.ndarray, states: np.ndarray) -> Scenario | None:
         """Check G_c at step k; return the new scenario for the controllers after a re-decomposition."""
         t = float(times[k])
         model = self.original.network
@@ -114,7 +114,7 @@ class OnlineCommunication:
             # G_c changed nowhere ψ̄ relies on (an event or range change of an unused link):
             # re-decomposing would give the same ψ̄.
             return None
-        met = met_eventually(self.original, times, states, k + 1)
+        met = met_eventually(self.original, list(times), states, k + 1)
         red = redecompose(self.original, seg.scenario, t, x, met, bar_start=seg.start)
         self.redecompositions.append(red)
         self.triggers.append("; ".join(reasons))

@@ -43,7 +43,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -533,6 +533,8 @@ class Polytope(Predicate):
 
     A: tuple[tuple[float, ...], ...]
     b: tuple[float, ...]
+    if TYPE_CHECKING:  # set in __init__ and by the builders, not a dataclass field
+        _interior_point: tuple[float, ...]
 
     def __init__(self, A: ArrayLike, b: ArrayLike) -> None:
         a, bb = _checked_halfspaces(A, b)
@@ -768,7 +770,7 @@ class Ellipsoid(Predicate):
     def _form(self) -> NormForm:
         L = np.linalg.cholesky(self._q).T  # upper: Q = L^T L
         rho = 1.0 / float(np.sqrt(np.linalg.eigvalsh(self._q)[-1]))
-        M = rho * L
+        M = np.asarray(rho * L, dtype=np.float64)
         return NormForm(M, self._c, rho, diagonal=bool(np.all(M == np.diag(np.diag(M)))))
 
     def conic_form(self) -> NormForm:

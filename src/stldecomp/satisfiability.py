@@ -40,7 +40,7 @@ from .geometry import Aff, add_point_in
 from .scenario import Scenario
 from .tasks import TIME_EPS, AgentId, Task, end_points
 
-__all__ = ["Satisfiability", "joint_satisfiability", "certify", "SATISFIABILITY_TOL", "DEPTH_CAP"]
+__all__ = ["DEPTH_CAP", "SATISFIABILITY_TOL", "Satisfiability", "certify", "joint_satisfiability"]
 
 #: A relaxation slack above this names a task as a cause of unsatisfiability.
 SATISFIABILITY_TOL: float = 1e-7
@@ -232,7 +232,7 @@ def _solve(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[float
 
 def _culprits(tasks_at: dict[float, list[Task]], scenario: Scenario) -> tuple[float | None, tuple[str, ...]]:
     """Relax every requirement by a slack σ >= 0 (h >= -σ), minimise Σσ, name those with σ > 0."""
-    prog, w, _, slacks = _witness_program(tasks_at, scenario, relax=True)
+    prog, _w, _, slacks = _witness_program(tasks_at, scenario, relax=True)
     sol = prog.solve()
     if not sol.solved:
         return None, ()

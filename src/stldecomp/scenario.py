@@ -22,6 +22,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
@@ -166,7 +167,7 @@ class Scenario:
             self.network.validate(tuple(agents), 0.0, self.horizon)
             stretched = frozenset(edge_key(*e) for e in self.stretched_links())
             if stretched:
-                object.__setattr__(self, "_comm_key_set", self._comm_key_set - stretched)
+                object.__setattr__(self, "_comm_key_set", self._comm_keys - stretched)
         for name in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
             value = getattr(self, name)
             if value is not None:
@@ -279,8 +280,8 @@ class Scenario:
     def _checked_edges(self, agents: Mapping[AgentId, Any]) -> tuple[tuple[AgentId, AgentId], ...]:
         seen: set[frozenset[AgentId]] = set()
         edges = []
-        for k, edge in enumerate(self.communication):
-            edge = tuple(edge)
+        for k, raw in enumerate(self.communication):
+            edge = tuple(raw)
             where = f"communication[{k}]"
             if len(edge) != 2:
                 raise ScenarioError(f"an edge joins two agents, got {quote(list(edge))}", where)
@@ -299,7 +300,7 @@ class Scenario:
         return tuple(edges)
 
     def _checked_tasks(self, agents: Mapping[AgentId, Any]) -> tuple[Task, ...]:
-        comm = self._comm_key_set
+        comm = self._comm_keys
         ids = {t.id for t in self.tasks if t.id}
         taken = set()
         for position, task in enumerate(self.tasks):
@@ -341,7 +342,7 @@ class Scenario:
                     f"got {quote(list(path))}",
                     where,
                 )
-        elif not any(step == task.edge for step in zip(path, path[1:])):
+        elif not any(step == task.edge for step in itertools.pairwise(path)):
             # A sub-task: its edge (r, s) is one step of its parent's path.
             raise ScenarioError(
                 f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path {quote(list(path))}",
@@ -349,7 +350,7 @@ class Scenario:
             )
         if len(set(path)) != len(path):
             raise ScenarioError(f"a path must not repeat agents, got {quote(list(path))}", where)
-        for r, s in zip(path, path[1:]):
+        for r, s in itertools.pairwise(path):
             if r not in agents or s not in agents:
                 raise ScenarioError(f"unknown agent in path {quote(list(path))}", where)
             if edge_key(r, s) not in comm:

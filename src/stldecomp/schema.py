@@ -24,6 +24,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Mapping
@@ -200,10 +201,13 @@ class _TaskFields(_Spec):
 
 
 #: One entry of ``tasks``: the fields above and one optional key per predicate kind.
-TaskSpec: type[_TaskFields] = create_model(  # type: ignore[call-overload]
-    "TaskSpec", __base__=_TaskFields,
-    **{key: (spec | None, None) for key, spec in PREDICATE_SPECS.items()},
-)
+if TYPE_CHECKING:
+    TaskSpec = _TaskFields
+else:
+    TaskSpec = create_model(
+        "TaskSpec", __base__=_TaskFields,
+        **{key: (spec | None, None) for key, spec in PREDICATE_SPECS.items()},
+    )
 
 
 class EventSpec(_Spec):
@@ -576,7 +580,7 @@ def _yaml_kind(value: Any) -> str:
 def _first_error(
     exc: ValidationError, data: Mapping[str, Any], prefix: tuple[Any, ...] = ()
 ) -> ScenarioError:
-    errors = [{**e, "loc": prefix + tuple(e["loc"])} for e in exc.errors(include_url=False)]
+    errors: list[dict[str, Any]] = [{**e, "loc": prefix + tuple(e["loc"])} for e in exc.errors(include_url=False)]
     err = errors[0]
     if err["type"] == "missing":
         # A missing key next to an unknown one is most often a typo of it: report the typo.
@@ -653,7 +657,7 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
         if not ev.drop and not ev.add:
             raise ScenarioError("expected 'drop' or 'add' (a list of pairs [i, j])", where)
         events.append(LinkEvent(ev.at, _pairs(ev.drop, f"{where}.drop"), _pairs(ev.add, f"{where}.add")))
-    if any(b.at < a.at for a, b in zip(events, events[1:])):
+    if any(b.at < a.at for a, b in itertools.pairwise(events)):
         raise ScenarioError("expected events in the order of their times", "communication.events")
     edges = _pairs(spec.edges, "communication.edges") if spec.edges is not None else None
     return Communication(edges=edges, range=spec.range, events=tuple(events),
@@ -701,22 +705,22 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
                 models[agent] = _dynamics_spec(entry.dynamics)
         else:
             positions[agent] = tuple(entry)
-    return dict(
-        name=spec.name if spec.name is not None else default_name,
-        dim=spec.dim,
-        agents=positions,
-        dynamics=_dynamics_spec(spec.dynamics) if spec.dynamics is not None else None,
-        agent_dynamics=models,
-        initial_velocities=velocities,
-        initial_headings=headings,
-        safety_radius=spec.safety_radius,
-        sensing_radius=spec.sensing_radius,
-        communication=network if network is not None else tuple((e[0], e[1]) for e in spec.communication),
-        tasks=tuple(tasks),
-        max_distance=spec.max_distance,
-        max_speed=spec.max_speed,
-        decomposition=spec.decomposition,
-    )
+    return {
+        "name": spec.name if spec.name is not None else default_name,
+        "dim": spec.dim,
+        "agents": positions,
+        "dynamics": _dynamics_spec(spec.dynamics) if spec.dynamics is not None else None,
+        "agent_dynamics": models,
+        "initial_velocities": velocities,
+        "initial_headings": headings,
+        "safety_radius": spec.safety_radius,
+        "sensing_radius": spec.sensing_radius,
+        "communication": network if network is not None else tuple((e[0], e[1]) for e in spec.communication),
+        "tasks": tuple(tasks),
+        "max_distance": spec.max_distance,
+        "max_speed": spec.max_speed,
+        "decomposition": spec.decomposition,
+    }
 
 
 def _dynamics_spec(spec: DynamicsModelSpec) -> dict[str, Any]:

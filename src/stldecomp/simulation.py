@@ -181,7 +181,7 @@ def trajectory_csv(trajectory: Trajectory, states: NDArray[np.float64] | None = 
     """The trajectory as CSV: ``t``, then per agent ``<agent>:<k>`` for its real position
     components k < n and ``<agent>:<name>`` for its other state components (``v0``, ``theta``;
     ``states`` (T, N, S) with the position first and ``names`` per agent), full precision."""
-    T, N, n = trajectory.states.shape
+    _T, _N, n = trajectory.states.shape
     header = ["t"]
     columns = [trajectory.times[:, None]]
     for k, a in enumerate(trajectory.agents):

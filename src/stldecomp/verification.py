@@ -31,7 +31,7 @@ from .predicates import Box
 from .scenario import Scenario, edge_key
 from .tasks import AgentId, Always, Eventually, Task
 
-__all__ = ["Verdict", "verify", "chain_sum"]
+__all__ = ["Verdict", "chain_sum", "verify"]
 
 
 @dataclass(frozen=True)
@@ -169,8 +169,8 @@ def chain_in_set(task: Task, ordered: Sequence[Task]) -> bool:
     :func:`stldecomp.exact.box_sum_in_set` on the boxes' float centres and sizes: no
     cancellation in the sums (centres 1e17, 10.3, -1e17) can make a miss look like a fit.
     """
-    centers = np.array([t.predicate.center for t in ordered], dtype=float)  # type: ignore[attr-defined]
-    sizes = np.array([t.predicate.size for t in ordered], dtype=float)  # type: ignore[attr-defined]
+    centers = np.asarray([t.predicate.center for t in ordered], dtype=np.float64)  # type: ignore[attr-defined]
+    sizes = np.asarray([t.predicate.size for t in ordered], dtype=np.float64)  # type: ignore[attr-defined]
     return box_sum_in_set(task.predicate, centers, sizes)
 
 
@@ -312,12 +312,12 @@ def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str],
     if certified is None:
         sat = joint_satisfiability(joint)
         if not sat.satisfiable:
-            return [f"the relied-on links cannot all stay within range R = {R:g} while ψ̄ holds: "
-                    f"{sat.message}"], []
+            return [(f"the relied-on links cannot all stay within range R = {R:g} while ψ̄ holds: "
+                    f"{sat.message}")], []
         how = "positions at every end point keep"
-    return [], [f"{len(relied)} relied-on links stay within range R = {R:g}: sub-task boxes inside "
+    return [], [(f"{len(relied)} relied-on links stay within range R = {R:g}: sub-task boxes inside "
                 f"the range ball, and {how} every link within R from t_1 to its last task "
-                f"(straight lines between end points, exact check)"]
+                f"(straight lines between end points, exact check)")]
 
 
 def _path_of(task: Task, chain: list[Task]) -> list[object]:

@@ -63,7 +63,7 @@ from .dynamics import (
     TeamDynamics,
     as_team,
 )
-from .safety import SafetyModel, SafetyRows
+from .safety import SafetyModel
 
 __all__ = [
     "AgentController",

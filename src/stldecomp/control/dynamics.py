@@ -93,9 +93,9 @@ __all__ = [
     "DoubleIntegrator",
     "DynamicsSpec",
     "SingleIntegrator",
+    "StateOutput",
     "TeamDynamics",
     "Unicycle",
-    "StateOutput",
     "as_team",
     "build_model",
     "initial_team_state",
@@ -558,7 +558,7 @@ class Unicycle(_Model):
 
 
 #: The model names of a scenario file's ``dynamics: {model: ...}`` and their classes.
-MODELS: Mapping[str, type[SingleIntegrator] | type[DoubleIntegrator] | type[Unicycle]] = {
+MODELS: Mapping[str, type[SingleIntegrator | DoubleIntegrator | Unicycle]] = {
     cls.model: cls for cls in (SingleIntegrator, DoubleIntegrator, Unicycle)
 }
 

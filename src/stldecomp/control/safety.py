@@ -61,8 +61,8 @@ from scipy.spatial import cKDTree
 from .dynamics import AgentDynamics, DoubleIntegrator, Unicycle
 
 __all__ = [
-    "SAFETY_GAIN",
     "BRAKING_FRACTION",
+    "SAFETY_GAIN",
     "SafetyModel",
     "SafetyRows",
     "discretisation_allowance",

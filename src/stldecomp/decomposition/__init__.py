@@ -32,12 +32,12 @@ from typing import Literal
 import numpy as np
 
 from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
+from ..exact import box_sum_in_set
 from ..graphs import communication_graph, task_paths
 from ..predicates import Box
 from ..scenario import Scenario
 from ..solvers import SolverResult
 from ..tasks import AgentId, Task
-from ..exact import box_sum_in_set
 from ..verification import Verdict, verify
 from .backends import DEFAULT_BACKEND, backend_names, get_backend
 from .links import add_range_relations

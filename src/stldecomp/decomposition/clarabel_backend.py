@@ -21,6 +21,7 @@ with power cones, g_k <= (Π_i ν_k[i])^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 
 from ..conic import ConicProgram
@@ -43,7 +44,7 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
     prog = ConicProgram()
     prog.variables(problem.num_vars)
     nu = problem.nu_indices
-    K, n = nu.shape
+    K, _n = nu.shape
     # ν >= 0 (problem.lower_bounds) is implied by the power cones below.
     tau = prog.variables(K)
     if K and split_objective:

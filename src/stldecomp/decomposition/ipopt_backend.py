@@ -28,6 +28,7 @@ The reported ``objective`` is that of eq. 12, without the term.
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -70,7 +71,7 @@ ROW_DIRECTION_DECIMALS: int = 12
 #: gradient-based scaling is off: the objective is already scaled to about 1 at the optimum
 #: (``objective_scale``), while IPOPT would scale it by its gradient at the initial point,
 #: where the boxes are small and the gradient large, and then stop early (seen: 4e-5 off).
-IPOPT_OPTIONS: dict[str, object] = {
+IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.tol": IPOPT_TOL,
     "ipopt.nlp_scaling_method": "none",
     "ipopt.print_level": 0,
@@ -84,7 +85,7 @@ IPOPT_OPTIONS: dict[str, object] = {
 #: rare degenerate programs (conjunctions of nested polytopes with witness constraints, about
 #: one in several thousand random scenarios) the monotone update ends in
 #: Error_In_Step_Computation, and the adaptive one converges.
-IPOPT_RETRY_OPTIONS: dict[str, object] = {"ipopt.mu_strategy": "adaptive"}
+IPOPT_RETRY_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "adaptive"}
 
 #: IPOPT's return status -> the common status (any other word: FAILED).
 IPOPT_STATUS: dict[str, SolverStatus] = {
@@ -249,7 +250,7 @@ def solve_ipopt(problem: Problem) -> SolverResult:
     rows = _constraints(problem, x)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     nlp = {"x": x, "f": f, "g": g}
-    bounds = {"x0": x0, "lbx": lbx, "ubx": np.inf, "lbg": -np.inf, "ubg": 0.0}
+    bounds: dict[str, Any] = {"x0": x0, "lbx": lbx, "ubx": np.inf, "lbg": -np.inf, "ubg": 0.0}
     solver = ca.nlpsol("eq12", "ipopt", nlp, dict(IPOPT_OPTIONS))
     sol = solver(**bounds)
     stats = solver.stats()

@@ -66,8 +66,6 @@ import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from ..conflicts import acts_as_always, bounded_cycles, cycle_pattern, pair_pattern
 from ..geometry import Aff, inner_box
 from ..predicates import Box, Predicate

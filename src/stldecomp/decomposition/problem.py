@@ -16,6 +16,7 @@ relations into its own constraints; :mod:`stldecomp.decomposition.conflicts` and
 
 from __future__ import annotations
 
+import itertools
 import re
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -29,14 +30,14 @@ from ..scenario import Scenario
 from ..tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
 __all__ = [
-    "SubTask",
-    "BoxInSet",
-    "PointInSet",
-    "PointInBox",
-    "Relation",
-    "Problem",
-    "build_problem",
     "SOUNDNESS_MARGIN",
+    "BoxInSet",
+    "PointInBox",
+    "PointInSet",
+    "Problem",
+    "Relation",
+    "SubTask",
+    "build_problem",
     "objective_scale",
 ]
 
@@ -204,7 +205,7 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
             continue
         op = subtask_operator(task)
         chain = []
-        for r, s in zip(path, path[1:]):
+        for r, s in itertools.pairwise(path):
             p = problem.new_vars(n)
             nu = problem.new_vars(n)
             for k in nu:

@@ -131,7 +131,7 @@ def add_witness_constraints(
     kept = [t for t in scenario.tasks if t.id not in decomposed] + list(extra)
     items: list[Task | SubTask] = [*kept, *problem.subtasks]
     spans = [_active_interval(obj) for obj in items]
-    times = end_points([_Span(span) for span in spans])
+    times = end_points([_Span(span) for span in spans])  # type: ignore[misc]  # duck-typed: reads active_interval
     lo = np.asarray([span[0] for span in spans], dtype=float).reshape(-1)
     hi = np.asarray([span[1] for span in spans], dtype=float).reshape(-1)
     depths = _kept_depths(kept)
