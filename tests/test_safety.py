@@ -134,3 +134,17 @@ def test_the_unicycle_tasks_are_evaluated_on_the_real_position_not_the_look_ahea
     gap = np.linalg.norm(team.output(result.states[-1]) - result.trajectory.states[-1], axis=1)
     np.testing.assert_allclose(gap, 0.5)
     assert math.isfinite(result.metrics.min_distance)
+
+
+def test_the_trajectory_figure_shows_headings_for_unicycles() -> None:
+    from stldecomp import plots
+
+    s = load_scenario(EXAMPLES / "swap.yaml").with_dynamics(DynamicsSpec("unicycle"))
+    result = simulate(s, t_end=2.0)
+    headings = result.headings()
+    assert set(headings) == set(s.agent_ids)
+    fig = plots.trajectories_figure(result.original, result.scenario, result.trajectory, headings)
+    gids = {artist.get_gid() for ax in fig.axes for artist in ax.get_children()}
+    assert {f"heading:{a}" for a in s.agent_ids} <= gids
+    single = simulate(replace(s, dynamics=None), t_end=2.0)
+    assert single.headings() is None

@@ -49,7 +49,7 @@ Examples
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -822,9 +822,30 @@ def _dim_note(dim: int) -> str:
     return f" (projection of $\\mathbb{{R}}^{dim}$ onto $(x, y)$)" if dim > 2 else ""
 
 
+#: Heading marks (unicycles) drawn along each path in each trajectory panel, and their length
+#: as a fraction of the view's span.
+HEADING_MARKS: int = 8
+HEADING_LENGTH: float = 0.035
+
+
+def _draw_headings(ax: Axes, xy: NDArray[np.float64], theta: NDArray[np.float64], color: Any,
+                   span: float, agent: Any) -> None:
+    """Short segments from the position in the direction of the heading θ, evenly in time."""
+    picks = np.unique(np.linspace(0, len(xy) - 1, HEADING_MARKS).round().astype(int))
+    length = HEADING_LENGTH * span
+    u, v = np.cos(theta[picks]) * length, np.sin(theta[picks]) * length
+    ax.quiver(xy[picks, 0], xy[picks, 1], u, v, color=color, angles="xy", scale_units="xy",
+              scale=1.0, width=0.004, headwidth=3.0, headlength=3.5, zorder=4,
+              gid=f"heading:{agent}")
+
+
 def trajectories_figure(original: Scenario, decomposed: Scenario,
-                        trajectory: Trajectory) -> Figure:
-    """The figure of :func:`plot_trajectories`: one axis per phase (:func:`phases`)."""
+                        trajectory: Trajectory,
+                        headings: Mapping[Any, NDArray[np.float64]] | None = None) -> Figure:
+    """The figure of :func:`plot_trajectories`: one axis per phase (:func:`phases`).
+
+    ``headings`` maps agents (unicycles) to their heading θ(t_k) at the trajectory's samples;
+    they are drawn as short arrows along the path."""
     del decomposed  # the sets drawn are those of ψ, the task the run must satisfy
     times = trajectory.times
     split = phases(original.tasks, float(times[0]), float(times[-1]))
@@ -849,7 +870,10 @@ def trajectories_figure(original: Scenario, decomposed: Scenario,
             xy = planar[window, a]
             color = colors[agent]
             ax.plot(xy[:, 0], xy[:, 1], color=color, lw=1.5, zorder=2, gid=f"path:{agent}")
-            _draw_arrows(ax, xy, color, span)
+            if headings is not None and agent in headings:
+                _draw_headings(ax, xy, np.asarray(headings[agent])[window], color, span, agent)
+            else:
+                _draw_arrows(ax, xy, color, span)
             ax.plot(*xy[0], zorder=5, **_START)
             ax.plot(*xy[-1], zorder=5, **_END)
             ax.annotate(str(agent), xy[0], xytext=(5, 4), textcoords="offset points",
@@ -873,6 +897,9 @@ def trajectories_figure(original: Scenario, decomposed: Scenario,
         Patch(facecolor=(0.5, 0.5, 0.5, 0.1), edgecolor="0.3", ls=(0, (5, 3)),
               label="set of an independent task"),
     ]
+    if headings:
+        handles.append(Line2D([], [], marker=r"$\rightarrow$", ms=9, color="0.3", ls="none",
+                              label=r"heading $\theta$ (unicycle)"))
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle(f"{original.name}: trajectories{_dim_note(trajectory.dim)}; "
                  "$t_m$ = middle of a task's active interval", fontsize=10)
@@ -944,7 +971,8 @@ def _trajectories_figure_1d(original: Scenario, trajectory: Trajectory, split: l
 
 
 def plot_trajectories(original: Scenario, decomposed: Scenario, trajectory: Trajectory,
-                      path: str | os.PathLike[str]) -> None:
+                      path: str | os.PathLike[str],
+                      headings: Mapping[Any, NDArray[np.float64]] | None = None) -> None:
     """Write the agents' paths and the target sets of ψ as a PNG (Fig. 3a-b).
 
     One panel per phase (:func:`phases`); see the module docstring for what is drawn. For
@@ -958,8 +986,9 @@ def plot_trajectories(original: Scenario, decomposed: Scenario, trajectory: Traj
         drawn, ψ is what the run must satisfy).
     trajectory : the sampled run.
     path : the PNG file to write; its directory must exist.
+    headings : optional, agent -> heading θ at every sample (unicycles), drawn as arrows.
     """
-    _save_png(trajectories_figure(original, decomposed, trajectory), path)
+    _save_png(trajectories_figure(original, decomposed, trajectory, headings), path)
 
 
 # ---------------------------------------------------------------------------- robustness

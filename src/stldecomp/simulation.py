@@ -284,6 +284,17 @@ class SimulationResult:
     def summary(self) -> str:
         return self.metrics.summary()
 
+    def headings(self) -> dict[Any, NDArray[np.float64]] | None:
+        """The unicycles' headings θ(t_k) (agent -> array over the samples), or None."""
+        if self.dynamics is None or self.states is None:
+            return None
+        out = {}
+        for k, (agent, names) in enumerate(zip(self.scenario.agent_ids,
+                                               self.dynamics.state_columns())):
+            if "theta" in names:
+                out[agent] = self.states[:, k, self.scenario.dim + names.index("theta")]
+        return out or None
+
     def save(self, directory: str | os.PathLike[str], animate: bool = False) -> list[Path]:
         """Write ``trajectory.csv``, ``metrics.json`` and the figures into ``directory``.
 
@@ -320,7 +331,7 @@ class SimulationResult:
             if self.decomposition is not None:
                 self.scenario.save(tmp / "decomposed.yaml")
             plots.plot_trajectories(self.original, self.scenario, self.trajectory,
-                                    tmp / "trajectories.png")
+                                    tmp / "trajectories.png", self.headings())
             plots.plot_graphs(self.original, self.scenario, tmp / "graphs.png")
             if self.original.network is not None:
                 from . import link_plots

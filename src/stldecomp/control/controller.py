@@ -58,6 +58,7 @@ from .barriers import TIME_TOL, Gains, Rows, initial_level, ramp, ramp_parameter
 from .dynamics import (
     AgentDynamics,
     ControlAffine,
+    DoubleIntegrator,
     SingleIntegrator,
     StateOutput,
     TeamDynamics,
@@ -410,7 +411,7 @@ class _LocalQP:
         return LocalInput(np.clip(np.zeros(m), lo, hi), float("nan"), QPStatus.FAILED)
 
 
-def _nominal(v_nom: Array, ydot: Array | None, a: Array, B: Array, gains: Gains,
+def _nominal(v_nom: Array, ydot: Array | None, a: Array | None, B: Array | None, gains: Gains,
              accel: Array | None = None) -> Array:
     """The nominal input from the nominal output velocity v_nom (the single-integrator law):
     y^(r) = a + B u solved for u, with the target ẏ = v_nom (relative degree 1) or
@@ -425,6 +426,8 @@ def _nominal(v_nom: Array, ydot: Array | None, a: Array, B: Array, gains: Gains,
             cap = np.sqrt(2.0 * gains.braking_share * accel * speed / gains.nominal_gain)
             v_nom = v_nom * np.minimum(1.0, cap / np.maximum(speed, 1e-300))[..., None]
         target = gains.velocity_gain * (v_nom - ydot)
+    if B is None:  # y^(r) = u
+        return np.asarray(target, dtype=float)
     rhs = target - a
     if B.shape[1] == B.shape[2]:
         return np.asarray(np.linalg.solve(B, rhs[..., None])[..., 0], dtype=float)
@@ -522,6 +525,9 @@ class TeamController:
         self._degree = self.team.relative_degree
         self._accel = np.array([getattr(md, "max_acceleration", np.inf) for md in self.team.models])
         self._identity = self.team.uniform and isinstance(self.team.models[0], SingleIntegrator)
+        # y^(r) = u exactly (single and double integrators): rows need no mapping to inputs.
+        self._direct = self.team.uniform and isinstance(self.team.models[0],
+                                                        (SingleIntegrator, DoubleIntegrator))
         self.safety = (SafetyModel.of(self.team.models, scenario.safety_radius,
                                       scenario.sensing_radius)
                        if scenario.safety_radius is not None else None)
@@ -589,7 +595,7 @@ class TeamController:
     def _to_inputs(self, G: Array, rhs: Array, agent: NDArray[np.intp], a: Array,
                    B: Array) -> tuple[Array, Array]:
         """Rows G·y^(r) >= rhs of agents ``agent`` as rows in u: (G B) u >= rhs - G a."""
-        if self._identity:
+        if self._direct:
             return G, rhs
         return (np.einsum("rn,rnm->rm", G, B[agent]),
                 rhs - np.einsum("rn,rn->r", G, a[agent]))
@@ -602,7 +608,7 @@ class TeamController:
         status = np.zeros(N, dtype=np.int8)
         team, n, m = self.team, self.scenario.dim, self._m
         y = x if self._identity else team.output(x)
-        a, B = (None, None) if self._identity else team.output_derivative(x)
+        a, B = (None, None) if self._direct else team.output_derivative(x)
         ydot = team.output_velocity(x) if self._degree == 2 else None
         lo, hi = team.input_bounds(x)
         if self.rows.count:
@@ -644,9 +650,9 @@ class TeamController:
             margin_s = np.einsum("rm,rm->r", Gs, u[safe.agent]) - rs
             need[safe.agent[margin_s < 0.0]] = True
         qps, A, solve = self._qps, self._A, daqp.solve
-        metric = None if B is None else np.einsum("inm,ink->imk", B, B)
         for k in np.flatnonzero(need):
             qp = qps[k]
+            metric = None if B is None else {k: B[k].T @ B[k]}
             if guarded[k]:
                 if metric is not None:
                     qp.H = 2.0 * metric[k]
@@ -675,6 +681,8 @@ class TeamController:
                        B: Array | None) -> Array:
         if self._identity:
             return v_nom
+        if self._direct:  # double integrators: ÿ = u
+            return _nominal(v_nom, ydot, None, None, self.gains, self._accel)
         return _nominal(v_nom, ydot, a, B, self.gains, self._accel)  # type: ignore[arg-type]
 
 

@@ -80,6 +80,10 @@ SAFETY_GAIN: float = 5.0
 #: agent's full bound (half of what the two can do together) for avoidance.
 BRAKING_FRACTION: float = 1.0
 
+#: Teams up to this size find their close pairs from all N(N-1)/2 distances (one vectorised
+#: call, cheaper than building a k-d tree every step); larger ones use scipy's cKDTree.
+_DENSE_PAIRS: int = 256
+
 #: Below this distance two agents' relative direction is undefined: the barrier uses the
 #: direction of their index order instead (a collision already happened).
 _COINCIDENT: float = 1e-9
@@ -154,7 +158,7 @@ class SafetyModel:
         if N < 2:
             return np.zeros((0, 2), dtype=np.intp)
         radius = self.query_radius
-        if N <= 64:
+        if N <= _DENSE_PAIRS:
             i, j = np.triu_indices(N, 1)
             close = np.linalg.norm(positions[j] - positions[i], axis=1) <= radius
             return np.stack([i[close], j[close]], axis=1).astype(np.intp)
@@ -223,7 +227,7 @@ def min_pairwise_distance(positions: Array) -> tuple[float, int, int, int]:
     best = (math.inf, -1, -1, -1)
     for k in range(T):
         p = positions[k]
-        if N <= 256:
+        if N <= _DENSE_PAIRS:
             diff = p[:, None, :] - p[None, :, :]
             dist = np.sqrt(np.einsum("ijn,ijn->ij", diff, diff))
             np.fill_diagonal(dist, np.inf)
