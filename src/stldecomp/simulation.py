@@ -472,7 +472,10 @@ def simulate(
                 offset = online.offset
             result = team.control(states[k], float(times[k]) - offset)
             inputs[k], slack[k], status[k] = result.u, result.slack, result.status
-            lower[k], upper[k] = model.input_bounds(states[k])
+            if result.lower is not None and result.upper is not None:
+                lower[k], upper[k] = result.lower, result.upper
+            else:
+                lower[k], upper[k] = model.input_bounds(states[k])
             if result.safety_slack is not None:
                 safety_slack[k] = result.safety_slack
             states[k + 1] = model.step(states[k], result.u, step)

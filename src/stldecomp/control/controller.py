@@ -62,6 +62,7 @@ from .dynamics import (
     SingleIntegrator,
     StateOutput,
     TeamDynamics,
+    Unicycle,
     as_team,
 )
 from .safety import SafetyModel
@@ -192,6 +193,8 @@ class TeamInput:
     slack: Array
     status: NDArray[np.int8]
     safety_slack: Array | None = None
+    lower: Array | None = None  # the input box of this step (N, m)
+    upper: Array | None = None
 
 
 # ------------------------------------------------------------------------------ plans
@@ -314,8 +317,8 @@ def _conditions(
     return G, rhs, push[:, None] * G
 
 
-#: Step [s] of the finite difference that gives d²ℓ/dt² of the ramp for relative degree 2.
-_ELL_DDOT_STEP: float = 1e-4
+#: ℓ̇ below this fraction of the ramp's slope ρ means the ramp is in its exponential tail.
+_TAIL_TOL: float = 1.0 - 1e-9
 
 
 def _second_order_rhs(rows: Rows, memory: _Memory, y: Array, ydot: Array, h: Array, grad: Array,
@@ -333,9 +336,10 @@ def _second_order_rhs(rows: Rows, memory: _Memory, y: Array, ydot: Array, h: Arr
     slack in 10 agent-steps, κ2 = 10 in none; smaller gains (κ1 <= 3) make the barrier lag the
     ramp and need more (docs/dynamics.md).
     """
-    _, ell_dot_next = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
-                           memory.t_init, memory.duration, t + _ELL_DDOT_STEP)
-    ell_ddot = (ell_dot_next - ell_dot) / _ELL_DDOT_STEP
+    # The ramp obeys dℓ/dt = min(ρ, λ (m̂ - ℓ)) (barriers.ramp): ℓ̈ = 0 on the linear part and
+    # after the ramp, ℓ̈ = -λ ℓ̇ in the exponential tail.
+    tail = (ell_dot > 0.0) & (ell_dot < _TAIL_TOL * memory.slope)
+    ell_ddot = np.where(tail, -memory.tail_rate * ell_dot, 0.0)
     d = y - rows.c
     root = np.sqrt(np.einsum("rk,rk->r", d, d) + rows.eps2)
     # ẏᵀ∇²h̃ ẏ of h̃ = a·y + β + w (s - sqrt(|y - c|² + ε²))
@@ -525,6 +529,8 @@ class TeamController:
         self._degree = self.team.relative_degree
         self._accel = np.array([getattr(md, "max_acceleration", np.inf) for md in self.team.models])
         self._identity = self.team.uniform and isinstance(self.team.models[0], SingleIntegrator)
+        self._drift_free = all(isinstance(md, (SingleIntegrator, DoubleIntegrator, Unicycle))
+                               for md in self.team.models)
         # y^(r) = u exactly (single and double integrators): rows need no mapping to inputs.
         self._direct = self.team.uniform and isinstance(self.team.models[0],
                                                         (SingleIntegrator, DoubleIntegrator))
@@ -597,8 +603,10 @@ class TeamController:
         """Rows G·y^(r) >= rhs of agents ``agent`` as rows in u: (G B) u >= rhs - G a."""
         if self._direct:
             return G, rhs
-        return (np.einsum("rn,rnm->rm", G, B[agent]),
-                rhs - np.einsum("rn,rn->r", G, a[agent]))
+        GB = np.einsum("rn,rnm->rm", G, B[agent])
+        if self._drift_free:  # a = 0 (all built-in models)
+            return GB, rhs
+        return GB, rhs - np.einsum("rn,rn->r", G, a[agent])
 
     def control(self, x: Array, t: float) -> TeamInput:
         """The inputs of all agents at time t from the team state ``x`` (N, state dim)."""
@@ -620,8 +628,9 @@ class TeamController:
                 e_dot = W[self._flat_to] - self._from_mask * W[self._flat_from]
             G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
                                        ydot=e_dot)
-            v_nom: Array = np.stack([np.bincount(self._owner, push[:, k], minlength=N)
-                                     for k in range(n)], axis=1).astype(float)
+            # Rows are stored agent by agent: one segment sum per agent with rows.
+            v_nom: Array = np.zeros((N, n))
+            v_nom[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
             G, rhs = self._to_inputs(G, rhs, self._owner, a, B)  # type: ignore[arg-type]
         else:
             G, rhs, v_nom = np.zeros((0, m)), np.zeros(0), np.zeros((N, n))
@@ -675,7 +684,7 @@ class TeamController:
             status[k] = result_k.status
         # daqp meets the bounds to its tolerance (~1e-13): the inputs applied lie in the box.
         np.clip(u, lo, hi, out=u)
-        return TeamInput(u, slack, status, safety_slack)
+        return TeamInput(u, slack, status, safety_slack, lo, hi)
 
     def _nominal_input(self, v_nom: Array, ydot: Array | None, a: Array | None,
                        B: Array | None) -> Array:

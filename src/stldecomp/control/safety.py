@@ -80,9 +80,9 @@ SAFETY_GAIN: float = 5.0
 #: agent's full bound (half of what the two can do together) for avoidance.
 BRAKING_FRACTION: float = 1.0
 
-#: Teams up to this size find their close pairs from all N(N-1)/2 distances (one vectorised
-#: call, cheaper than building a k-d tree every step); larger ones use scipy's cKDTree.
-_DENSE_PAIRS: int = 256
+#: Teams up to this size find their close pairs from all N(N-1)/2 distances; larger ones with
+#: scipy's cKDTree (measured at 100 agents: the tree is 4x faster than the 4950 distances).
+_DENSE_PAIRS: int = 32
 
 #: Below this distance two agents' relative direction is undefined: the barrier uses the
 #: direction of their index order instead (a collision already happened).
@@ -160,7 +160,8 @@ class SafetyModel:
         radius = self.query_radius
         if N <= _DENSE_PAIRS:
             i, j = np.triu_indices(N, 1)
-            close = np.linalg.norm(positions[j] - positions[i], axis=1) <= radius
+            diff = positions[j] - positions[i]
+            close = np.einsum("kn,kn->k", diff, diff) <= radius * radius
             return np.stack([i[close], j[close]], axis=1).astype(np.intp)
         pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
         return np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
@@ -175,7 +176,7 @@ class SafetyModel:
             return SafetyRows(empty, np.zeros((0, n)), np.zeros(0), np.zeros((0, 2), np.intp))
         i, j = pairs[:, 0], pairs[:, 1]
         d = y[j] - y[i]
-        dist = np.linalg.norm(d, axis=1)
+        dist = np.sqrt(np.einsum("kn,kn->k", d, d))
         fallback = np.zeros_like(d)
         fallback[:, 0] = 1.0
         unit = np.where(dist[:, None] > _COINCIDENT, d / np.maximum(dist, _COINCIDENT)[:, None],
@@ -227,7 +228,7 @@ def min_pairwise_distance(positions: Array) -> tuple[float, int, int, int]:
     best = (math.inf, -1, -1, -1)
     for k in range(T):
         p = positions[k]
-        if N <= _DENSE_PAIRS:
+        if N <= 256:  # one (N, N) distance matrix per sample
             diff = p[:, None, :] - p[None, :, :]
             dist = np.sqrt(np.einsum("ijn,ijn->ij", diff, diff))
             np.fill_diagonal(dist, np.inf)
