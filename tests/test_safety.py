@@ -67,7 +67,7 @@ def test_without_a_safety_radius_the_swap_lines_collide_and_with_it_they_do_not(
         _within_bounds(result)
 
 
-@settings(max_examples=4, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 10_000), model=st.sampled_from(MODELS), safe=st.booleans())
 def test_random_scenarios_keep_inputs_in_bounds_and_agents_apart_up_to_the_allowance(
         seed, model, safe) -> None:

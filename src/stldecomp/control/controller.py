@@ -640,6 +640,10 @@ class TeamController:
                 if self.safety is not None else None)
         if safe is not None and safe.count:
             Gs, rs = self._to_inputs(safe.G, safe.rhs, safe.agent, a, B)  # type: ignore[arg-type]
+            # A collision row that asks for more than the input box can give asks for the most
+            # it can (brake as hard as possible): alone it stays feasible.
+            best = np.maximum(Gs * lo[safe.agent], Gs * hi[safe.agent]).sum(axis=1)
+            rs = np.minimum(rs, best - _SAFETY_ROOM * np.abs(best))
         u: Array = np.clip(u_nom, lo, hi)
         if team._stateful_bounds:
             self._lower[self._box_pos] = lo
@@ -693,6 +697,11 @@ class TeamController:
         if self._direct:  # double integrators: ÿ = u
             return _nominal(v_nom, ydot, None, None, self.gains, self._accel)
         return _nominal(v_nom, ydot, a, B, self.gains, self._accel)  # type: ignore[arg-type]
+
+
+#: Relative room left below the box's best value when a collision row is capped at it, so
+#: that the capped row is met strictly (daqp's tolerances).
+_SAFETY_ROOM: float = 1e-9
 
 
 def _solve_guarded(qp: _LocalQP, A_task: Array, u_nom: Array, A_safe: Array,

@@ -18,11 +18,12 @@ Barriers, with d = y_j - y_i, D = ‖d‖ - r_e, d̂ = d / ‖d‖ and r_e the e
   ‖·‖ is convex, so for a single integrator the held input keeps h >= (1 - κ_s dt) h >= 0
   exactly at the samples (κ_s dt <= 1): no discretisation allowance.
 * relative degree 2 (double integrators, accelerations bounded by ā): the braking-distance
-  barrier h = d̂·ḋ + √(2 α D) (α = ``braking_fraction``·ā, the relative deceleration the pair
-  reserves for avoidance; with both agents braking at ā along d̂ the pair can decelerate at 2ā,
-  so α <= ā keeps room for the tasks). h >= 0 means the pair can still stop before D = 0; it is
-  of relative degree 1 in the accelerations:
-  ḣ = d̂·d̈ + (‖ḋ‖² - (d̂·ḋ)²)/‖d‖ + α (d̂·ḋ)/√(2 α D) >= -κ_s h.
+  barrier h = d̂·ḋ + φ(D), φ(D) = min(κ_s D, √(2 α D)) (α = ``braking_fraction``·ā, the relative
+  deceleration the pair reserves for avoidance; with both agents braking at ā along d̂ the pair
+  can decelerate at 2ā, so α <= ā keeps room for the tasks). Far out (D > 2α/κ_s²) h >= 0 means
+  the pair can still stop before D = 0; near D = 0, where √ has an unbounded slope, it is the
+  exponential CBF ḋ + κ_s D >= 0. h is of relative degree 1 in the accelerations:
+  ḣ = d̂·d̈ + (‖ḋ‖² - (d̂·ḋ)²)/‖d‖ + φ'(D) (d̂·ḋ) >= -κ_s h.
 
 The effective radius is r_e = r + ℓ_i + ℓ_j for unicycles controlled at look-ahead distance ℓ
 (their real positions are within ℓ of the controlled points) and r_e = r otherwise.
@@ -188,15 +189,17 @@ class SafetyModel:
         else:
             dd = ydot[j] - ydot[i]
             closing = np.einsum("kn,kn->k", unit, dd)
-            gap = np.maximum(dist - r_e, 0.0)
-            root = np.sqrt(2.0 * self.braking * gap)
-            h = closing + root
-            # ḣ = d̂·d̈ + (‖ḋ‖² - (d̂·ḋ)²)/‖d‖ + α (d̂·ḋ)/√(2αD); at D = 0 the last term is
-            # taken with D at its floor (the pair is at the radius; it must not close further).
+            gap = dist - r_e
+            # φ(D) = min(κ_s D, √(2αD)): the braking distance far out, linear near D = 0, where
+            # √ has an unbounded slope (measured: riding the boundary with it chatters and
+            # asks for accelerations of 10³).
+            knee = 2.0 * self.braking / self.gain**2
+            far = gap > knee
+            phi = np.where(far, np.sqrt(2.0 * self.braking * np.maximum(gap, knee)), self.gain * gap)
+            slope = np.where(far, self.braking / np.maximum(phi, 1e-300), self.gain)
+            h = closing + phi
             tangential = (np.einsum("kn,kn->k", dd, dd) - closing**2) / np.maximum(dist, _COINCIDENT)
-            floor = math.sqrt(2.0 * self.braking * 1e-9)
-            rate = self.braking * closing / np.maximum(root, floor)
-            half = 0.5 * (-self.gain * h - tangential - rate)
+            half = 0.5 * (-self.gain * h - tangential - slope * closing)
         agent = np.concatenate([j, i])
         G = np.concatenate([unit, -unit])
         rhs = np.concatenate([half, half])
