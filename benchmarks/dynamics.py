@@ -3,7 +3,8 @@
 For each model (single integrator, double integrator, unicycle), without and with collision
 avoidance, the generated 100-agent scenario (``generate_scenario(100, seed=1)``, decomposed
 once) is simulated over its whole horizon at the default step, and the control loop is timed
-(``SimulationMetrics.control_time``: every agent's QP, the model's step and the bookkeeping).
+(``SimulationMetrics.control_time``: every agent's QP, the model's step and the bookkeeping;
+the median of :data:`REPEATS` runs).
 Reported per run: agent-steps per second, QPs solved (agent-steps whose clipped nominal input
 did not already meet every row) and QPs solved per second of control loop, slack and QP
 failures, ρ(ψ) and the smallest pairwise distance, with the machine and its load average
@@ -33,6 +34,8 @@ MODELS = ("single-integrator", "double-integrator", "unicycle")
 SAFETY_RADIUS = 0.5
 #: Issue 12: control throughput of the double integrator and the unicycle at 100 agents.
 TARGET_AGENT_STEPS_PER_S = 50_000
+#: Runs per configuration; the median control time is reported (a shared machine is noisy).
+REPEATS = 3
 
 
 def run(agents: int = AGENTS, seed: int = SEED) -> dict[str, Any]:
@@ -50,8 +53,10 @@ def run(agents: int = AGENTS, seed: int = SEED) -> dict[str, Any]:
             psi_bar = replace(decomposition.scenario.with_dynamics(spec), safety_radius=radius)
             load = _load()
             started = time.perf_counter()
-            result = simulate(original, decomposition=replace(decomposition, scenario=psi_bar))
-            m = result.metrics
+            runs = [simulate(original, decomposition=replace(decomposition, scenario=psi_bar))
+                    for _ in range(REPEATS)]
+            times = sorted(r.metrics.control_time for r in runs)
+            m = replace(runs[0].metrics, control_time=times[len(times) // 2])
             rows.append({
                 "model": model, "safety_radius": radius, "agents": agents,
                 "steps": m.steps, "agent_steps": m.agent_steps,
@@ -62,6 +67,7 @@ def run(agents: int = AGENTS, seed: int = SEED) -> dict[str, Any]:
                 "slack_steps": m.slack_steps, "qp_failures": m.qp_failures,
                 "rho_psi": m.rho_psi, "min_distance": m.min_distance,
                 "saturation_fraction": m.saturation_fraction,
+                "control_times_s": times,
                 "wall_s": time.perf_counter() - started,
                 "load_average_before": load,
                 "meets_target": (None if model == "single-integrator"
