@@ -312,7 +312,18 @@ def solve_standard_form(
     settings.tol_gap_rel = tol
     if np.isfinite(time_limit):
         settings.time_limit = time_limit
-    solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
+    try:
+        solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - Clarabel's Rust panics (pyo3 PanicException)
+        # e.g. "assertion failed: ζ > T::zero()" on badly scaled data: a failed solve.
+        nan = np.full(n, np.nan)
+        return ConicSolution(
+            status=SolverStatus.NUMERICAL_ERROR, x=nan, objective=float("nan"),
+            dual_objective=float("nan"), iterations=0, solve_time=0.0, build_time=build_time,
+            z=np.full(len(form.b), np.nan), raw_status=f"panic: {' '.join(str(exc).split())[:120]}",
+        )
     raw = str(solution.status)
     return ConicSolution(
         status=SolverStatus.from_clarabel(raw),

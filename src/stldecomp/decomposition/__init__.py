@@ -34,12 +34,13 @@ import numpy as np
 from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
 from ..exact import box_sum_in_set
 from ..graphs import communication_graph, task_paths
-from ..predicates import Box
+from ..predicates import Box, Predicate
 from ..scenario import Scenario
-from ..solvers import SolverResult
+from ..solvers import SolverResult, SolverStatus
 from ..tasks import AgentId, Task
 from ..verification import Verdict, verify
 from .backends import DEFAULT_BACKEND, backend_names, get_backend
+from .scaling import scale_scenario, unit_of, unscale_boxes, unscale_result, unscale_witness
 from .links import add_range_relations
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition, DecompositionInfo, Timings
@@ -156,7 +157,15 @@ def solve(problem: Problem, backend: Backend = DEFAULT_BACKEND) -> SolverResult:
     solver = get_backend(backend)
     if not problem.num_vars:
         return SolverResult.empty()
-    return solver.solve(problem)
+    try:
+        return solver.solve(problem)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - a solver panic (pyo3 PanicException) or crash
+        # A failed solve, reported by failure() with the tasks concerned, never a traceback.
+        word = " ".join(str(exc).split())[:120] or type(exc).__name__
+        return SolverResult(SolverStatus.NUMERICAL_ERROR, f"{type(exc).__name__}: {word}",
+                            np.full(problem.num_vars, np.nan), float("nan"), float("nan"), 0, 0.0)
 
 
 def failure(scenario: Scenario, problem: Problem, result: SolverResult, conflicts: ConflictMode,
@@ -175,6 +184,10 @@ def failure(scenario: Scenario, problem: Problem, result: SolverResult, conflict
         return InfeasibleError(f"the decomposition program is infeasible ({status}) with the "
                                f"{conflicts} conflict constraints; tasks that force it: "
                                f"{', '.join(names)}", names)
+    if result.status.stalled:
+        return DecompositionError(f"the solver stopped without an answer or a certificate "
+                                  f"({status}), so nothing is claimed about feasibility; tasks "
+                                  f"involved: {', '.join(names)}", names)
     return DecompositionError(f"the solver failed ({status}); tasks involved: {', '.join(names)}", names)
 
 
@@ -268,10 +281,28 @@ def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
             factor = SHRINK_STEP * 2.0**attempt
         else:
             raise DecompositionError(
-                f"the solver's boxes for task {parent} leave its set and shrinking did not help",
-                (parent,),
+                f"the solver's boxes for task {parent} leave its set and shrinking did not help"
+                + _thinness(task.predicate), (parent,),
             )
     return notes
+
+
+#: Sets whose narrowest side is below this fraction of their widest are called thin in
+#: error messages (the solver's accuracy is relative to the widest side).
+THIN_ASPECT: float = 1e-4
+
+
+def _thinness(pred: Predicate) -> str:
+    """A note for an error about a set too thin for the solver's accuracy, or ""."""
+    bounds = pred.bounds()
+    if bounds is None:
+        return ""
+    sides = np.asarray(bounds[1]) - np.asarray(bounds[0])
+    aspect = float(np.min(sides) / np.max(sides)) if np.max(sides) > 0 else 0.0
+    if aspect >= THIN_ASPECT:
+        return ""
+    return (f" (the set is thin: its narrowest side is {aspect:.1e} times its widest, below the "
+            f"{THIN_ASPECT:g} the solver resolves; widen it or rotate the task's frame)")
 
 
 def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
@@ -334,8 +365,12 @@ def decompose(
 
         scenario = remaining_at(scenario, 0.0 if t0 is None else float(t0), states, met)
     started = time.perf_counter()
-    paths = plan(scenario, conflicts, max_cycle_length)
-    built = build(scenario, paths, conflicts, max_cycle_length, witness_margin)
+    # Stages 1-4 in units where the sets have about unit size (.scaling: a power of two,
+    # exact), stage 5 and the verification in the user's units.
+    unit = unit_of(scenario)
+    work = scenario if unit == 1.0 else scale_scenario(scenario, 1.0 / unit)
+    paths = plan(work, conflicts, max_cycle_length)
+    built = build(work, paths, conflicts, max_cycle_length, witness_margin)
     problem = built.problem
     t_build = time.perf_counter()
     result = solve(problem, backend)
@@ -343,9 +378,13 @@ def decompose(
     if not result.solved:
         raise failure(scenario, problem, result, conflicts, max_cycle_length)
     extracted = extract(problem, result)
+    witness = built.layout.positions(result.x) if built.layout is not None else None
+    if unit != 1.0:
+        extracted = replace(extracted, boxes=unscale_boxes(extracted.boxes, unit))
+        result = unscale_result(result, unit, scenario.dim)
+        witness = unscale_witness(witness, unit)
     psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
     t_result = time.perf_counter()
-    witness = built.layout.positions(result.x) if built.layout is not None else None
     verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, witness)
     t_verify = time.perf_counter()
     timings = Timings(build=t_build - started, solve=t_solve - t_build, result=t_result - t_solve,

@@ -1,0 +1,123 @@
+"""Unit-independent numerics: eq. 12 is solved in units where the sets have about unit size.
+
+Solvers stop on absolute tolerances (about 1e-8) and fixed step rules, so the same program
+written in micrometres or in kilometres is not solved alike: the paper example scaled by
+1e-12 was declared infeasible and scaled by 1e5 stalled. :func:`decompose` therefore runs
+its plan, build, solve and extract stages on the scenario with every length divided by a
+unit L (:func:`unit_of`) and writes the result back in the user's units
+(:func:`unscale_boxes`, :func:`unscale_result`, :func:`unscale_witness`) before the
+independent verification, which is done in the user's units.
+
+L is a power of two, so that dividing and multiplying by it is exact in floating point:
+the scaled sets, boxes and witness positions are the user's to the last bit, and every
+exact check made in the scaled units (the shrink test of Prop. 3) holds unchanged in the
+user's. Times are not scaled (they enter the program only through the speed bound
+v · Δt, and v is a length per time). Scenarios whose typical set size already lies within
+[:data:`UNIT_BAND_LOW`, :data:`UNIT_BAND_HIGH`] are solved as they are (L = 1), and so are
+scenarios with parts this module does not know how to scale exactly (a range-limited
+communication model, predicate kinds other than balls, boxes and polytopes); see
+docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import replace
+
+import numpy as np
+
+from ..predicates import Ball, Box, Polytope, Predicate
+from ..scenario import Scenario
+from ..solvers import SolverResult
+from ..tasks import AgentId
+
+__all__ = ["UNIT_BAND_HIGH", "UNIT_BAND_LOW", "scale_scenario", "unit_of", "unscale_boxes",
+           "unscale_result", "unscale_witness"]
+
+#: Typical set sizes inside [UNIT_BAND_LOW, UNIT_BAND_HIGH] are solved without rescaling.
+UNIT_BAND_LOW: float = 2.0**-7
+UNIT_BAND_HIGH: float = 2.0**10
+
+_SCALABLE = (Ball, Box, Polytope)
+
+
+def _size(pred: Predicate) -> float | None:
+    bounds = pred.bounds()
+    if bounds is None:
+        return None
+    lo, hi = bounds
+    return float(np.max(np.asarray(hi) - np.asarray(lo)))
+
+
+def unit_of(scenario: Scenario) -> float:
+    """The length unit L (a power of two) in which eq. 12 is solved; 1.0 for no rescaling.
+
+    L is the median size (largest side of the bounding box) of the sets of the tasks to
+    decompose, or ``max_distance`` when none is bounded, rounded to a power of two.
+    """
+    if scenario.network is not None:
+        return 1.0
+    if not all(isinstance(t.predicate, _SCALABLE) for t in scenario.tasks):
+        return 1.0
+    sizes = [s for t in scenario.tasks_to_decompose() if (s := _size(t.predicate)) is not None and s > 0]
+    if sizes:
+        typical = statistics.median(sizes)
+    elif scenario.max_distance is not None:
+        typical = scenario.max_distance
+    else:
+        return 1.0
+    if UNIT_BAND_LOW <= typical <= UNIT_BAND_HIGH or not math.isfinite(typical):
+        return 1.0
+    return 2.0 ** round(math.log2(typical))
+
+
+def _scaled_predicate(pred: Predicate, f: float) -> Predicate:
+    if isinstance(pred, Ball):
+        return Ball(tuple(c * f for c in pred.center), pred.radius * f)
+    if isinstance(pred, Box):
+        return Box(tuple(c * f for c in pred.center), tuple(s * f for s in pred.size))
+    if isinstance(pred, Polytope):
+        A, b = pred.halfspaces()
+        return Polytope(A, np.asarray(b) * f)
+    raise TypeError(f"cannot rescale a {type(pred).__name__}")  # unit_of excludes it
+
+
+def scale_scenario(scenario: Scenario, f: float) -> Scenario:
+    """The scenario with every length multiplied by ``f`` (a power of two: exact)."""
+    def opt(value: float | None) -> float | None:
+        return None if value is None else value * f
+
+    tasks = tuple(replace(t, predicate=_scaled_predicate(t.predicate, f)) for t in scenario.tasks)
+    return replace(
+        scenario,
+        agents={a: tuple(v * f for v in x) for a, x in scenario.agents.items()},
+        tasks=tasks,
+        max_distance=opt(scenario.max_distance),
+        max_speed=opt(scenario.max_speed),
+        initial_velocities={a: tuple(v * f for v in x) for a, x in scenario.initial_velocities.items()},
+        safety_radius=opt(scenario.safety_radius),
+        sensing_radius=opt(scenario.sensing_radius),
+        decomposition=None,
+    )
+
+
+def unscale_boxes(boxes: dict[str, Box], unit: float) -> dict[str, Box]:
+    """Sub-task boxes H(p, ν) found in units of ``unit``, in the user's units (exact)."""
+    return {k: Box(tuple(c * unit for c in b.center), tuple(s * unit for s in b.size))
+            for k, b in boxes.items()}
+
+
+def unscale_result(result: SolverResult, unit: float, dim: int) -> SolverResult:
+    """The solver's objectives Σ (Π ν)^-1 in the user's units (each ν is ``unit`` times larger)."""
+    factor = unit ** (-dim)
+    return replace(result, objective=result.objective * factor,
+                   dual_objective=result.dual_objective * factor)
+
+
+def unscale_witness(witness: dict[float, dict[AgentId, tuple[float, ...]]] | None,
+                    unit: float) -> dict[float, dict[AgentId, tuple[float, ...]]] | None:
+    """Witness positions found in units of ``unit``, in the user's units (exact)."""
+    if witness is None:
+        return None
+    return {t: {a: tuple(v * unit for v in x) for a, x in pos.items()} for t, pos in witness.items()}
