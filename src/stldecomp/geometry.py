@@ -53,10 +53,10 @@ __all__ = [
     "add_point_in",
     "add_points_in",
     "add_points_in_boxes",
-    "bounding_box",
     "inner_box",
     "intersection_depth",
     "intersects",
+    "set_depth",
 ]
 
 #: Two sets whose deepest common point has depth below -GEOMETRY_TOL are disjoint.
@@ -430,11 +430,6 @@ def add_box_in(
     add_boxes_in(prog, [pred], [center], [size], margin, None if margin_var is None else [margin_var], tag)
 
 
-def bounding_box(pred: Predicate) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """The smallest axis-aligned box (lower, upper) containing B; None if B is unbounded."""
-    return pred.bounds()
-
-
 def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[float, NDArray[np.float64]]:
     """max over z of min_k h_k(z): positive when the sets share interior, negative if disjoint.
 
@@ -452,6 +447,18 @@ def intersection_depth(predicates: list[Predicate], cap: float = 1e6) -> tuple[f
     if not sol.solved:
         raise ComputationError(f"set intersection test: the solver stopped with status {sol.status.value}")
     return float(sol.x[t]), sol.x[z]
+
+
+def set_depth(pred: Predicate, cap: float) -> float:
+    """max_z h(z): how deep the set is (r for a ball, min ν/2 for a box, the largest inscribed
+    ball of a unit-normal polytope, ...), capped at ``cap`` for unbounded sets."""
+    closed = pred.closed_depth()
+    if closed is not None:
+        return closed
+    if not pred.is_bounded:
+        return cap
+    depth, _ = intersection_depth([pred], cap=cap)
+    return min(depth, cap)
 
 
 def intersects(p: Predicate, q: Predicate, tol: float = GEOMETRY_TOL) -> bool:

@@ -72,7 +72,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .predicates import Predicate
-from .tasks import AgentId, Always, Task, check_interval
+from .tasks import TIME_EPS, AgentId, Always, Task, check_interval
 
 __all__ = [
     "TIME_RTOL",
@@ -99,8 +99,9 @@ __all__ = [
 
 #: Absolute floor of the time tolerance: a sample within the tolerance of a window end point is
 #: in the window, and :meth:`Formula.robustness` at a time within it of a sample evaluates at
-#: that sample (see :func:`time_tolerance`).
-TIME_TOL: float = 1e-9
+#: that sample (see :func:`time_tolerance`). The package's one time tolerance,
+#: :data:`stldecomp.tasks.TIME_EPS`.
+TIME_TOL: float = TIME_EPS
 
 #: Relative part of the time tolerance: float noise in t + a grows with the magnitude of the
 #: times (one unit in the last place of 1.7e9, a Unix time, is 2.4e-7 > TIME_TOL); 64 units of

@@ -34,7 +34,8 @@ __all__ = [
     "end_points",
 ]
 
-#: Two instants closer than this are the same instant (for interval end points).
+#: Two instants closer than this are the same instant: the one time tolerance of the package
+#: (interval end points here; ``stl.TIME_TOL`` and ``control.barriers.TIME_TOL`` are this value).
 TIME_EPS: float = 1e-9
 
 #: Agents are named by integers or strings, as in scenario files.

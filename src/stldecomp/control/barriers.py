@@ -57,10 +57,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ComputationError
+from ..geometry import set_depth
 from ..graphs import LINK_TASK_PREFIX
 from ..predicates import NormForm, Predicate
-from ..tasks import Task
+from ..tasks import TIME_EPS, Task
 
 __all__ = [
     "TIME_TOL",
@@ -79,8 +79,9 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Two instants closer than this are the same instant (sample times are k·dt in floating point).
-TIME_TOL: float = 1e-9
+#: Two instants closer than this are the same instant (sample times are k·dt in floating point):
+#: the package's one time tolerance, :data:`stldecomp.tasks.TIME_EPS`.
+TIME_TOL: float = TIME_EPS
 
 
 _MAY_BE_ZERO = ("nominal_gain", "clearance_fraction")
@@ -208,28 +209,14 @@ def smooth_pieces(predicate: Predicate, ball_smoothing: float = Gains.ball_smoot
     if closed is not None:
         depth = closed
     else:
-        depth = _chebyshev_depth(A, b) if predicate.is_bounded else math.inf
+        # the largest inscribed ball: the depth of the unit-normal faces used here
+        depth = set_depth(predicate.unit(), math.inf) if predicate.is_bounded else math.inf
     norms = np.linalg.norm(A, axis=1)
     m = A.shape[0]
     return Pieces(
         a=-A / norms[:, None], beta=b / norms, w=np.zeros(m), c=np.zeros((m, n)),
         s=np.zeros(m), eps2=np.ones(m), depth=depth,
     )
-
-
-def _chebyshev_depth(A: Array, b: Array) -> float:
-    """Radius of the largest ball in {A z <= b}: the largest min over unit-normal faces."""
-    from scipy.optimize import linprog
-
-    n = A.shape[1]
-    norms = np.linalg.norm(A, axis=1)
-    cost = np.zeros(n + 1)
-    cost[-1] = -1.0
-    res = linprog(cost, A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
-                  bounds=[(None, None)] * n + [(0.0, None)], method="highs")
-    if res.status != 0:
-        raise ComputationError("barrier: could not compute the depth of a bounded polytope")
-    return float(res.x[-1])
 
 
 def task_margin(pieces: Pieces, gains: Gains) -> float:

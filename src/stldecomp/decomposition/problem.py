@@ -185,9 +185,7 @@ def subtask_id(parent: str, r: AgentId, s: AgentId, taken: Collection[str] = ())
 
 def set_scale(pred: Predicate) -> float:
     """A length that measures the size of a set, for relative margins."""
-    from ..geometry import bounding_box
-
-    bb = bounding_box(pred)
+    bb = pred.bounds()
     if bb is None:
         return 1.0
     lo, hi = bb

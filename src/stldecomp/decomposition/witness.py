@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..conic import ConicProgram
-from ..geometry import Aff, add_point_in, intersection_depth
+from ..geometry import Aff, add_point_in, set_depth
 from ..predicates import Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task, end_points
 from .problem import PointInBox, PointInSet, Problem, SubTask
@@ -60,17 +60,6 @@ class WitnessLayout:
             fixed = self.pinned.get((k, agent))
             out[self.times[k]][agent] = fixed if fixed is not None else tuple(float(v) for v in x[idx])
         return out
-
-
-def set_depth(pred: Predicate, cap: float) -> float:
-    """max_z h(z): how deep the set is (capped at ``cap`` for unbounded sets)."""
-    closed = pred.closed_depth()  # r for a ball, min ν/2 for a box, ...
-    if closed is not None:
-        return closed
-    if not pred.is_bounded:
-        return cap
-    depth, _ = intersection_depth([pred], cap=cap)
-    return min(depth, cap)
 
 
 def _polytope_depths(preds: list[Predicate], cap: float) -> list[float]:
