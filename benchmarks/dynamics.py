@@ -78,8 +78,8 @@ def run(agents: int = AGENTS, seed: int = SEED) -> dict[str, Any]:
 
 
 def table(report: dict[str, Any]) -> str:
-    lines = ["| model | safety radius | agent-steps/s | QPs solved | QPs/s | slack steps | ρ(ψ) "
-             "| min distance | load (1 min) |",
+    lines = [("| model | safety radius | agent-steps/s | QPs solved | QPs/s | slack steps | ρ(ψ) "
+              "| min distance | load (1 min) |"),
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in report["runs"]:
         load = r["load_average_before"][0] if r["load_average_before"] else ""

@@ -432,7 +432,7 @@ def _nominal(v_nom: Array, ydot: Array | None, a: Array | None, B: Array | None,
         target = gains.velocity_gain * (v_nom - ydot)
     if B is None:  # y^(r) = u
         return np.asarray(target, dtype=float)
-    rhs = target - a
+    rhs = target if a is None else target - a
     if B.shape[1] == B.shape[2]:
         return np.asarray(np.linalg.solve(B, rhs[..., None])[..., 0], dtype=float)
     return np.asarray(np.einsum("imn,in->im", np.linalg.pinv(B), rhs), dtype=float)
