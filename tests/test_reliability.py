@@ -431,3 +431,29 @@ def test_simulate_a_scenario_without_tasks(tmp_path, capsys):
                        "--dt", "0.2", "--quiet")
     assert code in (0, 1) and "error" not in err
     assert (tmp_path / "run" / "robustness.png").exists()
+
+
+def test_the_disconnected_graph_error_names_the_file(tmp_path, capsys):
+    text = ("dim: 2\nagents: {1: [0, 0], 2: [1, 0], 3: [5, 0]}\ncommunication: [[1, 2]]\n"
+            "tasks:\n  - {edge: [1, 3], always: [0, 5], ball: {center: [4, 0], radius: 1}}\n")
+    path = write(tmp_path, "disc.yaml", text)
+    out = tmp_path / "out.yaml"
+    code, _, err = run(capsys, "decompose", path, "-o", str(out))
+    assert_clean_error(code, err, "disc.yaml", "no path")
+    assert not out.exists()
+    code, _, err = run(capsys, "simulate", path, "--out", str(tmp_path / "run"), "--t-end", "1")
+    assert_clean_error(code, err, "disc.yaml", "no path")
+    assert not (tmp_path / "run").exists()
+
+
+def test_points_in_sets_agrees_with_one_by_one_on_borderline_points():
+    from stldecomp.exact import points_in_set, points_in_sets
+
+    square = Polytope([[1, 0], [-1, 0], [0, 1], [0, -1]], [1, 1, 1, 1])
+    ball, box = Ball((0.0, 0.0), 5.0), Box((0.0, 0.0), (2.0, 2.0))
+    inside = [(ball, np.array([[3.0, 4.0]]), None), (box, np.array([[1e17 + 1.0, 0.0]]), np.array([[1e17, 0.0]])),
+              (square, np.array([[1.0, 1.0], [0.5, 0.0]]), None)]
+    assert points_in_sets(inside) and all(points_in_set(*item) for item in inside)
+    for bad in [(ball, np.array([[3.0, 4.0 + 2**-50]]), None), (square, np.array([[1.0, 1.0 + 2**-52]]), None),
+                (box, np.array([[1e17 + 16.0, 0.0]]), np.array([[1e17, 0.0]]))]:
+        assert not points_in_sets([*inside, bad]) and not points_in_set(*bad)

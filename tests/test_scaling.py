@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from paper_example import paper_scenario
 
+from paper_example import paper_scenario
 from stldecomp import Always, Ball, Box, DecompositionError, Scenario, Task, decompose, verify
 from stldecomp.decomposition import scaling
 from stldecomp.decomposition.scaling import scale_scenario, unit_of
@@ -65,9 +65,7 @@ def test_infeasible_is_still_reported_after_rescaling():
     # two G tasks on one far edge whose sets are disjoint: a conflict of ψ itself, at 1e-9
     from stldecomp.errors import ConflictError, InfeasibleError
 
-    line = dict(name="line", dim=2, agents={1: (0.0, 0.0), 2: (1e-9, 0.0), 3: (2e-9, 0.0)},
-                communication=((1, 2), (2, 3)))
-    s = Scenario(**line, tasks=(Task(Always(0, 5), Ball((4e-9, 0.0), 1e-9), edge=(1, 3), id="a"),
+    s = Scenario("line", 2, {1: (0.0, 0.0), 2: (1e-9, 0.0), 3: (2e-9, 0.0)}, ((1, 2), (2, 3)), tasks=(Task(Always(0, 5), Ball((4e-9, 0.0), 1e-9), edge=(1, 3), id="a"),
                                 Task(Always(0, 5), Ball((-4e-9, 0.0), 1e-9), edge=(1, 3), id="b")))
     with pytest.raises((InfeasibleError, ConflictError)) as caught:
         decompose(s)
@@ -110,7 +108,7 @@ def test_a_solver_panic_becomes_a_decomposition_error_naming_the_task(monkeypatc
         def solve(problem):
             raise PanicException("assertion failed: ζ > T::zero()")
 
-    import stldecomp.decomposition as decomposition
+    from stldecomp import decomposition
 
     monkeypatch.setattr(decomposition, "get_backend", lambda name: Exploding())
     with pytest.raises(DecompositionError, match="PanicException") as caught:

@@ -15,9 +15,10 @@ never as a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -112,6 +113,19 @@ def _configure_decompose(parser: argparse.ArgumentParser) -> None:
                         help="allow OUT.yaml to be the input file (it is replaced)")
 
 
+@contextlib.contextmanager
+def _naming_input(path: str) -> Iterator[None]:
+    """A ScenarioError found after loading (e.g. a disconnected G_c) names the input file."""
+    from .errors import ScenarioError
+
+    try:
+        yield
+    except ScenarioError as exc:
+        if exc.file:
+            raise
+        raise exc.in_file(path) from None
+
+
 def _run_decompose(args: argparse.Namespace) -> int:
     from .decomposition import decompose
     from .files import check_outputs
@@ -119,8 +133,9 @@ def _run_decompose(args: argparse.Namespace) -> int:
 
     check_outputs([args.output], [args.scenario], force=args.force)
     scenario = load_scenario(args.scenario)
-    result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
-                       max_cycle_length=args.max_cycle_length)
+    with _naming_input(args.scenario):
+        result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
+                           max_cycle_length=args.max_cycle_length)
     if not args.quiet:
         print(result.table() if result.subtasks else "nothing to decompose: every task is on "
               "a communication edge or one agent")
@@ -175,8 +190,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
     scenario = _load(args)
     dt = DEFAULT_DT if args.dt is None else args.dt
     try:
-        result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet)
+        with _naming_input(args.scenario):
+            result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet)
     except ValueError as exc:
+        if isinstance(exc, StldecompError):
+            raise
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if result.decomposition is not None:

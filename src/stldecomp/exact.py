@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from .predicates import Ball, Box, Polytope, Predicate
 
-__all__ = ["ERROR_FACTOR", "EXACT_KINDS", "box_sum_in_set", "points_in_set"]
+__all__ = ["ERROR_FACTOR", "EXACT_KINDS", "box_sum_in_set", "points_in_set", "points_in_sets"]
 
 #: Safety factor on the rounding-error bound of the float evaluation (the analysis gives 1).
 ERROR_FACTOR: float = 8.0
@@ -155,3 +155,51 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         return all(sum(((zz - cc) ** 2 for zz, cc in zip(point, ce, strict=True)), Fraction(0)) <= r2
                    for point in exact_points(unsure))
     return bool(np.all(pred.h(z) >= 0.0))
+
+
+def points_in_sets(items: Sequence[tuple[Predicate, NDArray[np.float64], NDArray[np.float64] | None]]) -> bool:
+    """:func:`points_in_set` for many (set, heads, tails) at once: True iff all hold, exactly.
+
+    Balls, boxes and polytopes with the same number of rows are stacked and checked with one
+    vectorised float evaluation and its error bound; only the items that this leaves
+    inconclusive (or other kinds) go through :func:`points_in_set` one by one.
+    """
+    groups: dict[tuple[str, int], list[int]] = {}
+    for k, (pred, _, _) in enumerate(items):
+        rows = pred.halfspaces()[0].shape[0] if isinstance(pred, Polytope) else 0
+        kind = pred.kind if isinstance(pred, (Ball, Box, Polytope)) else "other"
+        groups.setdefault((kind, rows), []).append(k)
+    for (kind, _), members in groups.items():
+        if kind == "other":
+            if not all(points_in_set(*items[k]) for k in members):
+                return False
+            continue
+        owner: list[int] = []
+        z_parts, mags = [], []
+        for k in members:
+            _, heads, tails = items[k]
+            h = np.atleast_2d(np.asarray(heads, dtype=float))
+            t = None if tails is None else np.atleast_2d(np.asarray(tails, dtype=float))
+            z_parts.append(h if t is None else h - t)
+            mags.append(np.abs(h) + (0.0 if t is None else np.abs(t)))
+            owner.extend([k] * len(h))
+        z, mag, who = np.concatenate(z_parts), np.concatenate(mags), np.asarray(owner)
+        n = z.shape[1]
+        if kind == "box":
+            c = np.array([items[k][0].center for k in who], dtype=float)  # type: ignore[attr-defined]
+            s = np.array([items[k][0].size for k in who], dtype=float)  # type: ignore[attr-defined]
+            value = np.min(s / 2.0 - np.abs(z - c) - ERROR_FACTOR * 4 * _U * (mag + np.abs(c) + s), axis=1)
+        elif kind == "ball":
+            c = np.array([items[k][0].center for k in who], dtype=float)  # type: ignore[attr-defined]
+            r = np.array([items[k][0].radius for k in who], dtype=float)  # type: ignore[attr-defined]
+            bound = ERROR_FACTOR * (2 * n + 4) * _U * (r + np.linalg.norm(mag + np.abs(c), axis=1))
+            value = r - np.linalg.norm(z - c, axis=1) - bound
+        else:
+            A = np.array([items[k][0].halfspaces()[0] for k in who], dtype=float)
+            b = np.array([items[k][0].halfspaces()[1] for k in who], dtype=float)
+            bound = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.einsum("pn,pmn->pm", mag, np.abs(A)))
+            value = np.min(b - np.einsum("pmn,pn->pm", A, z) - bound, axis=1)
+        unsure = sorted({int(k) for k in who[value <= 0.0]})
+        if not all(points_in_set(*items[k]) for k in unsure):
+            return False
+    return True

@@ -152,7 +152,7 @@ def _exact_check(tasks_at: dict[float, list[Task]], witness: dict) -> bool:
     :func:`stldecomp.exact.points_in_set` (rational arithmetic where floating point is not
     conclusive), one call per task on all its instants.
     """
-    from .exact import points_in_set
+    from .exact import points_in_sets
 
     points: dict[int, tuple[Task, list[Any], list[Any]]] = {}
     for t, tasks in tasks_at.items():
@@ -168,11 +168,9 @@ def _exact_check(tasks_at: dict[float, list[Task]], witness: dict) -> bool:
                 entry[2].append(pos[task.edge[0]])
             else:
                 entry[1].append(pos[task.agents[0]])
-    for task, heads, tails in points.values():
-        if not points_in_set(task.predicate, np.asarray(heads, dtype=float),
-                             np.asarray(tails, dtype=float) if tails else None):
-            return False
-    return True
+    return points_in_sets([(task.predicate, np.asarray(heads, dtype=float),
+                            np.asarray(tails, dtype=float) if tails else None)
+                           for task, heads, tails in points.values()])
 
 
 def _speed_ok(scenario: Scenario, witness: dict) -> bool:

@@ -40,10 +40,10 @@ from ..solvers import SolverResult, SolverStatus
 from ..tasks import AgentId, Task
 from ..verification import Verdict, verify
 from .backends import DEFAULT_BACKEND, backend_names, get_backend
-from .scaling import scale_scenario, unit_of, unscale_boxes, unscale_result, unscale_witness
 from .links import add_range_relations
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition, DecompositionInfo, Timings
+from .scaling import scale_scenario, unit_of, unscale_boxes, unscale_result, unscale_witness
 from .witness import WITNESS_MARGIN, WitnessLayout, add_witness_constraints
 
 __all__ = [
