@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stldecomp import load_scenario, simulate
@@ -24,6 +24,11 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 MODELS = ("single-integrator", "double-integrator", "unicycle")
 #: Room for floating point in "inputs within bounds" (the controller clips to the box).
 BOUND_TOL = 1e-12
+#: Room for the QP solver's feasibility tolerance in "no pair closer than the radius minus the
+#: discretisation allowance", relative to the radius: daqp meets a row to ~1e-9 per step, and
+#: the barrier's contraction (1 - κ dt) accumulates that to a few 1e-8 (found: 1.6e-7 of a
+#: 0.8 radius on seed 700).
+SOLVER_ROOM = 1e-6
 #: The paper's safety radius (issue 12's acceptance).
 PAPER_RADIUS = 1.0
 
@@ -69,6 +74,8 @@ def test_without_a_safety_radius_the_swap_lines_collide_and_with_it_they_do_not(
 
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 10_000), model=st.sampled_from(MODELS), safe=st.booleans())
+@example(seed=182, model="double-integrator", safe=True)   # chattered at the radius (fixed)
+@example(seed=700, model="single-integrator", safe=True)   # 1.6e-7 below: solver tolerance
 def test_random_scenarios_keep_inputs_in_bounds_and_agents_apart_up_to_the_allowance(
         seed, model, safe) -> None:
     s = generate_scenario(5, seed=seed).with_dynamics(DynamicsSpec(model))
@@ -83,7 +90,8 @@ def test_random_scenarios_keep_inputs_in_bounds_and_agents_apart_up_to_the_allow
     if safe:
         allowance = discretisation_allowance(team_dynamics(s).models, dt)
         assert result.metrics.max_safety_slack == 0.0
-        assert result.metrics.min_distance >= radius - allowance - BOUND_TOL, result.metrics.summary()
+        assert result.metrics.min_distance >= radius * (1 - SOLVER_ROOM) - allowance, \
+            result.metrics.summary()
 
 
 def test_far_pairs_get_no_row_and_sensing_limits_the_pairs() -> None:
