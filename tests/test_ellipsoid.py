@@ -26,7 +26,7 @@ from stldecomp import (
 )
 from stldecomp.conflicts import find_conflicts, intersection_depth
 from stldecomp.geometry import inner_box, intersects
-from stldecomp.predicates import PREDICATE_KINDS, Ellipsoid
+from stldecomp.predicates import PREDICATE_KINDS, Ellipsoid, Polytope
 from strategies import coordinates, ellipsoids, scenarios
 
 SEED = 4321
@@ -191,3 +191,12 @@ def test_the_controller_satisfies_an_ellipsoid_task_and_the_figures_draw_it(tmp_
     assert patch.center == (7.0, 0.0) and patch.width == pytest.approx(4.0) and patch.height == pytest.approx(2.0)
     run.save(tmp_path / "run")
     assert (tmp_path / "run" / "trajectories.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("pred", [Ball((1.0, -2.0), 1.5), Box((1.0, -2.0), (1.0, 3.0)), tilted(),
+                                  Polytope([[1.0, 1.0], [-1.0, 0.0], [0.0, -1.0]], [3.0, 0.0, 0.0])])
+def test_every_kind_rescales_with_its_lengths(pred) -> None:
+    """f·B for a change of length unit (decomposition/scaling.py): h_{fB}(f z) = f h_B(z)."""
+    z = np.random.default_rng(SEED).normal(size=(100, 2)) * 3
+    for f in (0.25, 8.0):
+        np.testing.assert_allclose(pred.scaled(f).h(f * z), f * pred.h(z), rtol=1e-12, atol=1e-12)

@@ -254,6 +254,11 @@ class Predicate(ABC):
         """The Minkowski sum B ⊕ B' when it is a set of a known kind (else None)."""
         return None
 
+    def scaled(self, f: float) -> Predicate | None:
+        """The set f·B = {f z | z in B} for f > 0 (lengths in another unit), or None when the
+        kind cannot say (then nothing is rescaled)."""
+        return None
+
     def gap_to(self, other: Predicate) -> float | None:
         """The distance between B and B' (negative: overlap) when closed-form, else None."""
         return None
@@ -378,6 +383,9 @@ class Ball(Predicate):
         closing = (float(radii.sum()) - float(np.linalg.norm(centres.sum(axis=0)))) / len(balls)
         return min(closing, float(radii.min()))
 
+    def scaled(self, f: float) -> Ball:
+        return Ball(tuple(c * f for c in self.center), self.radius * f)
+
     def to_file(self) -> dict[str, Any]:
         return {"center": list(self.center), "radius": self.radius}
 
@@ -501,6 +509,9 @@ class Box(Predicate):
         # and t <= ν_k / 2
         closing = float(np.min(sizes.sum(axis=0) / 2.0 - np.abs(centres.sum(axis=0)))) / len(boxes)
         return min(closing, float(np.min(sizes)) / 2.0)
+
+    def scaled(self, f: float) -> Box:
+        return Box(tuple(c * f for c in self.center), tuple(v * f for v in self.size))
 
     def to_file(self) -> dict[str, Any]:
         return {"center": list(self.center), "size": list(self.size)}
@@ -681,6 +692,9 @@ class Polytope(Predicate):
     def outline(self) -> Outline:
         return Outline("polygon")
 
+    def scaled(self, f: float) -> Polytope:
+        return Polytope(self._A, self._b * f)
+
     def to_file(self) -> dict[str, Any]:
         return {"A": [list(row) for row in self.A], "b": list(self.b)}
 
@@ -805,6 +819,9 @@ class Ellipsoid(Predicate):
         angle = float(np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1])))
         return Outline("ellipse", (self.center[0], self.center[1]), 2.0 * float(np.sqrt(values[1])),
                        2.0 * float(np.sqrt(values[0])), angle)
+
+    def scaled(self, f: float) -> Ellipsoid:
+        return Ellipsoid(tuple(c * f for c in self.center), self._q / (f * f))
 
     def to_file(self) -> dict[str, Any]:
         return {"center": list(self.center), "Q": [list(row) for row in self.Q]}

@@ -27,7 +27,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..predicates import Ball, Box, Polytope, Predicate
+from ..predicates import Box, Predicate
 from ..scenario import Scenario
 from ..solvers import SolverResult
 from ..tasks import AgentId
@@ -39,7 +39,11 @@ __all__ = ["UNIT_BAND_HIGH", "UNIT_BAND_LOW", "scale_scenario", "unit_of", "unsc
 UNIT_BAND_LOW: float = 2.0**-7
 UNIT_BAND_HIGH: float = 2.0**10
 
-_SCALABLE = (Ball, Box, Polytope)
+
+
+def _scalable(pred: Predicate) -> bool:
+    """Whether the kind can be rescaled (it implements :meth:`Predicate.scaled`)."""
+    return type(pred).scaled is not Predicate.scaled
 
 
 def _size(pred: Predicate) -> float | None:
@@ -58,7 +62,7 @@ def unit_of(scenario: Scenario) -> float:
     """
     if scenario.network is not None:
         return 1.0
-    if not all(isinstance(t.predicate, _SCALABLE) for t in scenario.tasks):
+    if not all(_scalable(t.predicate) for t in scenario.tasks):
         return 1.0
     sizes = [s for t in scenario.tasks_to_decompose() if (s := _size(t.predicate)) is not None and s > 0]
     if sizes:
@@ -73,14 +77,10 @@ def unit_of(scenario: Scenario) -> float:
 
 
 def _scaled_predicate(pred: Predicate, f: float) -> Predicate:
-    if isinstance(pred, Ball):
-        return Ball(tuple(c * f for c in pred.center), pred.radius * f)
-    if isinstance(pred, Box):
-        return Box(tuple(c * f for c in pred.center), tuple(s * f for s in pred.size))
-    if isinstance(pred, Polytope):
-        A, b = pred.halfspaces()
-        return Polytope(A, np.asarray(b) * f)
-    raise TypeError(f"cannot rescale a {type(pred).__name__}")  # unit_of excludes it
+    scaled = pred.scaled(f)
+    if scaled is None:  # unit_of excludes such a kind
+        raise TypeError(f"cannot rescale a {type(pred).__name__}")
+    return scaled
 
 
 def scale_scenario(scenario: Scenario, f: float) -> Scenario:
