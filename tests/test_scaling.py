@@ -142,3 +142,18 @@ def test_a_clarabel_panic_in_a_small_program_is_a_failed_solve(monkeypatch):
 
 def test_scaling_keeps_unknown_parts_at_unit_one():
     assert scaling.UNIT_BAND_LOW < 1.0 < scaling.UNIT_BAND_HIGH
+
+
+def test_sets_of_very_unequal_size_exit_cleanly():
+    # found by tests/fuzz: a 1e6 x 1 box beside a unit ball made a box of volume 0 (a
+    # ZeroDivisionError); now a verified result or a DecompositionError naming the tasks
+    s = Scenario("line", 2, {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0), 4: (3.0, 0.0)},
+                 ((1, 2), (2, 3), (3, 4)),
+                 (Task(Always(2, 5), Ball((3.0, 0.0), 1.0), edge=(1, 4), id="far"),
+                  Task(Always(1, 4), Box((2.0, 0.5), (1e6, 1.0)), edge=(1, 3), id="box")))
+    try:
+        d = decompose(s)
+    except DecompositionError as exc:
+        assert set(exc.tasks) <= {"far", "box"} and exc.tasks
+    else:
+        assert verify(s, d.scenario).ok

@@ -24,6 +24,7 @@ True
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -383,6 +384,13 @@ def decompose(
         extracted = replace(extracted, boxes=unscale_boxes(extracted.boxes, unit))
         result = unscale_result(result, unit, scenario.dim)
         witness = unscale_witness(witness, unit)
+    flat = [st.parent for st in problem.subtasks
+            if not 0.0 < extracted.boxes[st.id].volume < math.inf]
+    if flat:
+        names = tuple(dict.fromkeys(flat))
+        raise DecompositionError(f"the solver returned boxes without volume (a side of 0 or a "
+                                 f"product beyond floating point) for tasks {', '.join(names)}; "
+                                 f"their sets may be too thin or too unequal in size", names)
     psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
     t_result = time.perf_counter()
     verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, witness)

@@ -57,8 +57,8 @@ def _size(pred: Predicate) -> float | None:
 def unit_of(scenario: Scenario) -> float:
     """The length unit L (a power of two) in which eq. 12 is solved; 1.0 for no rescaling.
 
-    L is the median size (largest side of the bounding box) of the sets of the tasks to
-    decompose, or ``max_distance`` when none is bounded, rounded to a power of two.
+    L is the geometric mean of the sizes (largest side of the bounding box) of the sets of
+    the tasks to decompose, or ``max_distance`` when none is bounded, rounded to a power of two.
     """
     if scenario.network is not None:
         return 1.0
@@ -66,7 +66,8 @@ def unit_of(scenario: Scenario) -> float:
         return 1.0
     sizes = [s for t in scenario.tasks_to_decompose() if (s := _size(t.predicate)) is not None and s > 0]
     if sizes:
-        typical = statistics.median(sizes)
+        # the geometric mean: sets of very unequal sizes keep the unit between them
+        typical = math.exp(statistics.fmean(math.log(v) for v in sizes))
     elif scenario.max_distance is not None:
         typical = scenario.max_distance
     else:
