@@ -250,9 +250,54 @@ class _Model:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "dim"}  # type: ignore[arg-type]
 
 
+class _PositionState(_Model):
+    """Models whose state is the position and y = x (relative degree 1): what they share."""
+
+    dim: int
+    max_speed: float
+
+    @property
+    def state_dim(self) -> int:
+        return self.dim
+
+    @property
+    def relative_degree(self) -> int:
+        return 1
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return ()
+
+    def output(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)
+
+    def position(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)
+
+    def output_jacobian(self, x: Array) -> Array:
+        x = np.asarray(x, dtype=float)
+        return np.broadcast_to(np.eye(self.dim), (*x.shape[:-1], self.dim, self.dim))
+
+    def output_velocity(self, x: Array) -> Array:
+        """ẏ is set by the input (relative degree 1): no velocity in the state, zeros."""
+        return np.zeros_like(np.asarray(x, dtype=float))
+
+    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
+                      heading: float | None = None) -> Array:
+        return np.asarray(position, dtype=float)
+
+    def plan_reach(self, duration: float) -> float:
+        """v̄ T (per coordinate, the ∞-norm input box)."""
+        return self.max_speed * max(float(duration), 0.0)
+
+    def max_step(self) -> float:
+        """The largest integration step the model's own guarantees need (none: ∞)."""
+        return math.inf
+
+
 # --------------------------------------------------------------------------- single integrator
 @dataclass(frozen=True)
-class SingleIntegrator(_Model):
+class SingleIntegrator(_PositionState):
     """ẋ_i = u_i in R^n with ||u_i||_inf <= max_speed (the model of the paper's Sec. VI)."""
 
     model: ClassVar[str] = "single-integrator"
@@ -264,20 +309,8 @@ class SingleIntegrator(_Model):
         object.__setattr__(self, "max_speed", _positive("max_speed", self.max_speed))
 
     @property
-    def state_dim(self) -> int:
-        return self.dim
-
-    @property
     def input_dim(self) -> int:
         return self.dim
-
-    @property
-    def relative_degree(self) -> int:
-        return 1
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return ()
 
     def f(self, x: Array) -> Array:
         return np.zeros_like(np.asarray(x, dtype=float))
@@ -285,18 +318,6 @@ class SingleIntegrator(_Model):
     def g(self, x: Array) -> Array:
         x = np.asarray(x, dtype=float)
         return np.broadcast_to(np.eye(self.dim), (*x.shape[:-1], self.dim, self.dim))
-
-    def output(self, x: Array) -> Array:
-        return np.asarray(x, dtype=float)
-
-    position = output
-
-    def output_jacobian(self, x: Array) -> Array:
-        return self.g(x)
-
-    def output_velocity(self, x: Array) -> Array:
-        """ẏ is the input itself (relative degree 1): no velocity in the state, zeros."""
-        return np.zeros_like(np.asarray(x, dtype=float))
 
     def output_derivative(self, x: Array) -> tuple[Array, Array]:
         """ẏ = a + B u with a = 0, B = I."""
@@ -313,17 +334,6 @@ class SingleIntegrator(_Model):
     def step(self, x: Array, u: Array, dt: float) -> Array:
         """x + dt·u: exact for an input held over the step."""
         return np.asarray(x, dtype=float) + dt * np.asarray(u, dtype=float)
-
-    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
-                      heading: float | None = None) -> Array:
-        return np.asarray(position, dtype=float)
-
-    def plan_reach(self, duration: float) -> float:
-        return self.max_speed * max(float(duration), 0.0)
-
-    def max_step(self) -> float:
-        """The largest integration step the model's own guarantees need (none: ∞)."""
-        return math.inf
 
 
 # --------------------------------------------------------------------------- double integrator
@@ -713,7 +723,7 @@ class TeamDynamics:
 
 
 # ------------------------------------------------------------------- plain ControlAffine models
-class StateOutput(_Model):
+class StateOutput(_PositionState):
     """A plain :class:`ControlAffine` model (f, g, box, step) with y = x: relative degree 1,
     ẏ = f(x) + g(x) u. Lets any user model of eq. 1 whose state is the position be simulated."""
 
@@ -725,38 +735,14 @@ class StateOutput(_Model):
         self.max_speed = float(np.max(np.abs(np.asarray(inner.input_bounds()[1], dtype=float))))
 
     @property
-    def state_dim(self) -> int:
-        return self.dim
-
-    @property
     def input_dim(self) -> int:
         return int(self.inner.input_dim)
-
-    @property
-    def relative_degree(self) -> int:
-        return 1
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return ()
 
     def f(self, x: Array) -> Array:
         return np.asarray(self.inner.f(x), dtype=float)
 
     def g(self, x: Array) -> Array:
         return np.asarray(self.inner.g(x), dtype=float)
-
-    def output(self, x: Array) -> Array:
-        return np.asarray(x, dtype=float)
-
-    position = output
-
-    def output_jacobian(self, x: Array) -> Array:
-        x = np.asarray(x, dtype=float)
-        return np.broadcast_to(np.eye(self.dim), (*x.shape[:-1], self.dim, self.dim))
-
-    def output_velocity(self, x: Array) -> Array:
-        return np.zeros_like(np.asarray(x, dtype=float))
 
     def output_derivative(self, x: Array) -> tuple[Array, Array]:
         return self.f(x), self.g(x)
@@ -770,16 +756,6 @@ class StateOutput(_Model):
 
     def step(self, x: Array, u: Array, dt: float) -> Array:
         return np.asarray(self.inner.step(x, u, dt), dtype=float)
-
-    def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
-                      heading: float | None = None) -> Array:
-        return np.asarray(position, dtype=float)
-
-    def plan_reach(self, duration: float) -> float:
-        return self.max_speed * max(float(duration), 0.0)
-
-    def max_step(self) -> float:
-        return math.inf
 
     def parameters(self) -> dict[str, float]:
         return {}
