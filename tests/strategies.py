@@ -35,11 +35,11 @@ __all__ = [
     "temporal_operators",
 ]
 
-#: The bounded predicate kinds with an STL text form (as in scenario files); "halfspace"
+#: The bounded predicate kinds of the original three (as in scenario files); "halfspace"
 #: (unbounded) is opt-in.
 PREDICATE_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces")
-#: The bounded kinds random scenarios draw from: those and the ellipsoid (which has no STL
-#: text form yet, so the formula strategies of test_stl_text leave it out).
+#: The bounded kinds random scenarios (and the formulas of test_stl_text) draw from: those and
+#: the ellipsoid.
 SCENARIO_KINDS: tuple[str, ...] = (*PREDICATE_KINDS, "ellipsoid")
 #: Formation points and initial states lie in [-COORDINATE_RANGE, COORDINATE_RANGE]^n.
 COORDINATE_RANGE: float = 20.0

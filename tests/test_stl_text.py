@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, ScenarioError, load_scenario
 from stldecomp.monitor import load_monitored_file
+from stldecomp.predicates import Ellipsoid
 from stldecomp.stl import (
     And,
     Atom,
@@ -27,7 +28,7 @@ from stldecomp.stl import (
     task_formula,
 )
 from stldecomp.stl_text import FormulaSyntaxError, parse_specification, to_text
-from strategies import predicates
+from strategies import SCENARIO_KINDS, predicates
 
 BALL_58 = Atom(Ball((-15.0, 15.0), 3.0), (5, 8))
 X6_GE_5 = Atom(Polytope([[-1.0, 0.0]], [-5.0]), (6,))
@@ -88,6 +89,14 @@ def test_linear_atoms_are_polytopes_with_h_equal_to_the_slack():
     traj = Trajectory.from_mapping([0.0], {6: [[7.0, 0.0]]})
     assert parse("x[6][0] >= 5", dim=2).robustness(traj) == 2.0
     assert parse("x[6][0] <= 5", dim=2).robustness(traj) == -2.0
+
+
+def test_ellipsoids_are_written_with_their_matrix():
+    phi = parse("e[1,2] in ellipsoid([1, -1], [[0.25, 0], [0, 1]])")
+    assert phi == Atom(Ellipsoid((1.0, -1.0), [[0.25, 0.0], [0.0, 1.0]]), (1, 2))
+    assert to_text(phi) == "e[1,2] in ellipsoid([1, -1], [[0.25, 0], [0, 1]])"
+    error = _error("x[1] in ellipsoid([0, 0], [[1, 0], [0, -1]])")
+    assert error.column == 1 and "positive definite" in error.message
 
 
 def test_sets_and_norms_are_balls_and_boxes():
@@ -154,7 +163,7 @@ def formulas(draw, depth: int = 3):
     if depth == 0 or draw(st.integers(0, 3)) == 0:
         agents = draw(st.sampled_from([(1,), (2,), ("a",), (1, 2), (2, "a")]))
         predicate = draw(predicates(np.array(draw(st.lists(
-            st.floats(-5, 5, allow_nan=False), min_size=2, max_size=2)))))
+            st.floats(-5, 5, allow_nan=False), min_size=2, max_size=2))), SCENARIO_KINDS))
         atom = Atom(predicate, agents)
         return draw(st.sampled_from([atom, Not(atom), atom]))
     sub = formulas(depth - 1)

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
-from .predicates import Ball, Box, Polytope
+from .predicates import Ball, Box, Ellipsoid, Polytope
 from .stl import And, Atom, F, Formula, G, Not, Or, TrueFormula, U, formula_agents
 from .stl_text import _num, agent_text, to_text
 from .tasks import AgentId
@@ -143,11 +143,31 @@ def _polytope_rt(p: Any, z: list[str]) -> str:
     return rows[0] if len(rows) == 1 else " and ".join(f"({r})" for r in rows)
 
 
+def _ellipsoid_rt(p: Any, z: list[str]) -> str:
+    # h = s - ||M (z - c)|| (the ellipsoid's norm form): one pow per row of M
+    form = p.conic_form()
+    squares = ""
+    for row in form.M:
+        text = ""
+        for coef, zk, ck in zip(row, z, form.c):
+            if coef != 0.0:
+                d = _minus(zk, float(ck))
+                term = f"({d})" if abs(coef) == 1.0 else f"{_num(abs(float(coef)))} * ({d})"
+                if not text:
+                    text = term if coef > 0 else f"0 - {term}"
+                else:
+                    text = f"({text} + {term})" if coef > 0 else f"({text} - {term})"
+        square = f"pow({text or '0'}, 2)"
+        squares = f"({squares} + {square})" if squares else square
+    return f"({_num(float(form.s))} - sqrt({squares})) >= 0"
+
+
 #: The rtamt form of each predicate kind's h (the same functions as in predicates.py).
 _ATOM_WRITERS: dict[type, Callable[[Any, list[str]], str]] = {
     Ball: _ball_rt,
     Box: _box_rt,
     Polytope: _polytope_rt,
+    Ellipsoid: _ellipsoid_rt,
 }
 
 

@@ -7,6 +7,7 @@ e_ij = x_j - x_i of two agents (``e[5,8]``, eq. 2):
 
 * ``norm(e[5,8] - [-15, 15]) <= 3``   -- the ball of eq. 4, h = r - ||e - c||;
 * ``e[5,8] in ball([-15, 15], 3)``, ``x[1] in box([0, 0], [2, 4])`` -- Ball, Box (Def. 1);
+* ``x[1] in ellipsoid([0, 0], [[0.25, 0], [0, 1]])`` -- the Ellipsoid (z - c)^T Q (z - c) <= 1;
 * ``x[6][0] >= 5``, ``[1, -1] @ e[2,3] <= 4``, ``[[1, 0], [0, 1]] @ x[1] <= [3, 4]``
   -- linear inequalities, a Polytope {z | A z <= b} with h = min(b - A z).
 
@@ -54,7 +55,7 @@ from lark.exceptions import (
 )
 
 from .errors import ScenarioError
-from .predicates import Ball, Box, Polytope, Predicate
+from .predicates import Ball, Box, Ellipsoid, Polytope, Predicate
 from .stl import And, Atom, F, Formula, G, Not, Or, TrueFormula, U
 from .tasks import AgentId
 
@@ -97,6 +98,7 @@ task_id: NAME | STRING
 
 atom: signal "in" BALL "(" vector "," number ")"      -> in_ball
     | signal "in" BOX "(" vector "," vector ")"       -> in_box
+    | signal "in" ELLIPSOID "(" vector "," matrix ")" -> in_ellipsoid
     | NORM "(" signal (MINUS vector | PLUS vector)? ")" CMP number -> norm
     | signal "[" INT "]" CMP number                   -> component
     | vector "@" signal CMP number                    -> dot
@@ -123,6 +125,7 @@ TRUE: "true"
 FALSE: "false"
 BALL: "ball"
 BOX: "box"
+ELLIPSOID: "ellipsoid"
 NORM: "norm"
 X: "x"
 E: "e"
@@ -142,7 +145,8 @@ COMMENT: /#[^\n]*/
 
 #: Words the grammar reserves; an agent id or task id spelt like one must be quoted.
 KEYWORDS: frozenset[str] = frozenset(
-    ["implies", "or", "and", "until", "U", "not", "always", "G", "eventually", "F", "true", "false", "ball", "box", "norm", "x", "e", "in"]
+    ["implies", "or", "and", "until", "U", "not", "always", "G", "eventually", "F", "true",
+     "false", "ball", "box", "ellipsoid", "norm", "x", "e", "in"]
 )
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -268,7 +272,7 @@ _READABLE = {
     "NOT": "'not'", "ALWAYS": "'always'/'G'", "EVENTUALLY": "'eventually'/'F'",
     "AND": "'and'", "OR": "'or'", "UNTIL": "'until'", "IMPLIES": "'implies'",
     "X": "'x[i]'", "E": "'e[i,j]'", "NORM": "'norm'", "TRUE": "'true'", "FALSE": "'false'",
-    "IN": "'in'", "$END": "the end", "BALL": "'ball'", "BOX": "'box'", "MINUS": "'-'", "PLUS": "'+'",
+    "IN": "'in'", "$END": "the end", "BALL": "'ball'", "BOX": "'box'", "ELLIPSOID": "'ellipsoid'", "MINUS": "'-'", "PLUS": "'+'",
 }
 
 
@@ -400,6 +404,12 @@ class _Builder(Transformer[Token, Any]):
         if any(v <= 0 for v in size):
             raise self._fail(meta, f"box sizes must be > 0, got {list(size)}")
         return self._atom(meta, self._predicate(meta, lambda: Box(center, size)), signal, False)
+
+    @v_args(meta=True)
+    def in_ellipsoid(self, meta: Any, children: list[Any]) -> Formula:
+        signal, _, center, Q = children
+        ellipsoid = self._predicate(meta, lambda: Ellipsoid(center, Q))
+        return self._atom(meta, ellipsoid, signal, False)
 
     @v_args(meta=True)
     def norm(self, meta: Any, children: list[Any]) -> Formula:
@@ -541,6 +551,11 @@ def _box_text(p: Any, signal: str) -> str:
     return f"{signal} in box({_vec(p.center)}, {_vec(p.size)})"
 
 
+def _ellipsoid_text(p: Any, signal: str) -> str:
+    Q = "[" + ", ".join(_vec(row) for row in p.Q) + "]"
+    return f"{signal} in ellipsoid({_vec(p.center)}, {Q})"
+
+
 def _polytope_text(p: Any, signal: str) -> str:
     A, b = p.A, p.b
     if len(A) == 1:
@@ -560,6 +575,7 @@ _PREDICATE_WRITERS: dict[type, Callable[[Any, str], str]] = {
     Ball: _ball_text,
     Box: _box_text,
     Polytope: _polytope_text,
+    Ellipsoid: _ellipsoid_text,
 }
 
 
