@@ -131,6 +131,8 @@ def full_cases() -> tuple[Case, ...]:
         Case("simulate-paper", "simulate", backends=("clarabel",), repeats=1, warmup=0),
         Case("simulate-generated-100-2d", "simulate", agents=100, dim=2, backends=("clarabel",),
              repeats=1, warmup=0),
+        Case("simulate-generated-1000-2d", "simulate", agents=1000, dim=2, backends=("clarabel",),
+             repeats=1, warmup=0),
         Case("file-1000-2d", "file", agents=1000, dim=2, backends=("clarabel",), repeats=1,
              warmup=0),
         Case("file-10000-2d", "file", agents=10000, dim=2, backends=("clarabel",), repeats=1,

@@ -85,8 +85,10 @@ TARGETS: dict[str, Target] = {
     # "close to linearly": an exponent of at most 1.2 on the series of >= 100 agents.
     "exponent_2d": Target("total time vs sub-tasks, fitted exponent, 2-D (>= 100 agents)", 1.2, ""),
     "exponent_3d": Target("total time vs sub-tasks, fitted exponent, 3-D (>= 100 agents)", 1.2, ""),
-    "simulation": Target("simulation of the 100-agent scenario, agent-QP steps per second",
+    "simulation": Target("simulation of the 100-agent scenario, agent-steps per second",
                          100_000.0, "1/s", upper=False),
+    "simulation_1000": Target("simulation of the 1,000-agent scenario, agent-steps per second",
+                              100_000.0, "1/s", upper=False),
     "cli_help": Target("`stldecomp --help`, whole process", 0.5, "s"),
     "cli_check": Target("`stldecomp check` on the paper example, whole process", 0.3, "s"),
     # issue 15: the command line costs what the in-process call costs, verify at scale.
@@ -365,6 +367,21 @@ def _find(records: Sequence[dict[str, Any]], name: str) -> dict[str, Any] | None
     return next((r for r in records if r["case"]["name"] == name), None)
 
 
+def _steps_per_s(res: dict[str, Any] | None) -> float | None:
+    """Agent-steps per second of a simulation record (older files: agent_qp_steps_per_s)."""
+    if res is None:
+        return None
+    value = res.get("agent_steps_per_s", res.get("agent_qp_steps_per_s"))
+    return float(value) if value is not None else None
+
+
+def _rates(res: dict[str, Any]) -> str:
+    """'N agent-steps/s, M solved QPs/s' of a simulation record."""
+    qp = res.get("qp_solves_per_s")
+    return (f"{_steps_per_s(res) or 0:,.0f} agent-steps/s"
+            + (f", {qp:,.0f} solved QPs/s" if qp is not None else ""))
+
+
 def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> list[dict[str, Any]]:
     """Each target of :data:`TARGETS` that the records measure: value, met, and the gap."""
     measured: dict[str, float | None] = {}
@@ -389,7 +406,10 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
     sim = _find(records, "simulate-generated-100-2d")
     if sim is not None:
         res = _ok(sim)
-        measured["simulation"] = res["agent_qp_steps_per_s"] if res else None
+        measured["simulation"] = _steps_per_s(res)
+    sim = _find(records, "simulate-generated-1000-2d")
+    if sim is not None:
+        measured["simulation_1000"] = _steps_per_s(_ok(sim))
     rec = _find(records, "file-1000-2d")
     if rec is not None:
         measured["file_1000_2d"] = rec["file"].get("cli_over_in_process")
@@ -463,7 +483,7 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
             if case["kind"] == "simulate":
                 rows.append((case["name"], backend, agents, str(res.get("subtasks", "-")), "-", "-", "-",
                              _ms(res["median"]["wall"]), "-", f"{res['peak_rss_mib']:.0f}",
-                             f"{res['agent_qp_steps_per_s']:.0f} agent-QP steps/s", "-"))
+                             _rates(res), "-"))
                 continue
             m = res["median"]
             ratio = rec.get("ratio", {}).get("total") if backend == "ipopt" else None
@@ -557,7 +577,7 @@ def markdown_report(report: dict[str, Any]) -> str:
             if case["kind"] == "simulate":
                 lines.append(f"| {name} | {backend} | {agents} | {res.get('subtasks')} | | | | "
                              f"{_md_ms(res['median']['wall'])} | | {res['peak_rss_mib']:.0f} | "
-                             f"{res['agent_qp_steps_per_s']:,.0f} agent-QP steps/s (ρ(ψ) = "
+                             f"{_rates(res)} (ρ(ψ) = "
                              f"{res['rho_psi']:.3g}, max slack {res['max_slack']:.3g}) | |")
                 continue
             med = res["median"]

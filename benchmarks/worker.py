@@ -99,8 +99,10 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
     """The closed loop of :func:`stldecomp.simulate` on the decomposed scenario.
 
     The decomposition is made once, outside the timing. The rate compared with the target is
-    the simulator's own agent-QP steps per second of the control loop; the wall-clock rate of
-    the whole call (with the robustness evaluation of ψ and ψ̄) is reported next to it.
+    the simulator's own agent-steps per second of the control loop (one agent's input at one
+    step); the QPs actually solved per second are reported apart (an agent-step whose nominal
+    input satisfies every constraint solves none), and the wall-clock rate of the whole call
+    (with the robustness evaluation of ψ and ψ̄) next to them.
     """
     import stldecomp
     from stldecomp import decompose
@@ -118,7 +120,9 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
         if run >= case.warmup:
             m = result.metrics
             samples.append({"wall": wall, "control": float(m.control_time),
-                            "agent_qp_steps_per_s": float(m.agent_steps_per_second)})
+                            "agent_steps_per_s": float(m.agent_steps_per_second),
+                            "qp_solves_per_s": float(m.qp_solves / m.control_time)
+                            if m.control_time > 0 else None})
     assert result is not None
     m = result.metrics
     wall = statistics.median(s["wall"] for s in samples)
@@ -129,9 +133,11 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
         "dt": float(m.dt),
         "t_end": float(m.t_end),
         "agents": len(scenario.agents),
-        "agent_qp_steps": int(m.agent_steps),
-        "agent_qp_steps_per_s": statistics.median(s["agent_qp_steps_per_s"] for s in samples),
-        "agent_qp_steps_per_s_wall": m.agent_steps / wall if wall > 0 else None,
+        "agent_steps": int(m.agent_steps),
+        "qp_solves": int(m.qp_solves),
+        "agent_steps_per_s": statistics.median(s["agent_steps_per_s"] for s in samples),
+        "qp_solves_per_s": statistics.median(s["qp_solves_per_s"] or 0.0 for s in samples),
+        "agent_steps_per_s_wall": m.agent_steps / wall if wall > 0 else None,
         "rho_psi": float(m.rho_psi),
         "max_slack": float(m.max_slack),
         "slack_steps": int(m.slack_steps),

@@ -26,10 +26,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from .solvers import SolverStatus
 
-__all__ = ["NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "CscMatrix", "StandardForm", "solve_standard_form"]
+__all__ = ["KKT_SOLVER", "NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "CscMatrix",
+           "StandardForm", "solve_standard_form"]
 
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
 SOLVER_TOL: float = 1e-8
+
+#: Clarabel's KKT factorisation (``direct_solve_method``). Clarabel's ``auto`` picks faer
+#: for large systems; on the programs of eq. 12 QDLDL (AMD ordering) is as fast or faster at
+#: every measured size (``python -m benchmarks.kkt``, docs/performance.md), so it is set.
+KKT_SOLVER: str = "auto"
 
 
 @dataclass
@@ -297,8 +303,12 @@ def solve_standard_form(
     tol: float = SOLVER_TOL,
     time_limit: float = float("inf"),
     build_time: float = 0.0,
+    kkt: str | None = None,
 ) -> ConicSolution:
-    """Run Clarabel on a standard form (the only place this package calls Clarabel)."""
+    """Run Clarabel on a standard form (the only place this package calls Clarabel).
+
+    ``kkt`` is Clarabel's ``direct_solve_method`` (default :data:`KKT_SOLVER`).
+    """
     import clarabel
 
     cones = [_clarabel_cone(clarabel, cone) for cone in form.cones]
@@ -312,6 +322,7 @@ def solve_standard_form(
     settings.tol_gap_rel = tol
     if np.isfinite(time_limit):
         settings.time_limit = time_limit
+    settings.direct_solve_method = KKT_SOLVER if kkt is None else kkt
     try:
         solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
     except (KeyboardInterrupt, SystemExit):

@@ -127,8 +127,16 @@ class SimulationMetrics:
 
     @property
     def agent_steps_per_second(self) -> float:
-        """Agent-QP steps per second of wall-clock time in the control loop (a measurement)."""
+        """Agent-steps (one agent's input at one step, QP or not) per second of wall-clock
+        time in the control loop (a measurement)."""
         return self.agent_steps / self.control_time if self.control_time > 0 else math.inf
+
+    @property
+    def qp_solves_per_second(self) -> float:
+        """QPs actually solved per second of the control loop: agent-steps where the nominal
+        input already satisfied every constraint solve none, so this rate is reported apart
+        from :attr:`agent_steps_per_second` (issue 15)."""
+        return self.qp_solves / self.control_time if self.control_time > 0 else math.inf
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -140,6 +148,7 @@ class SimulationMetrics:
         data["communication_ok"] = self.communication_ok
         data["satisfied"] = self.satisfied
         data["agent_steps_per_second"] = self.agent_steps_per_second
+        data["qp_solves_per_second"] = self.qp_solves_per_second
         return data
 
     def summary(self) -> str:
@@ -150,7 +159,8 @@ class SimulationMetrics:
             (f"max slack = {self.max_slack:.3g} ({self.slack_steps} agent-steps used slack), "
              f"QP failures = {self.qp_failures}"),
             (f"dt = {self.dt:g} s, t_end = {self.t_end:g} s, {self.steps} steps, "
-             f"{self.agent_steps_per_second:,.0f} agent-QP steps/s"),
+             f"{self.agent_steps_per_second:,.0f} agent-steps/s, {self.qp_solves:,} QPs solved "
+             f"({self.qp_solves_per_second:,.0f}/s)"),
             (f"models: {', '.join(f'{k} x{v}' for k, v in self.models.items())}; "
              f"inputs saturated in {100 * self.saturation_fraction:.1f}% of agent-steps"),
         ]
