@@ -32,10 +32,12 @@ __all__ = ["KKT_SOLVER", "NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgra
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
 SOLVER_TOL: float = 1e-8
 
-#: Clarabel's KKT factorisation (``direct_solve_method``). Clarabel's ``auto`` picks faer
-#: for large systems; on the programs of eq. 12 QDLDL (AMD ordering) is as fast or faster at
-#: every measured size (``python -m benchmarks.kkt``, docs/performance.md), so it is set.
-KKT_SOLVER: str = "auto"
+#: Clarabel's KKT factorisation (``direct_solve_method``), set rather than left to ``auto``:
+#: ``auto`` switches to faer for large systems, and on the programs of eq. 12 faer was slower
+#: (3,000 agents 3-D: 65.8 s against 21.6 s in total; 10,000 agents 2-D: 37 s against 29 s
+#: of solve) and never faster (1,000 agents: equal within 5 %). ``python -m benchmarks.kkt``
+#: measures the methods in turns; docs/performance.md has the numbers.
+KKT_SOLVER: str = "qdldl"
 
 
 @dataclass
