@@ -23,7 +23,7 @@ from typing import Any
 from .cases import BENCH_SEED
 from .suite import RESULTS_DIR, machine_info
 
-__all__ = ["capture_program", "measure_methods", "main"]
+__all__ = ["capture_program", "main", "measure_methods"]
 
 METHODS: tuple[str, ...] = ("qdldl", "faer", "auto")
 
