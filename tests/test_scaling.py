@@ -157,3 +157,48 @@ def test_sets_of_very_unequal_size_exit_cleanly():
         assert set(exc.tasks) <= {"far", "box"} and exc.tasks
     else:
         assert verify(s, d.scenario).ok
+
+
+#: The polytope of docs/reliability.md: every row has room SLACK about OFFSET.
+OFFSET = np.array([1e6, 1e6])
+SLACK = 5e-4
+ROWS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [1.0, -2.0]])
+
+
+def _room_about(c: np.ndarray) -> np.ndarray:
+    """b with room SLACK in every row of ROWS about c (so the inscribed radius is >= SLACK)."""
+    return SLACK * np.linalg.norm(ROWS, axis=1) + ROWS @ c
+
+
+@pytest.mark.parametrize("build", ["one", "many"])
+def test_a_small_polytope_far_from_the_origin_has_an_interior(build):
+    """The interior test is translation-invariant: the same polytope at 1e6 and at 0."""
+    from stldecomp.predicates import Polytope, polytopes
+
+    def make(b: np.ndarray) -> Polytope:
+        if build == "one":
+            return Polytope(ROWS, b)
+        # with a second polytope, so that the stacked LP of `polytopes` is used
+        return polytopes([(ROWS, b), ([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]],
+                                      [2.0, 2.0, 2.0, 2.0])])[0]
+
+    far, near = make(_room_about(OFFSET)), make(_room_about(np.zeros(2)))
+    assert far.h(far.interior_point) >= SLACK * (1 - 1e-3)  # strictly inside, by about SLACK
+    assert far.h(far.interior_point) == pytest.approx(near.h(near.interior_point), rel=1e-3)
+    np.testing.assert_allclose(far.interior_point - OFFSET, near.interior_point, atol=1e-6)
+
+
+@pytest.mark.parametrize("build", ["one", "many"])
+@pytest.mark.parametrize("c", [np.zeros(2), OFFSET])
+def test_a_polytope_without_interior_is_still_refused_far_from_the_origin(build, c):
+    """A zero-width slab (and a sliver of width 1e-12) about c has no interior, at 0 and at 1e6."""
+    from stldecomp.predicates import Polytope, polytopes
+
+    box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    for width in (0.0, 1e-12):
+        b = np.array([width, 0.0, 1.0, 1.0]) + box @ c
+        with pytest.raises(ValueError, match="empty interior"):
+            if build == "one":
+                Polytope(box, b)
+            else:
+                polytopes([(box, b), (box, np.array([1.0, 1.0, 1.0, 1.0]))])

@@ -553,11 +553,12 @@ class Polytope(Predicate):
         self._set(a, bb, *_chebyshev(a, bb))
 
     def _set(self, a: NDArray[np.float64], bb: NDArray[np.float64], centre: tuple[float, ...],
-             radius: float | None) -> None:
-        """Fill the fields from checked (A, b) and the Chebyshev LP's answer (centre, radius)."""
+             radius: float | None, scale: float) -> None:
+        """Fill the fields from checked (A, b) and the Chebyshev LP's answer (centre, radius,
+        and the set's own scale that the radius is compared with, see :func:`_anchored`)."""
         if radius is None:
             raise ValueError("polytope A z <= b is empty")
-        if radius <= _INTERIOR_TOL * max(1.0, float(np.max(np.abs(bb)))):
+        if radius <= _INTERIOR_TOL * scale:
             raise ValueError("polytope A z <= b has an empty interior")
         object.__setattr__(self, "A", tuple(tuple(float(v) for v in row) for row in a))
         object.__setattr__(self, "b", tuple(float(v) for v in bb))
@@ -857,12 +858,27 @@ PREDICATE_KINDS: dict[str, type[Predicate]] = {
 }
 
 
-#: A polytope whose largest inscribed ball has radius below this (relative to |b|) is
-#: treated as having an empty interior.
+#: A polytope whose largest inscribed ball has radius below this (relative to the set's own
+#: scale max(1, |b - A p|) about its anchor p, see :func:`_anchored`) is treated as having
+#: an empty interior.
 _INTERIOR_TOL: float = 1e-9
 
 #: Radius cap for the Chebyshev-centre LP, so that unbounded polytopes give a finite answer.
 _CHEBYSHEV_CAP: float = 1.0
+
+
+def _anchored(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                                        NDArray[np.float64], float]:
+    """(p, b - A p, scale): the polytope seen from its anchor p = A⁺ b (least-norm solution of
+    A p = b), and the scale max(1, |b - A p|) its Chebyshev radius is compared with.
+
+    b - A p = (I - A A⁺) b does not change when the set is moved (b -> b + A c), so the
+    interior test and the Chebyshev LP are translation-invariant: a box of half-width 5e-4
+    about (1e6, 1e6) is judged as the same box about the origin, not against |b| = 1e6.
+    """
+    p, *_ = np.linalg.lstsq(A, b, rcond=None)
+    rest = b - A @ p
+    return np.asarray(p, dtype=float), rest, max(1.0, float(np.max(np.abs(rest))))
 
 
 def _checked_halfspaces(A: ArrayLike, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -884,8 +900,8 @@ def polytopes(pairs: Sequence[tuple[ArrayLike, ArrayLike]]) -> list[Polytope]:
     """``[Polytope(A, b) for A, b in pairs]``, with all Chebyshev LPs solved as one.
 
     The Chebyshev-centre LPs of the polytopes are independent, so they are stacked into one
-    block-diagonal LP (each block scaled by its own max(1, |b|), so that the blocks are alike
-    to the solver): one solver call instead of one per polytope, which is what reading a
+    block-diagonal LP (each block about its own anchor and scaled by its own scale, see
+    :func:`_anchored`, so that the blocks are alike to the solver): one solver call instead of one per polytope, which is what reading a
     scenario file with many polytopes costs (1.7 ms per call). The maximum of a separable sum
     is the sum of the blocks' maxima, so every block's part of the answer is its own
     Chebyshev centre. Raises ValueError as ``Polytope(A, b)`` would (then for the first
@@ -896,7 +912,7 @@ def polytopes(pairs: Sequence[tuple[ArrayLike, ArrayLike]]) -> list[Polytope]:
     """
     checked = [_checked_halfspaces(A, b) for A, b in pairs]
     lp = [k for k, (a, _) in enumerate(checked) if not _closed_form_chebyshev(a)]
-    answers: dict[int, tuple[tuple[float, ...], float | None]] = {}
+    answers: dict[int, tuple[tuple[float, ...], float | None, float]] = {}
     if len(lp) > 1:
         answers = _chebyshev_many([checked[k] for k in lp], lp)
     out = []
@@ -908,7 +924,7 @@ def polytopes(pairs: Sequence[tuple[ArrayLike, ArrayLike]]) -> list[Polytope]:
 
 
 def _chebyshev_many(checked: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                    keys: list[int]) -> dict[int, tuple[tuple[float, ...], float | None]]:
+                    keys: list[int]) -> dict[int, tuple[tuple[float, ...], float | None, float]]:
     """The LPs of :func:`_chebyshev` for many (A, b) as one block-diagonal LP.
 
     Returns {} when the stacked LP is not solved (one block infeasible): the caller then
@@ -920,11 +936,13 @@ def _chebyshev_many(checked: list[tuple[NDArray[np.float64], NDArray[np.float64]
     blocks, rhs, bounds, cost, starts = [], [], [], [], []
     start = 0
     scales = []
+    anchors = []
     for a, bb in checked:
         n = a.shape[1]
-        scale = max(1.0, float(np.max(np.abs(bb))))
+        p, rest, scale = _anchored(a, bb)
         blocks.append(np.hstack([a, np.linalg.norm(a, axis=1)[:, None]]))
-        rhs.append(bb / scale)
+        rhs.append(rest / scale)
+        anchors.append(p)
         bounds += [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP)]
         cost += [0.0] * n + [-1.0]
         starts.append(start)
@@ -934,11 +952,11 @@ def _chebyshev_many(checked: list[tuple[NDArray[np.float64], NDArray[np.float64]
                   bounds=bounds, method="highs")
     if res.status != 0:
         return {}
-    out: dict[int, tuple[tuple[float, ...], float | None]] = {}
-    for key, (a, _), s0, scale in zip(keys, checked, starts, scales, strict=True):
+    out: dict[int, tuple[tuple[float, ...], float | None, float]] = {}
+    for key, (a, _), s0, scale, p in zip(keys, checked, starts, scales, anchors, strict=True):
         n = a.shape[1]
         x = res.x[s0:s0 + n + 1] * scale
-        out[key] = (tuple(float(v) for v in x[:n]), float(x[n]))
+        out[key] = (tuple(float(v) for v in x[:n] + p), float(x[n]), scale)
     return out
 
 
@@ -948,8 +966,13 @@ def _closed_form_chebyshev(A: NDArray[np.float64]) -> bool:
     return m <= n and int(np.linalg.matrix_rank(A)) == m
 
 
-def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[float, ...], float | None]:
-    """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap. None radius: empty.
+def _chebyshev(A: NDArray[np.float64],
+               b: NDArray[np.float64]) -> tuple[tuple[float, ...], float | None, float]:
+    """Solve max r s.t. a_i . c + r ||a_i|| <= b_i, 0 <= r <= cap · scale. None radius: empty.
+
+    Returns (c, r, scale), solved about the anchor of :func:`_anchored` (c = p + c' with
+    a_i . c' + r ||a_i|| <= (b - A p)_i), so that a set far from the origin is solved and
+    judged like the same set at the origin.
 
     With at most n linearly independent rows (a half-plane, a wedge) the answer is closed
     form: such a polytope is never empty, and the cap is reached at the point where every
@@ -958,21 +981,21 @@ def _chebyshev(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[tuple[fl
     """
     n = A.shape[1]
     norms = np.linalg.norm(A, axis=1)
-    scale = max(1.0, float(np.max(np.abs(b))))
+    p, rest, scale = _anchored(A, b)
     if _closed_form_chebyshev(A):
         r = _CHEBYSHEV_CAP * scale
-        c, *_ = np.linalg.lstsq(A, b - r * norms, rcond=None)
-        return tuple(float(v) for v in c), r
+        c, *_ = np.linalg.lstsq(A, rest - r * norms, rcond=None)
+        return tuple(float(v) for v in c + p), r, scale
     from scipy.optimize import linprog
 
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
     A_ub = np.hstack([A, norms[:, None]])
     bounds = [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP * scale)]
-    res = linprog(cost, A_ub=A_ub, b_ub=b, bounds=bounds, method="highs")
+    res = linprog(cost, A_ub=A_ub, b_ub=rest, bounds=bounds, method="highs")
     if res.status != 0:
-        return tuple([0.0] * n), None
-    return tuple(float(v) for v in res.x[:n]), float(res.x[-1])
+        return tuple([0.0] * n), None, scale
+    return tuple(float(v) for v in res.x[:n] + p), float(res.x[-1]), scale
 
 
 #: 0 must lie at least this far inside the hull of the unit facet normals for
