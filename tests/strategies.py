@@ -17,6 +17,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Box, Eventually, Polytope, Scenario, Task
+from stldecomp.plan import PLAN_SPEED_MARGIN
 from stldecomp.predicates import Ellipsoid, Predicate
 
 __all__ = [
@@ -49,6 +50,9 @@ SET_SIZE: tuple[float, float] = (0.5, 5.0)
 #: constrains the initial states (which are drawn independently of the formation).
 TIME_START: tuple[float, float] = (1.0, 20.0)
 TIME_LENGTH: float = 10.0
+#: The scenarios' max_speed: the formation is reachable from any initial state (2 COORDINATE_RANGE
+#: per component) before the first interval starts, at the plan's speed (1 - μ) v, with 5 % room.
+REACH_SPEED: float = 1.05 * 2.0 * COORDINATE_RANGE / (TIME_START[0] * (1.0 - PLAN_SPEED_MARGIN))
 
 
 def _floats(lo: float, hi: float) -> st.SearchStrategy[float]:
@@ -199,6 +203,7 @@ def scenarios(
     communication edges and up to two independent tasks (kept as they are). With
     ``unbounded`` the tasks to decompose may also have half-space sets, and the scenario sets
     a ``max_distance`` large enough for the formation (so eq. 12 is bounded and feasible).
+    ``max_speed`` lets every agent reach the formation before any interval starts.
     """
     dim = draw(st.sampled_from(dims))
     agents, edges = draw(connected_graphs(max_agents=max_agents))
@@ -227,5 +232,5 @@ def scenarios(
     max_distance = draw(_floats(2.5 * COORDINATE_RANGE, 4.0 * COORDINATE_RANGE)) if unbounded else None
     return Scenario(
         name="random", dim=dim, agents=initial, communication=tuple(edges),
-        tasks=tuple(tasks[k] for k in order), max_distance=max_distance,
+        tasks=tuple(tasks[k] for k in order), max_distance=max_distance, max_speed=REACH_SPEED,
     )

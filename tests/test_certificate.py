@@ -71,8 +71,13 @@ def test_a_witness_that_does_not_hold_is_not_trusted(paper_files) -> None:
     moved = dataclasses.replace(decomposed, decomposition={**decomposed.decomposition, WITNESS_KEY: data})
     verdict = verify(scenario, moved)
     assert not any("witness certificate holds" in c for c in verdict.checked)
-    assert verdict.ok  # ψ̄ is still satisfiable: the convex test proves it without the witness
-    assert any("satisfiable: witness positions hold exactly" in c for c in verdict.checked)
+    assert verdict.ok  # ψ̄ is still satisfiable: the saved plan (issue 10) proves it instead
+    assert any("plan certificate holds exactly" in c for c in verdict.checked)
+    without_plan = {k: v for k, v in moved.decomposition.items() if k != "plan"}
+    verdict = verify(scenario, dataclasses.replace(moved, decomposition=without_plan))
+    assert verdict.ok  # and without the plan the convex test proves it
+    assert any("satisfiable: a plan holds exactly" in c or "satisfiable: witness positions hold exactly" in c
+               for c in verdict.checked)
 
 
 def test_a_malformed_saved_witness_is_noted_and_the_convex_test_runs(paper_files) -> None:

@@ -149,7 +149,8 @@ def test_release_and_reinitialisation_take_the_agent_from_one_set_to_the_next() 
     second = Task(Always(6, 8), Ball((12.0, 0.0), 1.0), agent=1, id="second")
     s = Scenario(name="two-phases", dim=2, agents={1: (0.0, 0.0)}, tasks=(first, second))
     gains = Gains()
-    controller = AgentController(plan_agent(s, 1, gains), SingleIntegrator(2), gains)
+    controller = AgentController(plan_agent(s, 1, gains), SingleIntegrator(2), gains,
+                                 controller="nominal")
     rows = controller.plan.rows
     second_rows = np.array([rows.tasks[k].id == "second" for k in rows.task])
     margin = float(rows.margin[second_rows][0])
@@ -171,7 +172,7 @@ def test_release_and_reinitialisation_take_the_agent_from_one_set_to_the_next() 
                 gains.clearance_fraction * way + gains.initial_clearance)
         x = x + dt * controller.control(view).u
     assert reinitialised_at == pytest.approx(2.0)  # the release of "first" activates "second"
-    result = simulate(s, dt=dt, gains=gains)
+    result = simulate(s, dt=dt, gains=gains, controller="nominal")
     assert result.metrics.tasks["first"] > 0 and result.metrics.tasks["second"] > 0
     assert result.metrics.clean
     # The agent leaves the first ball once released: it could not reach the second one otherwise.
@@ -204,8 +205,8 @@ def test_the_two_agents_shares_of_an_edge_add_up_to_the_centralised_condition() 
     task = Task(Always(3, 5), box, edge=(1, 2), id="rel")
     s = pair(task)
     gains = Gains()
-    controllers = {a: AgentController(plan_agent(s, a, gains), SingleIntegrator(2), gains)
-                   for a in (1, 2)}
+    controllers = {a: AgentController(plan_agent(s, a, gains), SingleIntegrator(2), gains,
+                                      controller="nominal") for a in (1, 2)}
     rng = np.random.default_rng(SEED)
     x = {1: np.array([0.0, 0.0]), 2: np.array([1.0, 0.0])}
     pieces = smooth_pieces(box)
@@ -219,7 +220,7 @@ def test_the_two_agents_shares_of_an_edge_add_up_to_the_centralised_condition() 
             u1, u2 = rng.normal(size=2), rng.normal(size=2)
             np.testing.assert_allclose(c1.G @ u1 + c2.G @ u2, grad @ (u2 - u1), atol=EXACT_TOL)
         x = {1: x[1] + rng.normal(size=2), 2: x[2] + rng.normal(size=2)}
-    result = simulate(s, dt=COARSE_DT)
+    result = simulate(s, dt=COARSE_DT, controller="nominal")
     assert result.metrics.rho_psi > 0 and result.metrics.clean
 
 
@@ -241,7 +242,7 @@ def test_a_conjunction_on_one_edge_and_on_one_agent_is_satisfied_as_a_whole() ->
 def test_slack_is_used_and_reported_when_the_input_bound_makes_a_task_impossible() -> None:
     task = Task(Always(1, 2), Ball((30.0, 0.0), 1.0), agent=1, id="too-far")
     s = one_agent(task, max_speed=2.0)
-    result = simulate(s, dt=COARSE_DT)
+    result = simulate(s, dt=COARSE_DT, controller="nominal")
     m = result.metrics
     assert m.max_slack > 0 and m.slack_steps > 0 and not m.clean
     assert np.any(result.status == QPStatus.SLACK)
@@ -330,10 +331,11 @@ def test_moving_an_agent_no_neighbour_can_see_leaves_every_other_input_unchanged
 
 def test_the_vectorised_team_controller_equals_one_controller_per_agent(paper_bar) -> None:
     _, bar = paper_bar
-    gains = Gains(nominal_gain=0.0)  # no nominal input: the barrier rows bind, daqp is called
-    team = TeamController(bar, gains=gains)
-    agents = {a: AgentController(plan, team.dynamics, gains) for a, plan in zip(bar.agent_ids,
-                                                                                 team.plans)}
+    gains = Gains()
+    # the paper's controller (no nominal input): the barrier rows bind, daqp is called
+    team = TeamController(bar, gains=gains, controller="paper")
+    agents = {a: AgentController(plan, team.dynamics, gains, controller="paper")
+              for a, plan in zip(bar.agent_ids, team.plans)}
     ids = bar.agent_ids
     x = np.array([bar.agents[a] for a in ids], dtype=float)
     dt = COARSE_DT

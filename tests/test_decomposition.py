@@ -85,7 +85,8 @@ def _line(task: Task, **kw) -> Scenario:
 
 
 def test_an_unbounded_set_to_decompose_needs_max_distance() -> None:
-    half = Task(Always(0, 5), Polytope([[-1, 0]], [-5]), edge=(1, 3), id="half")
+    # from t = 1: the plan starts at the initial states, x_3 - x_1 = 2 (the speed bound is on)
+    half = Task(Always(1, 5), Polytope([[-1, 0]], [-5]), edge=(1, 3), id="half")
     with pytest.raises(UnboundedError, match="half"):
         decompose(_line(half))
     d = decompose(_line(half, max_distance=20.0))
@@ -154,7 +155,7 @@ def test_decompose_is_deterministic(paper) -> None:
 
 
 def test_verify_rejects_a_box_beyond_max_distance() -> None:
-    half = Task(Always(0, 5), Polytope([[-1, 0]], [-5]), edge=(1, 3), id="half")
+    half = Task(Always(1, 5), Polytope([[-1, 0]], [-5]), edge=(1, 3), id="half")
     s = _line(half, max_distance=20.0)
     d = decompose(s)
     sub = d.subtasks[0]

@@ -18,7 +18,7 @@ from benchmarks.reliability import many_tasks
 
 from stldecomp import Always, Ball, Box, Polytope, Scenario, ScenarioError, Task, cli
 from stldecomp import conflicts as conflicts_module
-from stldecomp import satisfiability as satisfiability_module
+from stldecomp import plan as satisfiability_module  # the plan program (issue 10)
 from stldecomp.check import check
 from stldecomp.errors import quote
 from stldecomp.files import MANIFEST, atomic_write_text, read_text

@@ -149,10 +149,23 @@ def test_cli_simulate_exits_1_when_psi_is_not_satisfied_and_says_slack_was_used(
     path = tmp_path / "slow.yaml"
     s.save(path)
     code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--dt", "0.1",
-                     "--quiet"])
+                     "--quiet", "--controller", "nominal"])
     printed = capsys.readouterr().out
     assert code == 1
     assert "NOT satisfied" in printed and "warning" in printed
+
+
+def test_cli_simulate_with_the_witness_controller_names_the_task_no_plan_can_reach(tmp_path,
+                                                                                  capsys) -> None:
+    s = Scenario(name="slow", dim=2, agents={1: (0.0, 0.0)}, max_speed=1.0,
+                 tasks=(Task(Always(1, 2), Ball((30.0, 0.0), 1.0), agent=1, id="too-far"),))
+    path = tmp_path / "slow.yaml"
+    s.save(path)
+    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "too-far" in captured.err and "t = 1" in captured.err
+    assert "Traceback" not in captured.err and not (tmp_path / "run").exists()
 
 
 def test_cli_simulate_runs_the_paper_example(tmp_path, capsys) -> None:

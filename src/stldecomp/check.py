@@ -12,6 +12,8 @@ for everything that stands in the way:
   found exactly by :func:`stldecomp.conflicts.find_conflicts`;
 * ``unsatisfiable``: no conflict pattern, but the exact end-point test shows that no
   trajectory satisfies the tasks together (:mod:`stldecomp.satisfiability`);
+* ``unreachable``: some trajectory satisfies them, but none that starts at the initial states
+  and moves at most at the plan's speed (1 - μ) v (:mod:`stldecomp.plan`);
 * ``link_stretched``, ``link_at_risk`` and ``link_dropped`` (not blocking, range-limited or
   time-varying communication only, ``docs/communication.md``): a kept task whose set lies
   beyond range (it is decomposed along a path instead), a link ψ̄ will rely on that starts
@@ -303,9 +305,13 @@ def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
     meet pairwise only, several cycles sharing edges). :func:`check` runs it only when no
     conflict pattern was found (the scenario is then unsatisfiable for a reason already reported).
     """
-    from .satisfiability import joint_satisfiability
+    from .plan import joint_satisfiability
 
-    result = joint_satisfiability(scenario)
+    # A plan at the speed bound (the test decompose and simulate rely on) implies Def. 2's
+    # satisfiability; only when there is none is the question without speed asked, to tell
+    # an unsatisfiable task from one the agents cannot reach in time.
+    planned = joint_satisfiability(scenario)
+    result = planned if planned.satisfiable else joint_satisfiability(scenario, speed=False)
     if result.degenerate:
         yield Finding("degenerate", (), "", result.message + ": such tasks hold only with zero "
                       "robustness", blocking=False)
@@ -315,6 +321,13 @@ def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
             result.tasks,
             f"t = {result.instant:g}" if result.instant is not None else "",
             result.message + " (exact end-point test, see docs/conflicts.md)",
+        )
+    elif not planned.satisfiable:
+        yield Finding(
+            "unreachable",
+            planned.tasks,
+            f"t = {planned.instant:g}" if planned.instant is not None else "",
+            planned.message + " from the initial states (docs/control.md: the plan)",
         )
 
 

@@ -180,6 +180,10 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--animate", action="store_true", help="also write animation.gif")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_dynamics(parser)
+    parser.add_argument("--controller", choices=("witness", "nominal", "paper"), default="witness",
+                        help="witness: track the plan, guarded by plan tubes (default); nominal: "
+                             "formation-gradient input with ramp barriers; paper: min ||u||^2 "
+                             "with the same barriers")
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
@@ -191,7 +195,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
     dt = DEFAULT_DT if args.dt is None else args.dt
     try:
         with _naming_input(args.scenario):
-            result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet)
+            result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet,
+                              controller=args.controller)
     except ValueError as exc:
         if isinstance(exc, StldecompError):
             raise
@@ -214,6 +219,9 @@ def _configure_generate(parser: argparse.ArgumentParser) -> None:
                         help="number of tasks (default: 2 per agent)")
     parser.add_argument("--cycles", action="store_true",
                         help="add task cycles and shared edges that exercise the conflict constraints")
+    parser.add_argument("--feasible", action="store_true",
+                        help="agents start anywhere, max_speed 10, and every interval begins after "
+                             "the agents can reach a hidden formation at half that speed")
     parser.add_argument("-o", "--out", required=True, metavar="FILE", help="scenario file to write (YAML)")
 
 
@@ -222,9 +230,14 @@ def _run_generate(args: argparse.Namespace) -> int:
     from .generate import generate_scenario
 
     check_outputs([args.out], [])
+    for name in ("agents", "dim", "seed", "tasks"):
+        value = getattr(args, name)
+        if value is not None and not isinstance(value, int):  # argparse gives [] for "--agents=--"
+            print(f"error: --{name}: expected an integer", file=sys.stderr)
+            return 2
     try:
         scenario = generate_scenario(args.agents, dim=args.dim, seed=args.seed, tasks=args.tasks,
-                                     cycles=args.cycles)
+                                     cycles=args.cycles, feasible=args.feasible)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -48,10 +48,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .predicates import Ball, Box, Polytope, Predicate
-from .scenario import Scenario
+from .scenario import DEFAULT_MAX_SPEED, Scenario
 from .tasks import Always, Eventually, Task, TemporalOperator
 
 __all__ = [
+    "FEASIBLE_MOVE",
+    "FEASIBLE_SPEED",
     "MAX_SPEED",
     "MEAN_DEGREE",
     "MOVE",
@@ -80,6 +82,11 @@ MOVE: float = 0.3 * SPACING
 #: The input bound written to the scenario: four times the speed needed to follow the hidden
 #: formation (MOVE over the 10 time units before and between the phases).
 MAX_SPEED: float = 4.0 * MOVE / 10.0
+#: ``feasible=True``: the input bound written to the scenario (the controller's default).
+FEASIBLE_SPEED: float = DEFAULT_MAX_SPEED
+#: ``feasible=True``: largest displacement of an agent's formation from its initial state and
+#: between consecutive formations (the agents start anywhere near, not at, the formation).
+FEASIBLE_MOVE: float = 2.0 * SPACING
 #: Number of tasks per agent when ``tasks`` is not given.
 TASKS_PER_AGENT: int = 2
 #: Fractions of the tasks: multi-hop collaborative (to decompose), on communication edges,
@@ -172,6 +179,7 @@ class _Team:
     indptr: NDArray[np.int64]
     neighbours: NDArray[np.int64]
     formations: NDArray[np.float64]  # (phases, N, n) target positions w_i per phase
+    windows: tuple[tuple[float, float], ...] = PHASES  # [A, B] of each phase
 
     @property
     def degree(self) -> NDArray[np.int64]:
@@ -207,14 +215,35 @@ def _in_ball(rng: np.random.Generator, count: int, dim: int, radius: float) -> N
     return _random_unit(rng, count, dim) * r[:, None]
 
 
-def _team(rng: np.random.Generator, agents: int, dim: int) -> _Team:
+def _team(rng: np.random.Generator, agents: int, dim: int, feasible: bool = False) -> _Team:
     side = SPACING * agents ** (1.0 / dim)
     x0 = np.round(rng.random((agents, dim)) * side, DECIMALS)
     edges = communication_edges(x0, _graph_radius(dim)) if agents > 1 else np.zeros((0, 2), np.int64)
     indptr, neighbours = _csr(agents, edges)
-    steps = np.stack([_in_ball(rng, agents, dim, MOVE) for _ in PHASES])
+    move = FEASIBLE_MOVE if feasible else MOVE
+    steps = np.stack([_in_ball(rng, agents, dim, move) for _ in PHASES])
     formations = x0[None, :, :] + np.cumsum(steps, axis=0)
-    return _Team(x0, edges, indptr, neighbours, formations)
+    if not feasible:
+        return _Team(x0, edges, indptr, neighbours, formations)
+    return _Team(x0, edges, indptr, neighbours, formations, _feasible_windows(x0, formations))
+
+
+def _feasible_windows(x0: NDArray[np.float64], formations: NDArray[np.float64]) -> tuple[tuple[float, float], ...]:
+    """Phase windows that begin after every agent can reach its formation at half speed.
+
+    Window p starts TIME_STEP after the end of the previous one (or after 0) plus the time the
+    slowest agent needs at FEASIBLE_SPEED / 2 (∞-norm, the input bound's norm) to go from its
+    previous formation (or its initial state) to formation p, rounded up to TIME_STEP; it
+    lasts as long as the corresponding window of PHASES.
+    """
+    windows = []
+    end, before = 0.0, x0
+    for (lo, hi), target in zip(PHASES, formations):
+        travel = float(np.max(np.abs(target - before))) / (0.5 * FEASIBLE_SPEED)
+        start = end + TIME_STEP * (math.ceil(travel / TIME_STEP) + 1)
+        windows.append((start, start + (hi - lo)))
+        end, before = start + (hi - lo), target
+    return tuple(windows)
 
 
 def _far_pairs(
@@ -322,14 +351,15 @@ def _predicate(rng: np.random.Generator, kind: str, target: NDArray[np.float64],
     raise ValueError(kind)
 
 
-def _operator(rng: np.random.Generator, phase: int, always: bool) -> TemporalOperator:
+def _operator(rng: np.random.Generator, phase: int, always: bool,
+              windows: tuple[tuple[float, float], ...] = PHASES) -> TemporalOperator:
     """G_[a,b] or F_[a,b] (``at`` half of the time) inside the window of ``phase``.
 
     End points and ``at`` are whole multiples of TIME_STEP, as in mission specifications
     (and as in the paper's example); a starts in the first half of the window and the
     interval is at least TIME_STEP long.
     """
-    lo, hi = PHASES[phase]
+    lo, hi = windows[phase]
     steps = round((hi - lo) / TIME_STEP)
     first = int(rng.integers(0, steps // 2 + 1))
     last = int(rng.integers(first + 1, steps + 1))
@@ -368,7 +398,7 @@ class _TaskMaker:
         """A task on e_ij whose set contains w_j - w_i of ``phase`` (random when None)."""
         rng = self.rng
         phase = int(rng.integers(0, len(PHASES))) if phase is None else phase
-        op = _operator(rng, phase, bool(rng.random() < 0.6)) if operator is None else operator
+        op = _operator(rng, phase, bool(rng.random() < 0.6), self.team.windows) if operator is None else operator
         w = self.team.formations[phase]
         pred = _predicate(rng, _choose(rng, _PREDICATE_WEIGHTS), w[j] - w[i], self.shapes)
         a, b = self.ids[i], self.ids[j]
@@ -384,7 +414,7 @@ class _TaskMaker:
         pred = _predicate(rng, _choose(rng, _INDEPENDENT_WEIGHTS), self.team.formations[phase][i],
                           self.shapes)
         a = self.ids[i]
-        task = Task(_operator(rng, phase, always), pred, agent=a, id=self._id((a,)))
+        task = Task(_operator(rng, phase, always, self.team.windows), pred, agent=a, id=self._id((a,)))
         self.tasks.append(task)
         return task
 
@@ -418,7 +448,7 @@ def _cycle_structures(maker: _TaskMaker, team: _Team, count: int) -> None:
     while made < count and attempts < 20 * count:
         attempts += 1
         phase = int(rng.integers(0, len(PHASES)))
-        shared = _operator(rng, phase, True)
+        shared = _operator(rng, phase, True, team.windows)
         first = _far_pairs(rng, team, 1)
         if len(first) == 0:
             return
@@ -485,6 +515,7 @@ def generate_scenario(
     seed: int = 0,
     tasks: int | None = None,
     cycles: bool = False,
+    feasible: bool = False,
 ) -> Scenario:
     """A random connected team of ``agents`` agents in ``dim`` dimensions with a satisfiable ψ.
 
@@ -497,6 +528,12 @@ def generate_scenario(
         about ``CYCLE_SHARE * M`` more tasks are added in cycle and shared-edge structures.
     cycles : add task triangles that close cycles in G_ψ̄ and tasks on the edges of other
         tasks' paths (the conflicting-conjunction patterns of Sec. V, types 1-3).
+    feasible : satisfiable at the speed bound by construction, with room: ``max_speed`` is
+        FEASIBLE_SPEED, the hidden formations lie up to FEASIBLE_MOVE from the initial states
+        (and from each other), and every phase window begins after the slowest agent can
+        reach its formation at half the speed bound (:func:`_feasible_windows`). Then
+        moving straight at <= v/2 to each formation and holding it satisfies ψ; the name
+        gets ``-feasible``.
 
     Returns
     -------
@@ -520,7 +557,7 @@ def generate_scenario(
         raise ValueError(f"tasks must be >= 0, got {tasks}")
     check_fits_in_memory(agents, total)
     rng = np.random.default_rng(seed)
-    team = _team(rng, agents, dim)
+    team = _team(rng, agents, dim, feasible)
     shapes = _Shapes(rng, dim)
     ids = list(range(1, agents + 1))
     maker = _TaskMaker(rng, team, ids, shapes)
@@ -541,12 +578,13 @@ def generate_scenario(
     if cycles and len(team.edges) and agents >= 3:
         _cycle_structures(maker, team, math.ceil(CYCLE_SHARE * max(total, 1)))
 
-    name = f"generated-{agents}-{dim}d-s{seed}" + ("-cycles" if cycles else "")
+    name = f"generated-{agents}-{dim}d-s{seed}" + ("-cycles" if cycles else "") + \
+        ("-feasible" if feasible else "")
     return Scenario(
         name=name,
         dim=dim,
         agents={a: tuple(float(v) for v in team.x0[k]) for k, a in enumerate(ids)},
         communication=tuple((ids[int(i)], ids[int(j)]) for i, j in team.edges),
         tasks=tuple(maker.tasks),
-        max_speed=MAX_SPEED,
+        max_speed=FEASIBLE_SPEED if feasible else MAX_SPEED,
     )

@@ -12,7 +12,7 @@ Examples
 ...     dim=2,
 ...     agents={1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)},
 ...     communication=((1, 2), (2, 3)),
-...     tasks=(Task(Always(0, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),),
+...     tasks=(Task(Always(1, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),),
 ... )
 >>> s.tasks[0].id
 'phi_1_3'
@@ -99,7 +99,9 @@ class Scenario:
     max_distance : optional bound D on every component of a sub-task box made by a
         decomposition, |p_k| + ν_k / 2 <= D; it makes eq. 12 bounded when a task to
         decompose has an unbounded set (a real team has a largest inter-agent distance).
-    max_speed : optional bound on each agent's input, ||u_i||_inf <= max_speed.
+    max_speed : optional bound on each agent's input, ||u_i||_inf <= max_speed; when unset,
+        :data:`DEFAULT_MAX_SPEED` is the bound (:attr:`speed_bound`), the same number for
+        ``check``, ``decompose``, ``verify`` and ``simulate``.
     dynamics : the agents' model (:class:`DynamicsSpec`); None: single integrators.
     agent_dynamics : per-agent models overriding ``dynamics``.
     initial_velocities : agent -> initial velocity (n numbers), for double integrators
@@ -385,6 +387,11 @@ class Scenario:
                 index.setdefault(t.id, t)
             object.__setattr__(self, "_task_index", index)
         return index[task_id]
+
+    @property
+    def speed_bound(self) -> float:
+        """v of ||u_i||_inf <= v: ``max_speed``, or :data:`DEFAULT_MAX_SPEED` when unset."""
+        return DEFAULT_MAX_SPEED if self.max_speed is None else float(self.max_speed)
 
     @property
     def horizon(self) -> float:

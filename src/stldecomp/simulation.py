@@ -37,15 +37,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .control import ControlAffine, Gains, QPStatus, TeamController
+from .control import ControlAffine, ControllerKind, Gains, QPStatus, TeamController
 from .control.dynamics import TeamDynamics, initial_team_state
 from .control.safety import min_pairwise_distance
+from .control.tracking import Shares
 from .scenario import Scenario
 from .stl import Trajectory, task_robustness
 from .tasks import Task
 
 if TYPE_CHECKING:
     from .decomposition import Decomposition
+    from .plan import Plan
 
 __all__ = [
     "DEFAULT_DT",
@@ -107,6 +109,11 @@ class SimulationMetrics:
     redecompositions: tuple[Mapping[str, Any], ...] = ()
     link_ratios: Mapping[str, float] = field(default_factory=dict)
     unserved: tuple[Mapping[str, Any], ...] = ()
+    controller: str = "witness"
+    tracking_error: float = math.nan
+    plan_depth: float = math.nan
+    nominal_steps: int = 0
+    qp_time: float = 0.0
 
     @property
     def satisfied(self) -> bool:
@@ -138,6 +145,16 @@ class SimulationMetrics:
         from :attr:`agent_steps_per_second` (issue 15)."""
         return self.qp_solves / self.control_time if self.control_time > 0 else math.inf
 
+    @property
+    def solved_qps_per_second(self) -> float:
+        """QP solver calls per second of the time spent in them (a measurement)."""
+        return self.qp_solves / self.qp_time if self.qp_time > 0 else math.nan
+
+    @property
+    def guaranteed(self) -> bool:
+        """2ε < δ: the realised tracking error is within the plan's margin (witness controller)."""
+        return bool(2.0 * self.tracking_error < self.plan_depth)
+
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data["tasks"] = dict(self.tasks)
@@ -149,6 +166,8 @@ class SimulationMetrics:
         data["satisfied"] = self.satisfied
         data["agent_steps_per_second"] = self.agent_steps_per_second
         data["qp_solves_per_second"] = self.qp_solves_per_second
+        data["solved_qps_per_second"] = self.solved_qps_per_second
+        data["guaranteed"] = self.guaranteed
         return data
 
     def summary(self) -> str:
@@ -160,10 +179,17 @@ class SimulationMetrics:
              f"QP failures = {self.qp_failures}"),
             (f"dt = {self.dt:g} s, t_end = {self.t_end:g} s, {self.steps} steps, "
              f"{self.agent_steps_per_second:,.0f} agent-steps/s, {self.qp_solves:,} QPs solved "
-             f"({self.qp_solves_per_second:,.0f}/s)"),
+             f"({self.qp_solves_per_second:,.0f}/s of the loop, {self.solved_qps_per_second:,.0f}/s "
+             f"of solver time), {self.nominal_steps} steps on the nominal input"),
             (f"models: {', '.join(f'{k} x{v}' for k, v in self.models.items())}; "
              f"inputs saturated in {100 * self.saturation_fraction:.1f}% of agent-steps"),
         ]
+        if math.isfinite(self.tracking_error):
+            lines.insert(3, f"controller {self.controller}: tracking error eps = {self.tracking_error:.3g}, "
+                            f"plan depth delta = {self.plan_depth:.3g} "
+                            f"({'2 eps < delta: guaranteed' if self.guaranteed else '2 eps >= delta: not guaranteed'})")
+        else:
+            lines.insert(3, f"controller {self.controller}")
         if self.min_distance_pair is not None:
             radius = ("" if self.safety_radius is None
                       else f" (safety radius {self.safety_radius:g})")
@@ -385,6 +411,29 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def _relative_degree(controlled: Scenario, dynamics: Any) -> int:
+    from .control.dynamics import as_team
+
+    try:
+        return int(as_team(dynamics, controlled).relative_degree)
+    except ValueError:
+        return 1  # the controller reports the bad model itself
+
+
+def _plan_of(controlled: Scenario, decomposition: Decomposition | None) -> Plan:
+    """The plan to track: the decomposition's, the one saved with ψ̄, or a new one."""
+    from .plan import Plan, check_plan, make_plan
+
+    if decomposition is not None and decomposition.plan is not None:
+        return decomposition.plan
+    saved = (controlled.decomposition or {}).get("plan")
+    if saved is not None:
+        plan = Plan.from_dict(saved, controlled)
+        if check_plan(controlled, plan).ok:
+            return plan
+    return make_plan(controlled)
+
+
 def _robustness(tasks: tuple[Task, ...], trajectory: Trajectory) -> tuple[float, dict[str, float]]:
     values = {t.id: task_robustness(t, trajectory) for t in tasks}
     return (min(values.values()) if values else math.inf), values
@@ -406,6 +455,9 @@ def simulate(
     gains: Gains | None = None,
     dynamics: ControlAffine | None = None,
     decomposition: Decomposition | None = None,
+    controller: ControllerKind = "witness",
+    plan: Plan | None = None,
+    shares: Shares = "plan",
 ) -> SimulationResult:
     """Run the distributed controller from the scenario's initial states and evaluate ψ.
 
@@ -420,6 +472,16 @@ def simulate(
     dynamics : the agents' model (one for all, a :class:`~stldecomp.control.dynamics.TeamDynamics`
         or a plain ``ControlAffine`` whose state is the position); default the scenario's
         ``dynamics`` (single integrators bounded by ``max_speed`` when it names none).
+    dynamics : the agents' model; default single integrators bounded by the scenario's
+        ``max_speed`` (or :data:`~stldecomp.control.DEFAULT_MAX_SPEED`).
+    controller : ``"witness"`` (default: track the plan, guarded by plan tubes),
+        ``"nominal"`` (formation-gradient nominal input, ramp barriers) or ``"paper"``
+        (min ||u||² with the ramp barriers), see ``docs/control.md``.
+    plan : the plan the witness controller tracks; default the decomposition's, the one
+        saved in a decomposed scenario's file, or :func:`stldecomp.plan.make_plan` of ψ̄.
+    shares : how the witness controller splits an edge's barrier condition: ``"plan"``
+        (default: each agent its own plan velocity plus half the rest) or ``"half"`` (fixed
+        halves, for comparison; :mod:`stldecomp.control.tracking`).
 
     Raises
     ------
@@ -451,8 +513,29 @@ def simulate(
         from .online import OnlineCommunication
 
         online = OnlineCommunication.start(scenario, controlled)
-    team = TeamController(online.control_scenario if online else controlled, dynamics, gains)
+    if online is not None:
+        plan = None  # the controllers run on ψ̄ plus link barriers: their own plan (below)
+    elif controller == "witness" and plan is None and _relative_degree(controlled, dynamics) == 1:
+        plan = _plan_of(controlled, decomposition)
+    requested = controller
+
+    def make_team(target: Scenario, plan_now: Plan | None) -> TeamController:
+        """The team's controllers on ``target``; the witness controller needs a plan of it
+        (its own ``make_plan`` when none is given): without one it runs the nominal one."""
+        from .errors import InfeasibleError
+
+        try:
+            return TeamController(target, dynamics, gains, controller=requested, plan=plan_now,
+                                  period=step, shares=shares)
+        except InfeasibleError:
+            if requested != "witness":
+                raise
+            return TeamController(target, dynamics, gains, controller="nominal", period=step)
+
+    team = make_team(online.control_scenario if online else controlled, plan)
     model = team.team
+    controller = team.controller  # type: ignore[assignment]  # witness falls back for degree 2
+    plan = team.plan
     if step > model.max_step() * (1.0 + 1e-9):
         raise ValueError(f"the agents' models need dt <= {model.max_step():g} (a double "
                          f"integrator's speed bound), got {step:g}")
@@ -471,6 +554,8 @@ def simulate(
     # The positions so far, for the communication (range, F tasks met) during the run.
     seen = np.empty((steps + 1, N, n)) if online is not None else None
     started = time.perf_counter()
+    team.qp_time = 0.0
+    qp_time = 0.0  # of the controllers swapped out
     with _progress(steps, N, quiet) as bar:
         for k in range(steps):
             offset = 0.0
@@ -478,7 +563,9 @@ def simulate(
                 seen[k] = model.position(states[k])
                 swapped = online.update(k, times, seen)
                 if swapped is not None:
-                    team = TeamController(swapped, dynamics, gains)  # same states, new ψ̄
+                    qp_time += team.qp_time
+                    team = make_team(swapped, None)  # same states, new ψ̄, its own plan
+                    plan = None  # a new plan in a new frame: ε is not measured across it
                 offset = online.offset
             result = team.control(states[k], float(times[k]) - offset)
             inputs[k], slack[k], status[k] = result.u, result.slack, result.status
@@ -512,6 +599,10 @@ def simulate(
     rho_bar, sub_values = _robustness(bar_tasks, trajectory)
     used = status == QPStatus.SLACK
     failed = status == QPStatus.FAILED
+    tracking = math.nan
+    if plan is not None and controller == "witness":
+        reference = np.stack([plan.position(float(t)) for t in times])
+        tracking = float(np.max(np.linalg.norm(positions - reference, axis=2)))
     metrics = SimulationMetrics(
         rho_psi=rho_psi,
         rho_psi_bar=rho_bar,
@@ -538,6 +629,11 @@ def simulate(
         saturation_fraction=float(saturated.mean()) if saturated.size else 0.0,
         max_input_violation=max(float(violation), 0.0),
         **(_communication_metrics(online, times, positions) if online is not None else {}),
+        controller=controller,
+        tracking_error=tracking,
+        plan_depth=float(plan.depth) if plan is not None and controller == "witness" else math.nan,
+        nominal_steps=int((status == QPStatus.NOMINAL).sum()),
+        qp_time=float(qp_time + team.qp_time),
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,

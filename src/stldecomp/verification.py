@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -179,7 +180,7 @@ def verify(
     decomposed: Scenario,
     conflicts: bool = True,
     max_cycle_length: int | None = None,
-    witness: dict | None = None,
+    witness: Any = None,
     extra_checks: Iterable[Callable[[Scenario, Scenario], tuple[list[str], list[str]]]] = (),
     *,
     t0: float | None = None,
@@ -194,8 +195,11 @@ def verify(
     (original, decomposed) -> (failures, passed checks). A ``witness`` (positions per end
     point, as produced by the witness mode of :func:`stldecomp.decompose`) is checked exactly
     as a certificate of satisfiability; without one, the witness saved in ψ̄'s
-    ``decomposition:`` section (:mod:`stldecomp.certificate`) is; without either, or if it
-    fails, the convex test runs.
+    ``decomposition:`` section (:mod:`stldecomp.certificate`) is; the plan saved there
+    (:mod:`stldecomp.plan`, what simulate tracks) is checked exactly when present and then
+    serves as the certificate; without any, or if it fails, the convex test runs, and a ψ̄
+    that no plan reaches from the initial states at the speed bound fails, naming the tasks
+    and the instant.
     """
     if t0 is not None or states is not None:
         # What remains of ψ at t0 from x(t0), in the frame τ = t - t0 of a re-decomposition.
@@ -341,28 +345,60 @@ def _saved_witness(decomposed: Scenario, notes: list[str]) -> dict | None:
 
 
 def _conflict_checks(
-    decomposed: Scenario, max_cycle_length: int | None, witness: dict | None = None
+    decomposed: Scenario, max_cycle_length: int | None, witness: Any = None
 ) -> tuple[list[str], list[str]]:
-    """Theorem 2's conclusion, checked directly: no conflicts of types 1-4, and satisfiable."""
+    """Theorem 2's conclusion, checked directly: no conflicts of types 1-4, and satisfiable.
+
+    Satisfiable means here what the controller needs: a plan reaches every task from the
+    initial states at the speed bound (:mod:`stldecomp.plan`); a ψ̄ that only Def. 2's
+    question (some trajectory, any speed) answers yes fails, naming tasks and instant.
+    """
     from .conflicts import DEFAULT_MAX_CYCLE_LENGTH, find_conflicts
-    from .satisfiability import certify, joint_satisfiability
+    from .plan import Plan, certify, check_plan, joint_satisfiability
 
     limit = DEFAULT_MAX_CYCLE_LENGTH if max_cycle_length is None else max_cycle_length
     fails: list[str] = []
     passes: list[str] = []
+    saved = (decomposed.decomposition or {}).get("plan") if not isinstance(witness, Plan) else None
+    if saved is not None:
+        # The plan stored with ψ̄ (decompose writes it; simulate tracks it): checked exactly,
+        # on its own; it is the certificate only when no witness is given or the witness fails.
+        try:
+            plan = Plan.from_dict(saved, decomposed)
+        except (KeyError, TypeError, ValueError) as exc:
+            fails.append(f"the plan saved with ψ̄ is malformed: {exc}")
+        else:
+            result = check_plan(decomposed, plan)
+            if result.ok:
+                passes.append(f"the plan saved with ψ̄ holds exactly (common depth {result.depth:.3g}, "
+                              f"speed <= {result.speed_used:.3g} v)")
+                if witness is None or certify(decomposed, witness) is None:
+                    witness = plan
+            else:
+                fails.append("the plan saved with ψ̄ fails its exact check: "
+                             + "; ".join(result.reasons[:3]))
     certified = certify(decomposed, witness) if witness is not None else None
     if certified is not None and certified.depth > 0.0:
-        # A trajectory satisfying ψ̄ exists (the witness, joined by straight lines), so no
-        # conjunction of ψ̄ is conflicting (Def. 2): Theorem 2's conclusion, and more.
-        passes.append(f"satisfiable: the witness certificate holds exactly at every end point "
-                      f"(common depth {certified.depth:.3g}), so no conjunction of ψ̄ conflicts "
+        # A trajectory satisfying ψ̄ exists (the plan, straight lines between its points), so
+        # no conjunction of ψ̄ is conflicting (Def. 2): Theorem 2's conclusion, and more.
+        kind = "plan" if isinstance(witness, Plan) else "witness"
+        passes.append(f"satisfiable: the {kind} certificate holds exactly at every end point "
+                      f"(common depth {certified.depth:.3g}, reachable from the initial states "
+                      f"at the speed bound {decomposed.speed_bound:g}), so no conjunction of ψ̄ "
+                      f"conflicts (Def. 2), in particular none of types 1-4")
+        return fails, passes
+    planned = joint_satisfiability(decomposed)  # a plan at the speed bound from x(0)
+    if planned.satisfiable and not planned.degenerate and planned.depth > 0.0:
+        # Its plan passed the exact check: ψ̄ is satisfiable, so no conjunction conflicts
+        # (Def. 2) and the search for the patterns of types 1-4 (cycles up to the limit,
+        # most of the time of a large verify) cannot find one.
+        passes.append(f"satisfiable: a plan holds exactly at every end point (common depth "
+                      f"{planned.depth:.3g}, reachable from the initial states at the speed "
+                      f"bound {decomposed.speed_bound:g}), so no conjunction of ψ̄ conflicts "
                       f"(Def. 2), in particular none of types 1-4")
         return fails, passes
     sat = joint_satisfiability(decomposed, speed=False)  # Def. 2: does any trajectory satisfy ψ̄?
     if sat.satisfiable and not sat.degenerate and sat.depth > 0.0:
-        # Its witness passed the exact check: ψ̄ is satisfiable, so no conjunction conflicts
-        # (Def. 2) and the search for the patterns of types 1-4 (cycles up to the limit,
-        # most of the time of a large verify) cannot find one.
         passes.append(f"satisfiable: witness positions hold exactly at every end point (common "
                       f"depth {sat.depth:.3g}), so no conjunction of ψ̄ conflicts (Def. 2), in "
                       f"particular none of types 1-4")
@@ -376,8 +412,6 @@ def _conflict_checks(
             passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
         else:
             fails.append(sat.message)
-    if sat.satisfiable and decomposed.max_speed is not None and certify(decomposed, sat.witness) is None \
-            and not joint_satisfiability(decomposed).satisfiable:
-        passes.append(f"(note: not reachable at max_speed {decomposed.max_speed:g} from the "
-                      "initial states; the witness mode of decompose takes the speed into account)")
+            return fails, passes
+    fails.append(planned.message + " from the initial states")
     return fails, passes

@@ -84,7 +84,7 @@ Array = NDArray[np.float64]
 TIME_TOL: float = TIME_EPS
 
 
-_MAY_BE_ZERO = ("nominal_gain", "clearance_fraction")
+_MAY_BE_ZERO = ("nominal_gain", "clearance_fraction", "tracking_gain")
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,11 @@ class Gains:
         of the task rows of outputs of relative degree 2 (double integrators; ``docs/dynamics.md``).
     braking_share : α/ā: a double integrator's nominal speed is capped at √(2 α d), d the way
         still to go, so that its nominal input can always brake in time.
+    tracking_gain : k_p [1/s] of the witness controller's nominal input
+        u_nom = ẇ_i + k_p (w_i - x_i) (plan tracking, ``docs/control.md``); k_p·dt <= 1.
+    tube_fraction : β / δ̃ of the witness controller's plan barriers: in a task's required
+        interval every piece keeps h̃_r(y) >= h̃_r(y_plan) - β with β = ``tube_fraction`` times
+        the plan's least h̃ of the task there (:mod:`.tracking`), so h̃ >= (1 - fraction) δ̃ > 0.
     """
 
     cbf_gain: float = 5.0
@@ -143,6 +148,8 @@ class Gains:
     cbf_gain_2: float = 10.0
     velocity_gain: float = 10.0
     braking_share: float = 0.5
+    tracking_gain: float = 5.0
+    tube_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -150,7 +157,7 @@ class Gains:
             if not (math.isfinite(value) and (value > 0 or (f.name in _MAY_BE_ZERO and value == 0))):
                 raise ValueError(f"gain {f.name} must be a finite number > 0, got {value}")
             object.__setattr__(self, f.name, value)
-        for name in ("margin_fraction", "nominal_fraction", "tail_fraction"):
+        for name in ("margin_fraction", "nominal_fraction", "tail_fraction", "tube_fraction"):
             if getattr(self, name) >= 1.0:
                 raise ValueError(f"{name} must be < 1, got {getattr(self, name)}")
         if not (self.nominal_fraction > self.margin_fraction and self.nominal_max > self.max_margin):

@@ -43,9 +43,11 @@ Examples
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
+from typing import TYPE_CHECKING, Literal
 
 import daqp
 import numpy as np
@@ -66,19 +68,32 @@ from .dynamics import (
     as_team,
 )
 from .safety import SafetyModel
+from .tracking import Reference, Shares, reference_for, tracking_input, tube_rows
+
+if TYPE_CHECKING:
+    from ..plan import Plan
 
 __all__ = [
+    "CONTROLLERS",
     "AgentController",
     "AgentPlan",
     "Conditions",
+    "ControllerKind",
     "LocalInput",
     "LocalView",
     "QPStatus",
     "TeamController",
     "TeamInput",
+    "agent_reference",
     "default_dynamics",
     "plan_agent",
 ]
+
+#: The controllers: ``witness`` (default) tracks the plan, guarded by plan tubes
+#: (:mod:`.tracking`); ``nominal`` is the formation-gradient nominal input with the ramp
+#: barriers of :mod:`.barriers`; ``paper`` is the paper's min ||u||² with the same barriers.
+ControllerKind = Literal["witness", "nominal", "paper"]
+CONTROLLERS: tuple[str, ...] = ("witness", "nominal", "paper")
 
 Array = NDArray[np.float64]
 
@@ -100,10 +115,9 @@ class QPStatus(IntEnum):
 
 
 def default_dynamics(scenario: Scenario) -> SingleIntegrator:
-    """Single integrators in the scenario's dimension, bounded by its ``max_speed`` if set."""
-    if scenario.max_speed is None:
-        return SingleIntegrator(scenario.dim)
-    return SingleIntegrator(scenario.dim, scenario.max_speed)
+    """Single integrators in the scenario's dimension, bounded by its speed bound
+    (``max_speed``, or :data:`~stldecomp.scenario.DEFAULT_MAX_SPEED`)."""
+    return SingleIntegrator(scenario.dim, scenario.speed_bound)
 
 
 # ------------------------------------------------------------------------------ views
@@ -258,6 +272,24 @@ def plan_agent(scenario: Scenario, agent: AgentId, gains: Gains | None = None) -
         slot_from=np.repeat(np.asarray(frm, dtype=np.intp), counts),
         from_mask=np.repeat(np.asarray(mask, dtype=float), counts),
     )
+
+
+def agent_reference(plan: Plan, agent_plan: AgentPlan, gains: Gains | None = None) -> Reference:
+    """Agent i's part of the plan: its own path and the relative plan of each of its tasks.
+
+    That is all of the plan the witness controller of agent i receives (:mod:`.tracking`).
+    """
+    gains = gains or Gains()
+    index = {a: k for k, a in enumerate(plan.agents)}
+    slots = np.asarray([index[a] for a in agent_plan.slots], dtype=np.intp)
+    return reference_for(plan, agent_plan.rows, slots[:1], slots[agent_plan.slot_to],
+                         slots[agent_plan.slot_from], agent_plan.from_mask, gains)
+
+
+def _resolve(controller: str, gains: Gains) -> Gains:
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}: expected one of {', '.join(CONTROLLERS)}")
+    return replace(gains, nominal_gain=0.0) if controller == "paper" else gains
 
 
 # ------------------------------------------------------------------- barrier conditions
@@ -442,19 +474,29 @@ def _nominal(v_nom: Array, ydot: Array | None, a: Array | None, B: Array | None,
 class AgentController:
     """The controller of one agent: reads a :class:`LocalView`, returns its input (Sec. VI).
 
-    It keeps the (re)initialisation data of its barrier rows between calls; :meth:`reset`
-    forgets them. Calls must come in increasing time. All agents in the view are taken to
-    follow ``dynamics`` (a model with an output, or a plain :class:`ControlAffine` whose state
-    is the position).
+    ``controller="witness"`` (default) needs the agent's part of the plan (``reference``,
+    from :func:`agent_reference`). The ramp barriers (of all controllers for outputs of
+    relative degree 2, of ``nominal`` and ``paper`` otherwise) keep their (re)initialisation
+    data between calls; :meth:`reset` forgets them. Calls must come in increasing time. All
+    agents in the view are taken to follow ``dynamics`` (a model with an output, or a plain
+    :class:`ControlAffine` whose state is the position).
     """
 
     def __init__(self, plan: AgentPlan, dynamics: ControlAffine | AgentDynamics,
-                 gains: Gains | None = None) -> None:
+                 gains: Gains | None = None, *, controller: ControllerKind = "witness",
+                 reference: Reference | None = None, period: float | None = None,
+                 shares: Shares = "plan") -> None:
         self.plan = plan
         self.dynamics = dynamics
         self.model: AgentDynamics = (dynamics if isinstance(dynamics, AgentDynamics)
                                      else StateOutput(dynamics))  # type: ignore[assignment]
-        self.gains = gains or Gains()
+        self.controller = controller
+        self.gains = _resolve(controller, gains or Gains())
+        if controller == "witness" and reference is None:
+            raise ValueError("the witness controller needs the agent's reference (agent_reference)")
+        self.reference = reference if controller == "witness" else None
+        self.period = period
+        self.shares = shares
         lower, upper = self.model.input_bounds()
         self._qp = _LocalQP(plan.rows.count, np.asarray(lower, float), np.asarray(upper, float),
                             self.gains.slack_weight)
@@ -479,15 +521,26 @@ class AgentController:
             Yd = model.output_velocity(X)
             ydot = Yd[plan.slot_to] - plan.from_mask[:, None] * Yd[plan.slot_from]
             own_velocity = Yd[:1]
-        G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True,
-                                      ydot=ydot)
+        ref = self.reference
+        if ref is not None:
+            w, w_dot, yp, yp_dot = ref.sample(view.time, self.period)
+            v_nom = tracking_input(w[:1], w_dot[:1], Y[:1], self.gains)
+        if ref is not None and ydot is None:
+            G, rhs, b = tube_rows(plan.rows, ref, y, yp, yp_dot, np.broadcast_to(w_dot[0], y.shape),
+                                  view.time, self.gains, self.shares)
+            b = np.where(np.isfinite(rhs), b, np.nan)
+        else:
+            G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True,
+                                          ydot=ydot)
+            if ref is None:
+                v_nom = push.sum(axis=0)[None]
         a, B = model.output_derivative(X[:1])
         lo, hi = model.input_bounds(X[:1])
         m = self._qp.m
         self._qp.lower[:m], self._qp.upper[:m] = lo[0], hi[0]
         self._qp.bounds = (self._qp.lower[:m], self._qp.upper[:m])
         accel = np.array([getattr(model, "max_acceleration", np.inf)])
-        u_nom = _nominal(push.sum(axis=0)[None], own_velocity, a, B, self.gains, accel)[0]
+        u_nom = _nominal(v_nom, own_velocity, a, B, self.gains, accel)[0]
         self._qp.H = 2.0 * (B[0].T @ B[0])  # min ||B (u - u_nom)||², as the team controller
         ids = tuple(plan.rows.tasks[k].id for k in plan.rows.task)
         return Conditions(np.ascontiguousarray(G @ B[0]), rhs - G @ a[0], u_nom, ids, b)
@@ -515,9 +568,15 @@ class TeamController:
     """
 
     def __init__(self, scenario: Scenario, dynamics: ControlAffine | TeamDynamics | None = None,
-                 gains: Gains | None = None) -> None:
+                 gains: Gains | None = None, *, controller: ControllerKind = "witness",
+                 plan: Plan | None = None, period: float | None = None,
+                 shares: Shares = "plan") -> None:
         self.scenario = scenario
-        self.gains = gains or Gains()
+        self.controller = controller
+        self.gains = _resolve(controller, gains or Gains())
+        self.period = period
+        self.shares = shares
+        witness_plan = plan
         try:
             self.team = as_team(dynamics, scenario)
         except ValueError as exc:
@@ -543,8 +602,8 @@ class TeamController:
         N = len(ids)
         S = max(len(p.slots) for p in self.plans)
         table = np.empty((N, S), dtype=np.intp)
-        for k, plan in enumerate(self.plans):
-            slots = [index[j] for j in plan.slots]
+        for k, agent_plan in enumerate(self.plans):
+            slots = [index[j] for j in agent_plan.slots]
             table[k] = slots + [k] * (S - len(slots))  # padding repeats the agent itself
         self._views = table
         self._S = S
@@ -585,6 +644,27 @@ class TeamController:
         self._row_count = counts
         self._row_begin = row_start
         self._memory = _Memory(self.rows.count)
+        self.plan: Plan | None = None
+        self.reference: Reference | None = None
+        #: Wall-clock time spent in QP solver calls since construction (a measurement).
+        self.qp_time = 0.0
+        if controller == "witness" and self._degree != 1:
+            # The plan moves at (1 - μ) v with corners: outputs of relative degree 2 (double
+            # integrators) cannot follow it exactly; they run the nominal controller.
+            self.controller = controller = "nominal"
+        if controller == "witness":
+            if witness_plan is None:
+                from ..plan import make_plan
+
+                witness_plan = make_plan(scenario)
+            if tuple(witness_plan.agents) != ids:
+                raise ValueError("the plan's agents differ from the scenario's")
+            self.plan = witness_plan
+            flat = self._views.reshape(-1)
+            # Row r's y_plan comes from the same agents as its y (through the owner's view).
+            self.reference = reference_for(witness_plan, self.rows, np.arange(N, dtype=np.intp),
+                                           flat[self._flat_to], flat[self._flat_from],
+                                           self._from_mask[:, 0], self.gains)
 
     @property
     def agents(self) -> tuple[AgentId, ...]:
@@ -619,6 +699,7 @@ class TeamController:
         a, B = (None, None) if self._direct else team.output_derivative(x)
         ydot = team.output_velocity(x) if self._degree == 2 else None
         lo, hi = team.input_bounds(x)
+        sampled = None
         if self.rows.count:
             V = self.local_views(y).reshape(-1, n)
             y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
@@ -626,14 +707,28 @@ class TeamController:
             if ydot is not None:
                 W = self.local_views(ydot).reshape(-1, n)
                 e_dot = W[self._flat_to] - self._from_mask * W[self._flat_from]
-            G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
-                                       ydot=e_dot)
-            # Rows are stored agent by agent: one segment sum per agent with rows.
-            v_nom: Array = np.zeros((N, n))
-            v_nom[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
+            ref = self.reference
+            if ref is not None and e_dot is None:
+                # Witness controller, outputs of relative degree 1: plan tubes (.tracking).
+                w, w_dot, yp, yp_dot = sampled = ref.sample(float(t), self.period)
+                G, rhs, _ = tube_rows(self.rows, ref, y_rows, yp, yp_dot, w_dot[self._owner],
+                                      float(t), self.gains, self.shares)
+            else:
+                G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
+                                           ydot=e_dot)
             G, rhs = self._to_inputs(G, rhs, self._owner, a, B)  # type: ignore[arg-type]
         else:
-            G, rhs, v_nom = np.zeros((0, m)), np.zeros(0), np.zeros((N, n))
+            G, rhs = np.zeros((0, m)), np.zeros(0)
+        # The nominal output velocity: the own plan's (witness), else the formation gradient.
+        if self.reference is not None:
+            w, w_dot, _, _ = sampled if sampled is not None else self.reference.sample(float(t), self.period)
+            v_nom: Array = tracking_input(w, w_dot, y, self.gains)
+        elif self.rows.count:
+            # Rows are stored agent by agent: one segment sum per agent with rows.
+            v_nom = np.zeros((N, n))
+            v_nom[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
+        else:
+            v_nom = np.zeros((N, n))
         u_nom = self._nominal_input(v_nom, ydot, a, B)
         safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
                                  team.position(x))
@@ -663,6 +758,7 @@ class TeamController:
             margin_s = np.einsum("rm,rm->r", Gs, u[safe.agent]) - rs
             need[safe.agent[margin_s < 0.0]] = True
         qps, A, solve = self._qps, self._A, daqp.solve
+        started = time.perf_counter()
         for k in np.flatnonzero(need):
             qp = qps[k]
             metric = None if B is None else {k: B[k].T @ B[k]}
@@ -686,6 +782,8 @@ class TeamController:
             u[k] = result_k.u
             slack[k] = result_k.slack
             status[k] = result_k.status
+        if need.any():
+            self.qp_time += time.perf_counter() - started
         # daqp meets the bounds to its tolerance (~1e-13): the inputs applied lie in the box.
         np.clip(u, lo, hi, out=u)
         return TeamInput(u, slack, status, safety_slack, lo, hi)

@@ -13,7 +13,7 @@
 >>> from stldecomp import Scenario, Task, Always, Ball, decompose
 >>> s = Scenario(name="line", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (2, 0)},
 ...              communication=((1, 2), (2, 3)),
-...              tasks=(Task(Always(0, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),))
+...              tasks=(Task(Always(1, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3)),))
 >>> d = decompose(s)
 >>> [t.id for t in d.scenario.tasks]
 ['phi_1_3/1-2', 'phi_1_3/2-3']
@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
 from ..exact import box_sum_in_set
 from ..graphs import communication_graph, task_paths
+from ..plan import Plan
 from ..predicates import Box, Predicate
 from ..scenario import Scenario
 from ..solvers import SolverResult, SolverStatus
@@ -64,6 +65,7 @@ __all__ = [
     "extract",
     "failure",
     "plan",
+    "reference_plan",
     "solve",
 ]
 
@@ -96,7 +98,9 @@ def _check_original(scenario: Scenario, max_cycle_length: int | None) -> None:
         first = report.conflicts[0]
         raise ConflictError(f"the original task ψ has {len(report.conflicts)} conflicting "
                             f"conjunction(s); first: {first.message}", tuple(first.tasks))
-    sat = joint_satisfiability(scenario)
+    # Def. 2 (a conflicting conjunction: no trajectory at all satisfies it); the speed bound is
+    # the plan's business (witness mode), and its failures are diagnosed there.
+    sat = joint_satisfiability(scenario, speed=False)
     if not sat.satisfiable:
         raise ConflictError(f"the original task ψ is unsatisfiable: {sat.message}", sat.tasks)
 
@@ -234,7 +238,7 @@ def assemble(scenario: Scenario, problem: Problem, extracted: Extracted, result:
 
 def certify(original: Scenario, psi_bar: Scenario, conflicts: ConflictMode,
             max_cycle_length: int | None = None,
-            witness: dict[float, dict[AgentId, tuple[float, ...]]] | None = None) -> Verdict:
+            witness: dict[float, dict[AgentId, tuple[float, ...]]] | Plan | None = None) -> Verdict:
     """Stage 6: the independent verdict on ψ̄; raises :class:`DecompositionError` if it fails."""
     verdict = verify(original, psi_bar, conflicts=conflicts != "none",
                      max_cycle_length=max_cycle_length, witness=witness)
@@ -393,14 +397,37 @@ def decompose(
                                  f"their sets may be too thin or too unequal in size", names)
     psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
     t_result = time.perf_counter()
-    verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, witness)
+    reference = reference_plan(psi_bar, conflicts)
+    t_plan = time.perf_counter()
+    verdict = certify(scenario, psi_bar, conflicts, max_cycle_length,
+                      reference if reference is not None else witness)
     t_verify = time.perf_counter()
     timings = Timings(build=t_build - started, solve=t_solve - t_build, result=t_result - t_solve,
-                      verify=t_verify - t_result, total=t_verify - started, solver=result.solve_time)
+                      plan=t_plan - t_result, verify=t_verify - t_plan, total=t_verify - started,
+                      solver=result.solve_time)
     # The returned ψ̄ carries the complete record (the timings include its verification):
     # a copy of the verified ψ̄ (same tasks, not validated again) with that record stored.
-    info = replace(draft, timings=timings)
+    info = replace(draft, timings=timings,
+                   plan=reference.to_dict() if reference is not None else None)
     psi_bar = copy.copy(psi_bar)
     object.__setattr__(psi_bar, "decomposition", info.to_dict())
     return Decomposition(original=scenario, scenario=psi_bar, paths=paths, verdict=verdict,
-                         info=info, witness=witness)
+                         info=info, witness=witness, plan=reference)
+
+
+def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness") -> Plan | None:
+    """Stage 6a: the plan on ψ̄ (its boxes fixed) with the largest common depth.
+
+    The reference the witness controller tracks (:mod:`stldecomp.plan`), from the initial
+    states at t = 0. In witness mode the program's own plan points prove that one exists (at
+    the same speed, from the same start), so a failure here is a failure of the
+    decomposition; in the other modes ψ̄ may have no plan, and None is returned.
+    """
+    from ..plan import make_plan
+
+    try:
+        return make_plan(psi_bar)
+    except InfeasibleError as err:
+        if conflicts == "witness":
+            raise DecompositionError(f"the decomposed ψ̄ has no plan: {err}", err.tasks) from err
+        return None

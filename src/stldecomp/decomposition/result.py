@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..certificate import WITNESS_KEY, witness_to_data
+from ..plan import Plan
 from ..predicates import Box
 from ..scenario import Scenario
 from ..tasks import AgentId
@@ -21,7 +22,8 @@ class Timings:
     """Wall-clock seconds of the stages of :func:`~stldecomp.decomposition.decompose`.
 
     ``build``: pre-checks, paths and the program; ``solve``: the backend call; ``result``:
-    extraction and ψ̄; ``verify``: the independent check; ``solver``: the solver's own time.
+    extraction and ψ̄; ``plan``: the plan on ψ̄ (:func:`~stldecomp.plan.make_plan`); ``verify``:
+    the independent check; ``solver``: the solver's own time.
     """
 
     build: float = 0.0
@@ -30,10 +32,11 @@ class Timings:
     verify: float = 0.0
     total: float = 0.0
     solver: float = 0.0
+    plan: float = 0.0
 
     def to_dict(self) -> dict[str, float]:
         return {"build": self.build, "solve": self.solve, "result": self.result,
-                "verify": self.verify, "total": self.total, "solver": self.solver}
+                "plan": self.plan, "verify": self.verify, "total": self.total, "solver": self.solver}
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class DecompositionInfo(Mapping[str, Any]):
     notes: tuple[str, ...] = ()
     solver_status: str = ""
     timings: Timings | None = None
+    #: The plan on ψ̄ as plain data (:meth:`stldecomp.plan.Plan.to_dict`), or None.
+    plan: Mapping[str, Any] | None = None
     _dict: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -79,6 +84,8 @@ class DecompositionInfo(Mapping[str, Any]):
         }
         if self.timings is not None:
             data["timings"] = self.timings.to_dict()
+        if self.plan is not None:
+            data["plan"] = dict(self.plan)
         object.__setattr__(self, "_dict", data)
 
     def to_dict(self) -> dict[str, Any]:
@@ -106,7 +113,8 @@ class Decomposition:
     ``scenario`` is an ordinary :class:`~stldecomp.Scenario`: it can be checked, verified,
     saved and simulated. Its ``decomposition`` field holds ``info``. ``witness`` (witness
     mode) holds positions of the agents at every end point of ψ̄ that satisfy every task:
-    the certificate that ψ̄ is satisfiable.
+    the certificate that ψ̄ is satisfiable; ``plan`` the same as a plan that starts at the
+    initial states, which the witness controller tracks.
     """
 
     original: Scenario
@@ -115,6 +123,9 @@ class Decomposition:
     verdict: Verdict
     info: DecompositionInfo
     witness: Mapping[float, Mapping[AgentId, tuple[float, ...]]] | None = None
+    #: The plan on ψ̄ (:class:`stldecomp.plan.Plan`): every agent's path, at (1 - μ) v, along
+    #: which every task holds with depth ``plan.depth``; saved in ``decomposition: plan:``.
+    plan: Plan | None = None
 
     @property
     def status(self) -> str:

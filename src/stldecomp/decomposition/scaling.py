@@ -95,7 +95,8 @@ def scale_scenario(scenario: Scenario, f: float) -> Scenario:
         agents={a: tuple(v * f for v in x) for a, x in scenario.agents.items()},
         tasks=tasks,
         max_distance=opt(scenario.max_distance),
-        max_speed=opt(scenario.max_speed),
+        # the speed bound in force (the default too: the plan's speed links use it)
+        max_speed=scenario.speed_bound * f,
         initial_velocities={a: tuple(v * f for v in x) for a, x in scenario.initial_velocities.items()},
         safety_radius=opt(scenario.safety_radius),
         sensing_radius=opt(scenario.sensing_radius),

@@ -10,8 +10,10 @@ and for every task of ψ̄ active at t_k
 * a parametric sub-task on e_rs: w_k[s] - w_k[r] in H(p_rs, ν_rs) with room
   ``WITNESS_MARGIN`` * ν_rs / 2 on every side (linear in p, ν and w),
 
-and, when the scenario sets ``max_speed``, ||w_{k+1}[i] - w_k[i]||_inf <= v (t_{k+1} - t_k)
-from the initial states. A feasible program gives a ψ̄ that is satisfiable (the witness,
+and ||w_{k+1}[i] - w_k[i]||_inf <= (1 - μ) v (t_{k+1} - t_k) from the start states (t0, x0),
+with the speed bound v of the scenario (its ``max_speed`` or the default, always on) and the
+plan's margin μ: the instants, the points and the links are those of the plan program
+(:mod:`stldecomp.plan`), written here with the program's boxes instead of fixed sets. A feasible program gives a ψ̄ that is satisfiable (the witness,
 joined by straight lines, satisfies it with every set containing the relative state with
 room to spare), which rules out conflicts of all four types and the ones they miss. The
 constraints only ask boxes to contain a point, not to lie inside other sets, so this mode
@@ -25,15 +27,16 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..conic import ConicProgram
 from ..geometry import Aff, add_point_in, set_depth
+from ..plan import PLAN_SPEED_MARGIN, PlanInstants, plan_instants, plan_speed, speed_links
 from ..predicates import Predicate
-from ..tasks import TIME_EPS, AgentId, Eventually, Task, end_points
+from ..tasks import TIME_EPS, AgentId, Eventually, Task
 from .problem import PointInBox, PointInSet, Problem, SubTask
 
 __all__ = ["WITNESS_MARGIN", "WitnessLayout", "add_witness_constraints", "set_depth"]
@@ -87,13 +90,6 @@ def _polytope_depths(preds: list[Predicate], cap: float) -> list[float]:
     return [min(float(v), cap) for v in sol.x[t_idx]]
 
 
-@dataclass(frozen=True)
-class _Span:
-    """An item's active interval, all that :func:`end_points` reads."""
-
-    active_interval: tuple[float, float]
-
-
 def _active_interval(obj: Task | SubTask) -> tuple[float, float]:
     """[a, b] for G, [t̄, t̄] for F (a sub-task's F is already pinned to t̄, eq. 10a)."""
     if isinstance(obj, Task):
@@ -105,13 +101,21 @@ def _active_interval(obj: Task | SubTask) -> tuple[float, float]:
 
 
 def add_witness_constraints(
-    problem: Problem, margin: float = WITNESS_MARGIN, extra: Sequence[Task] = ()
+    problem: Problem,
+    margin: float = WITNESS_MARGIN,
+    t0: float = 0.0,
+    x0: Mapping[AgentId, Sequence[float]] | None = None,
+    speed_margin: float = PLAN_SPEED_MARGIN,
+    extra: Sequence[Task] = (),
 ) -> WitnessLayout:
-    """Add witness variables and relations for every task of ψ̄ at every end point.
+    """Add plan variables and relations for every task of ψ̄ at every instant after t0.
 
-    Relations are added instant by instant, in the order of the scenario's kept tasks, the
-    ``extra`` tasks (requirements that are not part of ψ̄, such as the link requirements of
-    :mod:`.links`) and then the sub-tasks; witness variables are allocated on first use in
+    The instants, the agents that have a point at each, and the speed links from (t0, x0) at
+    (1 - μ) v are those of the plan program (:func:`stldecomp.plan.plan_instants`,
+    :func:`stldecomp.plan.speed_links`); here the sets of the sub-tasks are the program's
+    boxes. Relations are added instant by instant, in the order of the scenario's kept tasks,
+    the ``extra`` tasks (requirements that are not part of ψ̄, such as the link requirements
+    of :mod:`.links`) and then the sub-tasks; plan variables are allocated on first use in
     that order.
     """
     scenario = problem.scenario
@@ -119,12 +123,10 @@ def add_witness_constraints(
     decomposed = set(problem.paths)
     kept = [t for t in scenario.tasks if t.id not in decomposed] + list(extra)
     items: list[Task | SubTask] = [*kept, *problem.subtasks]
-    spans = [_active_interval(obj) for obj in items]
-    times = end_points([_Span(span) for span in spans])  # type: ignore[misc]  # duck-typed: reads active_interval
-    lo = np.asarray([span[0] for span in spans], dtype=float).reshape(-1)
-    hi = np.asarray([span[1] for span in spans], dtype=float).reshape(-1)
-    depths = _kept_depths(kept)
     ends = [(obj.agents if isinstance(obj, Task) else obj.edge) for obj in items]
+    instants = plan_instants([_active_interval(obj) for obj in items], ends, t0)
+    times = list(instants.times)
+    depths = _kept_depths(kept)
     boxes = {st.id: (Aff.var(st.p), Aff.var(st.nu)) for st in problem.subtasks}
     index: dict[tuple[int, AgentId], np.ndarray] = {}
     ones, pair = np.ones((n, 1)), np.hstack([np.ones((n, 1)), -np.ones((n, 1))])
@@ -140,12 +142,13 @@ def add_witness_constraints(
         return idx
 
     pinned_start = scenario.max_speed is not None and bool(times) and abs(times[0]) <= TIME_EPS
+    # At t0 the speed link (Δt = 0) pins the points to x0: the tasks already required then
+    # (G tasks in progress when re-decomposing) need h(x0) >= 0, no room beyond it.
+    pinned_start = bool(times) and abs(times[0] - t0) <= TIME_EPS
     for k, t in enumerate(times):
         at = f"at t={t:g}"
-        # At t = 0 the speed bound pins the witness to x(0): the tasks already required then
-        # (G tasks in progress when re-decomposing) need h(x(0)) >= 0, no room beyond it.
         room = 0.0 if (k == 0 and pinned_start) else 1.0
-        for item in np.flatnonzero((lo - TIME_EPS <= t) & (t <= hi + TIME_EPS)):
+        for item in instants.active[k]:
             obj = items[item]
             agents = ends[item]
             first = w(k, agents[0])
@@ -161,9 +164,9 @@ def add_witness_constraints(
                 center, size = boxes[obj.id]
                 relations.append(PointInBox(z, center, size, room * margin,
                                             f"witness {obj.id} {at}", (obj.parent,)))
-    if scenario.max_speed is not None:
-        _speed_relations(problem, index, times)
-    pinned = ({key: tuple(float(v) for v in scenario.agents[key[1]]) for key in index if key[0] == 0}
+    start = dict(scenario.agents) if x0 is None else dict(x0)
+    _speed_relations(problem, index, instants, start, plan_speed(scenario, speed_margin))
+    pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index if key[0] == 0}
               if pinned_start else {})
     return WitnessLayout(tuple(times), index, pinned)
 
@@ -189,25 +192,18 @@ def _kept_depths(kept: list[Task]) -> dict[int, float]:
     return {id(t.predicate): depth(t.predicate, reference) for t in kept}
 
 
-def _speed_relations(problem: Problem, index: dict, times: list[float]) -> None:
-    """||w_{k+1} - w_k||_inf <= v Δt from x(0): a box of half-size v Δt around the last point."""
-    scenario = problem.scenario
-    v = float(scenario.max_speed)  # type: ignore[arg-type]
-    n = scenario.dim
-    by_agent: dict[AgentId, list[int]] = {}
-    for (k, agent) in index:
-        by_agent.setdefault(agent, []).append(k)
+def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
+                     x0: Mapping[AgentId, Sequence[float]], v: float) -> None:
+    """||w_{k+1} - w_k||_inf <= v Δt from x0 at t0: a box of half-size v Δt around the last point."""
+    n = problem.scenario.dim
     ones, zero, no_cols, no_vals = np.ones((n, 1)), np.zeros(n), np.zeros((n, 0), np.int64), np.zeros((n, 0))
-    labels = [f"up to t={t:g}" for t in times]
+    labels = [f"up to t={t:g}" for t in instants.times]
     reaches: dict[float, Aff] = {}  # the box size for each Δt, made once: Aff.constant(2 v Δt)
-    for agent, ks in by_agent.items():
-        ks.sort()
-        prev_t, prev = 0.0, Aff.constant(scenario.agents[agent])
-        for k in ks:
-            cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
-            reach = 2.0 * v * (times[k] - prev_t)
-            size = reaches.get(reach)
-            if size is None:
-                size = reaches[reach] = Aff(no_cols, no_vals, np.full(n, reach))
-            problem.relations.append(PointInBox(cur, prev, size, 0.0, f"speed of {agent} {labels[k]}", ()))
-            prev_t, prev = times[k], cur
+    for agent, prev, k, dt in speed_links(instants):
+        cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
+        before = Aff.constant(x0[agent]) if prev is None else Aff(index[(prev, agent)][:, None], ones, zero)
+        reach = 2.0 * v * dt
+        size = reaches.get(reach)
+        if size is None:
+            size = reaches[reach] = Aff(no_cols, no_vals, np.full(n, reach))
+        problem.relations.append(PointInBox(cur, before, size, 0.0, f"speed of {agent} {labels[k]}", ()))
