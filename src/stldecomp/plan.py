@@ -228,16 +228,16 @@ class Plan:
     def agent_path(self, agent: AgentId) -> tuple[Array, Array]:
         """Agent i's own plan: its breakpoints (times (M,), positions (M, n)), t0 first.
 
-        The plan of one agent is all it needs to track; instants where its velocity does not
-        change are left out.
+        The plan of one agent is all it needs to track; instants inside a stretch where it
+        stands still are left out.
         """
         k = self.index(agent)
         p = self.positions[:, k, :]
         keep = [0]
         for m in range(1, len(self.times) - 1):
-            v_in = (p[m] - p[keep[-1]]) / (self.times[m] - self.times[keep[-1]])
-            v_out = (p[m + 1] - p[m]) / (self.times[m + 1] - self.times[m])
-            if not np.allclose(v_in, v_out, rtol=1e-12, atol=1e-12):
+            # Only points inside a stretch where the agent stands still (bit for bit) are left
+            # out: interpolation gives them back exactly, whatever the scale.
+            if not (np.array_equal(p[m], p[m - 1]) and np.array_equal(p[m], p[m + 1])):
                 keep.append(m)
         if len(self.times) > 1:
             keep.append(len(self.times) - 1)

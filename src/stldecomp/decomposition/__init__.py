@@ -397,7 +397,7 @@ def decompose(
                                  f"their sets may be too thin or too unequal in size", names)
     psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
     t_result = time.perf_counter()
-    reference = reference_plan(psi_bar, conflicts)
+    reference = reference_plan(psi_bar, conflicts, unit)
     t_plan = time.perf_counter()
     verdict = certify(scenario, psi_bar, conflicts, max_cycle_length,
                       reference if reference is not None else witness)
@@ -415,18 +415,23 @@ def decompose(
                          info=info, witness=witness, plan=reference)
 
 
-def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness") -> Plan | None:
+def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness", unit: float = 1.0) -> Plan | None:
     """Stage 6a: the plan on ψ̄ (its boxes fixed) with the largest common depth.
 
     The reference the witness controller tracks (:mod:`stldecomp.plan`), from the initial
-    states at t = 0. In witness mode the program's own plan points prove that one exists (at
+    states at t = 0, solved in the program's ``unit`` (:mod:`.scaling`). In witness mode the program's own plan points prove that one exists (at
     the same speed, from the same start), so a failure here is a failure of the
     decomposition; in the other modes ψ̄ may have no plan, and None is returned.
     """
     from ..plan import make_plan
 
     try:
-        return make_plan(psi_bar)
+        if unit == 1.0:
+            return make_plan(psi_bar)
+        # In the program's units (a power of two: exact), back in the user's.
+        scaled = make_plan(scale_scenario(psi_bar, 1.0 / unit))
+        return Plan(scaled.times, scaled.agents, scaled.positions * unit, scaled.speed * unit,
+                    scaled.speed_margin, scaled.depth * unit)
     except InfeasibleError as err:
         if conflicts == "witness":
             raise DecompositionError(f"the decomposed ψ̄ has no plan: {err}", err.tasks) from err
