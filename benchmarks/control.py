@@ -56,6 +56,7 @@ def _run(scenario: Any, label: dict[str, Any], controller: str = "witness",
         return row
     row["decompose_s"] = time.perf_counter() - started
     if decomposition is not None:
+        row["decompose_s"] = decomposition.timings.get("total", row["decompose_s"])
         row["plan_s"] = decomposition.timings.get("plan", math.nan)
         row["subtasks"] = len(decomposition.subtasks)
     try:
@@ -169,7 +170,7 @@ def format_tables(data: dict[str, Any]) -> str:
             f"| {_f(r['plan_depth'])} | {_f(r['agent_steps_per_s'], ',.0f')} | {r['qp_solves']} "
             f"({_f(r['solved_qps_per_s'], ',.0f')}) | {r['nominal_steps']} |")
     lines += ["", ("| agents | dim | shares | runs | satisfied | zero slack | min ρ(ψ) | slack steps "
-                   "(max slack) | max ε | min δ | decompose s | simulate s | agent-steps/s | solved QPs "
+                   "(max slack) | max ε | min δ | plan s | control loop s | agent-steps/s | solved QPs "
                    "(/s) | nominal steps |"),
               "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     groups: dict[tuple[int, int, str], list[dict[str, Any]]] = {}
@@ -189,7 +190,7 @@ def format_tables(data: dict[str, Any]) -> str:
             f"| {n} | {dim} | {shares} | {len(rs)} | {sat} | {clean} | {_f(min(r['rho_psi'] for r in ok), '.3g')} "
             f"| {sum(r['slack_steps'] for r in ok)} ({_f(max(r['max_slack'] for r in ok))}) "
             f"| {_f(max(r['tracking_error'] for r in ok))} | {_f(min(r['plan_depth'] for r in ok))} "
-            f"| {_f(med([r['decompose_s'] for r in ok]), '.2f')} | {_f(med([r['control_s'] for r in ok]), '.2f')} "
+            f"| {_f(med([r.get('plan_s', math.nan) for r in ok]), '.2f')} | {_f(med([r['control_s'] for r in ok]), '.2f')} "
             f"| {_f(med([r['agent_steps_per_s'] for r in ok]), ',.0f')} "
             f"| {sum(r['qp_solves'] for r in ok)} ({_f(med([r['solved_qps_per_s'] for r in ok if math.isfinite(r['solved_qps_per_s'])] or [math.nan]), ',.0f')}) "
             f"| {sum(r['nominal_steps'] for r in ok)} |")
