@@ -64,7 +64,7 @@ def _run(scenario: Any, label: dict[str, Any], controller: str = "witness",
         result = simulate(scenario, decomposition=decomposition, controller=controller,
                           shares=shares)  # type: ignore[arg-type]
         row["simulate_s"] = time.perf_counter() - started
-    except Exception as exc:  # a benchmark reports every failure plainly
+    except Exception as exc:  # noqa: BLE001  # a benchmark reports every failure plainly
         row.update(error=f"{type(exc).__name__}: {exc}"[:300])
         return row
     m = result.metrics
@@ -155,8 +155,8 @@ def _f(v: Any, spec: str = ".3g") -> str:
 
 def format_tables(data: dict[str, Any]) -> str:
     rows = data["rows"]
-    lines = ["| case | controller | ρ(ψ) | ρ(ψ̄) | slack steps (max) | QP failures | ε | δ | "
-             "agent-steps/s | solved QPs (/s) | nominal steps |",
+    lines = [("| case | controller | ρ(ψ) | ρ(ψ̄) | slack steps (max) | QP failures | ε | δ | "
+              "agent-steps/s | solved QPs (/s) | nominal steps |"),
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r.get("kind") != "example":
