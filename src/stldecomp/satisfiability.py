@@ -9,4 +9,4 @@ from __future__ import annotations
 
 from .plan import DEPTH_CAP, SATISFIABILITY_TOL, Satisfiability, certify, joint_satisfiability
 
-__all__ = ["Satisfiability", "joint_satisfiability", "certify", "SATISFIABILITY_TOL", "DEPTH_CAP"]
+__all__ = ["DEPTH_CAP", "SATISFIABILITY_TOL", "Satisfiability", "certify", "joint_satisfiability"]
