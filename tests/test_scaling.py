@@ -202,3 +202,26 @@ def test_a_polytope_without_interior_is_still_refused_far_from_the_origin(build,
                 Polytope(box, b)
             else:
                 polytopes([(box, b), (box, np.array([1.0, 1.0, 1.0, 1.0]))])
+
+
+@pytest.mark.parametrize("example", ["drones_relay_2d", "drones_stairs_3d", "paper_link_loss"])
+@pytest.mark.parametrize("exponent", [-20, 20])
+def test_range_limited_missions_decompose_alike_in_any_unit(example, exponent):
+    # The range R is a length: scaled with the others, the same pairs are in range, so the
+    # same paths, the same boxes (times f) and Σ (Π ν)^-1 times f^-n.
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+
+    s = load_scenario(Path(__file__).parent.parent / "examples" / f"{example}.yaml")
+    reference = decompose(s)
+    f = 2.0**exponent
+    scaled = scale_scenario(s, f)
+    assert scaled.network is not None and s.network is not None
+    if s.network.range is not None:  # (the link-loss example has events only)
+        assert scaled.network.range == s.network.range * f
+    assert unit_of(scaled) != 1.0
+    d = decompose(scaled)
+    assert d.verdict.ok and verify(scaled, d.scenario).ok
+    assert d.paths == reference.paths
+    assert math.isclose(d.objective * f**s.dim, reference.objective, rel_tol=SCALE_RTOL)

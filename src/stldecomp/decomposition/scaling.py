@@ -14,9 +14,10 @@ exact check made in the scaled units (the shrink test of Prop. 3) holds unchange
 user's. Times are not scaled (they enter the program only through the speed bound
 v · Δt, and v is a length per time). Scenarios whose typical set size already lies within
 [:data:`UNIT_BAND_LOW`, :data:`UNIT_BAND_HIGH`] are solved as they are (L = 1), and so are
-scenarios with parts this module does not know how to scale exactly (a range-limited
-communication model, predicate kinds other than balls, boxes and polytopes); see
-docs/reliability.md.
+scenarios with predicate kinds that cannot say how they scale (:meth:`Predicate.scaled`
+returns None); see docs/reliability.md. A range-limited communication model is scaled with
+the other lengths (its range R; its events and pairs carry no length), so the links in
+range are the same pairs in either unit.
 """
 
 from __future__ import annotations
@@ -60,8 +61,6 @@ def unit_of(scenario: Scenario) -> float:
     L is the geometric mean of the sizes (largest side of the bounding box) of the sets of
     the tasks to decompose, or ``max_distance`` when none is bounded, rounded to a power of two.
     """
-    if scenario.network is not None:
-        return 1.0
     if not all(_scalable(t.predicate) for t in scenario.tasks):
         return 1.0
     sizes = [s for t in scenario.tasks_to_decompose() if (s := _size(t.predicate)) is not None and s > 0]
@@ -90,6 +89,9 @@ def scale_scenario(scenario: Scenario, f: float) -> Scenario:
         return None if value is None else value * f
 
     tasks = tuple(replace(t, predicate=_scaled_predicate(t.predicate, f)) for t in scenario.tasks)
+    network = scenario.network
+    if network is not None and network.range is not None:
+        network = replace(network, range=network.range * f)
     return replace(
         scenario,
         agents={a: tuple(v * f for v in x) for a, x in scenario.agents.items()},
@@ -100,6 +102,7 @@ def scale_scenario(scenario: Scenario, f: float) -> Scenario:
         initial_velocities={a: tuple(v * f for v in x) for a, x in scenario.initial_velocities.items()},
         safety_radius=opt(scenario.safety_radius),
         sensing_radius=opt(scenario.sensing_radius),
+        network=network,
         decomposition=None,
     )
 
