@@ -525,6 +525,9 @@ def load_scenario_file(path: str | Path,
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = exc.problem or exc.context or "syntax error"
+        if "maximum nesting depth" in problem:
+            # libyaml's own limit (newer PyYAML builds), far beyond ours: one message either way
+            problem = f"nested deeper than {MAX_DEPTH} levels"
         raise ScenarioError(f"invalid YAML: {problem}", where, file) from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"invalid YAML: {exc}", file=file) from None
