@@ -164,3 +164,12 @@ def test_the_trajectory_figure_shows_headings_for_unicycles() -> None:
     assert {f"heading:{a}" for a in s.agent_ids} <= gids
     single = simulate(replace(s, dynamics=None), t_end=2.0)
     assert single.headings() is None
+
+
+def test_simulate_takes_a_model_name_as_the_cli_does() -> None:
+    s = load_scenario(EXAMPLES / "swap.yaml")
+    by_name = simulate(s, t_end=1.0, dynamics="unicycle")
+    by_spec = simulate(s.with_dynamics(DynamicsSpec("unicycle")), t_end=1.0)
+    np.testing.assert_array_equal(by_name.trajectory.states, by_spec.trajectory.states)
+    with pytest.raises(ValueError, match="dynamics must be one of"):
+        simulate(s, t_end=1.0, dynamics="warp-drive")

@@ -453,7 +453,7 @@ def simulate(
     quiet: bool = True,
     *,
     gains: Gains | None = None,
-    dynamics: ControlAffine | None = None,
+    dynamics: ControlAffine | str | None = None,
     decomposition: Decomposition | None = None,
     controller: ControllerKind = "witness",
     plan: Plan | None = None,
@@ -471,9 +471,9 @@ def simulate(
     gains : barrier and QP gains (:class:`~stldecomp.control.Gains`).
     dynamics : the agents' model (one for all, a :class:`~stldecomp.control.dynamics.TeamDynamics`
         or a plain ``ControlAffine`` whose state is the position); default the scenario's
-        ``dynamics`` (single integrators bounded by ``max_speed`` when it names none).
-    dynamics : the agents' model; default single integrators bounded by the scenario's
-        ``max_speed`` (or :data:`~stldecomp.control.DEFAULT_MAX_SPEED`).
+        ``dynamics`` (single integrators bounded by ``max_speed`` when it names none). A
+        model name (``"double-integrator"``, as the CLI's ``--dynamics``) replaces the
+        scenario's global model, as :meth:`Scenario.with_dynamics` does.
     controller : ``"witness"`` (default: track the plan, guarded by plan tubes),
         ``"nominal"`` (formation-gradient nominal input, ramp barriers) or ``"paper"``
         (min ||u||² with the ramp barriers), see ``docs/control.md``.
@@ -490,6 +490,14 @@ def simulate(
     stldecomp.DecompositionError, stldecomp.DisconnectedError
         When the needed decomposition fails.
     """
+    if isinstance(dynamics, str):
+        from .control.dynamics import MODELS
+        from .scenario import DynamicsSpec
+
+        if dynamics not in MODELS:
+            raise ValueError(f"dynamics must be one of {', '.join(MODELS)} or a model object, "
+                             f"got {dynamics!r}")
+        scenario, dynamics = scenario.with_dynamics(DynamicsSpec(dynamics)), None
     gains = gains or Gains()
     t_end = float(scenario.horizon if t_end is None else t_end)
     dt = float(dt)
