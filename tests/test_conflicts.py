@@ -250,6 +250,49 @@ def test_a_search_that_runs_out_of_budget_says_longer_cycles_may_exist() -> None
     assert enum.truncated and "may exist" in enum.warnings[0]
 
 
+def _networkx_cycles(edges: list[tuple[int, int]], order: list[int], limit: int) -> list[tuple[int, ...]]:
+    """The reference: networkx's length-bounded enumeration, written as bounded_cycles writes them."""
+    import networkx as nx
+
+    rank = {a: k for k, a in enumerate(order)}
+    g = nx.Graph()
+    g.add_edges_from((u, v) for u, v in edges if u != v)
+    out = []
+    for c in nx.simple_cycles(g, length_bound=limit):
+        if len(c) < 3:
+            continue
+        k = min(range(len(c)), key=lambda i: rank[c[i]])
+        c = c[k:] + c[:k]
+        if rank[c[-1]] < rank[c[1]]:
+            c = [c[0], *reversed(c[1:])]
+        out.append(tuple(c))
+    return sorted(out, key=lambda c: (len(c), [rank[a] for a in c]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 11).flatmap(lambda n: st.tuples(
+    st.just(n), st.lists(st.tuples(st.integers(1, n), st.integers(1, n)), max_size=3 * n),
+    st.permutations(list(range(1, n + 1))), st.integers(3, 7))))
+def test_the_cycle_search_finds_the_cycles_networkx_finds(case) -> None:
+    """Every simple cycle of at most L agents, each once and written alike, for any agent order;
+    'truncated' exactly when a biconnected component holds a longer cycle."""
+    import networkx as nx
+
+    _n, edges, order, limit = case
+    enum = bounded_cycles(edges, order, max_cycle_length=limit)
+    assert list(enum.cycles) == _networkx_cycles(edges, order, limit)
+    g = nx.Graph((u, v) for u, v in edges if u != v)
+    longer = any(len(c) > limit for c in nx.simple_cycles(g))
+    assert enum.truncated == longer
+
+
+def test_cycles_in_two_blocks_joined_at_an_agent_and_a_bridge_are_found_apart() -> None:
+    # triangles 1-2-3 and 3-4-5 share agent 3; 5-6 is a bridge; 6-7-8-9 a square
+    edges = [(1, 2), (2, 3), (3, 1), (3, 4), (4, 5), (5, 3), (5, 6), (6, 7), (7, 8), (8, 9), (9, 6)]
+    enum = bounded_cycles(edges, list(range(1, 10)), max_cycle_length=8)
+    assert enum.cycles == ((1, 2, 3), (3, 4, 5), (6, 7, 8, 9)) and not enum.truncated
+
+
 def test_independent_tasks_form_no_cycles_and_cycles_need_tasks_on_every_edge() -> None:
     tasks = [G(0, 5, Box((5, 0), (1, 1)), edge=(1, 2)), G(0, 5, Box((5, 0), (1, 1)), edge=(2, 3)),
              G(0, 5, Box((5, 0), (1, 1)), agent=1), G(0, 5, Box((5, 0), (1, 1)), agent=3)]

@@ -35,13 +35,13 @@ def test_importing_the_cli_or_check_loads_no_solver_plot_or_schema_stack(module)
     assert not _imported_after(f"import {module}") & set(HEAVY)
 
 
-def test_stldecomp_check_on_the_paper_example_loads_no_scipy_cvxpy_or_matplotlib() -> None:
+def test_stldecomp_check_on_the_paper_example_loads_no_networkx_scipy_cvxpy_or_matplotlib() -> None:
     code = ("import sys\nfrom stldecomp import cli\n"
             f"sys.argv = ['stldecomp', 'check', {str(PAPER)!r}]\n"
             "try:\n    cli.main()\nexcept SystemExit:\n    pass")
     loaded = _imported_after(code)
     assert "clarabel" in loaded  # the exact end-point test did solve its conic program
-    assert not loaded & {"scipy", "cvxpy", "matplotlib", "casadi"}
+    assert not loaded & {"networkx", "scipy", "cvxpy", "matplotlib", "casadi"}
 
 
 def test_compressed_columns_from_numpy_equal_scipy_with_duplicates_added() -> None:

@@ -44,11 +44,13 @@ from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
 
 if TYPE_CHECKING:
-    import networkx as nx
+    from .graphs import Neighbours
 
-# networkx, the schema (pydantic) and the geometry (Clarabel) are imported where they are used:
+# The schema (pydantic) and the geometry (Clarabel) are imported where they are used:
 # ``stldecomp`` imports this module eagerly, so that ``stldecomp.check`` is always the function
-# and never this module, and ``import stldecomp`` must stay fast.
+# and never this module, and ``import stldecomp`` must stay fast. G_c is handed to the checks
+# as neighbour sets (:func:`stldecomp.graphs.neighbours`): no check needs networkx, whose import
+# alone cost more than the rest of ``stldecomp check`` (docs/performance.md).
 
 __all__ = ["CheckReport", "Finding", "check"]
 
@@ -201,8 +203,11 @@ def check(scenario: Scenario) -> CheckReport:
         :data:`CHECKS` in order. ``ready`` when every task lies on one agent or a
         communication edge and no pair of tasks is plainly conflicting.
     """
-    graph = _communication_graph(scenario)
-    components = _components(graph, scenario.agent_ids)
+    from .graphs import components as connected_components
+    from .graphs import neighbours
+
+    graph = neighbours(scenario)
+    components = connected_components(graph, scenario.agent_ids)
     report = CheckReport(
         name=scenario.name,
         dim=scenario.dim,
@@ -232,32 +237,17 @@ def _describe_model(scenario: Scenario) -> str:
     return "; ".join(parts)
 
 
-def _communication_graph(scenario: Scenario) -> nx.Graph:
-    from .graphs import communication_graph
-
-    return communication_graph(scenario)
-
-
-def _components(graph: nx.Graph, order: tuple[AgentId, ...]) -> tuple[tuple[AgentId, ...], ...]:
-    """Connected components of G_c, each in agent order, ordered by their first agent."""
-    import networkx as nx
-
-    rank = {a: k for k, a in enumerate(order)}
-    comps = [sorted(c, key=rank.__getitem__) for c in nx.connected_components(graph)]
-    comps.sort(key=lambda c: rank[c[0]])
-    return tuple(tuple(c) for c in comps)
-
-
 def _edge_name(task: Task) -> str:
     if task.edge is None:
         return f"agent {task.agent}"
     return f"edge [{task.edge[0]}, {task.edge[1]}]"
 
 
-def find_needs_decomposition(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+def find_needs_decomposition(scenario: Scenario, graph: Neighbours) -> Iterator[Finding]:
     """Collaborative tasks on edges (i, j) ∉ E_c, and those no path of G_c can serve."""
-    import networkx as nx
+    from .graphs import shortest_path
 
+    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
     for task in scenario.tasks_to_decompose():
         i, j = task.edge  # type: ignore[misc]
         yield Finding(
@@ -266,7 +256,7 @@ def find_needs_decomposition(scenario: Scenario, graph: nx.Graph) -> Iterator[Fi
             _edge_name(task),
             f"task {task.id} on edge [{i}, {j}] (not a communication edge) needs decomposition",
         )
-        if not nx.has_path(graph, i, j):
+        if shortest_path(graph, i, j, rank) is None:
             yield Finding(
                 "no_path",
                 (task.id,),
@@ -276,7 +266,7 @@ def find_needs_decomposition(scenario: Scenario, graph: nx.Graph) -> Iterator[Fi
             )
 
 
-def find_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+def find_conflicts(scenario: Scenario, graph: Neighbours) -> Iterator[Finding]:
     """Conflicting conjunctions of types 1-4 (Sec. V, Facts 1-4), found exactly.
 
     Tasks on (j, i) are compared with tasks on (i, j) through their reversed form
@@ -298,7 +288,7 @@ def find_conflicts(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
         yield Finding("cycle_limit", (), "", warning, blocking=False)
 
 
-def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+def find_unsatisfiable(scenario: Scenario, graph: Neighbours) -> Iterator[Finding]:
     """The exact end-point test of joint satisfiability (:mod:`stldecomp.satisfiability`).
 
     It catches what the four conflict patterns of Sec. V miss (three sets on one edge that
@@ -331,7 +321,7 @@ def find_unsatisfiable(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
         )
 
 
-def find_links_at_risk(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]:
+def find_links_at_risk(scenario: Scenario, graph: Neighbours) -> Iterator[Finding]:
     """Links that a range or a scripted event puts at risk (not blocking: decompose and
     simulate take care of them; see ``docs/communication.md``)."""
     model = scenario.network
@@ -378,7 +368,7 @@ def find_links_at_risk(scenario: Scenario, graph: nx.Graph) -> Iterator[Finding]
 
 
 #: The checks :func:`check` runs, in order; each maps (scenario, G_c) to findings.
-CHECKS: tuple[Callable[[Scenario, nx.Graph], Iterable[Finding]], ...] = (
+CHECKS: tuple[Callable[[Scenario, Neighbours], Iterable[Finding]], ...] = (
     find_needs_decomposition,
     find_conflicts,
     find_links_at_risk,

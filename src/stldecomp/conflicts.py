@@ -33,8 +33,8 @@ Edges are undirected: tasks on (j, i) are compared with tasks on (i, j) through
 self-loops of G_ψ: they pair with each other on their agent (types 1 and 2) but form no cycles.
 
 Cycles: the number of simple cycles can grow exponentially with the graph, so only cycles of
-at most ``max_cycle_length`` agents are enumerated (networkx ``simple_cycles`` with
-``length_bound``); when longer cycles exist, or cannot be ruled out within a search budget,
+at most ``max_cycle_length`` agents are enumerated (a depth-first search bounded by the
+length, :func:`bounded_cycles`); when longer cycles exist, or cannot be ruled out within a search budget,
 the report says so (``truncated`` and ``warnings``). See ``docs/conflicts.md``.
 
 Examples
@@ -51,11 +51,10 @@ Examples
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
@@ -357,26 +356,33 @@ def bounded_cycles(
 ) -> CycleEnumeration:
     """All simple cycles of the undirected graph on ``edges`` with at most ``max_cycle_length`` agents.
 
-    Self-loops are ignored (independent tasks form no cycles). Enumeration uses networkx
-    ``simple_cycles(G, length_bound=L)``; its cost grows with the number of cycles, which can be
-    exponential in the size of the graph. Then every biconnected component with more than L
-    agents is searched (depth first, at most ``budget`` steps) for a longer cycle: found, the
-    result is ``truncated`` with a warning naming one; not found within the budget, it is
-    ``truncated`` with a warning that longer cycles may exist. Nothing is cut silently.
+    Self-loops are ignored (independent tasks form no cycles). The cycles are enumerated by
+    :func:`_short_cycles`, whose cost grows with the number of cycles, which can be exponential
+    in the size of the graph. Then every biconnected component with more than L agents is
+    searched (depth first, at most ``budget`` steps) for a longer cycle: found, the result is
+    ``truncated`` with a warning naming one; not found within the budget, it is ``truncated``
+    with a warning that longer cycles may exist. Nothing is cut silently.
     """
     if max_cycle_length < 3:
         raise ValueError(f"max_cycle_length must be at least 3 (a triangle), got {max_cycle_length}")
     rank = {a: k for k, a in enumerate(order)}
-    graph = nx.Graph()
-    graph.add_edges_from((u, v) for u, v in edges if u != v)
-    cycles = sorted((_canonical(c, rank) for c in nx.simple_cycles(graph, length_bound=max_cycle_length)
-                     if len(c) >= 3), key=lambda c: (len(c), [rank[a] for a in c]))
+    adj: dict[AgentId, set[AgentId]] = {}
+    for u, v in edges:
+        if u != v:
+            adj.setdefault(u, set()).add(v)
+            adj.setdefault(v, set()).add(u)
     warnings: list[str] = []
     truncated = False
-    for component in nx.biconnected_components(graph):
+    cycles: list[tuple[AgentId, ...]] = []
+    blocks = sorted(_biconnected_components(adj, rank), key=lambda c: min(rank[a] for a in c))
+    for component in blocks:
+        if len(component) < 3:
+            continue  # a bridge
+        sub = {u: adj[u] & component for u in component}
+        cycles.extend(_short_cycles(sub, rank, max_cycle_length))
         if len(component) <= max_cycle_length:
             continue
-        longer, exhausted = _longer_cycle(graph.subgraph(component), max_cycle_length, rank, budget)
+        longer, exhausted = _longer_cycle(sub, max_cycle_length, rank, budget)
         names = ", ".join(str(a) for a in sorted(component, key=rank.__getitem__))
         if longer is not None:
             truncated = True
@@ -389,28 +395,116 @@ def bounded_cycles(
             warnings.append(f"cycles longer than {max_cycle_length} agents may exist among agents "
                             f"{{{names}}} (search budget of {budget} steps spent) and were not "
                             f"examined")
+    cycles.sort(key=lambda c: (len(c), [rank[a] for a in c]))
     return CycleEnumeration(tuple(cycles), max_cycle_length, truncated, tuple(warnings))
 
 
-def _canonical(cycle: Sequence[AgentId], rank: dict[AgentId, int]) -> tuple[AgentId, ...]:
-    k = min(range(len(cycle)), key=lambda i: rank[cycle[i]])
-    c = list(cycle[k:]) + list(cycle[:k])
-    if rank[c[-1]] < rank[c[1]]:
-        c = [c[0], *reversed(c[1:])]
-    return tuple(c)
+def _biconnected_components(
+    adj: dict[AgentId, set[AgentId]], rank: dict[AgentId, int]
+) -> list[set[AgentId]]:
+    """The biconnected components (as node sets) of the graph ``adj``: Hopcroft and Tarjan's
+    depth-first search with a stack of edges, written without recursion. Every simple cycle
+    lies in one of them."""
+    disc: dict[AgentId, int] = {}
+    low: dict[AgentId, int] = {}
+    out: list[set[AgentId]] = []
+    for root in sorted(adj, key=rank.__getitem__):
+        if root in disc:
+            continue
+        disc[root] = low[root] = 0
+        counter = 1
+        edge_stack: list[tuple[AgentId, AgentId]] = []
+        stack: list[tuple[AgentId, AgentId | None, Iterator[AgentId]]] = [
+            (root, None, iter(sorted(adj[root], key=rank.__getitem__)))]
+        while stack:
+            u, parent, children = stack[-1]
+            v = next(children, None)
+            if v is None:
+                stack.pop()
+                if parent is not None:
+                    low[parent] = min(low[parent], low[u])
+                    if low[u] >= disc[parent]:  # parent separates u's subtree: one component
+                        component: set[AgentId] = set()
+                        while True:
+                            a, b = edge_stack.pop()
+                            component.update((a, b))
+                            if (a, b) == (parent, u):
+                                break
+                        out.append(component)
+                continue
+            if v == parent:
+                continue
+            if v not in disc:
+                disc[v] = low[v] = counter
+                counter += 1
+                edge_stack.append((u, v))
+                stack.append((v, u, iter(sorted(adj[v], key=rank.__getitem__))))
+            elif disc[v] < disc[u]:  # a back edge to an ancestor
+                low[u] = min(low[u], disc[v])
+                edge_stack.append((u, v))
+    return out
+
+
+def _short_cycles(
+    adj: dict[AgentId, set[AgentId]], rank: dict[AgentId, int], limit: int
+) -> list[tuple[AgentId, ...]]:
+    """The simple cycles of 3 to ``limit`` agents of the graph ``adj``, each once, written as
+    :class:`CycleEnumeration` writes them (from its first agent, towards the smaller neighbour).
+
+    From each start s, in agent order, a depth-first search walks paths through agents after s
+    only (so s is the cycle's first agent) and keeps a path only while it can still close
+    within the limit: an agent at distance d from s (breadth first, among those agents) needs d
+    more agents to return, and no agent farther than limit // 2 lies on such a cycle.
+    """
+    out: list[tuple[AgentId, ...]] = []
+    for s in sorted(adj, key=rank.__getitem__):
+        low = rank[s]
+        dist = {s: 0}
+        frontier = [s]
+        for level in range(1, limit // 2 + 1):
+            nxt = []
+            for u in frontier:
+                for v in adj[u]:
+                    if v not in dist and rank[v] > low:
+                        dist[v] = level
+                        nxt.append(v)
+            frontier = nxt
+        if len(dist) < 3:
+            continue
+        path = [s]
+        on_path = {s}
+        stack: list[Iterator[AgentId]] = [iter([v for v in adj[s] if v in dist and v != s])]
+        while stack:
+            step = next(stack[-1], None)
+            if step is None:
+                stack.pop()
+                on_path.discard(path.pop())
+                continue
+            v = step
+            if v in on_path or len(path) + dist[v] > limit:
+                continue
+            path.append(v)
+            on_path.add(v)
+            if len(path) >= 3 and s in adj[v] and rank[path[1]] < rank[v]:
+                out.append(tuple(path))
+            if len(path) < limit:
+                stack.append(iter([w for w in adj[v] if w in dist and w not in on_path]))
+            else:
+                stack.append(iter(()))
+    return out
 
 
 def _longer_cycle(
-    graph: nx.Graph, limit: int, rank: dict[AgentId, int], budget: int
+    adj: dict[AgentId, set[AgentId]], limit: int, rank: dict[AgentId, int], budget: int
 ) -> tuple[tuple[AgentId, ...] | None, bool]:
     """A simple cycle with more than ``limit`` agents, and whether the search was complete."""
     steps = 0
-    nodes = sorted(graph.nodes, key=rank.__getitem__)
+    nodes = sorted(adj, key=rank.__getitem__)
     for start in nodes:
         low = rank[start]
         path = [start]
         on_path = {start}
-        stack = [iter(sorted((v for v in graph.adj[start] if rank[v] > low), key=rank.__getitem__))]
+        stack = [iter(sorted((v for v in adj[start] if rank[v] > low), key=rank.__getitem__))]
         while stack:
             steps += 1
             if steps > budget:
@@ -424,9 +518,9 @@ def _longer_cycle(
                 continue
             path.append(nxt)
             on_path.add(nxt)
-            if len(path) > limit and start in graph.adj[nxt]:
+            if len(path) > limit and start in adj[nxt]:
                 return tuple(path), True
-            stack.append(iter(sorted((v for v in graph.adj[nxt] if rank[v] > low and v not in on_path),
+            stack.append(iter(sorted((v for v in adj[nxt] if rank[v] > low and v not in on_path),
                                      key=rank.__getitem__)))
     return None, True
 

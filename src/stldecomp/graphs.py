@@ -21,20 +21,29 @@ whose sequence of agents is smallest, comparing agents by their position in the 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-
-import networkx as nx
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Union
 
 from .errors import DisconnectedError
 from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
 
+if TYPE_CHECKING:
+    import networkx as nx
+
+# networkx is imported by the functions that return its graphs: ``stldecomp check`` needs G_c
+# only as neighbour sets (:func:`neighbours`, :func:`components`), and importing networkx
+# costs more than the rest of that command (docs/performance.md, start-up).
+
 __all__ = [
     "LINK_TASK_PREFIX",
+    "Neighbours",
     "communication_graph",
+    "components",
     "is_connected",
     "link_requirements",
     "links_at",
+    "neighbours",
     "relied_links",
     "shortest_path",
     "task_graph",
@@ -43,6 +52,18 @@ __all__ = [
 
 #: Id prefix of the link requirements (they are never part of ψ̄ itself).
 LINK_TASK_PREFIX = "link "
+
+#: A graph as the neighbours of each node: what :func:`shortest_path` and :func:`components`
+#: read (a networkx graph, whose ``graph[u]`` are u's neighbours, or :func:`neighbours`).
+Neighbours = Union["nx.Graph", Mapping[AgentId, Collection[AgentId]]]
+
+
+def _edges_at(
+    scenario: Scenario, t: float | None, states: Mapping[AgentId, Sequence[float]] | None
+) -> Iterable[tuple[AgentId, AgentId]]:
+    if t is None and states is None:
+        return (e for e in scenario.communication if scenario.communicates(*e))
+    return links_at(scenario, 0.0 if t is None else t, states)
 
 
 def communication_graph(
@@ -56,13 +77,49 @@ def communication_graph(
     default the initial states), G_c at that time under the communication model
     (:func:`links_at`).
     """
+    import networkx as nx
+
     g = nx.Graph(name="G_c")
     g.add_nodes_from(scenario.agent_ids)
-    if t is None and states is None:
-        g.add_edges_from(e for e in scenario.communication if scenario.communicates(*e))
-    else:
-        g.add_edges_from(links_at(scenario, 0.0 if t is None else t, states))
+    g.add_edges_from(_edges_at(scenario, t, states))
     return g
+
+
+def neighbours(
+    scenario: Scenario, t: float | None = None, states: Mapping[AgentId, Sequence[float]] | None = None
+) -> dict[AgentId, set[AgentId]]:
+    """G_c as the set of neighbours of each agent (agents in scenario order): the same edges
+    as :func:`communication_graph`, without building a networkx graph."""
+    adj: dict[AgentId, set[AgentId]] = {a: set() for a in scenario.agent_ids}
+    for i, j in _edges_at(scenario, t, states):
+        if i != j:
+            adj[i].add(j)
+            adj[j].add(i)
+    return adj
+
+
+def components(graph: Neighbours, order: Sequence[AgentId]) -> tuple[tuple[AgentId, ...], ...]:
+    """The connected components of a graph on the agents ``order``: each in agent order,
+    ordered by their first agent (a breadth-first search from each agent not yet reached)."""
+    rank = {a: k for k, a in enumerate(order)}
+    seen: set[AgentId] = set()
+    out: list[tuple[AgentId, ...]] = []
+    for start in order:
+        if start in seen:
+            continue
+        seen.add(start)
+        found, frontier = [start], [start]
+        while frontier:
+            nxt = []
+            for u in frontier:
+                for v in graph[u]:
+                    if v not in seen:
+                        seen.add(v)
+                        found.append(v)
+                        nxt.append(v)
+            frontier = nxt
+        out.append(tuple(sorted(found, key=rank.__getitem__)))
+    return tuple(out)
 
 
 def links_at(
@@ -107,6 +164,8 @@ def relied_links(scenario: Scenario) -> dict[frozenset[AgentId], tuple[AgentId, 
 def task_graph(scenario: Scenario) -> nx.Graph:
     """G_ψ: an edge (i, j) per pair with collaborative tasks, a self-loop per agent with
     independent tasks; the edge attribute ``tasks`` lists the task ids on it."""
+    import networkx as nx
+
     g = nx.Graph(name="G_psi")
     g.add_nodes_from(scenario.agent_ids)
     for task in scenario.tasks:
@@ -120,11 +179,13 @@ def task_graph(scenario: Scenario) -> nx.Graph:
 
 def is_connected(graph: nx.Graph) -> bool:
     """Whether G is connected (Assumption 1); a graph of one node is."""
+    import networkx as nx
+
     return graph.number_of_nodes() > 0 and nx.is_connected(graph)
 
 
 def shortest_path(
-    graph: nx.Graph, i: AgentId, j: AgentId, order: Sequence[AgentId] | Mapping[AgentId, int]
+    graph: Neighbours, i: AgentId, j: AgentId, order: Sequence[AgentId] | Mapping[AgentId, int]
 ) -> list[AgentId] | None:
     """The shortest path from i to j, ties broken by agent order; None if there is none.
 
@@ -144,7 +205,7 @@ def shortest_path(
     while frontier and not found:
         nxt = []
         for u in frontier:
-            for v in graph.adj[u]:
+            for v in graph[u]:
                 if v not in dist:
                     dist[v] = dist[u] + 1
                     nxt.append(v)
@@ -156,19 +217,19 @@ def shortest_path(
     path = [i]
     u = i
     while u != j:
-        u = min((v for v in graph.adj[u] if dist.get(v, -1) == dist[u] - 1), key=rank.__getitem__)
+        u = min((v for v in graph[u] if dist.get(v, -1) == dist[u] - 1), key=rank.__getitem__)
         path.append(u)
     return path
 
 
-def task_paths(scenario: Scenario, graph: nx.Graph | None = None) -> dict[str, tuple[AgentId, ...]]:
+def task_paths(scenario: Scenario, graph: Neighbours | None = None) -> dict[str, tuple[AgentId, ...]]:
     """π_i^j for every task to decompose (on (i, j) ∉ E_c), keyed by task id.
 
     A task's own ``path`` (validated by :class:`Scenario`) is used when given; otherwise the
     deterministic shortest path. Raises :class:`DisconnectedError` (exit code 2) naming the
     task and both agents when no path exists.
     """
-    g = communication_graph(scenario) if graph is None else graph
+    g = neighbours(scenario) if graph is None else graph
     paths: dict[str, tuple[AgentId, ...]] = {}
     to_decompose = {t.id for t in scenario.tasks_to_decompose()}
     rank = {a: k for k, a in enumerate(scenario.agent_ids)}
@@ -180,7 +241,7 @@ def task_paths(scenario: Scenario, graph: nx.Graph | None = None) -> dict[str, t
 
 
 def _path_for(
-    task: Task, g: nx.Graph, rank: Mapping[AgentId, int], position: int
+    task: Task, g: Neighbours, rank: Mapping[AgentId, int], position: int
 ) -> tuple[AgentId, ...]:
     assert task.edge is not None
     if task.path is not None:
