@@ -129,34 +129,38 @@ def test_the_double_integrator_input_box_keeps_the_speed_bound_for_any_input(see
 
 
 @pytest.mark.parametrize("duration", [0.5, 1.0, 2.0, 7.5])
-def test_the_double_integrator_reach_is_achieved_rest_to_rest_within_the_bounds(duration) -> None:
+def test_the_double_integrator_follows_the_plan_profile_over_its_reach_within_the_bounds(duration) -> None:
+    from stldecomp.plan import PLAN_SPEED_MARGIN, profile
+
     model = DoubleIntegrator(1, max_speed=2.0, max_acceleration=3.0)
-    a = min(model.max_acceleration, SPEED_BARRIER_GAIN * model.max_speed / 2)
-    v = model.max_speed - a / SPEED_BARRIER_GAIN   # the cruise speed plan_reach assumes
-    t_acc = min(v / a, duration / 2)
+    v, a, _ = model.plan_limits(PLAN_SPEED_MARGIN)
+    assert a == min(model.max_acceleration, SPEED_BARRIER_GAIN * PLAN_SPEED_MARGIN * model.max_speed)
+    f = min(0.5, v / (a * duration))
+    D = model.plan_reach(duration)
+    assert D == pytest.approx((1 - PLAN_SPEED_MARGIN) * min(v * (1 - f) * duration,
+                                                            a * f * (1 - f) * duration**2))
     steps = 3000
     dt = duration / steps
     x = np.zeros((1, 2))
     for k in range(steps):
-        t = k * dt
-        u = a if t < t_acc - EXACT_TOL else (-a if t >= duration - t_acc - EXACT_TOL else 0.0)
-        if u > 0:
-            u = min(u, (v - x[0, 1]) / dt)   # the sampled switch would overshoot the cruise speed
+        # the mean acceleration of the profile over the step (exact for the velocity)
+        _, ds0, _ = profile(np.array(k / steps), np.array(f))
+        _, ds1, _ = profile(np.array((k + 1) / steps), np.array(f))
+        u = D * (float(ds1) - float(ds0)) / duration / dt
         lo, hi = model.input_bounds(x)
         assert lo[0, 0] <= u <= hi[0, 0]   # the whole motion is inside the model's input box
         x = model.step(x, np.array([[u]]), dt)
-        assert abs(x[0, 1]) <= model.max_speed + EXACT_TOL
-    assert abs(x[0, 0] - model.plan_reach(duration)) < 1e-2 and abs(x[0, 1]) < 1e-2
+        assert abs(x[0, 1]) <= (1 - PLAN_SPEED_MARGIN) * model.max_speed + EXACT_TOL
+    assert abs(x[0, 0] - D) < 1e-3 * max(D, 1.0) and abs(x[0, 1]) < 1e-9
 
 
-def test_the_unicycle_reach_is_achieved_by_turning_then_driving() -> None:
+def test_the_unicycle_plan_is_bounded_in_the_two_norm_at_its_speed() -> None:
     uni = Unicycle(max_speed=1.0, max_turn_rate=2.0, look_ahead=0.05)
-    T = 5.0
-    turn = math.pi / (2 * uni.max_turn_rate)
-    x = np.array([[0.0, 0.0, 0.0]])   # heading along x, target along y: turn by π/2 first
-    x = uni.step(x, np.array([[0.0, uni.max_turn_rate]]), turn)
-    x = uni.step(x, np.array([[uni.max_speed, 0.0]]), T - turn)
-    assert np.linalg.norm(x[0, :2]) >= math.sqrt(2) * uni.plan_reach(T) - EXACT_TOL
+    assert uni.plan_limits() == (1.0, math.inf, True)
+    assert uni.plan_reach(5.0) == pytest.approx(0.9 * 5.0)
+    x = np.array([[0.0, 0.0, math.pi / 4]])   # along the heading the look-ahead point moves at v
+    x = uni.step(x, np.array([[uni.max_speed, 0.0]]), 5.0)
+    assert np.linalg.norm(x[0, :2]) >= uni.plan_reach(5.0)
 
 
 def test_a_team_of_mixed_models_pads_states_and_inputs_and_steps_each_with_its_own() -> None:

@@ -52,14 +52,9 @@ def test_the_paper_example_holds_with_every_model_and_agents_keep_the_safety_rad
     m = result.metrics
     assert m.rho_psi > 0, m.summary()
     assert m.max_safety_slack == 0.0, m.summary()
-    if model == "double-integrator":
-        # Issue 10 made ψ̄ speed-aware (the plan at (1 - μ) v from x(0)); double integrators
-        # cannot follow that plan's corners and run the nominal controller on it, which needs
-        # task slack early in the ramps (reported, measured: 174 agent-steps). Open for issue
-        # 12: a plan that respects the acceleration bound, or plan tubes as HOCBF rows.
-        assert m.controller == "nominal" and m.slack_steps > 0 and "warning" in m.summary()
-    else:
-        assert m.clean, m.summary()
+    # Every model tracks its own plan (the double integrator's on the rest-to-rest profile,
+    # with second-order plan tubes), with no slack at all.
+    assert m.controller == "witness" and m.clean and m.slack_steps == 0, m.summary()
     _within_bounds(result)
     assert m.min_distance >= PAPER_RADIUS, m.summary()
     assert m.models == {model: 8}

@@ -55,7 +55,8 @@ impossible.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,13 +78,17 @@ __all__ = [
     "Plan",
     "PlanCheck",
     "PlanInstants",
+    "PlanMotion",
     "Satisfiability",
     "certify",
     "check_plan",
     "joint_satisfiability",
     "make_plan",
     "plan_instants",
+    "plan_motion",
     "plan_speed",
+    "profile",
+    "same_motion",
     "unit_h",
     "unit_predicate",
 ]
@@ -182,15 +187,172 @@ def unit_h(pred: Predicate, z: Array) -> Array:
     return pred.h(z)
 
 
+# ------------------------------------------------------------------------ motion
+def profile(tau: Array, fraction: Array) -> tuple[Array, Array, Array]:
+    """The rest-to-rest time profile s(τ) on τ ∈ [0, 1] and its derivatives s', s'' (in τ).
+
+    Trapezoidal in speed: accelerate over [0, f], cruise at 1/(1 - f), brake over [1 - f, 1]
+    (acceleration ±1/(f (1 - f))); f = 0 is the constant-speed profile s = τ. s rises
+    monotonically from 0 to 1, so a point moving as w_a + s(τ) (w_b - w_a) stays on the segment.
+
+    >>> s, ds, dds = profile(np.array([0.0, 0.25, 0.5, 1.0]), np.array([0.25] * 4))
+    >>> s.round(6).tolist(), ds.round(6).tolist()
+    ([0.0, 0.166667, 0.5, 1.0], [0.0, 1.333333, 1.333333, 0.0])
+    """
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    f = np.asarray(fraction, dtype=float)
+    f, tau = np.broadcast_arrays(f, tau)
+    lin = f <= 0.0
+    fs = np.where(lin, 0.5, f)
+    peak = 1.0 / (1.0 - fs)
+    acc = peak / fs
+    rising, falling = tau < fs, tau > 1.0 - fs
+    back = 1.0 - tau
+    s = np.where(rising, 0.5 * acc * tau * tau,
+                 np.where(falling, 1.0 - 0.5 * acc * back * back, 0.5 * acc * fs * fs + peak * (tau - fs)))
+    ds = np.where(rising, acc * tau, np.where(falling, acc * back, peak))
+    dds = np.where(rising, acc, np.where(falling, -acc, 0.0))
+    return (np.where(lin, tau, s), np.where(lin, 1.0, ds), np.where(lin, 0.0, dds))
+
+
+@dataclass(frozen=True)
+class PlanMotion:
+    """How the plan joins an agent's points, from each agent's model (``docs/dynamics.md``).
+
+    Every agent moves between consecutive points of its own (its *knots*) on the straight
+    segment, with the team's rest-to-rest profile :func:`profile` of fraction f(T) =
+    min(1/2, ``rise``/T) for a link of duration T (``rise`` = 0: constant speed, the single
+    integrator's plan). One profile for the whole team: the two agents of a task active on
+    [t_k, t_k+1] both have knots at t_k and t_k+1 and so the same s(τ), and their relative
+    position stays on the segment between two points of the task's set (the convexity
+    argument of the module docstring). Agent i's link of duration T may move it by at most
+    reach_i(T) = min(v_i (1 - f) T, a_i f (1 - f) T²) (peak speed and acceleration of the
+    profile at v_i and a_i), per coordinate, or in the 2-norm where ``round`` (the unicycle's
+    look-ahead point); the program asks for (1 - μ) reach_i(T), the exact check for reach_i(T).
+    The limits come from each model's ``plan_limits`` (:mod:`stldecomp.control.dynamics`).
+    """
+
+    speed: tuple[float, ...]
+    accel: tuple[float, ...] = ()
+    round: tuple[bool, ...] = ()
+    rise: float = 0.0
+
+    def fraction(self, duration: Array) -> Array:
+        """f(T) of links of durations T."""
+        T = np.asarray(duration, dtype=float)
+        if self.rise <= 0.0:
+            return np.zeros_like(T)
+        return np.minimum(0.5, self.rise / np.where(T > 0, T, np.inf))
+
+    def reach(self, agent: int, duration: float, scale: float = 1.0) -> float:
+        """scale · reach_i(T) of the agent at plan index ``agent`` (scale = 1 - μ in the program)."""
+        v = scale * self.speed[agent]
+        f = float(self.fraction(np.asarray(duration)))
+        far = v * (1.0 - f) * duration
+        a = self.accel[agent] if self.accel else math.inf
+        if f <= 0.0 or not math.isfinite(a):
+            return far
+        return min(far, scale * a * f * (1.0 - f) * duration * duration)
+
+    def is_round(self, agent: int) -> bool:
+        return bool(self.round[agent]) if self.round else False
+
+    @property
+    def is_linear(self) -> bool:
+        """Constant speed between an agent's points, as for single integrators."""
+        return self.rise <= 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rise": self.rise, "speed": list(self.speed), "accel": [
+            a if math.isfinite(a) else "inf" for a in self.accel], "round": list(self.round)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> PlanMotion:
+        return cls(tuple(float(v) for v in data["speed"]), tuple(float(v) for v in data.get("accel", ())),
+                   tuple(bool(v) for v in data.get("round", ())), float(data.get("rise", 0.0)))
+
+    def scaled(self, f: float) -> PlanMotion:
+        """The motion with every length times ``f`` (speeds and accelerations; τ is a time)."""
+        return PlanMotion(tuple(v * f for v in self.speed), tuple(a * f for a in self.accel),
+                          self.round, self.rise)
+
+
+def plan_motion(scenario: Scenario, speed_margin: float = PLAN_SPEED_MARGIN,
+                models: Sequence[Any] | None = None) -> PlanMotion:
+    """The plan's motion for the scenario's agents and their models (``dynamics``, overrides;
+    or ``models``, one per agent, anything with ``plan_limits``).
+
+    ``rise`` is the largest v_i/a_i of the agents with an acceleration bound (the double
+    integrator's time to reach its cruise speed), 0 when none has one.
+    """
+    limits: list[tuple[float, float, bool]] = []
+    if models is None:
+        from .control.dynamics import build_model
+
+        built: dict[Any, tuple[float, float, bool]] = {}
+        for agent in scenario.agent_ids:
+            spec = scenario.agent_dynamics_spec(agent)
+            if spec not in built:
+                model = build_model(spec, scenario.dim, scenario.speed_bound)
+                built[spec] = model.plan_limits(speed_margin)
+            limits.append(built[spec])
+    else:
+        cache: dict[int, tuple[float, float, bool]] = {}
+        for model in models:
+            if id(model) not in cache:
+                cache[id(model)] = model.plan_limits(speed_margin) if hasattr(model, "plan_limits") \
+                    else (float(model.max_speed), math.inf, False)
+            limits.append(cache[id(model)])
+    ratios = [v / a for v, a, _ in limits if math.isfinite(a)]
+    return PlanMotion(tuple(v for v, _, _ in limits), tuple(a for _, a, _ in limits),
+                      tuple(r for _, _, r in limits), max(ratios, default=0.0))
+
+
+def same_motion(plan: Plan, motion: PlanMotion | None, scenario: Scenario) -> bool:
+    """Whether ``plan`` moves the agents as ``motion`` says (None and the single integrators'
+    motion at the scenario's speed bound both mean the constant-speed plan)."""
+    if motion is not None and _is_single_integrator_motion(motion, scenario.speed_bound):
+        motion = None
+    return _motion_key(plan.motion) == _motion_key(motion)
+
+
+def link_reach(scenario: Scenario, speed_margin: float = PLAN_SPEED_MARGIN
+               ) -> Callable[[AgentId, float], tuple[float, bool]]:
+    """(agent, Δt) -> (how far the plan may move the agent over a link of Δt, whether in the
+    2-norm): ((1 - μ) v Δt, False) for single integrators (per coordinate), (1 - μ) reach_i(Δt)
+    of its model otherwise (:class:`PlanMotion`). Used where the plan's speed links are written
+    as relations (stage 1 of the decomposition, inside eq. 12)."""
+    v = plan_speed(scenario, speed_margin)
+    motion = _own_motion(scenario, speed_margin, None)
+    if motion is None:
+        return lambda agent, dt: (v * dt, False)
+    where = {a: i for i, a in enumerate(scenario.agent_ids)}
+
+    def reach(agent: AgentId, dt: float) -> tuple[float, bool]:
+        i = where[agent]
+        return motion.reach(i, dt, 1.0 - speed_margin), motion.is_round(i)
+
+    return reach
+
+
+def _is_single_integrator_motion(motion: PlanMotion, v: float) -> bool:
+    """The motion of a team of single integrators at the one bound v: the plan of issue 10."""
+    return motion.is_linear and not any(motion.round) and all(s == v for s in motion.speed)
+
+
 # ------------------------------------------------------------------------ the plan
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """Piecewise-linear positions w_i(t) of every agent: the reference of the controller.
+    """Piecewise positions w_i(t) of every agent: the reference of the controller.
 
     ``times`` (K,) starts at t0; ``positions`` (K, N, n) are the agents' plan positions at
-    those instants (agents in ``agents`` order), linear in between, held after the last one.
-    ``speed`` is v and ``speed_margin`` μ (the plan moves at most at (1 - μ) v); ``depth`` δ is
-    the smallest ĥ over every task at every instant it is active (:func:`check_plan`).
+    those instants (agents in ``agents`` order), held after the last one. ``speed`` is v and
+    ``speed_margin`` μ (the plan moves at most at (1 - μ) v); ``depth`` δ is the smallest ĥ over
+    every task at every instant it is active (:func:`check_plan`). ``motion`` says how the
+    points are joined (:class:`PlanMotion`; None: straight lines at constant speed, bounded
+    by v in the ∞-norm, the single integrators' plan) and ``knots`` (K, N) which instants are
+    an agent's own points (default: all); with a rest-to-rest profile an agent stops at its
+    knots only, and its positions at the other instants follow from its knots.
     """
 
     times: Array
@@ -199,6 +361,40 @@ class Plan:
     speed: float
     speed_margin: float
     depth: float
+    motion: PlanMotion | None = None
+    knots: NDArray[np.bool_] | None = None
+
+    def __post_init__(self) -> None:
+        K = len(self.times)
+        N = len(self.agents)
+        knots = np.ones((K, N), dtype=bool) if self.knots is None else np.asarray(self.knots, dtype=bool).copy()
+        if K:
+            knots[0] = True
+            knots[-1] = True
+        idx = np.where(knots, np.arange(K)[:, None], -1)
+        start = np.maximum.accumulate(idx, axis=0)  # the last knot at or before k
+        rev = np.where(knots, np.arange(K)[:, None], K)[::-1]
+        end = np.minimum.accumulate(rev, axis=0)[::-1]  # the first knot at or after k
+        # segment k (t_k, t_k+1) lies on the link from start[k] to end[k + 1]
+        seg_end = np.vstack([end[1:], end[-1:]]) if K else end
+        object.__setattr__(self, "knots", knots)
+        object.__setattr__(self, "_link_start", start)
+        object.__setattr__(self, "_link_end", seg_end)
+        if not self.profiled or K < 2:
+            return
+        # Positions between knots follow from the knots and the profile (bit-exact at knots).
+        cols = np.arange(N)
+        P = np.array(self.positions, dtype=float)
+        for k in range(1, K - 1):
+            off = ~knots[k]
+            if off.any():
+                P[k, off] = self._at(k, float(self.times[k]), cols[off])[0]
+        object.__setattr__(self, "positions", P)
+
+    @property
+    def profiled(self) -> bool:
+        """Whether agents move on the rest-to-rest profile (not at constant speed)."""
+        return self.motion is not None and not self.motion.is_linear
 
     @property
     def t0(self) -> float:
@@ -210,11 +406,29 @@ class Plan:
     def _segment(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 1))
 
+    def _at(self, k: int, t: float, cols: NDArray[np.intp]) -> tuple[Array, Array, Array]:
+        """(w, ẇ, ẅ) at t in segment k of the agents ``cols``, on their links' profiles."""
+        start: NDArray[np.intp] = self._link_start[k, cols]  # type: ignore[attr-defined]
+        end: NDArray[np.intp] = self._link_end[k, cols]  # type: ignore[attr-defined]
+        ta, tb = self.times[start], self.times[end]
+        T = tb - ta
+        safe = np.where(T > 0, T, 1.0)
+        motion = self.motion
+        f = motion.fraction(T) if motion is not None else np.zeros_like(T)
+        s, ds, dds = profile((t - ta) / safe, f)
+        a = self.positions[start, cols]
+        d = self.positions[end, cols] - a
+        moving = (T > 0)[:, None]
+        return (a + s[:, None] * d, np.where(moving, (ds / safe)[:, None] * d, 0.0),
+                np.where(moving, (dds / (safe * safe))[:, None] * d, 0.0))
+
     def position(self, t: float) -> Array:
         """w(t) of all agents, (N, n)."""
         k = self._segment(t)
         if k + 1 >= len(self.times) or t <= self.times[0]:
             return self.positions[k] if t > self.times[0] else self.positions[0]
+        if self.profiled:
+            return self._at(k, t, np.arange(len(self.agents)))[0]
         lam = (t - self.times[k]) / (self.times[k + 1] - self.times[k])
         return self.positions[k] + lam * (self.positions[k + 1] - self.positions[k])
 
@@ -223,7 +437,21 @@ class Plan:
         k = self._segment(t)
         if k + 1 >= len(self.times) or t < self.times[0]:
             return np.zeros_like(self.positions[0])
+        if self.profiled:
+            return self._at(k, t, np.arange(len(self.agents)))[1]
         return (self.positions[k + 1] - self.positions[k]) / (self.times[k + 1] - self.times[k])
+
+    def acceleration(self, t: float) -> Array:
+        """ẅ(t) of all agents (right derivative), (N, n); zero on constant-speed plans."""
+        k = self._segment(t)
+        if not self.profiled or k + 1 >= len(self.times) or t < self.times[0]:
+            return np.zeros_like(self.positions[0])
+        return self._at(k, t, np.arange(len(self.agents)))[2]
+
+    def scaled(self, f: float) -> Plan:
+        """The same plan with every length times ``f`` (exact for a power of two)."""
+        return Plan(self.times, self.agents, self.positions * f, self.speed * f, self.speed_margin,
+                    self.depth * f, None if self.motion is None else self.motion.scaled(f), self.knots)
 
     def agent_path(self, agent: AgentId) -> tuple[Array, Array]:
         """Agent i's own plan: its breakpoints (times (M,), positions (M, n)), t0 first.
@@ -233,12 +461,13 @@ class Plan:
         """
         k = self.index(agent)
         p = self.positions[:, k, :]
+        own = np.flatnonzero(self.knots[:, k])  # type: ignore[index]
         keep = [0]
-        for m in range(1, len(self.times) - 1):
+        for prev, m, nxt in zip(own[:-2], own[1:-1], own[2:]):
             # Only points inside a stretch where the agent stands still (bit for bit) are left
             # out: interpolation gives them back exactly, whatever the scale.
-            if not (np.array_equal(p[m], p[m - 1]) and np.array_equal(p[m], p[m + 1])):
-                keep.append(m)
+            if not (np.array_equal(p[m], p[prev]) and np.array_equal(p[m], p[nxt])):
+                keep.append(int(m))
         if len(self.times) > 1:
             keep.append(len(self.times) - 1)
         return self.times[keep].copy(), p[keep].copy()
@@ -253,8 +482,11 @@ class Plan:
             ts, ps = self.agent_path(a)
             for t, p in zip(ts, ps):
                 points.setdefault(float(t), {})[a] = tuple(float(v) for v in p)
-        return {"t0": self.t0, "speed": self.speed, "speed_margin": self.speed_margin,
+        data = {"t0": self.t0, "speed": self.speed, "speed_margin": self.speed_margin,
                 "depth": self.depth, "points": witness_to_data(points)}
+        if self.motion is not None:
+            data["motion"] = self.motion.to_dict()
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], scenario: Scenario) -> Plan:
@@ -273,6 +505,7 @@ class Plan:
             raise ValueError(f"the plan has no path for agents {missing[:5]}")
         times = np.asarray(sorted(points), dtype=float)
         positions = np.empty((len(times), len(agents), scenario.dim))
+        knots = np.zeros((len(times), len(agents)), dtype=bool)
         for k, a in enumerate(agents):
             ts = np.asarray([t for t, _ in tracks[a]])
             ps = np.asarray([p for _, p in tracks[a]], dtype=float)
@@ -281,12 +514,15 @@ class Plan:
                 positions[:, k, d] = np.interp(times, ts, ps[:, d])
             hit = (exact < len(ts)) & (ts[np.minimum(exact, len(ts) - 1)] == times)
             positions[hit, k, :] = ps[exact[hit]]  # breakpoints bit for bit
+            knots[:, k] = hit
+        motion = PlanMotion.from_dict(data["motion"]) if data.get("motion") is not None else None
         return cls(times, agents, positions, float(data["speed"]), float(data["speed_margin"]),
-                   float(data["depth"]))
+                   float(data["depth"]), motion,
+                   knots if motion is not None and not motion.is_linear else None)
 
 
 def _dense(instants: PlanInstants, scenario: Scenario, x0: Mapping[AgentId, Sequence[float]],
-           own: Mapping[AgentId, Array], anchored: bool = True) -> tuple[Array, Array]:
+           own: Mapping[AgentId, Array], anchored: bool = True) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Times (t0 and the instants after it) and every agent's positions at all of them.
 
     An agent's own points are joined by straight lines from x0 at t0; a point at t0 itself (a
@@ -297,10 +533,13 @@ def _dense(instants: PlanInstants, scenario: Scenario, x0: Mapping[AgentId, Sequ
     times = np.asarray([t0, *[t for t in instants.times if t > t0 + TIME_EPS]])
     N, n = len(scenario.agents), scenario.dim
     positions = np.empty((len(times), N, n))
+    knots = np.zeros((len(times), N), dtype=bool)
+    knots[0] = True
     for i, a in enumerate(scenario.agent_ids):
         start = np.asarray(x0[a], dtype=float)
         pairs = [(instants.times[k], own[a][m]) for m, k in enumerate(instants.points.get(a, ()))
                  if instants.times[k] > t0 + TIME_EPS]
+        knots[np.searchsorted(times, [t for t, _ in pairs]), i] = True
         if not anchored:
             at_t0 = [own[a][m] for m, k in enumerate(instants.points.get(a, ()))
                      if instants.times[k] <= t0 + TIME_EPS]
@@ -311,7 +550,7 @@ def _dense(instants: PlanInstants, scenario: Scenario, x0: Mapping[AgentId, Sequ
         for d in range(n):
             positions[:, i, d] = np.interp(times, ts, ps[:, d])
         positions[0, i] = start
-    return times, positions
+    return times, positions, knots
 
 
 # ------------------------------------------------------------------------ checks
@@ -335,14 +574,17 @@ def _active_spans(scenario: Scenario, t0: float) -> list[tuple[Task, float, floa
     return out
 
 
-def check_plan(scenario: Scenario, plan: Plan, speed: bool = True) -> PlanCheck:
+def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
+               motion: PlanMotion | None = None) -> PlanCheck:
     """Check ``plan`` exactly against ``scenario``: every task, at every instant, and the speed.
 
     Every task active after the plan's t0 must have its end points among the plan's instants
     (then it is checked at every instant of its span, which by convexity covers the span);
     ĥ >= 0 is required everywhere, also in exact arithmetic where floating point is not
     conclusive (:func:`stldecomp.exact.points_in_sets`; the certified depth is the least ĥ), and with ``speed``
-    every agent's consecutive positions are at most v Δt apart (∞-norm). No solver is involved.
+    every agent's consecutive positions are at most v Δt apart (∞-norm), or, for other models,
+    within the reach of the plan's motion, which must be that of the agents' models (``motion``,
+    default: the scenario's, :func:`plan_motion`). No solver is involved.
     """
     reasons: list[str] = []
     if tuple(plan.agents) != scenario.agent_ids or plan.positions.shape[1:] != (len(scenario.agents),
@@ -379,18 +621,94 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True) -> PlanCheck:
         # h >= 0 in floating point, but not in exact (rational) arithmetic: not trusted.
         reasons.append("some task holds at the plan only up to rounding")
     used = 0.0
+    if speed and _motion_key(plan.motion) != _motion_key(_own_motion(scenario, plan.speed_margin, motion)):
+        reasons.append("the plan's motion (speeds, accelerations, profile) is not that of the "
+                       "agents' models")
     if speed and len(times) > 1:
-        step = np.max(np.abs(np.diff(plan.positions, axis=0)), axis=2)  # (K-1, N)
-        dt = np.diff(times)[:, None]
-        reach = plan.speed * dt
-        ratio = np.where(dt > 0, step / np.where(dt > 0, reach, 1.0), np.where(step > 0, np.inf, 0.0))
-        used = float(np.max(ratio))
-        if np.any(step > reach):
-            k, i = np.unravel_index(int(np.argmax(step - reach)), step.shape)
-            reasons.append(f"agent {plan.agents[i]} moves faster than v = {plan.speed:g} between "
-                           f"t = {times[k]:g} and t = {times[k + 1]:g} in the plan")
+        used, why = _check_motion(plan, times)
+        reasons.extend(why)
+        if plan.profiled:
+            reasons.extend(_check_links(scenario, plan))
     depth = float(depth) if np.isfinite(depth) else (DEPTH_CAP if depth > 0 else depth)
     return PlanCheck(not reasons, depth, tuple(reasons), used)
+
+
+def _check_motion(plan: Plan, times: Array) -> tuple[float, list[str]]:
+    """The largest ratio of a move to its reach, and the agents that move too far.
+
+    Constant speed (no profile): every agent's step between consecutive instants is at most
+    v_i Δt (∞-norm, or 2-norm where the motion is round), which covers its links as well
+    (straight lines at constant speed). Rest-to-rest profile: every link between an agent's
+    consecutive knots moves it by at most reach_i(T) (:class:`PlanMotion`).
+    """
+    motion = plan.motion
+    N = len(plan.agents)
+    if plan.profiled and motion is not None:
+        ratios = np.zeros(N)
+        worst: list[tuple[float, int, float, float]] = []
+        for i in range(N):
+            ks = np.flatnonzero(plan.knots[:, i])  # type: ignore[index]
+            d = np.diff(plan.positions[ks, i, :], axis=0)
+            norm = np.linalg.norm(d, axis=1) if motion.is_round(i) else np.max(np.abs(d), axis=1)
+            for m, (step, T) in enumerate(zip(norm, np.diff(times[ks]))):
+                reach = motion.reach(i, float(T))
+                ratio = step / reach if reach > 0 else (np.inf if step > 0 else 0.0)
+                ratios[i] = max(ratios[i], ratio)
+                if step > reach:
+                    worst.append((float(step - reach), i, float(times[ks[m]]), float(times[ks[m + 1]])))
+        why = []
+        if worst:
+            _, i, ta, tb = max(worst)
+            why.append(f"agent {plan.agents[i]} moves farther than its model reaches between "
+                       f"t = {ta:g} and t = {tb:g} in the plan")
+        return float(ratios.max(initial=0.0)), why
+    diff = np.diff(plan.positions, axis=0)
+    moved = np.max(np.abs(diff), axis=2)  # (K-1, N)
+    dt = np.diff(times)[:, None]
+    if motion is None:
+        limit = np.full(N, plan.speed)
+    else:
+        limit = np.asarray(motion.speed, dtype=float)
+        rnd = np.asarray(motion.round, dtype=bool) if motion.round else np.zeros(N, dtype=bool)
+        if rnd.any():
+            moved = np.where(rnd[None, :], np.linalg.norm(diff, axis=2), moved)
+    allowed = limit[None, :] * dt
+    ratio = np.where(dt > 0, moved / np.where(dt > 0, allowed, 1.0), np.where(moved > 0, np.inf, 0.0))
+    why = []
+    if np.any(moved > allowed):
+        kk, ii = np.unravel_index(int(np.argmax(moved - allowed)), moved.shape)
+        why.append(f"agent {plan.agents[ii]} moves faster than v = {limit[ii]:g} between "
+                   f"t = {times[kk]:g} and t = {times[kk + 1]:g} in the plan")
+    return float(np.max(ratio)), why
+
+
+def _motion_key(motion: PlanMotion | None) -> tuple[Any, ...] | None:
+    if motion is None:
+        return None
+    return (motion.speed, motion.accel, motion.round, motion.rise)
+
+
+def _check_links(scenario: Scenario, plan: Plan) -> list[str]:
+    """With a rest-to-rest profile the convexity argument needs, for every task active on
+    [t_k, t_k+1], each of its agents either on a link from t_k to t_k+1 exactly or standing
+    still over its link (then the relative plan state runs along a segment)."""
+    times = plan.times
+    index = {a: k for k, a in enumerate(plan.agents)}
+    start: NDArray[np.intp] = plan._link_start  # type: ignore[attr-defined]
+    end: NDArray[np.intp] = plan._link_end  # type: ignore[attr-defined]
+    why = []
+    for task, lo, hi in _active_spans(scenario, plan.t0):
+        ks = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))[:-1]
+        for a in task.agents:
+            i = index[a]
+            exact = (start[ks, i] == ks) & (end[ks, i] == ks + 1)
+            still = np.all(plan.positions[start[ks, i], i] == plan.positions[end[ks, i], i], axis=-1)
+            bad = ks[~(exact | still)]
+            if bad.size:
+                why.append(f"task {task.id}: agent {a} has no plan point at t = {times[bad[0]]:g} "
+                           f"or t = {times[bad[0] + 1]:g} while the task is active")
+                break
+    return why
 
 
 # ------------------------------------------------------------------------ the program
@@ -402,10 +720,16 @@ def _program(
     speed: float | None,
     relax: bool,
     spans: Sequence[tuple[float, float]] | None = None,
+    motion: PlanMotion | None = None,
+    speed_margin: float = PLAN_SPEED_MARGIN,
 ) -> tuple[ConicProgram, PlanInstants, dict[tuple[int, AgentId], NDArray[np.int64]], int | None,
            dict[tuple[int, str], int]]:
     """Plan variables per (instant, agent); maximise the common depth d, or, if ``relax``,
-    minimise the slacks σ that let every requirement ĥ >= -σ give way."""
+    minimise the slacks σ that let every requirement ĥ >= -σ give way.
+
+    ``speed`` (None: no speed links) is (1 - μ) v; with a ``motion`` other than the single
+    integrators' at v, every link asks for (1 - μ) reach_i(Δt) instead (:class:`PlanMotion`),
+    in the 2-norm (a second-order cone) where the motion is round."""
     n = scenario.dim
     if spans is None:
         spans = [t.active_interval for t in tasks]
@@ -441,12 +765,23 @@ def _program(
             else:
                 add_point_in(prog, pred, z, margin_var=depth)
     if speed is not None:
+        legacy = motion is None or _is_single_integrator_motion(motion, scenario.speed_bound)
+        where = {a: i for i, a in enumerate(scenario.agent_ids)}
         for agent, prev, k, dt in speed_links(instants):
             cur = Aff.var(w[(k, agent)])
             before = Aff.constant(x0[agent]) if prev is None else Aff.var(w[(prev, agent)])
             diff = cur + (-before)
             rows = np.repeat(np.arange(n), diff.cols.shape[1])
-            reach = speed * dt
+            if legacy:
+                reach = speed * dt
+            else:
+                i = where[agent]
+                reach = motion.reach(i, dt, 1.0 - speed_margin)  # type: ignore[union-attr]
+                if motion.is_round(i):  # type: ignore[union-attr]
+                    # (reach, Δw) in the second-order cone: ||Δw||_2 <= reach
+                    prog.add_soc(rows + 1, diff.cols.reshape(-1), diff.vals.reshape(-1),
+                                 np.r_[reach, diff.const], n + 1)
+                    continue
             prog.add_le(rows, diff.cols.reshape(-1), diff.vals.reshape(-1), reach - diff.const)
             prog.add_le(rows, diff.cols.reshape(-1), -diff.vals.reshape(-1), reach + diff.const)
     return prog, instants, w, depth, slacks
@@ -474,9 +809,11 @@ class Satisfiability:
 
 
 def _culprits(tasks: Sequence[Task], scenario: Scenario, t0: float, x0: Mapping,
-              speed: float | None) -> tuple[float | None, tuple[str, ...]]:
+              speed: float | None, motion: PlanMotion | None = None,
+              speed_margin: float = PLAN_SPEED_MARGIN) -> tuple[float | None, tuple[str, ...]]:
     """Relax every requirement by σ >= 0 (ĥ >= -σ), minimise Σσ, name those with σ > 0."""
-    prog, instants, _, _, slacks = _program(tasks, scenario, t0, x0, speed, relax=True)
+    prog, instants, _, _, slacks = _program(tasks, scenario, t0, x0, speed, relax=True,
+                                            motion=motion, speed_margin=speed_margin)
     sol = prog.solve()
     if not sol.solved:
         return None, ()
@@ -488,7 +825,9 @@ def _culprits(tasks: Sequence[Task], scenario: Scenario, t0: float, x0: Mapping,
 
 
 def _constant_plan(scenario: Scenario, tasks: Sequence[Task], t0: float, x0: Mapping,
-                   v: float | None, speed: bool, speed_margin: float) -> Satisfiability | None:
+                   v: float | None, speed: bool, speed_margin: float,
+                   motion: PlanMotion | None = None, requested: PlanMotion | None = None
+                   ) -> Satisfiability | None:
     """A plan that stays put: one position per agent inside every task's set, or None.
 
     Positions w that satisfy every task at once, reached from x0 by the first instant, satisfy
@@ -500,7 +839,8 @@ def _constant_plan(scenario: Scenario, tasks: Sequence[Task], t0: float, x0: Map
     """
     first = min(max(t.active_interval[0], t0) for t in tasks)
     prog, _, w, depth_idx, _ = _program(tasks, scenario, t0, x0, v, relax=False,
-                                               spans=[(first, first)] * len(tasks))
+                                        spans=[(first, first)] * len(tasks), motion=motion,
+                                        speed_margin=speed_margin)
     sol = prog.solve()
     if not sol.solved or depth_idx is None or float(sol.x[depth_idx]) <= SATISFIABILITY_TOL:
         return None
@@ -516,14 +856,33 @@ def _constant_plan(scenario: Scenario, tasks: Sequence[Task], t0: float, x0: Map
             lam = np.clip((times - t0) / (first - t0), 0.0, 1.0)[:, None]
             positions[:, i] = np.where((times <= first)[:, None], start + lam * (stay - start),
                                        positions[:, i])
-    plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, 0.0)
-    checked = check_plan(scenario, plan, speed=speed)
+    knots = None
+    if motion is not None and not motion.is_linear:  # from x0 at t0 to w at the first instant
+        knots = np.zeros((len(times), len(scenario.agents)), dtype=bool)
+        knots[0] = True
+        knots[times >= first - TIME_EPS] = True
+    plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, 0.0,
+                motion, knots)
+    checked = check_plan(scenario, plan, speed=speed, motion=requested)
     if not checked.ok or checked.depth <= SATISFIABILITY_TOL:
         return None
-    plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, checked.depth)
+    plan = Plan(times, scenario.agent_ids, plan.positions, scenario.speed_bound, speed_margin,
+                checked.depth, motion, knots)
     return Satisfiability(True, checked.depth, message=f"satisfiable: a plan that stays at one "
                           f"position per agent, common depth {checked.depth:.3g}",
                           witness=_witness(plan), plan=plan)
+
+
+def _own_motion(scenario: Scenario, speed_margin: float, motion: PlanMotion | None) -> PlanMotion | None:
+    """The motion to plan with: the given one, else the scenario's models'; None for single
+    integrators at the one speed bound (the constant-speed plan, bit for bit as before)."""
+    if motion is None:
+        if scenario.dynamics is None and not scenario.agent_dynamics:
+            return None
+        motion = plan_motion(scenario, speed_margin)
+    if _is_single_integrator_motion(motion, scenario.speed_bound):
+        return None
+    return motion
 
 
 def joint_satisfiability(
@@ -533,6 +892,7 @@ def joint_satisfiability(
     x0: Mapping[AgentId, Sequence[float]] | None = None,
     speed_margin: float = PLAN_SPEED_MARGIN,
     quick: bool = True,
+    motion: PlanMotion | None = None,
 ) -> Satisfiability:
     """Whether a plan exists: positions that satisfy every task and (``speed``) are reachable.
 
@@ -540,30 +900,37 @@ def joint_satisfiability(
     and moves at most at (1 - μ) v (:func:`plan_speed`); ``speed=False`` asks only whether some
     trajectory satisfies the tasks, the notion of Def. 2 (conflicting conjunction). With
     ``quick`` a plan that stays at one position per agent is tried first (linear in the tasks;
-    :func:`_constant_plan`); :func:`make_plan` asks for the deepest plan instead.
+    :func:`_constant_plan`); :func:`make_plan` asks for the deepest plan instead. ``motion``
+    is how the agents move (default :func:`plan_motion` of the scenario's models: the plan is
+    per model, the same for ``check``, ``decompose``, ``verify`` and ``simulate``).
     """
     x0 = dict(scenario.agents) if x0 is None else dict(x0)
     tasks = list(scenario.tasks)
     v = plan_speed(scenario, speed_margin) if speed else None
+    requested = motion
+    motion = _own_motion(scenario, speed_margin, requested) if speed else None
     if not any(t.active_interval[1] >= t0 - TIME_EPS for t in tasks):
         return Satisfiability(True, DEPTH_CAP, message="no task requires anything",
                               plan=_static_plan(scenario, t0, x0, speed_margin))
     if quick:
         constant = _constant_plan(scenario, [t for t in tasks if t.active_interval[1] >= t0 - TIME_EPS],
-                                  t0, x0, v, speed, speed_margin)
+                                  t0, x0, v, speed, speed_margin, motion, requested)
         if constant is not None:
             return constant
-    prog, instants, w, depth_idx, _ = _program(tasks, scenario, t0, x0, v, relax=False)
+    prog, instants, w, depth_idx, _ = _program(tasks, scenario, t0, x0, v, relax=False,
+                                               motion=motion, speed_margin=speed_margin)
     sol = prog.solve()
     d = float(sol.x[depth_idx]) if sol.solved and depth_idx is not None else -np.inf
     plan: Plan | None = None
     if sol.solved:
         own = {a: np.asarray([sol.x[w[(k, a)]] for k in ks]) for a, ks in instants.points.items()}
-        times, positions = _dense(instants, scenario, x0, own, anchored=speed)
-        plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, 0.0)
-        checked = check_plan(scenario, plan, speed=speed)
-        plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin,
-                    checked.depth)
+        times, positions, knots = _dense(instants, scenario, x0, own, anchored=speed)
+        kept = knots if motion is not None and not motion.is_linear else None
+        plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, 0.0,
+                    motion, kept)
+        checked = check_plan(scenario, plan, speed=speed, motion=requested)
+        plan = Plan(times, scenario.agent_ids, plan.positions, scenario.speed_bound, speed_margin,
+                    checked.depth, motion, kept)
         if checked.ok and checked.depth > SATISFIABILITY_TOL:
             return Satisfiability(True, checked.depth, message=f"satisfiable: a plan with common "
                                   f"depth {checked.depth:.3g} at every end point",
@@ -574,14 +941,15 @@ def joint_satisfiability(
         return Satisfiability(True, d, message="satisfiable only with zero robustness: some "
                               "sets merely touch (degenerate)", witness=_witness(plan),
                               degenerate=True, plan=plan)
-    instant, names = _culprits(tasks, scenario, t0, x0, v)
+    instant, names = _culprits(tasks, scenario, t0, x0, v, motion, speed_margin)
     if instant is None:
         instant = min(instants.times)
         names = tuple(sorted({t.id for t in tasks}))
     return Satisfiability(
         False, d, instant, names,
         f"no positions satisfy tasks {', '.join(names)} together at t = {instant:g}"
-        + (f" (within the agents' speed bound {scenario.speed_bound:g}, margin {speed_margin:g})"
+        + (f" (within the agents' speed bound {scenario.speed_bound:g}, margin {speed_margin:g}"
+           + (", and their models' reach" if motion is not None else "") + ")"
            if speed else ""),
     )
 
@@ -602,13 +970,15 @@ def make_plan(
     t0: float = 0.0,
     x0: Mapping[AgentId, Sequence[float]] | None = None,
     speed_margin: float = PLAN_SPEED_MARGIN,
+    motion: PlanMotion | None = None,
 ) -> Plan:
     """The plan of ``scenario`` from (t0, x0) with the largest common depth, checked exactly.
 
+    ``motion``: how the agents move (default: the scenario's models, :func:`plan_motion`).
     Raises :class:`~stldecomp.errors.InfeasibleError` naming the tasks and the first instant
     that make a plan impossible (or only degenerate: the sets merely touch).
     """
-    sat = joint_satisfiability(scenario, True, t0, x0, speed_margin, quick=False)
+    sat = joint_satisfiability(scenario, True, t0, x0, speed_margin, quick=False, motion=motion)
     if not sat.satisfiable or sat.plan is None or sat.degenerate:
         reason = sat.message if not sat.satisfiable else "the tasks hold only with zero depth"
         raise InfeasibleError(f"no plan reaches every task at the speed bound: {reason}",
@@ -637,8 +1007,10 @@ def certify(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequenc
             points[a] = ks
             own[a] = np.asarray([witness[instants[k]][a] for k in ks], dtype=float).reshape(len(ks), scenario.dim)
         layout = PlanInstants(0.0, tuple(instants), (), {a: tuple(ks) for a, ks in points.items()})
-        times, positions = _dense(layout, scenario, scenario.agents, own)
-        plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, PLAN_SPEED_MARGIN, 0.0)
+        times, positions, knots = _dense(layout, scenario, scenario.agents, own)
+        motion = _own_motion(scenario, PLAN_SPEED_MARGIN, None)
+        plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, PLAN_SPEED_MARGIN, 0.0,
+                    motion, knots if motion is not None and not motion.is_linear else None)
     checked = check_plan(scenario, plan)
     if not checked.ok:
         return None

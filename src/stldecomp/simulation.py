@@ -411,27 +411,31 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def _relative_degree(controlled: Scenario, dynamics: Any) -> int:
+def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None) -> Plan | None:
+    """The plan to track: the decomposition's, the one saved with ψ̄, or a new one, for the
+    agents' models (a model given to :func:`simulate` apart from the scenario's ``dynamics``
+    gets a plan of its own motion). None when the models are not valid (the controller says
+    why)."""
     from .control.dynamics import as_team
+    from .plan import Plan, check_plan, make_plan, plan_motion, same_motion
 
     try:
-        return int(as_team(dynamics, controlled).relative_degree)
+        team = as_team(dynamics, controlled)
     except ValueError:
-        return 1  # the controller reports the bad model itself
-
-
-def _plan_of(controlled: Scenario, decomposition: Decomposition | None) -> Plan:
-    """The plan to track: the decomposition's, the one saved with ψ̄, or a new one."""
-    from .plan import Plan, check_plan, make_plan
-
+        return None
+    motion = plan_motion(controlled, models=team.models)
+    candidates: list[Plan] = []
     if decomposition is not None and decomposition.plan is not None:
-        return decomposition.plan
+        candidates.append(decomposition.plan)
     saved = (controlled.decomposition or {}).get("plan")
     if saved is not None:
         plan = Plan.from_dict(saved, controlled)
-        if check_plan(controlled, plan).ok:
+        if check_plan(controlled, plan, motion=motion).ok:
+            candidates.append(plan)
+    for plan in candidates:
+        if same_motion(plan, motion, controlled):
             return plan
-    return make_plan(controlled)
+    return make_plan(controlled, motion=motion)
 
 
 def _robustness(tasks: tuple[Task, ...], trajectory: Trajectory) -> tuple[float, dict[str, float]]:
@@ -523,9 +527,9 @@ def simulate(
         online = OnlineCommunication.start(scenario, controlled)
     if online is not None:
         plan = None  # the controllers run on ψ̄ plus link barriers: their own plan (below)
-    elif controller == "witness" and plan is None and _relative_degree(controlled, dynamics) == 1:
-        plan = _plan_of(controlled, decomposition)
     requested = controller
+    if online is None and controller == "witness" and plan is None:
+        plan = _plan_of(controlled, decomposition, dynamics)  # InfeasibleError names the tasks
 
     def make_team(target: Scenario, plan_now: Plan | None) -> TeamController:
         """The team's controllers on ``target``; the witness controller needs a plan of it

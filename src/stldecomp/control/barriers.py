@@ -395,6 +395,15 @@ class Rows:
         grad = p.a - (p.w / root)[:, None] * d
         return h, grad
 
+    def curvature(self, y: Array, v: Array) -> Array:
+        """vᵀ∇²h̃(y) v of every row at its own ``y[r]`` and ``v[r]`` (only the ball term curves):
+        for h̃ = a·y + β + w (s - sqrt(|y - c|² + ε²)) it is -w (|v|²/q - (d·v)²/q³), d = y - c,
+        q = sqrt(|d|² + ε²)."""
+        d = y - self.c
+        root = np.sqrt(np.einsum("rk,rk->r", d, d) + self.eps2)
+        return -self.w * (np.einsum("rk,rk->r", v, v) / root
+                          - np.einsum("rk,rk->r", d, v) ** 2 / root**3)
+
     @staticmethod
     def concatenate(parts: Sequence[Rows]) -> Rows:
         """Stack the rows of several agents (task indices refer to the joined ``tasks``)."""

@@ -68,7 +68,15 @@ from .dynamics import (
     as_team,
 )
 from .safety import SafetyModel
-from .tracking import Reference, Shares, reference_for, tracking_input, tube_rows
+from .tracking import (
+    Reference,
+    Shares,
+    reference_for,
+    tracking_acceleration,
+    tracking_input,
+    tube_rows,
+    tube_rows_second_order,
+)
 
 if TYPE_CHECKING:
     from ..plan import Plan
@@ -372,11 +380,7 @@ def _second_order_rhs(rows: Rows, memory: _Memory, y: Array, ydot: Array, h: Arr
     # after the ramp, ℓ̈ = -λ ℓ̇ in the exponential tail.
     tail = (ell_dot > 0.0) & (ell_dot < _TAIL_TOL * memory.slope)
     ell_ddot = np.where(tail, -memory.tail_rate * ell_dot, 0.0)
-    d = y - rows.c
-    root = np.sqrt(np.einsum("rk,rk->r", d, d) + rows.eps2)
-    # ẏᵀ∇²h̃ ẏ of h̃ = a·y + β + w (s - sqrt(|y - c|² + ε²))
-    quad = -rows.w * (np.einsum("rk,rk->r", ydot, ydot) / root
-                      - np.einsum("rk,rk->r", d, ydot) ** 2 / root**3)
+    quad = rows.curvature(y, ydot)  # ẏᵀ∇²h̃ ẏ
     b = h - ell
     b_dot = np.einsum("rk,rk->r", grad, ydot) - ell_dot
     k1, k2 = gains.cbf_gain, gains.cbf_gain_2
@@ -462,7 +466,12 @@ def _nominal(v_nom: Array, ydot: Array | None, a: Array | None, B: Array | None,
             cap = np.sqrt(2.0 * gains.braking_share * accel * speed / gains.nominal_gain)
             v_nom = v_nom * np.minimum(1.0, cap / np.maximum(speed, 1e-300))[..., None]
         target = gains.velocity_gain * (v_nom - ydot)
-    if B is None:  # y^(r) = u
+    return _from_output(target, a, B)
+
+
+def _from_output(target: Array, a: Array | None, B: Array | None) -> Array:
+    """The input u with y^(r) = a + B u = ``target`` (least squares for a non-square B)."""
+    if B is None:
         return np.asarray(target, dtype=float)
     rhs = target if a is None else target - a
     if B.shape[1] == B.shape[2]:
@@ -522,10 +531,18 @@ class AgentController:
             ydot = Yd[plan.slot_to] - plan.from_mask[:, None] * Yd[plan.slot_from]
             own_velocity = Yd[:1]
         ref = self.reference
-        if ref is not None:
+        acc_nom = None
+        if ref is not None and ydot is not None and own_velocity is not None:
+            w, w_dot, w_ddot, yp, yp_dot, yp_ddot = ref.states(view.time, self.period)
+            acc_nom = tracking_acceleration(w[:1], w_dot[:1], w_ddot[:1], Y[:1], own_velocity,
+                                            self.gains)
+            G, rhs, b = tube_rows_second_order(
+                plan.rows, ref, y, ydot, yp, yp_dot, yp_ddot, np.broadcast_to(w_ddot[0], y.shape),
+                view.time, self.gains, self.shares)
+            b = np.where(np.isfinite(rhs), b, np.nan)
+        elif ref is not None:
             w, w_dot, yp, yp_dot = ref.sample(view.time, self.period)
             v_nom = tracking_input(w[:1], w_dot[:1], Y[:1], self.gains)
-        if ref is not None and ydot is None:
             G, rhs, b = tube_rows(plan.rows, ref, y, yp, yp_dot, np.broadcast_to(w_dot[0], y.shape),
                                   view.time, self.gains, self.shares)
             b = np.where(np.isfinite(rhs), b, np.nan)
@@ -540,7 +557,8 @@ class AgentController:
         self._qp.lower[:m], self._qp.upper[:m] = lo[0], hi[0]
         self._qp.bounds = (self._qp.lower[:m], self._qp.upper[:m])
         accel = np.array([getattr(model, "max_acceleration", np.inf)])
-        u_nom = _nominal(v_nom, own_velocity, a, B, self.gains, accel)[0]
+        u_nom = (_nominal(v_nom, own_velocity, a, B, self.gains, accel)[0] if acc_nom is None
+                 else _from_output(acc_nom, a, B)[0])
         self._qp.H = 2.0 * (B[0].T @ B[0])  # min ||B (u - u_nom)||², as the team controller
         ids = tuple(plan.rows.tasks[k].id for k in plan.rows.task)
         return Conditions(np.ascontiguousarray(G @ B[0]), rhs - G @ a[0], u_nom, ids, b)
@@ -648,10 +666,6 @@ class TeamController:
         self.reference: Reference | None = None
         #: Wall-clock time spent in QP solver calls since construction (a measurement).
         self.qp_time = 0.0
-        if controller == "witness" and self._degree != 1:
-            # The plan moves at (1 - μ) v with corners: outputs of relative degree 2 (double
-            # integrators) cannot follow it exactly; they run the nominal controller.
-            self.controller = controller = "nominal"
         if controller == "witness":
             if witness_plan is None:
                 from ..plan import make_plan
@@ -700,6 +714,11 @@ class TeamController:
         ydot = team.output_velocity(x) if self._degree == 2 else None
         lo, hi = team.input_bounds(x)
         sampled = None
+        ref = self.reference
+        if ref is not None and self._degree == 2:
+            sampled = ref.states(float(t), self.period)
+        elif ref is not None:
+            sampled = ref.sample(float(t), self.period)
         if self.rows.count:
             V = self.local_views(y).reshape(-1, n)
             y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
@@ -707,12 +726,17 @@ class TeamController:
             if ydot is not None:
                 W = self.local_views(ydot).reshape(-1, n)
                 e_dot = W[self._flat_to] - self._from_mask * W[self._flat_from]
-            ref = self.reference
-            if ref is not None and e_dot is None:
+            if ref is not None and sampled is not None and e_dot is None:
                 # Witness controller, outputs of relative degree 1: plan tubes (.tracking).
-                w, w_dot, yp, yp_dot = sampled = ref.sample(float(t), self.period)
+                w, w_dot, yp, yp_dot = sampled
                 G, rhs, _ = tube_rows(self.rows, ref, y_rows, yp, yp_dot, w_dot[self._owner],
                                       float(t), self.gains, self.shares)
+            elif ref is not None and sampled is not None and e_dot is not None:
+                # Witness controller, relative degree 2: second-order plan tubes (.tracking).
+                w, w_dot, w_ddot, yp, yp_dot, yp_ddot = sampled
+                G, rhs, _ = tube_rows_second_order(
+                    self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot, w_ddot[self._owner],
+                    float(t), self.gains, self.shares)
             else:
                 G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
                                            ydot=e_dot)
@@ -720,16 +744,22 @@ class TeamController:
         else:
             G, rhs = np.zeros((0, m)), np.zeros(0)
         # The nominal output velocity: the own plan's (witness), else the formation gradient.
-        if self.reference is not None:
-            w, w_dot, _, _ = sampled if sampled is not None else self.reference.sample(float(t), self.period)
-            v_nom: Array = tracking_input(w, w_dot, y, self.gains)
+        acc_nom: Array | None = None
+        if sampled is not None and ydot is not None:
+            w, w_dot, w_ddot = sampled[0], sampled[1], sampled[2]
+            acc_nom = tracking_acceleration(w, w_dot, w_ddot, y, ydot, self.gains)
+            v_nom: Array = w_dot
+        elif sampled is not None:
+            w, w_dot = sampled[0], sampled[1]
+            v_nom = tracking_input(w, w_dot, y, self.gains)
         elif self.rows.count:
             # Rows are stored agent by agent: one segment sum per agent with rows.
             v_nom = np.zeros((N, n))
             v_nom[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
         else:
             v_nom = np.zeros((N, n))
-        u_nom = self._nominal_input(v_nom, ydot, a, B)
+        u_nom = (self._nominal_input(v_nom, ydot, a, B) if acc_nom is None
+                 else _from_output(acc_nom, a, B))
         safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
                                  team.position(x))
                 if self.safety is not None else None)

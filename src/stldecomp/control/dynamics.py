@@ -13,20 +13,24 @@ positions, not states. A model says what the controller needs about the output:
 * ``input_bounds(x)`` -- the input box, which may depend on the state (the double
   integrator's speed bound is a bound on its acceleration near the speed limit);
 * ``step(x, u, dt)`` -- the state after ``dt`` with the input held (exact for all three models);
-* ``plan_reach(T)`` -- how far (∞-norm, per coordinate) the output can surely be moved in a
-  time T from rest to rest: the speed-linked plan uses it so that it is trackable by the model.
+* ``plan_limits(μ)`` -- the speed v, the acceleration a (∞ when any speed profile can be
+  followed) and whether the bound is round (2-norm) the plan may use for this model
+  (:class:`stldecomp.plan.PlanMotion`: the plan asks for (1 - μ) of them, leaving μ for
+  feedback); ``plan_reach(T)`` is how far such a plan moves the output in a time T from rest
+  to rest, so that the plan is trackable by the model.
 
 Models (all vectorised over agents: states (N, state_dim), inputs (N, input_dim)):
 
 * :class:`SingleIntegrator` -- ẋ = u, ‖u‖∞ <= max_speed (the model of the paper's Sec. VI);
-  y = x, relative degree 1, reach v·T.
+  y = x, relative degree 1, plan limits (v̄, ∞, per coordinate): reach (1 - μ) v̄ T.
 * :class:`DoubleIntegrator` -- x = (p, v), ṗ = v, v̇ = u; ‖u‖∞ <= max_acceleration and
   ‖v‖∞ <= max_speed. y = p, relative degree 2 (ÿ = u). The speed bound is kept by an
   exponential barrier on each velocity component, which turns into a state-dependent input
   box u_k ∈ [-κ_v (v̄ + v_k), κ_v (v̄ - v_k)] ∩ [-ā, ā]; with κ_v·dt <= 1 the held input keeps
-  |v_k| <= v̄ exactly (v_k' = v_k + u_k dt). Reach: accelerate at a, cruise at v, brake at a,
-  d(T) = a T²/4 for T <= 2v/a, else v (T - v/a), with a = min(ā, κ_v v̄/2) and
-  v = v̄ - a/κ_v, the fastest speed at which the speed barrier still allows the full a.
+  |v_k| <= v̄ exactly (v_k' = v_k + u_k dt). Plan limits (v̄, a = min(ā, κ_v μ v̄), per
+  coordinate): at the plan's speeds |v_k| <= (1 - μ) v̄ the speed barrier's box still allows
+  κ_v (v̄ - |v_k|) >= a. Rest to rest on the plan's trapezoidal profile (accelerate, cruise,
+  brake) at (1 - μ) of them: reach (1 - μ) a T²/4 for T <= 2 v̄/a, else (1 - μ) v̄ (T - v̄/a).
 * :class:`Unicycle` -- x = (p, θ), ṗ = v (cos θ, sin θ), θ̇ = ω; |v| <= max_speed (reverse
   allowed), |ω| <= max_turn_rate. The position p has no well-defined relative degree in
   (v, ω) (the lateral direction is not actuated), so the controller drives the *look-ahead
@@ -42,14 +46,16 @@ the look-ahead points therefore satisfies the task with robustness >= m - ℓ (r
 the real positions: ℓ must be smaller than half the smallest task margin for the guarantee to
 carry over, and the robustness reported in ``metrics.json`` is the one on the real positions.
 A small ℓ costs lateral agility: the look-ahead point moves sideways at most ℓ·ω̄ until the
-robot has turned, which the plan accounts for by a turning time (below). Default ℓ = 0.05
+robot has turned (the plan does not model the turn: its tubes guard it). Default ℓ = 0.05
 length units (``DEFAULT_LOOK_AHEAD``): 2ℓ = 0.1 is below the 0.3 × depth margins of the paper's
 sub-tasks for boxes of side >= 0.67 and the turning time at ω̄ = 4 rad/s is under 0.4 s.
 
-Plan reach of the unicycle (conservative): either the look-ahead point is moved holonomically
-at speed min(v̄, ℓω̄) in any direction, or the robot first turns by at most π/2 (it may drive
-backwards) in π/(2ω̄) and then drives at v̄; reach(T) = max(min(v̄, ℓω̄) T, v̄ (T - π/(2ω̄)))/√2,
-the 1/√2 turning the 2-norm distance into a bound per coordinate (the plan's ∞-norm box).
+Plan limits of the unicycle: (v̄, ∞, round): the look-ahead point moves at up to v̄ in the
+2-norm along the heading, so the plan bounds its speed in the 2-norm, (1 - μ) v̄ (a second-order
+cone in the plan's program). Headings are not in the plan: at a plan corner the robot turns
+(at most π/2, it may reverse, in π/(2ω̄)) while its look-ahead point falls behind by up to
+about the plan's speed times that time; the witness controller's plan tubes guard the tasks
+then, and the realised tracking error ε is reported (it exceeds δ/2 on the paper's example).
 
 Examples
 --------
@@ -62,8 +68,10 @@ Examples
 >>> di = DoubleIntegrator(dim=2, max_speed=2.0, max_acceleration=1.0)
 >>> di.step(np.zeros((1, 4)), np.array([[1.0, 0.0]]), 2.0).tolist()  # p = a t²/2, v = a t
 [[2.0, 0.0, 2.0, 0.0]]
->>> di.plan_reach(1.0), round(di.plan_reach(10.0), 9)   # a T²/4; v (T - v/a), v = 1.9
-(0.25, 15.39)
+>>> di.plan_limits(0.1)           # a = min(ā, κ_v μ v̄) = min(1, 10 · 0.1 · 2)
+(2.0, 1.0, False)
+>>> round(di.plan_reach(1.0), 9), round(di.plan_reach(10.0), 9)   # 0.9 a T²/4; 0.9 v̄ (T - v̄/a)
+(0.225, 14.4)
 >>> uni = Unicycle(max_speed=1.0, max_turn_rate=2.0, look_ahead=0.5)
 >>> uni.output(np.array([[0.0, 0.0, np.pi / 2]])).round(12).tolist()
 [[0.0, 0.5]]
@@ -107,7 +115,7 @@ Array = NDArray[np.float64]
 
 #: Acceleration bound ā [length/s²] of a double integrator that sets none: the default speed
 #: is reached in 2 s, and the paper's 40-unit moves in 10 s stay feasible with room
-#: (reach(10 s) = v̄ (10 - v̄/ā) = 80 at v̄ = 10).
+#: (plan reach in 10 s: 0.9 v̄ (10 - v̄/ā) = 72 at v̄ = 10).
 DEFAULT_MAX_ACCELERATION: float = 5.0
 
 #: Turn-rate bound ω̄ [rad/s] of a unicycle that sets none (a small ground robot).
@@ -120,6 +128,10 @@ DEFAULT_LOOK_AHEAD: float = 0.05
 #: simulation's step must satisfy κ_v·dt <= 1 for the speed bound to hold exactly: 1/κ_v = 0.1 s
 #: is twice the default step, and 10 /s lets the agent brake from v̄ within a few steps.
 SPEED_BARRIER_GAIN: float = 10.0
+
+#: μ of the plan (:data:`stldecomp.plan.PLAN_SPEED_MARGIN`, the same number; here to avoid an
+#: import cycle): the room the plan leaves for feedback, in speed and in acceleration.
+PLAN_MARGIN: float = 0.1
 
 
 @runtime_checkable
@@ -203,7 +215,9 @@ class AgentDynamics(Protocol):
     def initial_state(self, position: Sequence[float], velocity: Sequence[float] | None = None,
                       heading: float | None = None) -> Array: ...
 
-    def plan_reach(self, duration: float) -> float: ...
+    def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]: ...
+
+    def plan_reach(self, duration: float, speed_margin: float = PLAN_MARGIN) -> float: ...
 
     def max_step(self) -> float: ...
 
@@ -244,6 +258,18 @@ class _Model:
         """ẋ = f(x) + g(x) u (python-control's update function)."""
         x = np.asarray(x, dtype=float)
         return self.f(x) + np.einsum("inm,im->in", self.g(x), np.asarray(u, dtype=float))  # type: ignore[attr-defined,no-any-return]
+
+    def plan_reach(self, duration: float, speed_margin: float = PLAN_MARGIN) -> float:
+        """How far the plan moves this model in a time T from rest to rest (per coordinate, or
+        in the 2-norm for a model with a round bound): (1 - μ) min(v (1 - f) T, a f (1 - f) T²)
+        with the fraction f = min(1/2, v/(a T)) of the trapezoidal profile that suits it
+        best (f = 0 without an acceleration bound); :func:`stldecomp.plan.PlanMotion`."""
+        T = max(float(duration), 0.0)
+        v, a, _ = self.plan_limits(speed_margin)  # type: ignore[attr-defined]
+        if not math.isfinite(a):
+            return (1.0 - speed_margin) * v * T
+        f = min(0.5, v / (a * T)) if T > 0 else 0.5
+        return (1.0 - speed_margin) * min(v * (1.0 - f) * T, a * f * (1.0 - f) * T * T)
 
     def parameters(self) -> dict[str, float]:
         """The model's parameters (everything but ``dim``), as written in a scenario file."""
@@ -286,9 +312,9 @@ class _PositionState(_Model):
                       heading: float | None = None) -> Array:
         return np.asarray(position, dtype=float)
 
-    def plan_reach(self, duration: float) -> float:
-        """v̄ T (per coordinate, the ∞-norm input box)."""
-        return self.max_speed * max(float(duration), 0.0)
+    def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]:
+        """(v̄, ∞, per coordinate): any speed profile within the ∞-norm input box is followed."""
+        return self.max_speed, math.inf, False
 
     def max_step(self) -> float:
         """The largest integration step the model's own guarantees need (none: ∞)."""
@@ -434,16 +460,14 @@ class DoubleIntegrator(_Model):
         v = np.zeros(self.dim) if velocity is None else np.asarray(velocity, dtype=float)
         return np.concatenate([np.asarray(position, dtype=float), v])
 
-    def plan_reach(self, duration: float) -> float:
-        """Rest to rest per coordinate: a T²/4 (T <= 2 v/a), else v (T - v/a), for the
-        acceleration a = min(ā, κ_v v̄/2) and cruising speed v = v̄ - a/κ_v, at which the speed
-        barrier's box still allows the full a (so the motion is exactly feasible)."""
-        T = max(float(duration), 0.0)
-        a = min(self.max_acceleration, 0.5 * SPEED_BARRIER_GAIN * self.max_speed)
-        v = self.max_speed - a / SPEED_BARRIER_GAIN
-        if T <= 2.0 * v / a:
-            return a * T * T / 4.0
-        return v * (T - v / a)
+    def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]:
+        """(v̄, a, per coordinate) with a = min(ā, κ_v μ v̄): at the plan's speeds (at most
+        (1 - μ) v̄) the speed barrier's box still allows an acceleration κ_v (v̄ - |v_k|) >= a,
+        so the plan's rest-to-rest profile at (1 - μ) a leaves μ a and μ v̄ for feedback."""
+        if not speed_margin > 0:
+            raise ValueError("a double integrator's plan needs a speed margin μ > 0")
+        return (self.max_speed,
+                min(self.max_acceleration, SPEED_BARRIER_GAIN * speed_margin * self.max_speed), False)
 
     def max_step(self) -> float:
         """κ_v·dt <= 1 keeps the speed bound exactly (:data:`SPEED_BARRIER_GAIN`)."""
@@ -556,12 +580,11 @@ class Unicycle(_Model):
                       heading: float | None = None) -> Array:
         return np.array([*np.asarray(position, dtype=float), 0.0 if heading is None else heading])
 
-    def plan_reach(self, duration: float) -> float:
-        """max(min(v̄, ℓω̄) T, v̄ (T - π/(2ω̄))) / √2 (module docstring)."""
-        T = max(float(duration), 0.0)
-        holonomic = min(self.max_speed, self.look_ahead * self.max_turn_rate) * T
-        turn_then_drive = self.max_speed * max(T - math.pi / (2.0 * self.max_turn_rate), 0.0)
-        return max(holonomic, turn_then_drive) / math.sqrt(2.0)
+    def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]:
+        """(v̄, ∞, round): the look-ahead point moves at up to v̄ in the 2-norm along the
+        heading; the plan bounds its speed in the 2-norm (turns are not in the plan: while the
+        robot turns the look-ahead point falls behind, and the plan tubes guard it)."""
+        return self.max_speed, math.inf, True
 
     def max_step(self) -> float:
         return math.inf
@@ -576,6 +599,19 @@ MODELS: Mapping[str, type[SingleIntegrator | DoubleIntegrator | Unicycle]] = {
 def model_parameter_names(model: str) -> tuple[str, ...]:
     """The parameter keys a model accepts (its dataclass fields but ``dim``)."""
     return tuple(f.name for f in fields(MODELS[model]) if f.name != "dim")
+
+
+#: The model parameters that are lengths (or lengths per time): rescaled with the scenario's
+#: lengths (:func:`scaled_spec`, the decomposition's unit).
+LENGTH_PARAMETERS: tuple[str, ...] = ("max_speed", "max_acceleration", "look_ahead")
+
+
+def scaled_spec(spec: DynamicsSpec | None, f: float) -> DynamicsSpec | None:
+    """The spec with its length parameters times ``f`` (turn rates are not lengths)."""
+    if spec is None:
+        return None
+    return DynamicsSpec(spec.model, tuple((k, v * f if k in LENGTH_PARAMETERS else v)
+                                          for k, v in spec.parameters))
 
 
 def build_model(spec: DynamicsSpec | None, dim: int, max_speed: float | None = None) -> AgentDynamics:

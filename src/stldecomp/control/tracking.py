@@ -48,7 +48,8 @@ from numpy.typing import NDArray
 from ..plan import Plan
 from .barriers import TIME_TOL, Gains, Rows
 
-__all__ = ["Reference", "Shares", "reference_for", "tracking_input", "tube_rows"]
+__all__ = ["Reference", "Shares", "reference_for", "tracking_acceleration", "tracking_input",
+           "tube_rows", "tube_rows_second_order"]
 
 Array = NDArray[np.float64]
 Shares = Literal["plan", "half"]
@@ -71,6 +72,13 @@ class Reference:
     rel: Array
     beta: Array
     t_star: Array
+    #: A plan on the rest-to-rest profile (``Plan.profiled``) is sampled through the plan
+    #: itself: ``plan``, the plan indices of the owners and of every row's two agents.
+    plan: Plan | None = None
+    owners: NDArray[np.intp] | None = None
+    row_to: NDArray[np.intp] | None = None
+    row_from: NDArray[np.intp] | None = None
+    from_mask: Array | None = None
 
     def __post_init__(self) -> None:
         # Velocities of every segment, once: sampling is then one multiply-add per step.
@@ -96,9 +104,46 @@ class Reference:
             return len(times) - 1, 0.0
         return k, t - float(times[k])
 
+    def _gather(self, W: Array) -> tuple[Array, Array]:
+        """The owners' rows and every barrier row's relative plan state from all agents' W."""
+        assert self.owners is not None and self.row_to is not None and self.row_from is not None
+        assert self.from_mask is not None
+        return W[self.owners], W[self.row_to] - self.from_mask[:, None] * W[self.row_from]
+
+    def states(self, t: float, period: float | None) -> tuple[Array, ...]:
+        """(w, ẇ, ẅ, y_plan, ẏ_plan, ÿ_plan) at t for the second-order tracking law: ẇ is the
+        plan's velocity at t and, with a ``period`` Δ, ẅ its mean acceleration over [t, t + Δ]
+        (an input held over the step then meets the plan's velocity at t + Δ exactly)."""
+        plan = self.plan
+        if plan is None or not plan.profiled:
+            w, w_dot, y, y_dot = self.sample(t, None)
+            zero_w, zero_y = np.zeros_like(w), np.zeros_like(y)
+            if period is not None and period > 0:
+                _, w_dot2, _, y_dot2 = self.sample(t + period, None)
+                return w, w_dot, (w_dot2 - w_dot) / period, y, y_dot, (y_dot2 - y_dot) / period
+            return w, w_dot, zero_w, y, y_dot, zero_y
+        V = plan.velocity(t)
+        if period is not None and period > 0:
+            A = (plan.velocity(t + period) - V) / period
+        else:
+            A = plan.acceleration(t)
+        w, y = self._gather(plan.position(t))
+        w_dot, y_dot = self._gather(V)
+        w_ddot, y_ddot = self._gather(A)
+        return w, w_dot, w_ddot, y, y_dot, y_ddot
+
     def sample(self, t: float, period: float | None) -> tuple[Array, Array, Array, Array]:
         """(w, ẇ, y_plan, ẏ_plan) at t. With a ``period`` Δ the velocities are the plan's mean
         velocity over [t, t + Δ] (exact feed-forward for an input held over the step)."""
+        plan = self.plan
+        if plan is not None and plan.profiled:
+            W = plan.position(t)
+            if period is not None and period > 0:
+                V = (plan.position(t + period) - W) / period
+            else:
+                V = plan.velocity(t)
+            (w, y), (w_dot, y_dot) = self._gather(W), self._gather(V)
+            return w, w_dot, y, y_dot
         own_rate: Array = self._own_rate  # type: ignore[attr-defined]
         rel_rate: Array = self._rel_rate  # type: ignore[attr-defined]
         k, s = self._segment(t)
@@ -150,7 +195,10 @@ def reference_for(
     # A task whose required instants fall outside the plan (after its end) gets the margin.
     depth = np.where(np.isfinite(depth) & (depth > 0), depth, gains.initial_clearance)
     beta = gains.tube_fraction * depth
-    return Reference(times=times, own=P[:, owners, :], rel=rel, beta=beta, t_star=rows.target.copy())
+    return Reference(times=times, own=P[:, owners, :], rel=rel, beta=beta, t_star=rows.target.copy(),
+                     plan=plan, owners=np.asarray(owners, dtype=np.intp),
+                     row_to=np.asarray(row_to, dtype=np.intp), row_from=np.asarray(row_from, dtype=np.intp),
+                     from_mask=np.asarray(from_mask, dtype=float))
 
 
 def tube_rows(
@@ -171,11 +219,7 @@ def tube_rows(
     """
     h, grad = rows.values(y)
     hp, gradp = rows.values(y_plan)
-    lam = gains.tail_fraction * gains.cbf_gain
-    ahead = np.maximum(rows.target - t, 0.0)
-    growth = np.exp(np.minimum(lam * ahead, _TUBE_EXPONENT_CAP))
-    beta = ref.beta * growth
-    beta_dot = np.where((ahead > 0) & (lam * ahead < _TUBE_EXPONENT_CAP), -lam * beta, 0.0)
+    beta, beta_dot, _ = _tube(ref, rows, t, gains)
     b = h - hp + beta
     ell_dot = np.einsum("rn,rn->r", gradp, y_plan_dot) - beta_dot
     G = rows.sign[:, None] * grad
@@ -188,6 +232,70 @@ def tube_rows(
     return G, np.where(active, rhs, -np.inf), b
 
 
+def _tube(ref: Reference, rows: Rows, t: float, gains: Gains) -> tuple[Array, Array, Array]:
+    """β(t), β̇(t), β̈(t) of every row (module docstring)."""
+    lam = gains.tail_fraction * gains.cbf_gain
+    ahead = np.maximum(rows.target - t, 0.0)
+    growth = np.exp(np.minimum(lam * ahead, _TUBE_EXPONENT_CAP))
+    beta = ref.beta * growth
+    moving = (ahead > 0) & (lam * ahead < _TUBE_EXPONENT_CAP)
+    return beta, np.where(moving, -lam * beta, 0.0), np.where(moving, lam * lam * beta, 0.0)
+
+
+def tube_rows_second_order(
+    rows: Rows,
+    ref: Reference,
+    y: Array,
+    y_dot: Array,
+    y_plan: Array,
+    y_plan_dot: Array,
+    y_plan_ddot: Array,
+    w_ddot_owner: Array,
+    t: float,
+    gains: Gains,
+    shares: Shares = "plan",
+) -> tuple[Array, Array, Array]:
+    """The plan tubes for outputs of relative degree 2 (double integrators, ÿ = u).
+
+    The same tube b_r = h̃_r(y) - h̃_r(y_plan) + β(t) >= 0, kept by the exponential CBF with
+    poles -κ1, -κ2 (κ1 = ``cbf_gain``, κ2 = ``cbf_gain_2``, as for the ramp barriers):
+    b̈ + (κ1 + κ2) ḃ + κ1 κ2 b >= 0, i.e.
+
+        ∇h̃(y)·ÿ >= ∇h̃(y_p)·ÿ_p + ẏ_pᵀ∇²h̃(y_p) ẏ_p - ẏᵀ∇²h̃(y) ẏ - β̈ - (κ1 + κ2) ḃ - κ1 κ2 b.
+
+    Shares "plan": agent a writes σ∇h̃(y)·u_a >= σ∇h̃(y)·ẅ_a + s (R - ∇h̃(y)·ÿ_p), the two rows
+    of an edge adding up to the whole. Along the plan (y = y_p, ẏ = ẏ_p, u_a = ẅ_a) every row
+    holds with room s β (κ1 - λ)(κ2 - λ) > 0 before t* (β = β_req e^{λ (t* - t)}, λ < κ1 < κ2)
+    and s κ1 κ2 β_req after it: the plan meets every condition strictly.
+    Returns G (R, n), rhs (R,) of G u >= rhs (-inf for rows not active) and b (R,).
+    """
+    h, grad = rows.values(y)
+    hp, gradp = rows.values(y_plan)
+    beta, beta_dot, beta_ddot = _tube(ref, rows, t, gains)
+    b = h - hp + beta
+    b_dot = np.einsum("rn,rn->r", grad, y_dot) - np.einsum("rn,rn->r", gradp, y_plan_dot) + beta_dot
+    k1, k2 = gains.cbf_gain, gains.cbf_gain_2
+    total = (np.einsum("rn,rn->r", gradp, y_plan_ddot) + rows.curvature(y_plan, y_plan_dot)
+             - rows.curvature(y, y_dot) - beta_ddot - (k1 + k2) * b_dot - k1 * k2 * b)
+    G = rows.sign[:, None] * grad
+    if shares == "plan":
+        rhs = np.einsum("rn,rn->r", G, w_ddot_owner) + rows.share * (
+            total - np.einsum("rn,rn->r", grad, y_plan_ddot))
+    else:
+        rhs = rows.share * total
+    active = (t >= ref.t0 - TIME_TOL) & (t < rows.release - TIME_TOL)
+    return G, np.where(active, rhs, -np.inf), b
+
+
 def tracking_input(w: Array, w_dot: Array, x: Array, gains: Gains) -> Array:
     """u_nom = ẇ + k_p (w - x): the plan's velocity plus feedback on the agent's own state."""
     return w_dot + gains.tracking_gain * (w - x)
+
+
+def tracking_acceleration(w: Array, w_dot: Array, w_ddot: Array, y: Array, y_dot: Array,
+                          gains: Gains) -> Array:
+    """u_nom = ẅ + 2 k_p (ẇ - ẏ) + k_p² (w - y): the plan's acceleration plus PD feedback with
+    a double pole at -k_p (critically damped, k_p = ``tracking_gain``), for outputs of relative
+    degree 2."""
+    k = gains.tracking_gain
+    return w_ddot + 2.0 * k * (w_dot - y_dot) + (k * k) * (w - y)

@@ -429,9 +429,7 @@ def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness", unit:
         if unit == 1.0:
             return make_plan(psi_bar)
         # In the program's units (a power of two: exact), back in the user's.
-        scaled = make_plan(scale_scenario(psi_bar, 1.0 / unit))
-        return Plan(scaled.times, scaled.agents, scaled.positions * unit, scaled.speed * unit,
-                    scaled.speed_margin, scaled.depth * unit)
+        return make_plan(scale_scenario(psi_bar, 1.0 / unit)).scaled(unit)
     except InfeasibleError as err:
         if conflicts == "witness":
             raise DecompositionError(f"the decomposed ψ̄ has no plan: {err}", err.tasks) from err

@@ -92,8 +92,13 @@ def scale_scenario(scenario: Scenario, f: float) -> Scenario:
     network = scenario.network
     if network is not None and network.range is not None:
         network = replace(network, range=network.range * f)
+    from ..control.dynamics import scaled_spec
+
     return replace(
         scenario,
+        dynamics=scaled_spec(scenario.dynamics, f),
+        agent_dynamics={a: g for a, d in scenario.agent_dynamics.items()
+                        if (g := scaled_spec(d, f)) is not None},
         agents={a: tuple(v * f for v in x) for a, x in scenario.agents.items()},
         tasks=tasks,
         max_distance=opt(scenario.max_distance),

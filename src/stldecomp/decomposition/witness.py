@@ -27,15 +27,15 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..conic import ConicProgram
 from ..geometry import Aff, add_point_in, set_depth
-from ..plan import PLAN_SPEED_MARGIN, PlanInstants, plan_instants, plan_speed, speed_links
-from ..predicates import Predicate
+from ..plan import PLAN_SPEED_MARGIN, PlanInstants, link_reach, plan_instants, speed_links
+from ..predicates import Ball, Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task
 from .problem import PointInBox, PointInSet, Problem, SubTask
 
@@ -165,7 +165,7 @@ def add_witness_constraints(
                 relations.append(PointInBox(z, center, size, room * margin,
                                             f"witness {obj.id} {at}", (obj.parent,)))
     start = dict(scenario.agents) if x0 is None else dict(x0)
-    _speed_relations(problem, index, instants, start, plan_speed(scenario, speed_margin))
+    _speed_relations(problem, index, instants, start, link_reach(scenario, speed_margin))
     pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index if key[0] == 0}
               if pinned_start else {})
     return WitnessLayout(tuple(times), index, pinned)
@@ -193,16 +193,28 @@ def _kept_depths(kept: list[Task]) -> dict[int, float]:
 
 
 def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
-                     x0: Mapping[AgentId, Sequence[float]], v: float) -> None:
-    """||w_{k+1} - w_k||_inf <= v Δt from x0 at t0: a box of half-size v Δt around the last point."""
+                     x0: Mapping[AgentId, Sequence[float]],
+                     reach_of: Callable[[AgentId, float], tuple[float, bool]]) -> None:
+    """||w_{k+1} - w_k||_inf <= reach(Δt) from x0 at t0 (v Δt for single integrators; the
+    agent's model's reach, :func:`stldecomp.plan.link_reach`): a box of that half-size around
+    the last point; ||w_{k+1} - w_k||_2 <= reach(Δt) (a ball) where the model's bound is round."""
     n = problem.scenario.dim
     ones, zero, no_cols, no_vals = np.ones((n, 1)), np.zeros(n), np.zeros((n, 0), np.int64), np.zeros((n, 0))
     labels = [f"up to t={t:g}" for t in instants.times]
     reaches: dict[float, Aff] = {}  # the box size for each Δt, made once: Aff.constant(2 v Δt)
+    balls: dict[float, Ball] = {}
     for agent, prev, k, dt in speed_links(instants):
         cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
         before = Aff.constant(x0[agent]) if prev is None else Aff(index[(prev, agent)][:, None], ones, zero)
-        reach = 2.0 * v * dt
+        radius, round_ = reach_of(agent, dt)
+        if round_:
+            ball = balls.get(radius)
+            if ball is None:
+                ball = balls[radius] = Ball(tuple(zero), radius)
+            problem.relations.append(PointInSet(ball, cur + (-before), 0.0,
+                                                f"speed of {agent} {labels[k]}", ()))
+            continue
+        reach = 2.0 * radius
         size = reaches.get(reach)
         if size is None:
             size = reaches[reach] = Aff(no_cols, no_vals, np.full(n, reach))

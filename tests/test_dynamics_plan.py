@@ -1,0 +1,126 @@
+"""The plan is per model (issue 12 item 3): the reach, the rest-to-rest profile, the check."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from stldecomp import Always, Ball, Scenario, Task, check, simulate
+from stldecomp.control.dynamics import DoubleIntegrator, Unicycle
+from stldecomp.generate import generate_scenario
+from stldecomp.plan import (
+    PLAN_SPEED_MARGIN,
+    Plan,
+    PlanMotion,
+    check_plan,
+    make_plan,
+    plan_motion,
+    profile,
+    unit_h,
+)
+from stldecomp.scenario import DynamicsSpec
+
+#: Room for floating point in "within the model's limits".
+LIMIT_TOL = 1e-9
+DI = DynamicsSpec("double-integrator")
+
+
+def _far(model: DynamicsSpec | None) -> Scenario:
+    """8 units in 1 s: a single integrator at v = 10 reaches it, a double integrator at ā = 5
+    does not (rest to rest: (1 - μ) ā/4 = 1.125)."""
+    return Scenario(name="far", dim=2, agents={1: (0.0, 0.0)}, max_speed=10.0, dynamics=model,
+                    tasks=(Task(Always(1, 2), Ball((8.0, 0.0), 0.5), agent=1, id="dash"),))
+
+
+def test_check_judges_reachability_with_the_agents_model() -> None:
+    assert not any(f.kind == "unreachable" for f in check(_far(None)).findings)
+    found = [f for f in check(_far(DI)).findings if f.kind == "unreachable"]
+    assert found and "dash" in found[0].message
+
+
+def test_the_profile_is_monotone_and_its_speed_and_acceleration_are_as_stated() -> None:
+    tau = np.linspace(0.0, 1.0, 2001)
+    for f in (0.0, 0.1, 0.25, 0.5):
+        s, ds, dds = profile(tau, np.full_like(tau, f))
+        assert s[0] == 0.0 and s[-1] == pytest.approx(1.0, abs=1e-15)
+        assert np.all(np.diff(s) >= 0.0)
+        np.testing.assert_allclose(np.gradient(s, tau), ds, atol=5e-3)
+        if f > 0:
+            assert ds.max() == pytest.approx(1.0 / (1.0 - f))
+            assert np.abs(dds).max() == pytest.approx(1.0 / (f * (1.0 - f)))
+            assert ds[0] == 0.0 and ds[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def _paper_like() -> Scenario:
+    return generate_scenario(8, seed=4, feasible=True).with_dynamics(DI)
+
+
+def test_a_double_integrator_plan_stays_within_its_speed_and_acceleration_and_holds_every_task() -> None:
+    s = _paper_like()
+    plan = make_plan(s)
+    assert plan.profiled and plan.motion == plan_motion(s)
+    model = DoubleIntegrator(2, s.speed_bound)
+    v, a, _ = model.plan_limits(PLAN_SPEED_MARGIN)
+    times = np.linspace(plan.t0, float(plan.times[-1]), 4001)
+    for t in times:
+        assert np.all(np.abs(plan.velocity(float(t))) <= (1 - PLAN_SPEED_MARGIN) * v + LIMIT_TOL)
+        assert np.all(np.abs(plan.acceleration(float(t))) <= (1 - PLAN_SPEED_MARGIN) * a + LIMIT_TOL)
+    # rest at every knot: the velocity is continuous and zero there
+    for k in range(1, len(plan.times) - 1):
+        stops = plan.knots[k]
+        assert np.all(np.abs(plan.velocity(float(plan.times[k]))[stops]) <= LIMIT_TOL)
+    # every task, sampled densely, holds with the plan's depth (the convexity argument)
+    index = {a: i for i, a in enumerate(plan.agents)}
+    for task in s.tasks:
+        lo, hi = task.active_interval
+        for t in np.linspace(lo, hi, 41):
+            w = plan.position(float(t))
+            z = w[index[task.agents[-1]]] - (w[index[task.edge[0]]] if task.edge else 0.0)
+            assert float(unit_h(task.predicate, z)) >= plan.depth - 1e-9
+
+
+def test_the_saved_plan_keeps_its_motion_and_knots_and_a_faster_motion_is_refused() -> None:
+    s = _paper_like()
+    plan = make_plan(s)
+    back = Plan.from_dict(plan.to_dict(), s)
+    assert back.motion == plan.motion
+    for t in np.linspace(0.0, float(plan.times[-1]), 97):
+        np.testing.assert_array_equal(back.position(float(t)), plan.position(float(t)))
+    assert check_plan(s, back).ok
+    motion = plan.motion
+    assert motion is not None
+    faster = replace(motion, accel=tuple(2 * a for a in motion.accel))
+    forged = Plan(plan.times, plan.agents, plan.positions, plan.speed, plan.speed_margin, plan.depth,
+                  faster, plan.knots)
+    result = check_plan(s, forged)
+    assert not result.ok and any("motion" in r for r in result.reasons)
+    # the same plan is refused for single integrators at v (it is not their constant-speed plan)
+    assert not check_plan(replace(s, dynamics=None), plan).ok
+
+
+def test_a_unicycle_plan_is_bounded_in_the_two_norm() -> None:
+    s = generate_scenario(8, seed=5, feasible=True).with_dynamics(DynamicsSpec("unicycle"))
+    plan = make_plan(s)
+    assert not plan.profiled and plan.motion is not None and all(plan.motion.round)
+    v = Unicycle(max_speed=s.speed_bound).max_speed
+    steps = np.linalg.norm(np.diff(plan.positions, axis=0), axis=2)
+    assert np.all(steps <= (1 - PLAN_SPEED_MARGIN) * v * np.diff(plan.times)[:, None] * (1 + 1e-7))
+
+
+def test_the_motion_of_single_integrators_is_the_constant_speed_plan() -> None:
+    s = generate_scenario(6, seed=2, feasible=True)
+    plain = make_plan(s)
+    named = make_plan(s.with_dynamics(DynamicsSpec("single-integrator")))
+    assert plain.motion is None and named.motion is None
+    np.testing.assert_array_equal(plain.positions, named.positions)
+    assert PlanMotion((1.0,)).is_linear
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_double_integrators_track_their_plan_with_zero_slack_on_generated_scenarios(seed) -> None:
+    s = generate_scenario(10, seed=seed, feasible=True).with_dynamics(DI)
+    m = simulate(s).metrics
+    assert m.controller == "witness" and m.clean and m.satisfied, m.summary()
+    assert m.guaranteed and m.max_input_violation == 0.0, m.summary()
