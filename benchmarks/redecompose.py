@@ -1,11 +1,21 @@
 """Re-decomposition after one link loss vs a full decomposition (issue 11, docs/communication.md).
 
 For generated teams of 100 and 1,000 agents (2-D, seed 0): decompose ψ fully, drop the
-relied-on link that carries the most sub-tasks at the start of the first decomposed task's
-interval, and re-decompose from there (:func:`stldecomp.replanning.redecompose`: the affected
-tasks only, the other chains kept, verified against the remaining ψ). The states at the loss
-are the decomposition's witness at that instant (where the witness has a point) or the
-initial states. Both times are medians of ``--repeat`` runs (default 3) after one warm-up.
+relied-on link that carries the most sub-tasks at the start of its first task's interval,
+and re-decompose from there (:func:`stldecomp.replanning.redecompose`: the affected tasks
+only, the other chains kept, verified against the remaining ψ). The states at the loss are
+the decomposition's plan at that instant: where agents that track the plan are (the witness
+controller's tracking error is below the plan's depth; docs/control.md). Two ways are timed:
+
+* ``redecompose_s``: with the running plan (what ``simulate`` passes), so the affected tasks
+  get boxes that plan satisfies and it certifies the new ψ̄ (``swap_on_plan``);
+* ``program_s``: without it, the restricted program with a witness and a plan of the whole
+  remaining ψ̄ (the fallback, and what was measured before).
+
+Times are medians of ``--repeat`` runs (default 3) after one warm-up, with the full
+decomposition's beside them; every re-decomposition is checked once more by the whole
+verifier (``full_verify_ok``: :func:`stldecomp.verify` of the new ψ̄ against the remaining ψ
+with its certificate, not timed).
 
     python -m benchmarks.redecompose [--agents 100 1000] [--repeat 3] [-o FILE]
 """
@@ -22,34 +32,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from stldecomp import decompose
+from stldecomp import decompose, verify
 from stldecomp.communication import Communication, LinkEvent
 from stldecomp.generate import generate_scenario
-from stldecomp.replanning import redecompose
+from stldecomp.replanning import redecompose, remaining_at
 from stldecomp.scenario import edge_key
 
 from .suite import machine_info
 
 RESULTS = Path(__file__).resolve().parent / "results" / "redecompose.json"
-
-
-def _witness_states(s, witness, t0: float) -> dict:  # type: ignore[no-untyped-def]
-    """Every agent's position at t0 on the witness trajectory (straight lines from x(0))."""
-    out = {}
-    for a in s.agent_ids:
-        points = [(0.0, np.asarray(s.agents[a], float))]
-        points += [(t, np.asarray(pos[a], float)) for t, pos in sorted(witness.items()) if a in pos]
-        times = [p[0] for p in points]
-        k = int(np.searchsorted(times, t0, side="right"))
-        if k >= len(points):
-            out[a] = tuple(points[-1][1])
-            continue
-        (ta, xa), (tb, xb) = points[k - 1], points[k]
-        w = (t0 - ta) / (tb - ta) if tb > ta else 1.0
-        out[a] = tuple(xa + w * (xb - xa))
-    return out
 
 
 def _case(agents: int, repeat: int) -> dict[str, Any]:
@@ -66,20 +57,32 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
     t0 = max(t0, 1e-3)
     i, j = tuple(link)
     lossy = replace(s, network=Communication(edges=s.communication, events=(LinkEvent(t0, drop=((i, j),)),)))
-    x = _witness_states(s, d.witness or {}, t0)
-    redo = []
-    for k in range(repeat + 1):
-        started = time.perf_counter()
-        red = redecompose(lossy, d.scenario, t0, x)
-        if k:
-            redo.append(time.perf_counter() - started)
-    full_s, redo_s = statistics.median(full), statistics.median(redo)
+    assert d.plan is not None
+    x = {a: tuple(float(v) for v in p) for a, p in zip(d.plan.agents, d.plan.position(t0))}
+
+    def timed(plan):  # type: ignore[no-untyped-def]
+        runs, red = [], None
+        for k in range(repeat + 1):
+            started = time.perf_counter()
+            red = redecompose(lossy, d.scenario, t0, x, plan=plan)
+            if k:
+                runs.append(time.perf_counter() - started)
+        return statistics.median(runs), red
+
+    redo_s, red = timed(d.plan)
+    program_s, by_program = timed(None)
+    full_s = statistics.median(full)
+    rest = remaining_at(lossy, t0, x)
+    whole = verify(rest, red.scenario, witness=red.plan) if red.scenario is not None else None
     return {
         "agents": agents, "tasks": len(s.tasks), "subtasks": len(d.subtasks),
         "link": [i, j], "subtasks_on_link": carried, "t0": t0,
-        "affected": list(red.tasks), "verified": red.verified,
+        "affected": list(red.tasks), "method": red.method, "note": red.note,
+        "verified": red.verified, "full_verify_ok": bool(whole is not None and whole.ok),
         "failed": [list(f) for f in red.failed], "reason": red.reason,
         "full_s": full_s, "redecompose_s": redo_s, "ratio": redo_s / full_s,
+        "program_s": program_s, "program_ratio": program_s / full_s,
+        "program_verified": by_program.verified,
         "target_ratio": 0.10, "target_s_at_1000": 0.2,
     }
 
@@ -95,8 +98,9 @@ def main(argv: list[str] | None = None) -> int:
         case = _case(n, args.repeat)
         cases.append(case)
         print(f"{n:>6} agents: full {case['full_s']:.3f} s, re-decomposition {case['redecompose_s']:.3f} s "
-              f"({100 * case['ratio']:.1f} %), affected {len(case['affected'])} task(s), "
-              f"verified {case['verified']}")
+              f"({100 * case['ratio']:.1f} %, {case['method']}), program {case['program_s']:.3f} s "
+              f"({100 * case['program_ratio']:.1f} %), affected {len(case['affected'])} task(s), "
+              f"verified {case['verified']} (whole verifier: {case['full_verify_ok']})")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     machine = {**machine_info(), "load_average": list(os.getloadavg())}
     args.output.write_text(json.dumps({"machine": machine, "cases": cases}, indent=2) + "\n")

@@ -15,6 +15,7 @@ from stldecomp import Always, Ball, Scenario, Task, cli, decompose, simulate, ve
 from stldecomp.communication import Communication, LinkEvent
 from stldecomp.errors import StldecompError
 from stldecomp.graphs import relied_links
+from stldecomp.plan import check_plan
 from stldecomp.replanning import redecompose, remaining_at, remaining_task
 from stldecomp.scenario import load_scenario
 from stldecomp.tasks import Eventually
@@ -41,6 +42,7 @@ def test_the_paper_example_recovers_from_losing_link_1_4_inside_its_task():
     assert [e["links"] for e in m.events] == [[[1, 4]]] and m.events[0]["seen_at"] == 12.0
     (red,) = m.redecompositions
     assert red["time"] == 12.0 and red["tasks"] == ["phi_43"] and red["verified"]
+    assert red["method"] == "running plan"  # the witness controller's plan is kept
     assert m.rho_psi > 0 and m.communication_ok
     # the new ψ̄ (from t = 12) no longer uses the lost link
     last = run.metrics.subtasks
@@ -61,6 +63,47 @@ def test_redecompose_from_the_states_at_the_loss_verifies_against_the_remaining_
     # and a ψ̄ that still uses the lost link does not verify from t = 12
     stale = remaining_at(d.scenario, 12.0, x)
     assert not verify(s, replace(stale, name="stale"), t0=12.0, states=x, conflicts=False).ok
+
+
+def _on_plan(d, t):
+    return {a: tuple(p) for a, p in zip(d.plan.agents, d.plan.position(t))}
+
+
+def test_a_loss_is_answered_on_the_running_plan_and_the_whole_verifier_agrees():
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    d = decompose(s)
+    x = _on_plan(d, 12.0)
+    red = redecompose(s, d.scenario, 12.0, x, plan=d.plan)
+    assert red.method == "running plan" and red.verified and red.tasks == ("phi_43",)
+    chain = [t for t in red.scenario.tasks if t.parent == "phi_43"]
+    assert [t.edge for t in chain] == [(4, 6), (6, 5), (5, 1), (1, 3)]  # around the lost link
+    # The same plan, from x(12), satisfies the whole new ψ̄ exactly, and the whole verifier
+    # (every task of the remaining ψ, no shortcut) accepts it.
+    assert check_plan(red.scenario, red.plan).ok
+    assert np.array_equal(red.plan.positions[1:], d.plan.positions[d.plan.times > 12.0])  # bit for bit
+    whole = verify(remaining_at(s, 12.0, x), red.scenario, witness=red.plan)
+    assert whole.ok, whole.reasons
+    # the plan keeps room inside every new box (PLAN_BOX_ROOMS), not just touching it
+    assert check_plan(red.scenario.with_tasks(chain), red.plan).depth > 0.1
+
+
+def test_states_off_the_running_plan_fall_back_to_the_program():
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    d = decompose(s)
+    # Agent 6 far off its plan: the running tasks phi_64, phi_65 (G[10,15]) fail at x(12), so
+    # the running plan cannot certify anything from these states; nothing is swapped on it.
+    bad = dict(_on_plan(d, 12.0))
+    bad[6] = (bad[6][0] + 50.0, bad[6][1])
+    red = redecompose(s, d.scenario, 12.0, bad, plan=d.plan)
+    assert red.method == "program" and "does not hold at the states x(t0)" in red.note
+    assert not red.verified and red.failed  # the program cannot undo it either, and says so
+    # the whole team 2 off its plan just before the next plan point (t = 15): every running
+    # task is on a relative state and still holds, but the plan's next point is out of reach
+    # (v = 10 for 0.1 s), so the program decides
+    x = _on_plan(d, 14.9)
+    far = {a: (p[0] + 2.0, p[1]) for a, p in x.items()}
+    red = redecompose(s, d.scenario, 14.9, far, plan=d.plan)
+    assert red.method == "program" and "cannot reach the running plan" in red.note, red.note
 
 
 def test_a_loss_that_disconnects_a_task_names_it_and_exits_1(tmp_path, capsys):
@@ -104,33 +147,39 @@ def test_range_limited_drone_missions_keep_every_relied_link_in_range(name):
 @st.composite
 def losses(draw):
     scenario = draw(scenarios(max_agents=6))
-    bar = decompose(scenario).scenario
-    relied = sorted(relied_links(bar).values(), key=str)
+    d = decompose(scenario)
+    relied = sorted(relied_links(d.scenario).values(), key=str)
     if not relied:
-        return scenario, bar, None, 0.0
+        return scenario, d, None, 0.0
     i, j, end = draw(st.sampled_from(relied))
     t = draw(st.floats(0.0, max(end, 0.0)))
-    return scenario, bar, (i, j), t
+    return scenario, d, (i, j), t
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(losses())
-def test_random_link_losses_verify_or_name_the_impossible_task(case):
-    scenario, bar, pair, t = case
+@given(losses(), st.booleans())
+def test_random_link_losses_verify_or_name_the_impossible_task(case, on_plan):
+    scenario, d, pair, t = case
     if pair is None:
         return
-    model = Communication(edges=scenario.communication, events=(LinkEvent(max(t, 1e-3), drop=(pair,)),))
+    t = max(t, 1e-3)
+    model = Communication(edges=scenario.communication, events=(LinkEvent(t, drop=(pair,)),))
     try:
         s = replace(scenario, network=model)
     except StldecompError:
         return  # the event time lies beyond the horizon: nothing to lose
-    red = redecompose(s, bar, max(t, 1e-3), dict(s.agents))
+    # from the states on the running plan with that plan, or from the initial states without
+    x = _on_plan(d, t) if on_plan else dict(s.agents)
+    red = redecompose(s, d.scenario, t, x, plan=d.plan if on_plan else None)
     assert red.verified or red.failed or red.reason
     for task_id, reason in red.failed:
         assert task_id in {u.id for u in s.tasks} and reason
     if red.verified:
         assert not any(sub.edge is not None and frozenset(sub.edge) == frozenset(pair)
                        for sub in red.scenario.tasks)
+        if not red.failed:
+            # whatever way it was found, the whole verifier accepts it with its certificate
+            assert verify(remaining_at(s, t, x), red.scenario, witness=red.plan).ok
 
 
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -118,7 +118,20 @@ class Communication:
         return self.range is not None
 
     def validate(self, agents: Sequence[AgentId], start: float, horizon: float | None) -> None:
-        """Check agents, pairs and events; raise :class:`ScenarioError` naming the field."""
+        """Check agents, pairs and events; raise :class:`ScenarioError` naming the field.
+
+        The model is immutable: a check that passed is remembered (per agents, start and
+        horizon), so that the copies of a scenario that share its model are not checked again
+        edge by edge (re-decompositions build several).
+        """
+        key = (tuple(agents), start, horizon)
+        passed = self.__dict__.setdefault("_passed", set())
+        if key in passed:
+            return
+        self._validate(agents, start, horizon)
+        passed.add(key)
+
+    def _validate(self, agents: Sequence[AgentId], start: float, horizon: float | None) -> None:
         known = set(agents)
         if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
             raise ScenarioError(f"expected a finite number > 0, got {self.range!r}", "communication.range")

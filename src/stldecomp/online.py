@@ -31,6 +31,7 @@ import numpy as np
 
 from .communication import LINK_BARRIER_MARGIN
 from .graphs import link_requirements, links_at, relied_links
+from .plan import Plan
 from .replanning import Redecomposition, clipped_until, met_eventually, redecompose, shifted_task
 from .scenario import Scenario, edge_key
 from .tasks import AgentId, Task
@@ -86,8 +87,27 @@ class OnlineCommunication:
     def control_scenario(self) -> Scenario:
         return with_link_barriers(self.segments[-1].scenario)
 
-    def update(self, k: int, times: Sequence[float] | np.ndarray, states: np.ndarray) -> Scenario | None:
-        """Check G_c at step k; return the new scenario for the controllers after a re-decomposition."""
+    @property
+    def kept_plan(self) -> Plan | None:
+        """The plan the controllers can go on tracking after the last swap, or None (they make
+        their own): the running plan, from x(t0), when the swap kept it and the controllers run
+        ψ̄ alone (under a range they also run link barriers, which that plan was not made for)."""
+        if not self.redecompositions or len(self.segments) < 2:
+            return None
+        red = self.redecompositions[-1]
+        if red.method != "running plan" or self.segments[-1].scenario is not red.scenario:
+            return None
+        model = self.original.network
+        return red.plan if model is None or model.range is None else None
+
+    def update(self, k: int, times: Sequence[float] | np.ndarray, states: np.ndarray,
+               plan: Plan | None = None) -> Scenario | None:
+        """Check G_c at step k; return the new scenario for the controllers after a re-decomposition.
+
+        ``plan`` is the plan the controllers track (of :attr:`control_scenario`, in the frame
+        of the ψ̄ in charge; None for controllers without one): a re-decomposition first
+        tries to keep it (:func:`stldecomp.replanning.swap_on_plan`).
+        """
         t = float(times[k])
         model = self.original.network
         assert model is not None
@@ -115,7 +135,7 @@ class OnlineCommunication:
             # re-decomposing would give the same ψ̄.
             return None
         met = met_eventually(self.original, list(times), states, k + 1)
-        red = redecompose(self.original, seg.scenario, t, x, met, bar_start=seg.start)
+        red = redecompose(self.original, seg.scenario, t, x, met, bar_start=seg.start, plan=plan)
         self.redecompositions.append(red)
         self.triggers.append("; ".join(reasons))
         for task_id, why in red.failed:

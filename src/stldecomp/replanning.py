@@ -13,44 +13,81 @@ F_[0, b - t0] aiming at max(t̄, t0) - t0. The communication model is the one in
 pipeline -- decompose, verify, the plan, the controller -- unchanged: they all start at 0.
 
 **Restricted and warm.** :func:`redecompose` keeps the sub-tasks of every decomposed task whose
-path still exists as they are (as kept tasks of the new program), and decomposes again only
-the affected tasks: those whose path or own link was lost, or whose F sub-tasks' instant has
-passed. The program is then small, and the kept boxes are the warm start. The result is
-checked by :func:`stldecomp.verify` against the remaining ψ (chains restored to their
-parents), exactly as at t = 0.
+path still exists as they are, and decomposes again only the affected tasks: those whose path
+or own link was lost, or whose F sub-tasks' instant has passed. Two ways, the first tried first:
+
+* **On the running plan** (:func:`swap_on_plan`, when the caller passes the plan the
+  controllers track): the affected tasks get new paths on G_c at t0 and boxes from a tiny
+  eq. 12 that also puts the running plan's relative states inside them, with room; the same
+  plan, started from x(t0), then certifies the whole new ψ̄, and the controllers go on
+  tracking it. Its cost does not grow with the unaffected part of ψ̄ beyond a pass over its
+  tasks; the docstring of :func:`swap_on_plan` says why checking the unchanged part
+  incrementally is sound.
+* **The restricted program**: the kept chains and tasks enter the program as kept tasks (the
+  warm start), with a witness and a plan of the whole remaining ψ̄ from x(t0); used when there
+  is no running plan or it does not fit (the states are off it, the new paths cannot hold it).
+
+Either result is checked against the remaining ψ (chains restored to their parents), exactly
+as at t = 0: by :func:`stldecomp.verify` of the whole for the program, by verify of the
+changed part plus the incremental argument for the running plan.
 """
 
 from __future__ import annotations
 
+import copy
+import itertools
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from .communication import Communication, LinkEvent, pair_key
 from .errors import StldecompError
-from .scenario import Scenario
+from .plan import Plan
+from .scenario import Scenario, edge_key
 from .tasks import TIME_EPS, AgentId, Always, Eventually, Task
 
 if TYPE_CHECKING:
     from .decomposition import Decomposition
     from .verification import Verdict
 
-__all__ = ["Redecomposition", "network_at", "redecompose", "remaining_at", "remaining_task"]
+__all__ = ["PLAN_BOX_ROOMS", "Redecomposition", "network_at", "plan_from", "redecompose",
+           "remaining_at", "remaining_task"]
+
+#: Room the running plan keeps inside each new sub-task box on the running-plan path
+#: (:func:`swap_on_plan`): the plan's relative state lies in the box shrunk by this fraction
+#: of its size, so its depth there is at least fraction * ν/2 in every component. Tried in
+#: this order; when none fits, the program path decides.
+PLAN_BOX_ROOMS: tuple[float, ...] = (0.25, 0.02)
 
 
 def remaining_task(task: Task, t0: float, met: bool = False) -> Task | None:
     """What remains of ``task`` at t0, in the frame τ = t - t0; None if nothing does."""
     op = task.operator
-    if isinstance(op, Always):
-        if op.b < t0 - TIME_EPS:
-            return None
-        return replace(task, operator=Always(max(op.a - t0, 0.0), max(op.b - t0, 0.0)))
-    if met or op.b < t0 - TIME_EPS:
+    if _is_over(task, t0, met):
         return None
+    if isinstance(op, Always):
+        return _with_operator(task, Always(max(op.a - t0, 0.0), max(op.b - t0, 0.0)))
     target = max(op.target, t0) - t0
     b = max(op.b - t0, 0.0)
-    return replace(task, operator=Eventually(max(op.a - t0, 0.0), b, at=min(target, b)))
+    return _with_operator(task, Eventually(max(op.a - t0, 0.0), b, at=min(target, b)))
+
+
+def _is_over(task: Task, t0: float, met: bool = False) -> bool:
+    """Whether nothing of ``task`` remains at t0 (:func:`remaining_task` is None)."""
+    op = task.operator
+    return op.b < t0 - TIME_EPS or (met and not isinstance(op, Always))
+
+
+def _with_operator(task: Task, op: Always | Eventually) -> Task:
+    """``task`` with another (valid) operator: a copy, as ``replace`` would give, without
+    running the task's checks again (only the operator changes; thousands of tasks per
+    re-decomposition)."""
+    out = copy.copy(task)
+    object.__setattr__(out, "operator", op)
+    return out
 
 
 def network_at(model: Communication, states: Mapping[AgentId, Sequence[float]], t0: float) -> Communication:
@@ -112,11 +149,20 @@ class Redecomposition:
     reason: str = ""
     failed: tuple[tuple[str, str], ...] = ()
     decomposition: Decomposition | None = field(default=None, repr=False)
+    #: ``"running plan"`` (boxes fitted to the plan the controllers track, :func:`swap_on_plan`)
+    #: or ``"program"`` (the restricted program with its own witness and plan).
+    method: str = "program"
+    #: The certificate of the new ψ̄ (in its frame): the running plan from x(t0), or the
+    #: program's plan; None when it failed.
+    plan: Plan | None = field(default=None, repr=False)
+    #: Why the running-plan path did not apply (then the program decided), or "".
+    note: str = ""
 
     def to_dict(self) -> dict[str, object]:
         return {"time": self.time, "tasks": list(self.tasks), "solve_ms": self.solve_ms,
-                "verified": self.verified, "reason": self.reason,
-                "failed": [{"task": t, "reason": r} for t, r in self.failed]}
+                "verified": self.verified, "reason": self.reason, "method": self.method,
+                "failed": [{"task": t, "reason": r} for t, r in self.failed],
+                **({"note": self.note} if self.note else {})}
 
 
 def _chains(bar: Scenario) -> dict[str, list[Task]]:
@@ -142,7 +188,7 @@ def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str]) 
         chain = chains.get(task.id)
         if chain is not None:
             lost = any(not psi_rest.communicates(*s.edge) for s in chain)  # type: ignore[misc]
-            over = any(remaining_task(s, t0, s.id in met) is None for s in chain)
+            over = any(_is_over(s, t0, s.id in met) for s in chain)
             if lost or over:
                 out.append(task.id)
         elif task.id not in kept or (task.edge is not None and not psi_rest.communicates(*task.edge)):
@@ -158,15 +204,23 @@ def redecompose(
     met: Iterable[str] = (),
     extra_affected: Iterable[str] = (),
     bar_start: float = 0.0,
+    plan: Plan | None = None,
 ) -> Redecomposition:
     """Re-decompose, at t0 from ``states``, the tasks of ``original`` that ``bar`` no longer serves.
 
     ``bar`` is the ψ̄ the controllers run, in the frame τ = t - ``bar_start`` (0: absolute
-    time); ``met`` the F tasks already met.
+    time); ``met`` the F tasks already met; ``plan`` the plan the controllers track (in the
+    frame of ``bar``), which the caller vouches passed :func:`stldecomp.plan.check_plan` on
+    ``bar`` (decompose's plan and :func:`~stldecomp.plan.make_plan`'s do).
     Keeps every unaffected chain and kept task, decomposes the affected tasks on G_c at t0,
-    and verifies the new ψ̄ exactly against the remaining ψ. Never raises for a task that
-    cannot be met: the result names it with the reason, and the new ψ̄ leaves it out (the
-    rest still verifies against the remaining ψ without it).
+    and verifies the new ψ̄ exactly against the remaining ψ. With a ``plan`` the affected
+    tasks get boxes that the running plan already satisfies and that plan, from x(t0),
+    certifies the new ψ̄ (:func:`swap_on_plan`: no witness or plan of the whole remaining ψ̄
+    is solved for); when that does not apply (the plan fits no boxes on the new paths, x(t0)
+    is too far from it, ...) the restricted program decides, with a witness of the whole
+    remaining ψ̄. Never raises for a task that cannot be met: the result names it with the
+    reason, and the new ψ̄ leaves it out (the rest still verifies against the remaining ψ
+    without it).
     """
     from .decomposition import decompose
     from .verification import verify
@@ -180,6 +234,15 @@ def redecompose(
                                    *(t for t in extra_affected if t in remaining)]))
     rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
                    and (rest := remaining_task(t, local, t.id in met)) is not None]
+    note = ""
+    if plan is not None:
+        running = plan_from(plan, local, states)
+        swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running)
+        if not isinstance(swapped, str) and swapped[1].ok:
+            ms = 1000.0 * (time.perf_counter() - started)
+            return Redecomposition(t0, tuple(affected), ms, True, swapped[0], swapped[1],
+                                   method="running plan", plan=running)
+        note = swapped if isinstance(swapped, str) else "; ".join(swapped[1].reasons)
     failed: list[tuple[str, str]] = []
     for _ in range(len(affected) + 1):
         keep = [t for t in rest_of_bar if (t.parent or t.id) not in affected
@@ -197,10 +260,10 @@ def redecompose(
                 # behind it): no choice of new paths helps, and every affected task fails.
                 why = f"{type(exc).__name__}: {exc}"
                 failed.extend((t.id, why) for t in todo)
-                return _failure(t0, affected, started, why, failed)
+                return _failure(t0, affected, started, why, failed, note)
             culprit = names[0] if names else next((t.id for t in todo), None)
             if culprit is None:
-                return _failure(t0, affected, started, f"{type(exc).__name__}: {exc}", failed)
+                return _failure(t0, affected, started, f"{type(exc).__name__}: {exc}", failed, note)
             failed.append((culprit, f"{type(exc).__name__}: {exc}"))
             continue
         parents = {t.id: t for t in keep}
@@ -212,14 +275,14 @@ def redecompose(
         ms = 1000.0 * (time.perf_counter() - started)
         return Redecomposition(t0, tuple(affected), ms, verdict.ok, new_bar if verdict.ok else None,
                                verdict, "" if verdict.ok else "; ".join(verdict.reasons),
-                               tuple(failed), d)
-    return _failure(t0, affected, started, "no decomposition found", failed)
+                               tuple(failed), d, plan=d.plan if verdict.ok else None, note=note)
+    return _failure(t0, affected, started, "no decomposition found", failed, note)
 
 
 def _failure(t0: float, affected: list[str], started: float, reason: str,
-             failed: list[tuple[str, str]]) -> Redecomposition:
+             failed: list[tuple[str, str]], note: str = "") -> Redecomposition:
     return Redecomposition(t0, tuple(affected), 1000.0 * (time.perf_counter() - started), False, None,
-                           reason=reason, failed=tuple(failed))
+                           reason=reason, failed=tuple(failed), note=note)
 
 
 def met_eventually(scenario: Scenario, times: Sequence[float], states: object, upto: int) -> set[str]:
@@ -263,3 +326,342 @@ def clipped_until(task: Task, t_end: float) -> Task | None:
             return None
         return replace(task, operator=Always(op.a, min(op.b, t_end)))
     return task if op.target <= t_end + TIME_EPS else None
+
+
+# ------------------------------------------------------------------ on the running plan
+def plan_from(plan: Plan, local: float, states: Mapping[AgentId, Sequence[float]]) -> Plan:
+    """The running ``plan`` from ``local`` on, in the frame τ = t - local: x(t0) at τ = 0, then
+    its own points after t0, bit for bit (the points at or before t0 are left out)."""
+    keep = plan.times > local + TIME_EPS
+    times = np.concatenate([[0.0], plan.times[keep] - local])
+    x0 = np.asarray([states[a] for a in plan.agents], dtype=float).reshape(1, len(plan.agents), -1)
+    positions = np.concatenate([x0, plan.positions[keep]])
+    return Plan(times, plan.agents, positions, plan.speed, plan.speed_margin, plan.depth)
+
+
+def _grid_index(times: np.ndarray, t: float) -> int | None:
+    k = int(np.argmin(np.abs(times - t)))
+    return k if abs(float(times[k]) - t) <= TIME_EPS else None
+
+
+def _span_indices(times: np.ndarray, lo: float, hi: float) -> np.ndarray | None:
+    """Indices of the plan instants in [lo, hi], or None if lo or hi is not one of them."""
+    if _grid_index(times, lo) is None or _grid_index(times, hi) is None:
+        return None
+    return np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
+
+
+def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan) -> list[Task] | str:
+    """New tasks of ψ̄ for the affected tasks, all satisfied by ``plan`` (or why not).
+
+    A task on a communication edge now is kept as it is. A task to decompose gets the path of
+    :func:`stldecomp.graphs.task_paths` on G_c at t0 and one box per path edge from eq. 12
+    (the Minkowski sum inside its set, Prop. 3; under a range each box inside the range ball),
+    with one more relation per instant of the plan in the task's span: the plan's relative
+    state on that edge lies in the box with the room of :data:`PLAN_BOX_ROOMS`. An F task
+    takes as t̄ its aimed-at instant if the plan meets it there, else the plan instant in its
+    window where the plan meets it deepest. The program is tiny: no witness, no plan variables.
+    """
+    from .decomposition import extract, solve
+    from .decomposition.links import range_box_relations
+    from .decomposition.problem import PointInBox, build_problem
+    from .decomposition.scaling import scale_scenario, unit_of, unscale_boxes
+    from .errors import DecompositionError
+    from .geometry import Aff
+    from .graphs import communication_graph, shortest_path
+    from .plan import unit_h
+
+    times, index = plan.times, {a: k for k, a in enumerate(plan.agents)}
+    out: list[Task] = []
+    todo: list[Task] = []
+    spans: dict[str, np.ndarray] = {}
+    graph = None
+    rank = {a: k for k, a in enumerate(psi_rest.agent_ids)}
+    paths: dict[str, tuple[AgentId, ...]] = {}
+    for task_id in affected:
+        task = psi_rest.task(task_id)
+        if task.edge is None or psi_rest.communicates(*task.edge):
+            out.append(task)  # kept: the plan must meet it (checked with the new chains)
+            continue
+        if graph is None:
+            graph = communication_graph(psi_rest)
+        path = shortest_path(graph, task.edge[0], task.edge[1], rank)
+        if path is None:
+            return f"no path for {task_id} on G_c at t0"
+        op = task.operator
+        if isinstance(op, Eventually):
+            window = np.flatnonzero((times >= op.a - TIME_EPS) & (times <= op.b + TIME_EPS))
+            if window.size == 0:
+                return f"no plan instant in the window of {task_id}"
+            i, j = index[task.edge[0]], index[task.edge[1]]
+            depth = unit_h(task.predicate, plan.positions[window, j] - plan.positions[window, i])
+            aimed = np.flatnonzero(np.abs(times[window] - op.target) <= TIME_EPS)
+            best = aimed[0] if aimed.size and depth[aimed[0]] > 0.0 else int(np.argmax(depth))
+            pick = int(window[best])
+            task = replace(task, operator=Eventually(op.a, op.b, at=float(times[pick])))
+            ks = np.asarray([pick])
+        else:
+            found = _span_indices(times, *task.active_interval)
+            if found is None:
+                return f"the plan has no instant at the ends of {task_id}'s interval"
+            ks = found
+        spans[task.id] = ks
+        paths[task.id] = tuple(path)
+        todo.append(replace(task, path=tuple(path)))
+    if not todo:
+        return out
+    agents = list(dict.fromkeys(a for p in paths.values() for a in p))
+    edges = list(dict.fromkeys(edge_key(r, s) for p in paths.values() for r, s in itertools.pairwise(p)))
+    sub = Scenario(name="swap", dim=psi_rest.dim, agents={a: psi_rest.agents[a] for a in agents},
+                   communication=tuple(tuple(e) for e in edges),  # type: ignore[misc]
+                   tasks=tuple(todo), max_distance=psi_rest.max_distance)
+    unit = unit_of(sub)
+    work = sub if unit == 1.0 else scale_scenario(sub, 1.0 / unit)
+    model = psi_rest.network
+    R = None if model is None or model.range is None else model.range
+    rooms: dict[str, float] = {}
+    for task in todo:
+        room = _room(task, paths[task.id], spans[task.id], plan, index, R)
+        if room is None:
+            return f"the running plan fits no boxes on the new path of {task.id}"
+        rooms[task.id] = room
+    problem = build_problem(work, paths)
+    if R is not None:
+        range_box_relations(problem, R / unit)
+    for st in problem.subtasks:
+        r, s_ = index[st.edge[0]], index[st.edge[1]]
+        e = (plan.positions[spans[st.parent], s_] - plan.positions[spans[st.parent], r]) / unit
+        for row in e:
+            problem.relations.append(PointInBox(Aff.constant(row), Aff.var(st.p), Aff.var(st.nu),
+                                                rooms[st.parent], f"plan in {st.id}", (st.parent,)))
+    result = solve(problem)
+    if not result.solved:
+        return f"the boxes that hold the running plan were not found ({result.raw_status})"
+    try:
+        extracted = extract(problem, result)
+    except DecompositionError as exc:
+        return str(exc)
+    boxes = unscale_boxes(extracted.boxes, unit) if unit != 1.0 else extracted.boxes
+    chains = [Task(st.operator, boxes[st.id], edge=st.edge, id=st.id, parent=st.parent, path=st.path)
+              for st in problem.subtasks]
+    return out + chains
+
+
+#: Extra size, relative to the task's set, of the smallest boxes tested by :func:`_room`
+#: (the program needs boxes with volume, strictly inside).
+ROOM_SLACK: float = 1e-6
+
+
+def _room(task: Task, path: Sequence[AgentId], ks: np.ndarray, plan: Plan,
+          index: Mapping[AgentId, int], R: float | None) -> float | None:
+    """The first room of :data:`PLAN_BOX_ROOMS` with which boxes on ``path`` can hold the plan.
+
+    The plan's relative states on path edge k at the instants ``ks`` span a box with centre
+    m_k and sides s_k; a box that holds them with room f (|e - p| <= (1 - f) ν/2) contains the
+    box H(m_k, s_k / (1 - f)), so their Minkowski sum contains H(Σ m_k, Σ s_k / (1 - f)). Those
+    smallest boxes fit (in the task's set, under a range each in the range ball) exactly when
+    some boxes do: an exact test per room, and no infeasible program is ever solved.
+    """
+    from .communication import RANGE_MARGIN
+    from .decomposition.problem import set_scale
+    from .exact import box_sum_in_set
+    from .predicates import Ball
+
+    e = np.stack([plan.positions[ks, index[s]] - plan.positions[ks, index[r]]
+                  for r, s in itertools.pairwise(path)])  # (L, instants, n)
+    mid = (e.max(axis=1) + e.min(axis=1)) / 2.0
+    span = e.max(axis=1) - e.min(axis=1)
+    slack = ROOM_SLACK * set_scale(task.predicate)
+    ball = None if R is None else Ball(np.zeros(e.shape[2]), (1.0 - RANGE_MARGIN) * R)
+    for room in PLAN_BOX_ROOMS:
+        sizes = span / (1.0 - room) + slack
+        if not box_sum_in_set(task.predicate, mid, sizes):
+            continue
+        if ball is not None and not all(box_sum_in_set(ball, mid[k:k + 1], sizes[k:k + 1])
+                                        for k in range(len(mid))):
+            continue
+        return room
+    return None
+
+
+def _holds_at_start(tasks: Sequence[Task], plan: Plan) -> tuple[bool, float]:
+    """Every task required at τ = 0 holds at x(t0) = the plan's first point, exactly; the least ĥ."""
+    from .exact import points_in_sets
+    from .plan import unit_h
+
+    index = {a: k for k, a in enumerate(plan.agents)}
+    x0 = plan.positions[0]
+    items = []
+    depth = np.inf
+    for task in tasks:
+        if task.active_interval[0] > TIME_EPS:
+            continue
+        head = x0[index[task.agents[-1]]][None, :]
+        tail = x0[index[task.agents[0]]][None, :] if task.edge is not None else None
+        value = float(unit_h(task.predicate, head - (0.0 if tail is None else tail))[0])
+        if value <= 0.0:
+            return False, value
+        depth = min(depth, value)
+        items.append((task.predicate, head, tail))
+    return (not items or points_in_sets(items)), depth
+
+
+def _links_in_range(bar: Scenario, plan: Plan) -> str:
+    """Every relied-on link of ``bar`` within R at every plan instant up to its last task; '' if so."""
+    from .graphs import relied_links
+
+    model = bar.network
+    if model is None or model.range is None:
+        return ""
+    index = {a: k for k, a in enumerate(plan.agents)}
+    relied = list(relied_links(bar).values())
+    if not relied:
+        return ""
+    i = np.asarray([index[r[0]] for r in relied])
+    j = np.asarray([index[r[1]] for r in relied])
+    last = np.asarray([r[2] for r in relied])
+    d = np.linalg.norm(plan.positions[:, j] - plan.positions[:, i], axis=2)  # (K, links)
+    due = plan.times[:, None] <= last[None, :] + TIME_EPS
+    bad = np.argwhere(due & (d > model.range))
+    if bad.size:
+        k, m = bad[0]
+        return (f"link [{relied[m][0]}, {relied[m][1]}] beyond range R = {model.range:g} at the "
+                f"running plan at τ = {plan.times[k]:g}")
+    return ""
+
+
+def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequence[str],
+                 plan: Plan) -> tuple[Scenario, Verdict] | str:
+    """The new ψ̄ on the running plan, and its verdict against the remaining ψ; or why not.
+
+    ``plan`` is :func:`plan_from` of the plan the controllers track, which passed
+    :func:`stldecomp.plan.check_plan` on the running ψ̄ (ψ̄_old); ``rest_of_bar`` is what
+    remains of ψ̄_old (in the frame τ), ``affected`` the tasks to decompose again. The new ψ̄
+    keeps ``rest_of_bar`` for every other task and gives the affected ones boxes that the
+    plan already satisfies (:func:`_new_chains`), so that the *same* plan, started from
+    x(t0), certifies the whole new ψ̄ and the controllers can keep tracking it.
+
+    **Why checking less than the whole ψ̄ is sound.** :func:`stldecomp.verify` of the new ψ̄
+    against the remaining ψ with this plan as certificate would check (1) soundness of every
+    chain (Lemma 1), (2) every remaining task accounted for, (3) the plan: every task of ψ̄
+    at every plan instant of its span, exactly, and the speed bound between instants. Here:
+
+    * the affected tasks' new chains, and the affected tasks kept on a link, go through
+      :func:`stldecomp.verify` itself (all of 1-3 for them; the speed of the whole plan);
+    * every other chain and kept task is a task of ψ̄_old with its interval clipped at t0 the
+      same way as its parent (:func:`remaining_task`): the boxes, edges and path are ψ̄_old's,
+      which passed (1) against the same parent sets, and clipping parent and chain alike keeps
+      eq. 10; (2) is checked here for every remaining task (kept unchanged or with a chain);
+    * (3) for those tasks: at every instant τ > 0 the plan's points are ψ̄_old's plan's points
+      bit for bit (:func:`plan_from`), at which every such task was checked exactly when that
+      plan was accepted (a task's span after t0 is a sub-span of its old span, and its end
+      points are plan instants); the only new point is x(t0) at τ = 0, and every task
+      required at τ = 0 is checked there exactly (:func:`_holds_at_start`); by convexity of
+      each set of the plan's relative states (plan.py), the segment from x(t0) to the next
+      point then also holds. The speed from x(t0) to the next point is in (the speed check
+      of the whole plan). So (3) holds for the whole ψ̄ and the plan is a certificate of it:
+      ψ̄ is satisfiable from x(t0) at the speed bound and free of conflicts (Def. 2).
+    * Under a range, every relied-on link is checked within R at every plan instant up to its
+      last task (the plan the controllers track also keeps the links, not only the witness of
+      a decomposition) and, since every kept task lies on a link of G_c at t0, within range
+      at x(t0); the new boxes lie in the range ball (checked by verify).
+    """
+    from .verification import Verdict, _same_task, verify
+
+    affected_set = set(affected)
+    unchanged = [t for t in rest_of_bar if (t.parent or t.id) not in affected_set]
+    kept_ok, start_depth = _holds_at_start(unchanged, plan)
+    if not kept_ok:
+        return f"a task required at t0 does not hold at the states x(t0) (ĥ = {start_depth:.3g})"
+    new = _new_chains(psi_rest, affected, plan)
+    if isinstance(new, str):
+        return new
+    by_parent: dict[str, list[Task]] = {}
+    for t in unchanged:
+        by_parent.setdefault(t.parent or t.id, []).append(t)
+    for task in psi_rest.tasks:
+        if task.id in affected_set:
+            continue
+        mine = by_parent.get(task.id)
+        if not mine:
+            return f"{task.id} is not served by the running ψ̄"
+        if any(t.edge is not None and not psi_rest.communicates(*t.edge) for t in mine):
+            return f"{task.id} relies on a link lost at t0"
+        if len(mine) == 1 and mine[0].parent is None:
+            if not _same_task(mine[0], task):
+                return f"{task.id} differs from its form in the running ψ̄"
+            continue
+        a, b = task.interval
+        for t in mine:
+            lo, hi = t.interval
+            follows = (t.interval == task.interval if not task.is_eventually
+                       else lo == hi and a - TIME_EPS <= lo <= b + TIME_EPS)
+            if t.parent != task.id or not follows:
+                return f"the chain of {task.id} does not follow its clipped interval"
+    placed: set[str] = set()
+    tasks: list[Task] = []
+    fresh: dict[str, list[Task]] = {}
+    for t in new:
+        fresh.setdefault(t.parent or t.id, []).append(t)
+    for t in rest_of_bar:
+        owner = t.parent or t.id
+        if owner in affected_set:
+            if owner not in placed and owner in fresh:
+                tasks.extend(fresh[owner])
+                placed.add(owner)
+            continue
+        tasks.append(t)
+    tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
+    new_bar = psi_rest.with_tasks(tasks, name=f"{psi_rest.name}-decomposed", decomposition=None)
+    parents = [psi_rest.task(a) for a in affected]
+    # The changed tasks on the agents they involve (their paths): verify sees the same agents,
+    # states, links and range there, and the plan of those agents.
+    involved = list(dict.fromkeys(a for t in [*parents, *new] for a in (t.path or t.agents)))
+    sub = verify(_restricted(psi_rest, involved, parents), _restricted(new_bar, involved, new),
+                 witness=_plan_of_agents(plan, involved))
+    reasons = list(sub.reasons)
+    for why in (_speed_ok(plan), _links_in_range(new_bar, plan)):
+        if why:
+            reasons.append(why)
+    checked = [*sub.checked,
+               (f"the {len(unchanged)} unchanged tasks of ψ̄ are the running ψ̄'s, clipped at t0; "
+                f"those required at t0 hold at x(t0) exactly (least ĥ = {start_depth:.3g}); the "
+                f"running plan from x(t0) certifies every instant after t0 (swap_on_plan)")]
+    return new_bar, Verdict(not reasons, tuple(reasons), tuple(checked), sub.notes)
+
+
+def _restricted(scenario: Scenario, agents: Sequence[AgentId], tasks: Sequence[Task]) -> Scenario:
+    """``tasks`` on ``agents`` only: their states, the links of G_c among them, the same range
+    and speed bound (a small scenario for the verifier)."""
+    keep = set(agents)
+    edges = tuple(e for e in scenario.communication
+                  if e[0] in keep and e[1] in keep and scenario.communicates(*e))
+    model = scenario.network
+    comm: Any = edges
+    if model is not None and model.range is not None:
+        comm = Communication(edges, model.range)
+    return Scenario(name=scenario.name, dim=scenario.dim,
+                    agents={a: scenario.agents[a] for a in agents}, communication=comm,
+                    tasks=tuple(tasks), max_distance=scenario.max_distance,
+                    max_speed=scenario.max_speed)
+
+
+def _plan_of_agents(plan: Plan, agents: Sequence[AgentId]) -> Plan:
+    index = {a: k for k, a in enumerate(plan.agents)}
+    cols = [index[a] for a in agents]
+    return Plan(plan.times, tuple(agents), plan.positions[:, cols], plan.speed, plan.speed_margin,
+                plan.depth)
+
+
+def _speed_ok(plan: Plan) -> str:
+    """Every agent's consecutive plan points at most v Δt apart (∞-norm), as check_plan asks; '' if so."""
+    if len(plan.times) < 2:
+        return ""
+    step = np.max(np.abs(np.diff(plan.positions, axis=0)), axis=2)  # (K-1, N)
+    reach = plan.speed * np.diff(plan.times)[:, None]
+    bad = np.argwhere(step > reach)
+    if bad.size:
+        k, i = bad[0]
+        return (f"agent {plan.agents[i]} cannot reach the running plan: faster than v = "
+                f"{plan.speed:g} between τ = {plan.times[k]:g} and τ = {plan.times[k + 1]:g}")
+    return ""

@@ -573,10 +573,11 @@ def simulate(
             offset = 0.0
             if online is not None and seen is not None:
                 seen[k] = model.position(states[k])
-                swapped = online.update(k, times, seen)
+                swapped = online.update(k, times, seen, plan=team.plan)
                 if swapped is not None:
                     qp_time += team.qp_time
-                    team = make_team(swapped, None)  # same states, new ψ̄, its own plan
+                    # same states, new ψ̄; the running plan if the swap kept it, else its own
+                    team = make_team(swapped, online.kept_plan)
                     plan = None  # a new plan in a new frame: ε is not measured across it
                 offset = online.offset
             result = team.control(states[k], float(times[k]) - offset)

@@ -30,7 +30,7 @@ from ..predicates import Ball
 from ..tasks import AgentId, Task
 from .problem import SOUNDNESS_MARGIN, BoxInSet, Problem
 
-__all__ = ["add_range_relations", "first_end_point", "relied_ends"]
+__all__ = ["add_range_relations", "first_end_point", "range_box_relations", "relied_ends"]
 
 
 def relied_ends(problem: Problem) -> list[tuple[AgentId, AgentId, float]]:
@@ -61,9 +61,14 @@ def add_range_relations(problem: Problem) -> list[Task]:
     if model is None or model.range is None:
         return []
     R = model.range
-    ball = Ball(np.zeros(scenario.dim), (1.0 - RANGE_MARGIN) * R)
+    range_box_relations(problem, R)
+    return link_requirements(scenario.dim, relied_ends(problem), first_end_point(problem), R)
+
+
+def range_box_relations(problem: Problem, R: float) -> None:
+    """Every sub-task box of ``problem`` inside the ball ||e|| <= (1 - RANGE_MARGIN) R."""
+    ball = Ball(np.zeros(problem.scenario.dim), (1.0 - RANGE_MARGIN) * R)
     for st in problem.subtasks:
         problem.relations.append(
             BoxInSet(ball, Aff.var(st.p), Aff.var(st.nu), SOUNDNESS_MARGIN * 2.0 * R,
                      f"range {st.id}", (st.parent,)))
-    return link_requirements(scenario.dim, relied_ends(problem), first_end_point(problem), R)
