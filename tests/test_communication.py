@@ -202,3 +202,36 @@ def test_a_task_that_cannot_keep_its_links_is_infeasible_and_named():
     with pytest.raises(InfeasibleError) as info:
         decompose(s)
     assert "too_far" in str(info.value)
+
+
+def test_paths_under_a_range_prefer_links_that_are_easy_to_keep():
+    from stldecomp import decompose
+
+    # 1-2-3 is the shortest path, over two links at 0.95 of the range a decomposition keeps;
+    # 1-4-5-3 has one more link, each well inside it: the cheaper path to keep.
+    agents = {1: (0.0, 0.0), 2: (0.9, 0.0), 3: (1.8, 0.0), 4: (0.6, 0.3), 5: (1.2, 0.3)}
+    task = Task(Always(5, 10), Ball((1.8, 0.0), 0.3), edge=(1, 3), id="far")
+    s = Scenario("keep", 2, agents, Communication(range=1.0), (task,))
+    assert communication_graph(s).has_edge(1, 2) and communication_graph(s).has_edge(2, 3)
+    d = decompose(s)
+    assert d.paths["far"] == (1, 4, 5, 3) and d.verdict.ok
+    # without a range the rule is the plain shortest path
+    plain = Scenario("plain", 2, agents, tuple(communication_graph(s).edges), (task,))
+    assert decompose(plain).paths["far"] == (1, 2, 3)
+
+
+def test_a_far_task_under_a_range_gets_a_path_with_enough_links():
+    from stldecomp import decompose
+    from stldecomp.errors import InfeasibleError
+    from stldecomp.graphs import min_links
+
+    agents = {1: (0.0, 0.0), 2: (0.5, 0.0), 3: (1.0, 0.0), 4: (0.25, 0.4), 5: (0.75, 0.4)}
+    far = Task(Always(5, 10), Ball((1.5, 0.0), 0.1), edge=(1, 3), id="far")
+    s = Scenario("reach", 2, agents, Communication(range=0.6), (far,))
+    # |e_13| >= 1.4 needs 3 links of at most 0.95 * 0.6 = 0.57
+    assert min_links(far, 0.6, 4) == 3
+    d = decompose(s)
+    assert len(d.paths["far"]) - 1 == 3 and d.verdict.ok
+    # the shortest path (2 links) cannot hold it: what paths used to give
+    with pytest.raises(InfeasibleError):
+        decompose(s.with_tasks([Task(far.operator, far.predicate, edge=(1, 3), id="far", path=(1, 2, 3))]))

@@ -328,7 +328,7 @@ def find_links_at_risk(scenario: Scenario, graph: Neighbours) -> Iterator[Findin
     if model is None:
         return
     from .communication import RANGE_MARGIN, distance
-    from .graphs import relied_links, shortest_path
+    from .graphs import path_chooser, relied_links
 
     for i, j in scenario.stretched_links():
         tasks = tuple(t.id for t in scenario.tasks if t.edge is not None
@@ -340,9 +340,9 @@ def find_links_at_risk(scenario: Scenario, graph: Neighbours) -> Iterator[Findin
                       blocking=False)
     relied = relied_links(scenario)
     # and the links on the paths that the tasks to decompose will use
-    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
+    choose = path_chooser(scenario, graph)  # the paths decompose will choose
     for task in scenario.tasks_to_decompose():
-        path = task.path or shortest_path(graph, task.edge[0], task.edge[1], rank)  # type: ignore[index]
+        path = task.path or choose(task)
         for r, s in zip(path or (), (path or ())[1:]):
             key = edge_key(r, s)
             prev = relied.get(key)

@@ -12,6 +12,15 @@ Paths are shortest paths with a deterministic tie rule: among all shortest paths
 whose sequence of agents is smallest, comparing agents by their position in the scenario
 (so the result does not depend on hash order or on the order edges were listed).
 
+Under a range R (``docs/communication.md``) paths prefer links that are easy to keep
+(:func:`link_weight`): a link costs 1 / (1 - ρ), ρ its length at the start over the range a
+decomposition keeps, (1 - RANGE_MARGIN) R, so that a path of short links beats one over links
+near the edge of the range; a link that starts beyond that range costs
+:data:`AT_RISK_WEIGHT`; a link its own task would stretch is not used at all (as before).
+A task whose set lies farther than L (1 - RANGE_MARGIN) R from the origin cannot be met by
+L boxes in the range ball, whatever the path: it gets the cheapest path with enough links
+(:func:`min_links`) among the :data:`PATH_CANDIDATES` cheapest simple paths.
+
 >>> from stldecomp import Scenario
 >>> s = Scenario(name="square", dim=2, agents={1: (0, 0), 2: (1, 0), 3: (1, 1), 4: (0, 1)},
 ...              communication=((1, 2), (2, 3), (3, 4), (4, 1)))
@@ -21,7 +30,7 @@ whose sequence of agents is smallest, comparing agents by their position in the 
 
 from __future__ import annotations
 
-from collections.abc import Collection, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Union
 
 from .errors import DisconnectedError
@@ -36,14 +45,20 @@ if TYPE_CHECKING:
 # costs more than the rest of that command (docs/performance.md, start-up).
 
 __all__ = [
+    "AT_RISK_WEIGHT",
     "LINK_TASK_PREFIX",
+    "PATH_CANDIDATES",
     "Neighbours",
+    "cheapest_path",
     "communication_graph",
     "components",
     "is_connected",
     "link_requirements",
+    "link_weight",
     "links_at",
+    "min_links",
     "neighbours",
+    "path_chooser",
     "relied_links",
     "shortest_path",
     "task_graph",
@@ -52,6 +67,12 @@ __all__ = [
 
 #: Id prefix of the link requirements (they are never part of ψ̄ itself).
 LINK_TASK_PREFIX = "link "
+#: Cost of a link that starts beyond the range a decomposition keeps, (1 - RANGE_MARGIN) R:
+#: used only when no path avoids it (its agents must first close in).
+AT_RISK_WEIGHT: float = 1e3
+#: How many of the cheapest simple paths are searched for one with enough links for a far
+#: task under a range (:func:`min_links`).
+PATH_CANDIDATES: int = 64
 
 #: A graph as the neighbours of each node: what :func:`shortest_path` and :func:`components`
 #: read (a networkx graph, whose ``graph[u]`` are u's neighbours, or :func:`neighbours`).
@@ -226,28 +247,116 @@ def task_paths(scenario: Scenario, graph: Neighbours | None = None) -> dict[str,
     """π_i^j for every task to decompose (on (i, j) ∉ E_c), keyed by task id.
 
     A task's own ``path`` (validated by :class:`Scenario`) is used when given; otherwise the
-    deterministic shortest path. Raises :class:`DisconnectedError` (exit code 2) naming the
-    task and both agents when no path exists.
+    path of :func:`path_chooser` (the deterministic shortest path; under a range the cheapest
+    one over links easy to keep, module doc). Raises :class:`DisconnectedError` (exit code 2)
+    naming the task and both agents when no path exists.
     """
     g = neighbours(scenario) if graph is None else graph
     paths: dict[str, tuple[AgentId, ...]] = {}
     to_decompose = {t.id for t in scenario.tasks_to_decompose()}
-    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
+    choose = path_chooser(scenario, g)
     for position, task in enumerate(scenario.tasks):
         if task.id not in to_decompose:
             continue
-        paths[task.id] = _path_for(task, g, rank, position)
+        paths[task.id] = _path_for(task, choose, position)
     return paths
 
 
+def link_weight(length: float, radius: float) -> float:
+    """The cost of a link of ``length`` at the start under range ``radius`` (module doc)."""
+    from .communication import RANGE_MARGIN
+
+    rho = length / ((1.0 - RANGE_MARGIN) * radius)
+    return AT_RISK_WEIGHT if rho >= 1.0 else min(1.0 / (1.0 - rho), AT_RISK_WEIGHT)
+
+
+def min_links(task: Task, radius: float, most: int) -> int:
+    """The fewest links L (<= ``most``) whose boxes in the range ball can add up into the task's
+    set: the set meets the ball of radius L (1 - RANGE_MARGIN) R (``most`` if none does)."""
+    from .communication import RANGE_MARGIN
+    from .geometry import intersects
+    from .predicates import Ball
+
+    zero = [0.0] * task.predicate.dim
+    for L in range(1, most + 1):
+        if intersects(task.predicate, Ball(zero, L * (1.0 - RANGE_MARGIN) * radius)):
+            return L
+    return most
+
+
+def path_chooser(scenario: Scenario, graph: Neighbours) -> Callable[[Task], list[AgentId] | None]:
+    """The rule that gives a task on (i, j) its path in ``graph`` (module doc), or None."""
+    rank = {a: k for k, a in enumerate(scenario.agent_ids)}
+    model = scenario.network
+    if model is None or model.range is None:
+        return lambda task: shortest_path(graph, task.edge[0], task.edge[1], rank)  # type: ignore[index]
+    from .communication import distance
+
+    R = model.range
+    weight = {edge_key(u, v): link_weight(distance(scenario.agents, u, v), R)
+              for u in scenario.agent_ids for v in graph[u] if rank[u] < rank[v]}
+    most = max(len(scenario.agents) - 1, 1)
+
+    def choose(task: Task) -> list[AgentId] | None:
+        assert task.edge is not None
+        i, j = task.edge
+        best = cheapest_path(graph, weight, i, j, rank)
+        if best is None:
+            return None
+        need = min_links(task, R, most)
+        if len(best) - 1 >= need:
+            return best
+        import itertools
+
+        import networkx as nx  # only for a far task: Yen's k cheapest simple paths
+
+        g = nx.Graph()
+        g.add_nodes_from(scenario.agent_ids)
+        g.add_weighted_edges_from((*sorted(k, key=rank.__getitem__), w) for k, w in weight.items())
+        for path in itertools.islice(nx.shortest_simple_paths(g, i, j, weight="weight"), PATH_CANDIDATES):
+            if len(path) - 1 >= need:
+                return list(path)
+        return best
+
+    return choose
+
+
+def cheapest_path(graph: Neighbours, weight: Mapping[frozenset[AgentId], float], i: AgentId,
+                  j: AgentId, rank: Mapping[AgentId, int]) -> list[AgentId] | None:
+    """The least-weight path from i to j (Dijkstra, nodes settled in (cost, agent order), so
+    the result is deterministic); None if there is none."""
+    import heapq
+
+    best = {i: 0.0}
+    before: dict[AgentId, AgentId] = {}
+    heap = [(0.0, rank[i], i)]
+    done: set[AgentId] = set()
+    while heap:
+        cost, _, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        if u == j:
+            path = [j]
+            while path[-1] != i:
+                path.append(before[path[-1]])
+            return path[::-1]
+        for v in sorted(graph[u], key=rank.__getitem__):
+            c = cost + weight[edge_key(u, v)]
+            if v not in done and c < best.get(v, float("inf")):
+                best[v], before[v] = c, u
+                heapq.heappush(heap, (c, rank[v], v))
+    return None
+
+
 def _path_for(
-    task: Task, g: Neighbours, rank: Mapping[AgentId, int], position: int
+    task: Task, choose: Callable[[Task], list[AgentId] | None], position: int
 ) -> tuple[AgentId, ...]:
     assert task.edge is not None
     if task.path is not None:
         return tuple(task.path)
     i, j = task.edge
-    path = shortest_path(g, i, j, rank)
+    path = choose(task)
     if path is None:
         raise DisconnectedError(
             f"task {task.id} joins agents {i} and {j}, but no path of communication edges "

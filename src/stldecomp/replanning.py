@@ -368,24 +368,23 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan) -> list
     from .decomposition.scaling import scale_scenario, unit_of, unscale_boxes
     from .errors import DecompositionError
     from .geometry import Aff
-    from .graphs import communication_graph, shortest_path
+    from .graphs import neighbours, path_chooser
     from .plan import unit_h
 
     times, index = plan.times, {a: k for k, a in enumerate(plan.agents)}
     out: list[Task] = []
     todo: list[Task] = []
     spans: dict[str, np.ndarray] = {}
-    graph = None
-    rank = {a: k for k, a in enumerate(psi_rest.agent_ids)}
+    choose = None
     paths: dict[str, tuple[AgentId, ...]] = {}
     for task_id in affected:
         task = psi_rest.task(task_id)
         if task.edge is None or psi_rest.communicates(*task.edge):
             out.append(task)  # kept: the plan must meet it (checked with the new chains)
             continue
-        if graph is None:
-            graph = communication_graph(psi_rest)
-        path = shortest_path(graph, task.edge[0], task.edge[1], rank)
+        if choose is None:
+            choose = path_chooser(psi_rest, neighbours(psi_rest))
+        path = choose(task)
         if path is None:
             return f"no path for {task_id} on G_c at t0"
         op = task.operator
