@@ -235,3 +235,22 @@ def test_a_far_task_under_a_range_gets_a_path_with_enough_links():
     # the shortest path (2 links) cannot hold it: what paths used to give
     with pytest.raises(InfeasibleError):
         decompose(s.with_tasks([Task(far.operator, far.predicate, edge=(1, 3), id="far", path=(1, 2, 3))]))
+
+
+def test_the_plan_of_decompose_keeps_relied_links_within_range():
+    from stldecomp import decompose
+    from stldecomp.communication import LINK_BARRIER_MARGIN
+    from stldecomp.plan import check_plan
+
+    # The deepest point of the kept task's set is 1.5 apart, beyond R = 1: a plan of ψ̄ alone
+    # would sit there and break the link it relies on; the plan keeps it within the barrier.
+    s = Scenario("reach", 2, {1: (0.0, 0.0), 2: (0.9, 0.0)}, Communication(range=1.0),
+                 (Task(Always(2, 6), Ball((1.5, 0.0), 0.7), edge=(1, 2), id="wide"),))
+    d = decompose(s)
+    p = d.plan
+    gap = np.linalg.norm(p.positions[:, 1] - p.positions[:, 0], axis=1)
+    assert gap.max() <= (1.0 - LINK_BARRIER_MARGIN) * 1.0 + 1e-12
+    assert check_plan(d.scenario, p).ok and p.depth > 0.05
+    from stldecomp.plan import make_plan
+
+    assert np.linalg.norm(np.diff(make_plan(d.scenario).positions[-1], axis=0)) > 1.0  # ψ̄ alone

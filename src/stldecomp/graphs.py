@@ -63,6 +63,7 @@ __all__ = [
     "shortest_path",
     "task_graph",
     "task_paths",
+    "with_link_requirements",
 ]
 
 #: Id prefix of the link requirements (they are never part of ψ̄ itself).
@@ -394,3 +395,20 @@ def link_requirements(
     zero = np.zeros(dim)
     return [Task(Always(min(start, end), end), Ball(zero, radius), edge=(i, j),
                  id=f"{LINK_TASK_PREFIX}{i}-{j}") for i, j, end in last.values()]
+
+
+def with_link_requirements(bar: Scenario, margin: float, start: float | None = None) -> Scenario:
+    """ψ̄ plus one link requirement G_[start, t_last] ||e_ij|| <= (1 - margin) R per relied-on
+    link (range-limited models only; ψ̄ itself otherwise, or when nothing is relied on).
+
+    ``start`` defaults to t_1, the first instant at which ψ̄ requires anything (as the
+    verifier's link check). The online controllers run ψ̄ with these from 0 (link barriers);
+    the plan that ``decompose`` computes keeps them from t_1 (docs/communication.md).
+    """
+    model = bar.network
+    if model is None or model.range is None:
+        return bar
+    if start is None:
+        start = min((t.active_interval[0] for t in bar.tasks), default=0.0)
+    needs = link_requirements(bar.dim, relied_links(bar).values(), start, (1.0 - margin) * model.range)
+    return bar.with_tasks([*bar.tasks, *needs]) if needs else bar

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .communication import LINK_BARRIER_MARGIN
-from .graphs import link_requirements, links_at, relied_links
+from .graphs import links_at, relied_links, with_link_requirements
 from .plan import Plan
 from .replanning import Redecomposition, clipped_until, met_eventually, redecompose, shifted_task
 from .scenario import Scenario, edge_key
@@ -40,13 +40,8 @@ __all__ = ["OnlineCommunication", "Segment", "with_link_barriers"]
 
 
 def with_link_barriers(bar: Scenario) -> Scenario:
-    """ψ̄ plus one link barrier task per relied-on link (range-limited models only)."""
-    model = bar.network
-    if model is None or model.range is None:
-        return bar
-    relied = relied_links(bar)
-    needs = link_requirements(bar.dim, relied.values(), 0.0, (1.0 - LINK_BARRIER_MARGIN) * model.range)
-    return bar.with_tasks([*bar.tasks, *needs]) if needs else bar
+    """ψ̄ plus one link barrier task per relied-on link, from 0 (range-limited models only)."""
+    return with_link_requirements(bar, LINK_BARRIER_MARGIN, start=0.0)
 
 
 @dataclass(frozen=True)

@@ -422,14 +422,28 @@ def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness", unit:
     states at t = 0, solved in the program's ``unit`` (:mod:`.scaling`). In witness mode the program's own plan points prove that one exists (at
     the same speed, from the same start), so a failure here is a failure of the
     decomposition; in the other modes ψ̄ may have no plan, and None is returned.
+    Under a range the plan also keeps every relied-on link within (1 - LINK_BARRIER_MARGIN) R
+    from t_1 on, as the online controllers do (:func:`~stldecomp.graphs.with_link_requirements`);
+    if no plan can, the plan of ψ̄ alone is returned (the witness keeps the links within R).
     """
+    from ..communication import LINK_BARRIER_MARGIN
+    from ..graphs import with_link_requirements
     from ..plan import make_plan
 
-    try:
+    def planned(target: Scenario) -> Plan:
         if unit == 1.0:
-            return make_plan(psi_bar)
+            return make_plan(target)
         # In the program's units (a power of two: exact), back in the user's.
-        return make_plan(scale_scenario(psi_bar, 1.0 / unit)).scaled(unit)
+        return make_plan(scale_scenario(target, 1.0 / unit)).scaled(unit)
+
+    linked = with_link_requirements(psi_bar, LINK_BARRIER_MARGIN)
+    try:
+        try:
+            return planned(linked)
+        except InfeasibleError:
+            if linked is psi_bar:
+                raise
+            return planned(psi_bar)
     except InfeasibleError as err:
         if conflicts == "witness":
             raise DecompositionError(f"the decomposed ψ̄ has no plan: {err}", err.tasks) from err
