@@ -235,7 +235,12 @@ def redecompose(
     rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
                    and (rest := remaining_task(t, local, t.id in met)) is not None]
     note = ""
-    if plan is not None:
+    if plan is not None and plan.motion is not None:
+        # A rest-to-rest profile (double integrators) fixes the motion between an agent's
+        # knots from both ends: a new start x(t0) changes it up to the next knot, so the
+        # running plan's points after t0 are no longer what was checked.
+        note = "the running plan moves on a model's profile, not at constant speed"
+    elif plan is not None:
         running = plan_from(plan, local, states)
         swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running)
         if not isinstance(swapped, str) and swapped[1].ok:
@@ -331,7 +336,8 @@ def clipped_until(task: Task, t_end: float) -> Task | None:
 # ------------------------------------------------------------------ on the running plan
 def plan_from(plan: Plan, local: float, states: Mapping[AgentId, Sequence[float]]) -> Plan:
     """The running ``plan`` from ``local`` on, in the frame τ = t - local: x(t0) at τ = 0, then
-    its own points after t0, bit for bit (the points at or before t0 are left out)."""
+    its own points after t0, bit for bit (the points at or before t0 are left out). For a
+    constant-speed plan (``plan.motion`` None: straight lines between points)."""
     keep = plan.times > local + TIME_EPS
     times = np.concatenate([[0.0], plan.times[keep] - local])
     x0 = np.asarray([states[a] for a in plan.agents], dtype=float).reshape(1, len(plan.agents), -1)
