@@ -82,7 +82,9 @@ def _run(scenario: Any, label: dict[str, Any], controller: str = "witness",
 
 
 def run(sizes: tuple[int, ...] = SIZES, dims: tuple[int, ...] = DIMS, seeds: tuple[int, ...] = SEEDS,
-        quick: bool = False, log: bool = True) -> dict[str, Any]:
+        quick: bool = False, log: bool = True, plan: str = "witness") -> dict[str, Any]:
+    """``plan``: the plan ``decompose`` returns and the witness controller tracks
+    (``"witness"``, the default of decompose, or ``"deepest"``)."""
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
 
@@ -98,7 +100,7 @@ def run(sizes: tuple[int, ...] = SIZES, dims: tuple[int, ...] = DIMS, seeds: tup
         if not path.exists():
             continue
         scenario = load_scenario(path)
-        d = decompose(scenario) if scenario.tasks_to_decompose() else None
+        d = decompose(scenario, plan=plan) if scenario.tasks_to_decompose() else None  # type: ignore[arg-type]
         for controller in CONTROLLERS:
             note(_run(scenario, {"case": name, "kind": "example"}, controller, decomposition=d))
     if quick:
@@ -111,7 +113,7 @@ def run(sizes: tuple[int, ...] = SIZES, dims: tuple[int, ...] = DIMS, seeds: tup
                     label = {"case": scenario.name, "kind": "generated", "seed": seed,
                              "cycles": cycles}
                     try:
-                        d = decompose(scenario)
+                        d = decompose(scenario, plan=plan)  # type: ignore[arg-type]
                     except DecompositionError as exc:
                         note({**label, "agents": n, "dim": dim, "controller": "witness",
                               "error": f"{type(exc).__name__}: {exc}"[:300]})
@@ -119,7 +121,7 @@ def run(sizes: tuple[int, ...] = SIZES, dims: tuple[int, ...] = DIMS, seeds: tup
                     note(_run(scenario, label, "witness", decomposition=d))
                     if n in HALF_SHARE_SIZES and not quick:
                         note(_run(scenario, label, "witness", "half", decomposition=d))
-    return {"machine": machine_info(), "seconds": time.perf_counter() - started,
+    return {"machine": machine_info(), "seconds": time.perf_counter() - started, "plan": plan,
             "rows": rows, "summary": summarise(rows)}
 
 
@@ -214,11 +216,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--out", type=Path, default=RESULTS / "control.json")
     parser.add_argument("--markdown", type=Path, default=None, help="print the tables of a result file")
+    parser.add_argument("--plan", choices=("witness", "deepest"), default="witness",
+                        help="the plan decompose returns for the witness controller")
     args = parser.parse_args(argv)
     if args.markdown is not None:
         print(format_tables(json.loads(args.markdown.read_text())))
         return 0
-    data = run(tuple(args.sizes), tuple(args.dims), tuple(args.seeds), quick=args.quick)
+    data = run(tuple(args.sizes), tuple(args.dims), tuple(args.seeds), quick=args.quick, plan=args.plan)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, indent=1, default=float) + "\n")
     print(format_tables(data))

@@ -24,7 +24,7 @@ from .cases import BENCH_SEED, PAPER_EXAMPLE, Case
 __all__ = ["build_scenario", "measure", "peak_rss_mib"]
 
 #: The phases reported for a decomposition, as in ``Decomposition.timings``.
-PHASES: tuple[str, ...] = ("build", "solve", "result", "verify", "total", "solver", "wall", "cpu")
+PHASES: tuple[str, ...] = ("build", "solve", "result", "plan", "verify", "total", "solver", "wall", "cpu")
 
 
 def peak_rss_mib() -> float:
@@ -86,6 +86,8 @@ def _measure_decompose(case: Case, backend: str) -> dict[str, Any]:
         "duality_gap": float(info.get("duality_gap", float("nan"))),
         "iterations": int(info.get("iterations", 0)),
         "verified": bool(d.verdict.ok),
+        "method": str(info.method),  # coupled, two-stage (unlinked/linked) or its fall-back
+        "certified": bool(info.certified),
         "tasks": len(scenario.tasks),
         "tasks_to_decompose": len(d.paths),
         "subtasks": len(d.subtasks),

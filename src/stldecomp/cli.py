@@ -108,6 +108,13 @@ def _configure_decompose(parser: argparse.ArgumentParser) -> None:
                              "Lemmas 2-5, or none (sound but possibly conflicting)")
     parser.add_argument("--max-cycle-length", type=_cycle_length, default=None, metavar="L",
                         help="longest cycle examined by the conflict checks")
+    parser.add_argument("--method", choices=("auto", "two-stage", "coupled"), default="auto",
+                        help="how the witness program is solved: two-stage (lower bound, "
+                             "restricted program, coupled only as a fall-back), coupled, or "
+                             "auto (two-stage for large programs; default)")
+    parser.add_argument("--plan", choices=("witness", "deepest", "none"), default="witness",
+                        help="the plan saved with ψ̄ for the witness controller: the program's "
+                             "witness (default), the deepest plan (one more program), or none")
     parser.add_argument("--quiet", action="store_true", help="print only the summary line")
     parser.add_argument("--force", action="store_true",
                         help="allow OUT.yaml to be the input file (it is replaced)")
@@ -135,7 +142,7 @@ def _run_decompose(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     with _naming_input(args.scenario):
         result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
-                           max_cycle_length=args.max_cycle_length)
+                           max_cycle_length=args.max_cycle_length, method=args.method, plan=args.plan)
     if not args.quiet:
         print(result.table() if result.subtasks else "nothing to decompose: every task is on "
               "a communication edge or one agent")

@@ -46,6 +46,7 @@ from .links import add_range_relations
 from .problem import Problem, SubTask, build_problem
 from .result import Decomposition, DecompositionInfo, Timings
 from .scaling import scale_scenario, unit_of, unscale_boxes, unscale_result, unscale_witness
+from .twostage import TWO_STAGE_MIN_SUBTASKS, TwoStage, solve_two_stage
 from .witness import WITNESS_MARGIN, WitnessLayout, add_witness_constraints
 
 __all__ = [
@@ -57,6 +58,8 @@ __all__ = [
     "Decomposition",
     "DecompositionInfo",
     "Extracted",
+    "PlanChoice",
+    "SolveMethod",
     "assemble",
     "backend_names",
     "build",
@@ -73,6 +76,20 @@ __all__ = [
 Backend = str
 ConflictMode = Literal["witness", "lemmas", "none"]
 CONFLICT_MODES: tuple[str, ...] = ("witness", "lemmas", "none")
+#: How the witness program is solved: ``"two-stage"`` (:mod:`.twostage`: a lower bound, the
+#: restricted program, the coupled one only as a fall-back), ``"coupled"`` (the witness
+#: program as one), or ``"auto"`` (two-stage from TWO_STAGE_MIN_SUBTASKS sub-tasks on, with
+#: the Clarabel backend and witness conflicts; coupled otherwise).
+SolveMethod = Literal["auto", "two-stage", "coupled"]
+SOLVE_METHODS: tuple[str, ...] = ("auto", "two-stage", "coupled")
+#: The plan returned with ψ̄ (what the witness controller tracks): ``"witness"`` (the
+#: program's own witness joined by straight lines, checked exactly when first used; no
+#: further program; in the Lemma and no-conflict modes, which have no witness, the deepest
+#: plan when first used), ``"deepest"`` (:func:`reference_plan`: the plan on ψ̄ with the
+#: largest common depth, one more program as large as the witness program, made in
+#: ``decompose``) or ``"none"``. docs/control.md has what the controller gets from each.
+PlanChoice = Literal["witness", "deepest", "none"]
+PLAN_CHOICES: tuple[str, ...] = ("witness", "deepest", "none")
 
 #: First relative shrink applied to a path's box sizes when the solver's answer misses the
 #: exact containment check by its tolerance; doubled on every further try.
@@ -337,6 +354,8 @@ def decompose(
     t0: float | None = None,
     states: Mapping[AgentId, Sequence[float]] | None = None,
     met: Iterable[str] = (),
+    method: SolveMethod = "auto",
+    plan: PlanChoice = "witness",
 ) -> Decomposition:
     """Decompose every task on an edge that cannot communicate (Problem 1, eq. 6-12).
 
@@ -356,6 +375,12 @@ def decompose(
     t0, states, met : decompose what remains of ψ at time t0 from ``states`` (default the
         initial states), the F tasks named in ``met`` being already met
         (:func:`stldecomp.replanning.remaining_at`); ψ̄ is then in the frame τ = t - t0.
+    method : how the witness program is solved (:data:`SolveMethod`): ``"auto"`` (default),
+        ``"two-stage"`` or ``"coupled"``; the path taken is ``info.method`` and the summary
+        line says when the answer is certified optimal by the lower bound of eq. 12.
+    plan : the plan returned as ``Decomposition.plan`` (:data:`PlanChoice`): ``"witness"``
+        (default, free), ``"deepest"`` (the largest common depth, one more program) or
+        ``"none"``; :func:`stldecomp.simulate` asks for ``"deepest"`` (docs/control.md).
 
     Returns a :class:`Decomposition` whose ``scenario`` is ψ̄; it has passed
     :func:`stldecomp.verify` (soundness, and for ``"witness"``/``"lemmas"`` freedom from
@@ -369,17 +394,31 @@ def decompose(
         from ..replanning import remaining_at
 
         scenario = remaining_at(scenario, 0.0 if t0 is None else float(t0), states, met)
+    if method not in SOLVE_METHODS:
+        raise ValueError(f"unknown method {method!r}: expected 'auto', 'two-stage' or 'coupled'")
+    if plan not in PLAN_CHOICES:
+        raise ValueError(f"unknown plan {plan!r}: expected 'witness', 'deepest' or 'none'")
     started = time.perf_counter()
     # Stages 1-4 in units where the sets have about unit size (.scaling: a power of two,
     # exact), stage 5 and the verification in the user's units.
     unit = unit_of(scenario)
     work = scenario if unit == 1.0 else scale_scenario(scenario, 1.0 / unit)
-    paths = plan(work, conflicts, max_cycle_length)
-    built = build(work, paths, conflicts, max_cycle_length, witness_margin)
+    paths = _paths(work, conflicts, max_cycle_length)
+    staged = None
+    if _two_stage_applies(work, paths, conflicts, backend, method):
+        staged = solve_two_stage(work, paths, witness_margin)
+    if staged is not None and staged.accepted:
+        assert staged.problem is not None and staged.result is not None
+        built = Built(staged.problem, staged.layout)
+        result = staged.result
+        t_solve = time.perf_counter()
+        t_build = t_solve - staged.solve
+    else:
+        built = build(work, paths, conflicts, max_cycle_length, witness_margin)
+        t_build = time.perf_counter() - (staged.solve if staged is not None else 0.0)
+        result = solve(built.problem, backend)
+        t_solve = time.perf_counter()
     problem = built.problem
-    t_build = time.perf_counter()
-    result = solve(problem, backend)
-    t_solve = time.perf_counter()
     if not result.solved:
         raise failure(scenario, problem, result, conflicts, max_cycle_length)
     extracted = extract(problem, result)
@@ -396,8 +435,9 @@ def decompose(
                                  f"product beyond floating point) for tasks {', '.join(names)}; "
                                  f"their sets may be too thin or too unequal in size", names)
     psi_bar, draft = assemble(scenario, problem, extracted, result, backend, conflicts)
+    draft = _with_method(draft, staged, unit, scenario.dim)
     t_result = time.perf_counter()
-    reference = reference_plan(psi_bar, conflicts, unit)
+    reference = reference_plan(psi_bar, conflicts, unit) if plan == "deepest" else None
     t_plan = time.perf_counter()
     verdict = certify(scenario, psi_bar, conflicts, max_cycle_length,
                       reference if reference is not None else witness)
@@ -407,12 +447,45 @@ def decompose(
                       solver=result.solve_time)
     # The returned ψ̄ carries the complete record (the timings include its verification):
     # a copy of the verified ψ̄ (same tasks, not validated again) with that record stored.
+    # The certificate travels with ψ̄: verify finds it there, in memory or in a file.
+    from ..certificate import witness_to_data
+
     info = replace(draft, timings=timings,
-                   plan=reference.to_dict() if reference is not None else None)
+                   plan=reference.to_dict() if reference is not None else None,
+                   witness=witness_to_data(witness) if witness is not None else None)
     psi_bar = copy.copy(psi_bar)
     object.__setattr__(psi_bar, "decomposition", info.to_dict())
     return Decomposition(original=scenario, scenario=psi_bar, paths=paths, verdict=verdict,
-                         info=info, witness=witness, plan=reference)
+                         info=info, witness=witness, made_plan=reference,
+                         plan_from_witness=plan == "witness")
+
+
+#: Stage 1 under another name, for :func:`decompose`, whose ``plan`` argument is the plan choice.
+_paths = plan
+
+
+def _two_stage_applies(work: Scenario, paths: Mapping[str, tuple[AgentId, ...]], conflicts: ConflictMode,
+                       backend: Backend, method: SolveMethod) -> bool:
+    """Whether :func:`decompose` takes the two-stage path (:data:`SolveMethod`)."""
+    if method == "coupled" or conflicts != "witness" or backend != "clarabel" or not paths:
+        return False
+    if method == "two-stage":
+        return True
+    subtasks = sum(len(path) - 1 for path in paths.values())
+    return subtasks >= TWO_STAGE_MIN_SUBTASKS
+
+
+def _with_method(info: DecompositionInfo, staged: TwoStage | None, unit: float, dim: int) -> DecompositionInfo:
+    """The info record with its account of the solve path (``method``, ``lower_bound``)."""
+    if staged is None:
+        return info
+    # eq. 12a scales as length^-n: the bound in the user's units, as the objective is.
+    bound = staged.bound * unit ** (-dim) if math.isfinite(staged.bound) else None
+    if staged.accepted:
+        return replace(info, method=f"two-stage, {staged.path}", lower_bound=bound, certified=True)
+    note = f"two-stage solve not accepted ({staged.reason}): the coupled program was solved"
+    return replace(info, method="two-stage fall-back, coupled", lower_bound=bound,
+                   notes=(*info.notes, note))
 
 
 def reference_plan(psi_bar: Scenario, conflicts: ConflictMode = "witness", unit: float = 1.0) -> Plan | None:

@@ -28,9 +28,18 @@ from ..conic import ConicProgram
 from ..geometry import add_boxes_in, add_points_in, add_points_in_boxes
 from ..solvers import SolverResult
 from .backends import SolverBackend
-from .problem import BoxInSet, PointInBox, PointInSet, Problem, Relation, objective_scale
+from .blocks import BlockSolution
+from .problem import (
+    BoxInSet,
+    PointInBox,
+    PointInSet,
+    Problem,
+    Relation,
+    objective_scale,
+    subtask_scales,
+)
 
-__all__ = ["BACKEND", "add_relations", "solve_clarabel", "to_conic"]
+__all__ = ["BACKEND", "add_relations", "solve_clarabel", "solve_clarabel_blocks", "to_conic"]
 
 
 def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProgram, np.ndarray]:
@@ -130,6 +139,37 @@ def solve_clarabel(problem: Problem) -> SolverResult:
     return SolverResult(status=sol.status, raw_status=sol.raw_status, x=sol.x[: problem.num_vars],
                         objective=sol.objective * scale, dual_objective=sol.dual_objective * scale,
                         iterations=iterations, solve_time=seconds)
+
+
+def solve_clarabel_blocks(problem: Problem, previous: BlockSolution | None = None,
+                          changed: np.ndarray | None = None) -> tuple[SolverResult, BlockSolution]:
+    """Solve with Clarabel, one batch of independent components at a time (:mod:`.blocks`).
+
+    The same program and answer as :func:`solve_clarabel` (up to the solver's tolerance), for
+    programs that split into many independent parts (the stages of :mod:`.twostage`). With
+    ``previous`` (the answer of the same problem before relations were added) and
+    ``changed`` (the problem's variables that the new relations touch), only the components
+    that hold a changed variable are solved again. A batch that stalls is reported as such
+    (no second formulation: the caller falls back to the coupled program, which has it).
+    Returns the result and the batches' answer (to pass as ``previous``).
+    """
+    from .blocks import solve_in_blocks
+
+    prog, tau = to_conic(problem)
+    form = prog.standard_form()
+    typical = np.zeros(form.num_vars)
+    if problem.subtasks:
+        typical[tau] = subtask_scales(problem)
+    mask = None
+    if previous is not None and changed is not None and previous.x.size == form.num_vars:
+        mask = np.zeros(form.num_vars, dtype=bool)
+        mask[np.asarray(changed, dtype=np.int64)] = True
+    sol = solve_in_blocks(form, typical, previous=previous if mask is not None else None, changed=mask)
+    scale = objective_scale(problem) if problem.subtasks else 1.0
+    result = SolverResult(status=sol.status, raw_status=sol.raw_status, x=sol.x[: problem.num_vars],
+                          objective=sol.objective * scale, dual_objective=sol.dual_objective * scale,
+                          iterations=sol.iterations, solve_time=sol.solve_time)
+    return result, sol
 
 
 BACKEND = SolverBackend("clarabel", "the conic program assembled directly for Clarabel (default)",

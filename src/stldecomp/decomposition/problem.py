@@ -39,6 +39,7 @@ __all__ = [
     "SubTask",
     "build_problem",
     "objective_scale",
+    "subtask_scales",
 ]
 
 #: Room, relative to the size of each original set, that the Minkowski sum of a path's boxes
@@ -229,18 +230,16 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
     return problem
 
 
-def objective_scale(problem: Problem) -> float:
-    """A typical value of the objective Σ (Π ν)^-1 of eq. 12, to scale it to about 1.
+def subtask_scales(problem: Problem) -> NDArray[np.float64]:
+    """The typical value of every sub-task's term (Π ν)^-1 of eq. 12a, in sub-task order.
 
     A task whose set has size ℓ (:func:`set_scale`; 2 L D for an unbounded set under
-    ``max_distance`` D) and whose path has L edges gets L boxes with sides of about ℓ / L.
-    Solvers stop on absolute tolerances (about 1e-8): an objective far below 1 (large
-    boxes, e.g. a half-space bounded only by ``max_distance``) would otherwise be solved
-    only to that absolute accuracy, i.e. not at all relative to its value.
+    ``max_distance`` D) and whose path has L edges gets L boxes with sides of about ℓ / L,
+    so each term is about (L / ℓ)^n.
     """
     n = problem.scenario.dim
     distance = problem.scenario.max_distance
-    total = 0.0
+    typical: dict[str, float] = {}
     for parent, path in problem.paths.items():
         pred = problem.scenario.task(parent).predicate
         L = len(path) - 1
@@ -250,5 +249,17 @@ def objective_scale(problem: Problem) -> float:
             ell = 2.0 * L * distance
         else:
             ell = 1.0
-        total += L * (L / ell) ** n
+        typical[parent] = (L / ell) ** n
+    return np.asarray([typical[st.parent] for st in problem.subtasks], dtype=float)
+
+
+def objective_scale(problem: Problem) -> float:
+    """A typical value of the objective Σ (Π ν)^-1 of eq. 12, to scale it to about 1: the sum
+    of :func:`subtask_scales`.
+
+    Solvers stop on absolute tolerances (about 1e-8): an objective far below 1 (large
+    boxes, e.g. a half-space bounded only by ``max_distance``) would otherwise be solved
+    only to that absolute accuracy, i.e. not at all relative to its value.
+    """
+    total = float(np.sum(subtask_scales(problem)))
     return total if 0.0 < total < float("inf") else 1.0

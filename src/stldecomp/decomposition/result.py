@@ -66,6 +66,17 @@ class DecompositionInfo(Mapping[str, Any]):
     timings: Timings | None = None
     #: The plan on ψ̄ as plain data (:meth:`stldecomp.plan.Plan.to_dict`), or None.
     plan: Mapping[str, Any] | None = None
+    #: How the witness program was solved: ``"coupled"``, ``"two-stage, unlinked"``,
+    #: ``"two-stage, linked"`` or ``"two-stage fall-back, coupled"`` (:mod:`.twostage`).
+    method: str = "coupled"
+    #: The optimum of eq. 12 alone (a lower bound of the objective) when it was solved.
+    lower_bound: float | None = None
+    #: The objective equals ``lower_bound`` within :data:`~.twostage.OPTIMALITY_TOL`: the
+    #: answer is optimal for the witness program within that tolerance.
+    certified: bool = False
+    #: The witness (the certificate of satisfiability) as plain data
+    #: (:func:`stldecomp.certificate.witness_to_data`), stored under ``WITNESS_KEY``.
+    witness: Mapping[str, Any] | None = None
     _dict: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -80,12 +91,18 @@ class DecompositionInfo(Mapping[str, Any]):
             "paths": {k: list(v) for k, v in self.paths.items()},
             "volumes": {k: dict(v) for k, v in self.volumes.items()},
             "conflicts": self.conflicts,
+            "method": self.method,
             "notes": list(self.notes),
         }
+        if self.lower_bound is not None:
+            data["lower_bound"] = self.lower_bound
+            data["certified"] = self.certified
         if self.timings is not None:
             data["timings"] = self.timings.to_dict()
         if self.plan is not None:
             data["plan"] = dict(self.plan)
+        if self.witness is not None:
+            data[WITNESS_KEY] = self.witness
         object.__setattr__(self, "_dict", data)
 
     def to_dict(self) -> dict[str, Any]:
@@ -123,9 +140,35 @@ class Decomposition:
     verdict: Verdict
     info: DecompositionInfo
     witness: Mapping[float, Mapping[AgentId, tuple[float, ...]]] | None = None
-    #: The plan on ψ̄ (:class:`stldecomp.plan.Plan`): every agent's path, at (1 - μ) v, along
-    #: which every task holds with depth ``plan.depth``; saved in ``decomposition: plan:``.
-    plan: Plan | None = None
+    #: The plan on ψ̄ when it was made with the decomposition (``plan="deepest"``); see
+    #: :attr:`plan`.
+    made_plan: Plan | None = field(default=None, repr=False)
+    #: ``plan="witness"``: :attr:`plan` is the witness joined by straight lines, made (and
+    #: checked exactly) when first asked for, so that a decomposition nobody tracks does not
+    #: pay for it.
+    plan_from_witness: bool = False
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan on ψ̄ (:class:`stldecomp.plan.Plan`): every agent's path, at (1 - μ) v,
+        along which every task holds with depth ``plan.depth``; saved in ``decomposition:
+        plan:``. The witness as a plan (``plan="witness"``, made here on first use and kept),
+        the deepest plan (``"deepest"``) or None (``"none"``)."""
+        if self.made_plan is None and self.plan_from_witness:
+            from ..plan import certify
+            from . import reference_plan
+
+            checked = certify(self.scenario, self.witness) if self.witness is not None else None
+            made: Plan | None
+            if checked is not None and checked.plan is not None and checked.depth > 0.0:
+                made = replace(checked.plan, depth=checked.depth)
+            else:
+                # no witness (the Lemma and no-conflict modes), or one that holds only up to
+                # rounding: the deepest plan, if ψ̄ has one
+                made = reference_plan(self.scenario, self.info.conflicts)  # type: ignore[arg-type]
+            object.__setattr__(self, "made_plan", made)  # a cache of a value fixed at creation
+            object.__setattr__(self, "plan_from_witness", False)
+        return self.made_plan
 
     @property
     def status(self) -> str:
@@ -149,11 +192,15 @@ class Decomposition:
 
         In the witness mode the section also holds the witness (:mod:`stldecomp.certificate`),
         so that ``stldecomp verify`` checks the same certificate exactly as the in-process
-        verification did.
+        verification did, and the plan (:attr:`plan`), which ``simulate`` tracks.
         """
         scenario = self.scenario
+        section = dict(scenario.decomposition or {})
         if self.witness is not None:
-            section = {**dict(scenario.decomposition or {}), WITNESS_KEY: witness_to_data(self.witness)}
+            section[WITNESS_KEY] = witness_to_data(self.witness)
+        if "plan" not in section and self.plan is not None:
+            section["plan"] = self.plan.to_dict()
+        if section != (scenario.decomposition or {}):
             scenario = replace(scenario, decomposition=section)
         scenario.save(path)
 
@@ -175,6 +222,14 @@ class Decomposition:
 
     def summary(self) -> str:
         t = self.timings
-        return (f"status {self.status}, objective {self.objective:.6g}, "
+        line = (f"status {self.status}, objective {self.objective:.6g}, "
                 f"{len(self.subtasks)} sub-tasks for {len(self.paths)} tasks, solver {self.info.solver}, "
                 f"duality gap {self.info.duality_gap:.1e}, total {1000 * t.get('total', 0.0):.1f} ms")
+        if self.info.certified:
+            from .twostage import OPTIMALITY_TOL
+
+            line += (f"; optimal: objective equals the lower bound of eq. 12 within "
+                     f"{OPTIMALITY_TOL:g} ({self.info.method})")
+        elif self.info.method != "coupled":
+            line += f"; {self.info.method}"
+        return line

@@ -39,7 +39,8 @@ from ..predicates import Ball, Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task
 from .problem import PointInBox, PointInSet, Problem, SubTask
 
-__all__ = ["WITNESS_MARGIN", "WitnessLayout", "add_witness_constraints", "set_depth"]
+__all__ = ["LINK_TOL", "WITNESS_MARGIN", "BlockLink", "WitnessLayout", "add_block_links", "add_witness_constraints",
+           "block_links", "set_depth", "slow_links", "witness_blocks"]
 
 #: Room δ kept inside every set at the witness, as a fraction of the set's depth (kept sets)
 #: or of the half-size of the box (sub-task boxes).
@@ -56,6 +57,12 @@ class WitnessLayout:
     #: as in a re-decomposition from the current state): reported as that state exactly,
     #: not as the solver's value within its tolerance of it.
     pinned: dict[tuple[int, AgentId], tuple[float, ...]] = field(default_factory=dict)
+    #: Held-still blocks (:func:`witness_blocks`): agent -> its blocks of instant indices, each
+    #: sharing one witness point; empty for the witness program with a point per instant.
+    blocks: Mapping[AgentId, tuple[tuple[int, ...], ...]] = field(default_factory=dict)
+    #: (agent, Δt) -> (how far the witness may move the agent in Δt, whether in the 2-norm):
+    #: :func:`stldecomp.plan.link_reach`, kept for the links between blocks (held blocks only).
+    reach: Callable[[AgentId, float], tuple[float, bool]] | None = None
 
     def positions(self, x: np.ndarray) -> dict[float, dict[AgentId, tuple[float, ...]]]:
         out: dict[float, dict[AgentId, tuple[float, ...]]] = {t: {} for t in self.times}
@@ -107,8 +114,17 @@ def add_witness_constraints(
     x0: Mapping[AgentId, Sequence[float]] | None = None,
     speed_margin: float = PLAN_SPEED_MARGIN,
     extra: Sequence[Task] = (),
+    held: bool = False,
 ) -> WitnessLayout:
     """Add plan variables and relations for every task of ψ̄ at every instant after t0.
+
+    ``held`` writes the *restricted* program of the two-stage solve (:mod:`.twostage`): one
+    witness point per agent and block of :func:`witness_blocks` (the agent holds still
+    through the block), each task's relation once per block instead of once per instant,
+    and the speed bound from (t0, x0) to each block only, blocks unlinked
+    (:func:`add_block_links` links them). Every answer with linked blocks is an answer of
+    the program with a point per instant (the same relations at the same points), so it
+    is as valid a certificate.
 
     The instants, the agents that have a point at each, and the speed links from (t0, x0) at
     (1 - μ) v are those of the plan program (:func:`stldecomp.plan.plan_instants`,
@@ -145,30 +161,174 @@ def add_witness_constraints(
     # At t0 the speed link (Δt = 0) pins the points to x0: the tasks already required then
     # (G tasks in progress when re-decomposing) need h(x0) >= 0, no room beyond it.
     pinned_start = bool(times) and abs(times[0] - t0) <= TIME_EPS
-    for k, t in enumerate(times):
-        at = f"at t={t:g}"
-        room = 0.0 if (k == 0 and pinned_start) else 1.0
-        for item in instants.active[k]:
-            obj = items[item]
-            agents = ends[item]
-            first = w(k, agents[0])
-            if len(agents) == 2:
-                # z = w_k[j] - w_k[i], as Aff.var(w_j) + (-Aff.var(w_i))
-                z = Aff(np.array((w(k, agents[1]), first)).T, pair, zero)
-            else:
-                z = Aff(first[:, None], ones, zero)
-            if isinstance(obj, Task):
-                relations.append(PointInSet(obj.predicate, z, room * margin * depths[id(obj.predicate)],
-                                            f"witness {obj.id} {at}", (obj.id,)))
-            else:
-                center, size = boxes[obj.id]
-                relations.append(PointInBox(z, center, size, room * margin,
-                                            f"witness {obj.id} {at}", (obj.parent,)))
+    held_blocks = witness_blocks(instants, ends) if held else {}
+    block_vars: dict[tuple[AgentId, int], np.ndarray] = {}
+    if held:
+        for agent, blocks in held_blocks.items():
+            for m, ks in enumerate(blocks):
+                idx = np.arange(problem.num_vars, problem.num_vars + n, dtype=np.int64)
+                problem.num_vars += n
+                block_vars[(agent, m)] = idx
+                for k in ks:
+                    index[(k, agent)] = idx
+
+    def relation(item: int, k: int, room: float, at: str) -> None:
+        obj = items[item]
+        agents = ends[item]
+        first = w(k, agents[0])
+        if len(agents) == 2:
+            # z = w_k[j] - w_k[i], as Aff.var(w_j) + (-Aff.var(w_i))
+            z = Aff(np.array((w(k, agents[1]), first)).T, pair, zero)
+        else:
+            z = Aff(first[:, None], ones, zero)
+        if isinstance(obj, Task):
+            relations.append(PointInSet(obj.predicate, z, room * margin * depths[id(obj.predicate)],
+                                        f"witness {obj.id} {at}", (obj.id,)))
+        else:
+            center, size = boxes[obj.id]
+            relations.append(PointInBox(z, center, size, room * margin,
+                                        f"witness {obj.id} {at}", (obj.parent,)))
+
+    if held:
+        # One relation per item: its points are the same at all of its instants.
+        first_k: dict[int, int] = {}
+        last_k: dict[int, int] = {}
+        for k, active in enumerate(instants.active):
+            for item in active.tolist():
+                first_k.setdefault(item, k)
+                last_k[item] = k
+        for item, k in first_k.items():
+            lo, hi = times[k], times[last_k[item]]
+            pinned_only = pinned_start and last_k[item] == 0
+            relation(item, k, 0.0 if pinned_only else 1.0, f"on [{lo:g}, {hi:g}]")
+    else:
+        for k, t in enumerate(times):
+            at = f"at t={t:g}"
+            room = 0.0 if (k == 0 and pinned_start) else 1.0
+            for item in instants.active[k].tolist():
+                relation(item, k, room, at)
     start = dict(scenario.agents) if x0 is None else dict(x0)
-    _speed_relations(problem, index, instants, start, link_reach(scenario, speed_margin))
-    pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index if key[0] == 0}
+    reach_of = link_reach(scenario, speed_margin)
+    if held:
+        for (agent, m), idx in block_vars.items():
+            k = held_blocks[agent][m][0]
+            _speed_link(problem, idx, Aff.constant(start[agent]), reach_of(agent, times[k] - instants.t0),
+                        f"speed of {agent} up to t={times[k]:g} (from t0)")
+    else:
+        _speed_relations(problem, index, instants, start, reach_of)
+    pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index
+               if (held_blocks[key[1]][0][0] == 0 and key[0] in held_blocks[key[1]][0]
+                   if held else key[0] == 0)}
               if pinned_start else {})
-    return WitnessLayout(tuple(times), index, pinned)
+    return WitnessLayout(tuple(times), index, pinned, held_blocks, reach_of if held else None)
+
+
+def witness_blocks(instants: PlanInstants, ends: Sequence[tuple[AgentId, ...]],
+                   ) -> dict[AgentId, tuple[tuple[int, ...], ...]]:
+    """Each agent's plan points split into blocks: consecutive points joined by one of its
+    tasks active across the gap (issue 15, item 1).
+
+    An item active from instant k_lo to k_hi covers all of its agents' points in between
+    (they all have a point there); the blocks of an agent are the unions of its items'
+    ranges that share an instant. Within a block some task is active across every gap, so
+    the witness points of a block are joined by the tasks' relations anyway; between blocks
+    nothing but the speed bound joins them.
+    """
+    lo: dict[int, int] = {}
+    hi: dict[int, int] = {}
+    for k, active in enumerate(instants.active):
+        for item in active.tolist():
+            lo.setdefault(item, k)
+            hi[item] = k
+    spans: dict[AgentId, list[tuple[int, int]]] = {}
+    for item, k in lo.items():
+        for agent in ends[item]:
+            spans.setdefault(agent, []).append((k, hi[item]))
+    out: dict[AgentId, tuple[tuple[int, ...], ...]] = {}
+    for agent, ks in instants.points.items():
+        merged: list[list[int]] = []
+        for a, b in sorted(spans.get(agent, ())):
+            if merged and a <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        blocks: list[tuple[int, ...]] = []
+        points = np.asarray(ks, dtype=np.int64)
+        for a, b in merged:
+            inside = points[(points >= a) & (points <= b)]
+            if inside.size:
+                blocks.append(tuple(int(v) for v in inside))
+        out[agent] = tuple(blocks)
+    return out
+
+
+@dataclass(frozen=True)
+class BlockLink:
+    """The speed link between block m - 1 and block m of an agent's held-still witness."""
+
+    agent: AgentId
+    block: int
+    dt: float
+
+
+def block_links(layout: WitnessLayout) -> list[BlockLink]:
+    """Every link between consecutive blocks (the ones the restricted program leaves out)."""
+    times = layout.times
+    return [BlockLink(agent, m, times[blocks[m][0]] - times[blocks[m - 1][-1]])
+            for agent, blocks in layout.blocks.items() for m in range(1, len(blocks))]
+
+
+#: A link between blocks counts as kept by an answer when ||w_m - w_{m-1}||_inf exceeds
+#: (1 - μ) v Δt by at most this much, relative to max(1, (1 - μ) v Δt): the accuracy to which
+#: the solver keeps the speed rows of the coupled program (the exact certificate checks the
+#: speed at v, μ v above them).
+LINK_TOL: float = 1e-7
+
+
+def slow_links(layout: WitnessLayout, x: np.ndarray) -> list[BlockLink]:
+    """The links between blocks that the answer ``x`` breaks: ||w_m - w_{m-1}||_inf above
+    (1 - μ) v Δt by more than :data:`LINK_TOL` (such an answer is solved again, linked)."""
+    out = []
+    for link in block_links(layout):
+        blocks = layout.blocks[link.agent]
+        cur = x[layout.index[(blocks[link.block][0], link.agent)]]
+        prev = x[layout.index[(blocks[link.block - 1][0], link.agent)]]
+        assert layout.reach is not None
+        reach, round_ = layout.reach(link.agent, link.dt)
+        step = float(np.linalg.norm(cur - prev)) if round_ else float(np.max(np.abs(cur - prev)))
+        if step > reach + LINK_TOL * max(1.0, reach):
+            out.append(link)
+    return out
+
+
+def add_block_links(problem: Problem, layout: WitnessLayout, links: Sequence[BlockLink]) -> np.ndarray:
+    """Write the speed bound of ``links`` between consecutive blocks (the linked program);
+    returns the variables the new relations touch."""
+    touched = []
+    for link in links:
+        blocks = layout.blocks[link.agent]
+        cur = layout.index[(blocks[link.block][0], link.agent)]
+        prev = layout.index[(blocks[link.block - 1][0], link.agent)]
+        n = cur.size
+        assert layout.reach is not None
+        _speed_link(problem, cur, Aff(prev[:, None], np.ones((n, 1)), np.zeros(n)),
+                    layout.reach(link.agent, link.dt),
+                    f"speed of {link.agent} between blocks {link.block - 1} and {link.block}")
+        touched += [cur, prev]
+    return np.concatenate(touched) if touched else np.zeros(0, np.int64)
+
+
+def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[float, bool], tag: str) -> None:
+    """||w - before|| <= radius: the ∞-norm as a box of half-size radius around ``before``, the
+    2-norm (a round reach, :func:`stldecomp.plan.link_reach`) as a ball."""
+    n = idx.size
+    radius, round_ = reach
+    cur = Aff(idx[:, None], np.ones((n, 1)), np.zeros(n))
+    if round_:
+        problem.relations.append(PointInSet(Ball(tuple(np.zeros(n)), radius), cur + (-before), 0.0, tag, ()))
+        return
+    size = Aff(np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.full(n, 2.0 * radius))
+    problem.relations.append(PointInBox(cur, before, size, 0.0, tag, ()))
 
 
 def _kept_depths(kept: list[Task]) -> dict[int, float]:
