@@ -12,7 +12,8 @@ controller's tracking error is below the plan's depth; docs/control.md). Two way
 * ``program_s``: without it, the restricted program with a witness and a plan of the whole
   remaining ψ̄ (the fallback, and what was measured before).
 
-Times are medians of ``--repeat`` runs (default 3) after one warm-up, with the full
+Times are medians of ``--repeat`` runs (default 3) after one warm-up, wall clock and process
+CPU time (the CPU time is less sensitive to other jobs on a shared machine), with the full
 decomposition's beside them; every re-decomposition is checked once more by the whole
 verifier (``full_verify_ok``: :func:`stldecomp.verify` of the new ψ̄ against the remaining ψ
 with its certificate, not timed).
@@ -45,12 +46,13 @@ RESULTS = Path(__file__).resolve().parent / "results" / "redecompose.json"
 
 def _case(agents: int, repeat: int) -> dict[str, Any]:
     s = generate_scenario(agents, dim=2, seed=0)
-    full = []
+    full, full_cpu = [], []
     for k in range(repeat + 1):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         d = decompose(s)
         if k:
             full.append(time.perf_counter() - started)
+            full_cpu.append(time.process_time() - started_cpu)
     load = Counter(edge_key(*t.edge) for t in d.subtasks)
     link, carried = load.most_common(1)[0]
     t0 = min(t.interval[0] for t in d.subtasks if edge_key(*t.edge) == link)
@@ -61,16 +63,17 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
     x = {a: tuple(float(v) for v in p) for a, p in zip(d.plan.agents, d.plan.position(t0))}
 
     def timed(plan):  # type: ignore[no-untyped-def]
-        runs, red = [], None
+        runs, cpu, red = [], [], None
         for k in range(repeat + 1):
-            started = time.perf_counter()
+            started, started_cpu = time.perf_counter(), time.process_time()
             red = redecompose(lossy, d.scenario, t0, x, plan=plan)
             if k:
                 runs.append(time.perf_counter() - started)
-        return statistics.median(runs), red
+                cpu.append(time.process_time() - started_cpu)
+        return statistics.median(runs), statistics.median(cpu), red
 
-    redo_s, red = timed(d.plan)
-    program_s, by_program = timed(None)
+    redo_s, redo_cpu_s, red = timed(d.plan)
+    program_s, _, by_program = timed(None)
     full_s = statistics.median(full)
     rest = remaining_at(lossy, t0, x)
     whole = verify(rest, red.scenario, witness=red.plan) if red.scenario is not None else None
@@ -81,6 +84,7 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
         "verified": red.verified, "full_verify_ok": bool(whole is not None and whole.ok),
         "failed": [list(f) for f in red.failed], "reason": red.reason,
         "full_s": full_s, "redecompose_s": redo_s, "ratio": redo_s / full_s,
+        "full_cpu_s": statistics.median(full_cpu), "redecompose_cpu_s": redo_cpu_s,
         "program_s": program_s, "program_ratio": program_s / full_s,
         "program_verified": by_program.verified,
         "target_ratio": 0.10, "target_s_at_1000": 0.2,

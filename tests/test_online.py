@@ -223,3 +223,14 @@ def test_a_relied_link_leaving_range_triggers_a_re_decomposition():
     assert online.unserved["far"]["time"] == 1.0
     states[2] = states[1]
     assert online.update(2, times, states) is None and len(online.redecompositions) == 1  # not again
+
+
+def test_a_drone_mission_under_a_range_swaps_on_the_running_plan_and_keeps_its_links():
+    s = load_scenario(EXAMPLES / "drones_relay_2d.yaml")
+    # link 1-2 carries sub-tasks of spread_top and corner; it fails half a second into them
+    lossy = replace(s, network=replace(s.network, events=(LinkEvent(10.5, drop=((1, 2),)),)))
+    m = simulate(lossy, dt=0.05).metrics
+    (red,) = m.redecompositions
+    assert red["method"] == "running plan" and red["verified"] and set(red["tasks"]) == {"spread_top", "corner"}
+    assert m.communication_ok and m.rho_psi > 0 and m.max_slack == 0.0
+    assert max(m.link_ratios.values()) <= 1.0
