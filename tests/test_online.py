@@ -234,3 +234,31 @@ def test_a_drone_mission_under_a_range_swaps_on_the_running_plan_and_keeps_its_l
     assert red["method"] == "running plan" and red["verified"] and set(red["tasks"]) == {"spread_top", "corner"}
     assert m.communication_ok and m.rho_psi > 0 and m.max_slack == 0.0
     assert max(m.link_ratios.values()) <= 1.0
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), fraction=st.floats(0.0, 1.0), slack=st.floats(1.05, 2.0))
+def test_random_losses_under_a_range_on_the_running_plan_agree_with_the_whole_verifier(
+        seed, fraction, slack):
+    from stldecomp.generate import generate_scenario
+
+    s = generate_scenario(8, dim=2, seed=seed)
+    # a range just above the longest listed edge: every link starts in range, some near its edge
+    longest = max(float(np.linalg.norm(np.subtract(s.agents[i], s.agents[j]))) for i, j in s.communication)
+    try:
+        ranged = replace(s, network=Communication(edges=s.communication, range=slack * longest))
+        d = decompose(ranged)
+    except StldecompError:
+        return  # the range makes this mission infeasible: nothing to lose
+    relied = sorted(relied_links(d.scenario).values(), key=str)
+    if not relied:
+        return
+    i, j, end = relied[seed % len(relied)]
+    at = max(fraction * min(end, ranged.horizon), 1e-3)
+    lossy = replace(ranged, network=replace(ranged.network, events=(LinkEvent(at, drop=((i, j),)),)))
+    x = _on_plan(d, at)
+    red = redecompose(lossy, d.scenario, at, x, plan=d.plan)
+    assert red.verified or red.failed or red.reason
+    if red.verified and not red.failed:
+        whole = verify(remaining_at(lossy, at, x), red.scenario, witness=red.plan)
+        assert whole.ok, (red.method, whole.reasons)
