@@ -65,6 +65,13 @@ def test_redecompose_from_the_states_at_the_loss_verifies_against_the_remaining_
     assert not verify(s, replace(stale, name="stale"), t0=12.0, states=x, conflicts=False).ok
 
 
+def _served(s, t, x, red):
+    """What remains of ψ at t from x, less the tasks the re-decomposition names as impossible."""
+    rest = remaining_at(s, t, x)
+    failed = {f for f, _ in red.failed}
+    return rest.with_tasks([u for u in rest.tasks if u.id not in failed]) if failed else rest
+
+
 def _on_plan(d, t):
     return {a: tuple(p) for a, p in zip(d.plan.agents, d.plan.position(t))}
 
@@ -177,9 +184,9 @@ def test_random_link_losses_verify_or_name_the_impossible_task(case, on_plan):
     if red.verified:
         assert not any(sub.edge is not None and frozenset(sub.edge) == frozenset(pair)
                        for sub in red.scenario.tasks)
-        if not red.failed:
-            # whatever way it was found, the whole verifier accepts it with its certificate
-            assert verify(remaining_at(s, t, x), red.scenario, witness=red.plan).ok
+        # whatever way it was found, the whole verifier accepts it with its certificate
+        # (against what remains of ψ without the tasks it names as impossible)
+        assert verify(_served(s, t, x, red), red.scenario, witness=red.plan).ok
 
 
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -259,6 +266,6 @@ def test_random_losses_under_a_range_on_the_running_plan_agree_with_the_whole_ve
     x = _on_plan(d, at)
     red = redecompose(lossy, d.scenario, at, x, plan=d.plan)
     assert red.verified or red.failed or red.reason
-    if red.verified and not red.failed:
-        whole = verify(remaining_at(lossy, at, x), red.scenario, witness=red.plan)
+    if red.verified:
+        whole = verify(_served(lossy, at, x, red), red.scenario, witness=red.plan)
         assert whole.ok, (red.method, whole.reasons)

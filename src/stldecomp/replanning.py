@@ -242,11 +242,12 @@ def redecompose(
         note = "the running plan moves on a model's profile, not at constant speed"
     elif plan is not None:
         running = plan_from(plan, local, states)
-        swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running)
+        unmet: list[tuple[str, str]] = []
+        swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running, unmet)
         if not isinstance(swapped, str) and swapped[1].ok:
             ms = 1000.0 * (time.perf_counter() - started)
             return Redecomposition(t0, tuple(affected), ms, True, swapped[0], swapped[1],
-                                   method="running plan", plan=running)
+                                   failed=tuple(unmet), method="running plan", plan=running)
         note = swapped if isinstance(swapped, str) else "; ".join(swapped[1].reasons)
     failed: list[tuple[str, str]] = []
     for _ in range(len(affected) + 1):
@@ -357,8 +358,12 @@ def _span_indices(times: np.ndarray, lo: float, hi: float) -> np.ndarray | None:
     return np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
 
 
-def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan) -> list[Task] | str:
+def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
+                failed: list[tuple[str, str]]) -> list[Task] | str:
     """New tasks of ψ̄ for the affected tasks, all satisfied by ``plan`` (or why not).
+
+    A task with no path on G_c at t0 is added to ``failed`` with the reason and left out (no
+    decomposition on the new graph can meet it).
 
     A task on a communication edge now is kept as it is. A task to decompose gets the path of
     :func:`stldecomp.graphs.task_paths` on G_c at t0 and one box per path edge from eq. 12
@@ -392,7 +397,10 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan) -> list
             choose = path_chooser(psi_rest, neighbours(psi_rest))
         path = choose(task)
         if path is None:
-            return f"no path for {task_id} on G_c at t0"
+            why = (f"DisconnectedError: task {task_id} joins agents {task.edge[0]} and "
+                   f"{task.edge[1]}, but no path of communication edges connects them on G_c at t0")
+            failed.append((task_id, why))
+            continue
         op = task.operator
         if isinstance(op, Eventually):
             window = np.flatnonzero((times >= op.a - TIME_EPS) & (times <= op.b + TIME_EPS))
@@ -536,7 +544,8 @@ def _links_in_range(bar: Scenario, plan: Plan) -> str:
 
 
 def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequence[str],
-                 plan: Plan) -> tuple[Scenario, Verdict] | str:
+                 plan: Plan, failed: list[tuple[str, str]] | None = None,
+                 ) -> tuple[Scenario, Verdict] | str:
     """The new ψ̄ on the running plan, and its verdict against the remaining ψ; or why not.
 
     ``plan`` is :func:`plan_from` of the plan the controllers track, which passed
@@ -544,7 +553,9 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     remains of ψ̄_old (in the frame τ), ``affected`` the tasks to decompose again. The new ψ̄
     keeps ``rest_of_bar`` for every other task and gives the affected ones boxes that the
     plan already satisfies (:func:`_new_chains`), so that the *same* plan, started from
-    x(t0), certifies the whole new ψ̄ and the controllers can keep tracking it.
+    x(t0), certifies the whole new ψ̄ and the controllers can keep tracking it. An affected
+    task without a path on G_c at t0 is named in ``failed`` and left out; the verdict is then
+    against the remaining ψ without it, as for the program (:func:`redecompose`).
 
     **Why checking less than the whole ψ̄ is sound.** :func:`stldecomp.verify` of the new ψ̄
     against the remaining ψ with this plan as certificate would check (1) soundness of every
@@ -578,9 +589,11 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     kept_ok, start_depth = _holds_at_start(unchanged, plan)
     if not kept_ok:
         return f"a task required at t0 does not hold at the states x(t0) (ĥ = {start_depth:.3g})"
-    new = _new_chains(psi_rest, affected, plan)
+    failed = [] if failed is None else failed
+    new = _new_chains(psi_rest, affected, plan, failed)
     if isinstance(new, str):
         return new
+    lost = {f for f, _ in failed}
     by_parent: dict[str, list[Task]] = {}
     for t in unchanged:
         by_parent.setdefault(t.parent or t.id, []).append(t)
@@ -618,12 +631,13 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
         tasks.append(t)
     tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
     new_bar = psi_rest.with_tasks(tasks, name=f"{psi_rest.name}-decomposed", decomposition=None)
-    parents = [psi_rest.task(a) for a in affected]
+    parents = [psi_rest.task(a) for a in affected if a not in lost]
     # The changed tasks on the agents they involve (their paths): verify sees the same agents,
     # states, links and range there, and the plan of those agents.
     involved = list(dict.fromkeys(a for t in [*parents, *new] for a in (t.path or t.agents)))
-    sub = verify(_restricted(psi_rest, involved, parents), _restricted(new_bar, involved, new),
-                 witness=_plan_of_agents(plan, involved))
+    sub = (verify(_restricted(psi_rest, involved, parents), _restricted(new_bar, involved, new),
+                  witness=_plan_of_agents(plan, involved)) if involved
+           else Verdict(True, (), ("no task of ψ̄ changed",)))
     reasons = list(sub.reasons)
     for why in (_speed_ok(plan), _links_in_range(new_bar, plan)):
         if why:
