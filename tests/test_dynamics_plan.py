@@ -124,3 +124,54 @@ def test_double_integrators_track_their_plan_with_zero_slack_on_generated_scenar
     m = simulate(s).metrics
     assert m.controller == "witness" and m.clean and m.satisfied, m.summary()
     assert m.guaranteed and m.max_input_violation == 0.0, m.summary()
+
+
+# ---------------------------------------------------------------- plan-level collision margins
+def _closest(plan: Plan) -> float:
+    best = np.inf
+    for t in np.linspace(plan.t0, float(plan.times[-1]), 1401):
+        P = plan.position(float(t))
+        D = np.linalg.norm(P[:, None] - P[None], axis=2)
+        np.fill_diagonal(D, np.inf)
+        best = min(best, float(D.min()))
+    return best
+
+
+@pytest.mark.parametrize("model", ["single-integrator", "double-integrator"])
+def test_with_a_safety_radius_the_plan_keeps_the_swapping_lines_apart_where_the_tasks_allow(model) -> None:
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+    from stldecomp.plan import SEPARATION_DEPTH_SHARE, separation_distance
+
+    s = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "swap.yaml")
+    s = s.with_dynamics(DynamicsSpec(model))
+    first = make_plan(s, separate=False)
+    apart = make_plan(s)
+    assert _closest(first) < 0.5 * s.safety_radius          # straight through each other
+    # passing beside, as far as the depth the plan may give up allows (the balls' depth 1, at
+    # most 10 % of it: measured 0.30 -> 0.40)
+    assert _closest(apart) > _closest(first) + 0.05
+    assert apart.depth >= SEPARATION_DEPTH_SHARE * first.depth * (1 - 1e-6)   # solver tolerance
+    assert check_plan(s, apart).ok
+    # no radius: no separation, the first plan itself
+    plain = make_plan(replace(s, safety_radius=None))
+    np.testing.assert_array_equal(plain.positions, first.positions)
+    assert separation_distance(replace(s, safety_radius=None)) is None
+
+
+def test_the_martian_mission_with_a_safety_radius_holds_with_double_integrators() -> None:
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+    from stldecomp.control.dynamics import team_dynamics
+    from stldecomp.control.safety import discretisation_allowance
+
+    radius = 0.1   # the robots start 0.46 apart; they regather within 2 of robot 1
+    s = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "martian_mission.yaml")
+    s = replace(s, safety_radius=radius).with_dynamics(DI)
+    result = simulate(s)
+    m = result.metrics
+    assert m.satisfied and m.clean and m.max_safety_slack == 0.0, m.summary()
+    allowance = discretisation_allowance(team_dynamics(s).models, m.dt)
+    assert m.min_distance >= radius - allowance, m.summary()

@@ -89,6 +89,8 @@ __all__ = [
     "plan_speed",
     "profile",
     "same_motion",
+    "separation_distance",
+    "separations_around",
     "unit_h",
     "unit_predicate",
 ]
@@ -722,6 +724,8 @@ def _program(
     spans: Sequence[tuple[float, float]] | None = None,
     motion: PlanMotion | None = None,
     speed_margin: float = PLAN_SPEED_MARGIN,
+    separations: Sequence[Separation] = (),
+    depth_floor: float = 0.0,
 ) -> tuple[ConicProgram, PlanInstants, dict[tuple[int, AgentId], NDArray[np.int64]], int | None,
            dict[tuple[int, str], int]]:
     """Plan variables per (instant, agent); maximise the common depth d, or, if ``relax``,
@@ -729,7 +733,8 @@ def _program(
 
     ``speed`` (None: no speed links) is (1 - μ) v; with a ``motion`` other than the single
     integrators' at v, every link asks for (1 - μ) reach_i(Δt) instead (:class:`PlanMotion`),
-    in the 2-norm (a second-order cone) where the motion is round."""
+    in the 2-norm (a second-order cone) where the motion is round. Further kinds of plan rows
+    (``separations``: :func:`_add_separations`) are written after the tasks and the speed."""
     n = scenario.dim
     if spans is None:
         spans = [t.active_interval for t in tasks]
@@ -784,7 +789,244 @@ def _program(
                     continue
             prog.add_le(rows, diff.cols.reshape(-1), diff.vals.reshape(-1), reach - diff.const)
             prog.add_le(rows, diff.cols.reshape(-1), -diff.vals.reshape(-1), reach + diff.const)
+    if separations:
+        _add_separations(prog, separations, instants, w, x0, motion, depth, depth_floor)
     return prog, instants, w, depth, slacks
+
+
+# ------------------------------------------------------------------------ separation rows
+#: The plan keeps pairs this many effective safety radii apart where it can (docs/dynamics.md):
+#: room for the collision barrier, which starts to bind only inside the radius's neighbourhood.
+SEPARATION_FACTOR: float = 1.25
+#: Pairs that come closer than this many separation distances in a first plan get rows.
+SEPARATION_REACH: float = 2.0
+#: b of the configuration P + b X0 whose directions are the rows' normals at an instant
+#: (:func:`separations_around`): small, so that the first plan's directions decide where it
+#: keeps agents apart, and the initial configuration where it puts them on one spot.
+SEPARATION_BLEND: float = 0.1
+#: Rounds of linearisation: rows around the first plan, then rows for the pairs the second
+#: plan brings close (the first round moves agents, and new pairs meet).
+SEPARATION_ROUNDS: int = 4
+
+
+@dataclass(frozen=True)
+class Separation:
+    """A plan row n·(w_j(t_k) - w_i(t_k)) >= distance: agents i and j apart at instant k (index
+    into the program's instants), n a unit normal. A half-space inside {||d|| >= distance}:
+    linear (convex), conservative, and it cannot let the pair swap sides at t_k."""
+
+    k: int
+    i: AgentId
+    j: AgentId
+    normal: tuple[float, ...]
+    distance: float
+
+
+def _position_aff(instants: PlanInstants, w: Mapping[tuple[int, AgentId], NDArray[np.int64]],
+                  x0: Mapping[AgentId, Sequence[float]], agent: AgentId, k: int,
+                  motion: PlanMotion | None) -> Aff:
+    """w_agent(t_k) as an affine function of the plan variables: its own point at t_k, else
+    the point between its neighbouring own points (or x0 at t0) on its link's profile."""
+    if (k, agent) in w:
+        return Aff.var(w[(k, agent)])
+    ks = instants.points.get(agent, ())
+    before = [m for m in ks if m < k]
+    after = [m for m in ks if m > k]
+    t_k = instants.times[k]
+    if before:
+        prev: Aff = Aff.var(w[(before[-1], agent)])
+        t_a = instants.times[before[-1]]
+    else:
+        prev, t_a = Aff.constant(x0[agent]), instants.t0
+    if not after:
+        return prev
+    t_b = instants.times[after[0]]
+    T = t_b - t_a
+    f = motion.fraction(np.asarray(T)) if motion is not None else np.asarray(0.0)
+    s = float(profile(np.asarray((t_k - t_a) / T if T > 0 else 1.0), f)[0])
+    return prev.scaled(1.0 - s) + Aff.var(w[(after[0], agent)]).scaled(s)
+
+
+def _add_separations(prog: ConicProgram, separations: Sequence[Separation], instants: PlanInstants,
+                     w: Mapping[tuple[int, AgentId], NDArray[np.int64]],
+                     x0: Mapping[AgentId, Sequence[float]], motion: PlanMotion | None,
+                     depth: int | None, depth_floor: float) -> None:
+    """Soft rows n·d >= distance - σ, σ >= 0, Σσ weighted by :data:`SEPARATION_WEIGHT` in the
+    objective, with the common depth kept >= ``depth_floor``: the plan keeps pairs apart where
+    the tasks leave room, never at the cost of a plan (σ > 0 says where it cannot)."""
+    if depth is not None:
+        prog.add_le([0], [depth], [-1.0], [-depth_floor])
+    sigma = prog.variables(len(separations))
+    prog.add_le(np.arange(len(separations)), sigma, -np.ones(len(separations)),
+                np.zeros(len(separations)))
+    prog.minimise(sigma, SEPARATION_WEIGHT)
+    for row, s in zip(separations, sigma):
+        d = _position_aff(instants, w, x0, row.j, row.k, motion) + (
+            -_position_aff(instants, w, x0, row.i, row.k, motion))
+        A = -np.asarray(row.normal, dtype=float)[None, :]
+        rows, cols, vals, const = d.dot_rows(A)
+        prog.add_le(np.r_[rows, 0], np.r_[cols, s], np.r_[vals, -1.0],
+                    np.asarray([-row.distance]) - const)
+
+
+def separation_distance(scenario: Scenario) -> float | None:
+    """The distance the plan keeps between agents: :data:`SEPARATION_FACTOR` times the effective
+    safety radius r + 2 max ℓ (the plan is on the unicycles' look-ahead points); None without a
+    ``safety_radius``."""
+    if scenario.safety_radius is None:
+        return None
+    from .control.dynamics import build_model
+
+    ahead = max((float(getattr(build_model(scenario.agent_dynamics_spec(a), scenario.dim,
+                                           scenario.speed_bound), "look_ahead", 0.0))
+                 for a in scenario.agent_ids), default=0.0)
+    return SEPARATION_FACTOR * (float(scenario.safety_radius) + 2.0 * ahead)
+
+
+def close_pairs(plan: Plan, distance: float) -> list[tuple[int, int, int, Array, bool]]:
+    """(segment g, i, j, d, inside) for every pair of plan indices i < j that comes closer than
+    :data:`SEPARATION_REACH` × ``distance`` on segment g (t_g, t_g+1) of the plan: d = w_j - w_i
+    at the closest approach of the straight relative segment between the instants (exact for
+    the constant-speed plan; on the rest-to-rest profile the agents of a pair may be on links
+    of different lengths, and the straight segment is the approximation used), ``inside``
+    whether that approach lies strictly inside the segment."""
+    from scipy.spatial import cKDTree
+
+    out: list[tuple[int, int, int, Array, bool]] = []
+    reach = SEPARATION_REACH * distance
+    for g in range(len(plan.times) - 1):
+        P0, P1 = plan.positions[g], plan.positions[g + 1]
+        move = float(np.max(np.linalg.norm(P1 - P0, axis=1), initial=0.0))
+        # a pair that comes within reach is within reach + move at the segment's midpoint
+        for i, j in sorted(cKDTree(0.5 * (P0 + P1)).query_pairs(reach + move)):
+            d0 = P0[j] - P0[i]
+            delta = (P1[j] - P1[i]) - d0
+            dd = float(delta @ delta)
+            lam = min(1.0, max(0.0, -float(d0 @ delta) / dd)) if dd > 0 else 0.0
+            d = d0 + lam * delta
+            if float(np.linalg.norm(d)) < reach:
+                out.append((g, i, j, d, 0.0 < lam < 1.0))
+    return out
+
+
+def _normal(plan: Plan, i: int, j: int, d: Array, t: float, scale: float) -> Array:
+    """The unit direction of d, or, for a pair (nearly) on top of each other, the normal of its
+    relative velocity at t (so that the two pass side by side), or the last axis."""
+    norm = float(np.linalg.norm(d))
+    if norm > 1e-9 * max(scale, 1.0):
+        return d / norm
+    V = plan.velocity(t)
+    rel = V[j] - V[i]
+    normal = np.zeros_like(d)
+    if rel.size >= 2 and float(np.linalg.norm(rel[:2])) > 0:
+        normal[0], normal[1] = -rel[1], rel[0]
+        return normal / np.linalg.norm(normal)
+    normal[-1] = 1.0
+    return normal
+
+
+#: Weight of the separation slacks Σσ against the depth δ in the plan's objective (both
+#: lengths): a unit of separation is worth this many units of depth.
+SEPARATION_WEIGHT: float = 10.0
+#: The separated plan keeps at least this fraction of the first plan's common depth δ.
+SEPARATION_DEPTH_SHARE: float = 0.9
+#: cos of the angle beyond which two normals of one pair and instant are taken as opposed.
+_OPPOSED: float = -0.5
+
+
+def _beside(d0: Array, d1: Array, closest: Array) -> Array:
+    """The unit normal of the relative segment from d0 to d1 on the side of its closest point to
+    the origin: n·d >= distance at both ends moves the whole segment beside the origin."""
+    path = d1 - d0
+    length = float(np.linalg.norm(path))
+    if length <= 1e-12:
+        return closest / max(float(np.linalg.norm(closest)), 1e-300)
+    along = path / length
+    side = closest - float(closest @ along) * along
+    if float(np.linalg.norm(side)) <= 1e-12 * max(length, 1.0):
+        side = np.zeros_like(along)
+        if along.size >= 2:
+            side[0], side[1] = -along[1], along[0]
+        else:
+            return closest / max(float(np.linalg.norm(closest)), 1e-300)
+    return side / float(np.linalg.norm(side))
+
+
+def _tilted(d0: Array, d1: Array, distance: float) -> Array | None:
+    """A unit n with n·d0 = ``distance`` (d0 fixed, at least that far) turned as far as it may
+    from d0 towards d1's side: the half-space n·d >= distance that contains d0 and asks d1 to
+    move least, so that the relative segment from d0 to d1 passes beside the origin. None when
+    d0 itself is closer than ``distance``."""
+    r0 = float(np.linalg.norm(d0))
+    if r0 < distance * (1 + 1e-9):
+        return None
+    u = d0 / r0
+    side = d1 - float(d1 @ u) * u
+    if float(np.linalg.norm(side)) <= 1e-12 * max(r0, 1.0):
+        side = np.zeros_like(u)
+        if u.size >= 2:
+            side[0], side[1] = -u[1], u[0]
+        else:
+            return u
+    side = side / float(np.linalg.norm(side))
+    cos = distance / r0
+    return cos * u + math.sqrt(max(0.0, 1.0 - cos * cos)) * side
+
+
+def separations_around(plan: Plan, instants: PlanInstants, distance: float) -> list[Separation]:
+    """The separation rows that keep the pairs a first ``plan`` brings close apart, the
+    linearisation of ||d|| >= ``distance`` around it, at the program's instants after t0:
+
+    * at every instant where a pair is within :data:`SEPARATION_REACH` × ``distance``,
+      n·d >= distance with n the direction of d there in the configuration P + b X0
+      (:data:`SEPARATION_BLEND`; X0 the initial positions);
+    * where a pair comes closer than ``distance`` strictly inside a segment (the plan takes
+      them through each other between instants), n·d >= distance at both ends of the segment
+      with one n, the normal of the relative segment towards its closest point (:func:`_beside`:
+      a half-space holds on the whole relative segment when it holds at its ends); on the
+      first segment d(t0) is fixed: there n is turned from the direction of d(t0) as far as it
+      may while n·d(t0) >= distance still holds (:func:`_tilted`), so the pair passes beside.
+
+    A segment's row gives way to the instant's own one when the two normals are nearly opposed
+    (more than 120° apart: both would leave no room); otherwise both are kept (a wedge)."""
+    from scipy.spatial import cKDTree
+
+    where = {float(t): k for k, t in enumerate(instants.times)}
+    rows: dict[tuple[int, int, int], list[Array]] = {}
+    reach = SEPARATION_REACH * distance
+    for g, t in enumerate(plan.times):
+        k = where.get(float(t))
+        if k is None or t <= plan.t0 + TIME_EPS:
+            continue
+        P = plan.positions[g]
+        # The normals of one configuration, P + b X0: the rows of an instant never contradict
+        # each other (that configuration, scaled up, meets them all), also where the first
+        # plan puts several agents on one spot (their directions in P alone are noise).
+        C = P + SEPARATION_BLEND * plan.positions[0]
+        for i, j in cKDTree(P).query_pairs(reach):
+            i, j = min(i, j), max(i, j)
+            rows[(k, i, j)] = [_normal(plan, i, j, C[j] - C[i], float(t), distance)]
+    for g, i, j, d, inside in close_pairs(plan, distance):
+        if not inside or float(np.linalg.norm(d)) >= distance:
+            continue
+        ends = [(plan.times[h], plan.positions[h, j] - plan.positions[h, i]) for h in (g, g + 1)]
+        fixed = [e for t, e in ends if t <= plan.t0 + TIME_EPS]  # d(t0): the program cannot move it
+        if fixed:
+            n_fixed = _tilted(fixed[0], ends[1][1], distance)
+            if n_fixed is None:
+                continue
+            n = n_fixed
+        else:
+            n = _beside(ends[0][1], ends[1][1], d)
+        for t, _ in ends:
+            k = where.get(float(t))
+            if k is None or t <= plan.t0 + TIME_EPS:
+                continue
+            have = rows.setdefault((k, i, j), [])
+            if all(float(n @ m) >= _OPPOSED for m in have):
+                have.append(n)
+    return [Separation(k, plan.agents[i], plan.agents[j], tuple(float(v) for v in n), distance)
+            for (k, i, j), normals in sorted(rows.items()) for n in normals]
 
 
 @dataclass(frozen=True)
@@ -893,6 +1135,8 @@ def joint_satisfiability(
     speed_margin: float = PLAN_SPEED_MARGIN,
     quick: bool = True,
     motion: PlanMotion | None = None,
+    separations: Sequence[Separation] = (),
+    depth_floor: float = 0.0,
 ) -> Satisfiability:
     """Whether a plan exists: positions that satisfy every task and (``speed``) are reachable.
 
@@ -912,13 +1156,14 @@ def joint_satisfiability(
     if not any(t.active_interval[1] >= t0 - TIME_EPS for t in tasks):
         return Satisfiability(True, DEPTH_CAP, message="no task requires anything",
                               plan=_static_plan(scenario, t0, x0, speed_margin))
-    if quick:
+    if quick and not separations:
         constant = _constant_plan(scenario, [t for t in tasks if t.active_interval[1] >= t0 - TIME_EPS],
                                   t0, x0, v, speed, speed_margin, motion, requested)
         if constant is not None:
             return constant
     prog, instants, w, depth_idx, _ = _program(tasks, scenario, t0, x0, v, relax=False,
-                                               motion=motion, speed_margin=speed_margin)
+                                               motion=motion, speed_margin=speed_margin,
+                                               separations=separations, depth_floor=depth_floor)
     sol = prog.solve()
     d = float(sol.x[depth_idx]) if sol.solved and depth_idx is not None else -np.inf
     plan: Plan | None = None
@@ -971,10 +1216,15 @@ def make_plan(
     x0: Mapping[AgentId, Sequence[float]] | None = None,
     speed_margin: float = PLAN_SPEED_MARGIN,
     motion: PlanMotion | None = None,
+    separate: bool = True,
 ) -> Plan:
     """The plan of ``scenario`` from (t0, x0) with the largest common depth, checked exactly.
 
     ``motion``: how the agents move (default: the scenario's models, :func:`plan_motion`).
+    With a ``safety_radius`` (and ``separate``) the plan is solved a second time with
+    separation rows around the first (:func:`separations_around`): the pairs it brings within
+    :data:`SEPARATION_REACH` separation distances are kept :func:`separation_distance` apart at
+    the instants, where that still leaves a plan.
     Raises :class:`~stldecomp.errors.InfeasibleError` naming the tasks and the first instant
     that make a plan impossible (or only degenerate: the sets merely touch).
     """
@@ -983,7 +1233,33 @@ def make_plan(
         reason = sat.message if not sat.satisfiable else "the tasks hold only with zero depth"
         raise InfeasibleError(f"no plan reaches every task at the speed bound: {reason}",
                               sat.tasks or tuple(t.id for t in scenario.tasks))
-    return sat.plan
+    distance = separation_distance(scenario) if separate else None
+    if distance is None:
+        return sat.plan
+    return _separated(scenario, sat.plan, distance, t0, x0, speed_margin, motion)
+
+
+def _separated(scenario: Scenario, first: Plan, distance: float, t0: float,
+               x0: Mapping[AgentId, Sequence[float]] | None, speed_margin: float,
+               motion: PlanMotion | None) -> Plan:
+    """The plan again with separation rows around ``first`` (linearised once), if that is still
+    a plan with positive depth; else ``first`` (the tasks need the agents closer, or the rows
+    cut the plan off: the controller's collision barrier then decides, docs/dynamics.md)."""
+    spans = [t.active_interval for t in scenario.tasks]
+    instants = plan_instants(spans, [t.agents for t in scenario.tasks], t0)
+    plan, rows = first, list[Separation]()
+    for _ in range(SEPARATION_ROUNDS):
+        have = set(rows)
+        more = [r for r in separations_around(plan, instants, distance) if r not in have]
+        if not more:
+            break
+        rows += more
+        sat = joint_satisfiability(scenario, True, t0, x0, speed_margin, quick=False, motion=motion,
+                                   separations=rows, depth_floor=SEPARATION_DEPTH_SHARE * first.depth)
+        if not sat.satisfiable or sat.plan is None or sat.degenerate:
+            break
+        plan = sat.plan
+    return plan
 
 
 def certify(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequence[float]]] | Plan,
