@@ -1,15 +1,18 @@
-"""``python -m benchmarks.dynamics``: control throughput per agent model at 100 agents.
+"""``python -m benchmarks.dynamics``: control throughput and success per agent model at 100 agents.
 
 For each model (single integrator, double integrator, unicycle), without and with collision
-avoidance, the generated 100-agent scenario (``generate_scenario(100, seed=1)``, decomposed
-once) is simulated over its whole horizon at the default step, and the control loop is timed
+avoidance, generated 100-agent scenarios satisfiable by construction
+(``generate_scenario(100, seed=s, feasible=True)``, seeds :data:`SEEDS`) are decomposed with
+that model (the plan is per model: ``docs/dynamics.md``) and simulated over their whole
+horizon at the default step with the default (witness) controller; the control loop is timed
 (``SimulationMetrics.control_time``: every agent's QP, the model's step and the bookkeeping;
-the median of :data:`REPEATS` runs).
+the median of :data:`REPEATS` runs on the first seed, one run on the others).
 Reported per run: agent-steps per second, QPs solved (agent-steps whose clipped nominal input
 did not already meet every row) and QPs solved per second of control loop, slack and QP
-failures, ρ(ψ) and the smallest pairwise distance, with the machine and its load average
-(other work on a shared machine slows every number here). Target (issue 12): >= 50,000
-agent-steps/s for the double integrator and the unicycle.
+failures, ρ(ψ), the tracking error ε against the plan depth δ and the smallest pairwise
+distance, with the machine and its load average (other work on a shared machine slows every
+number here). Target (issue 12): >= 50,000 agent-steps/s for the double integrator and the
+unicycle.
 
 Writes ``benchmarks/results/dynamics-<machine>.json`` (or ``--out``) and prints a table.
 """
@@ -28,65 +31,72 @@ from typing import Any
 from .suite import RESULTS_DIR, _load, default_output, machine_info
 
 AGENTS = 100
-SEED = 1
+SEEDS = (1, 2, 3)
 MODELS = ("single-integrator", "double-integrator", "unicycle")
 #: The safety radius of the runs with collision avoidance (the generated agents start >= 1 apart).
 SAFETY_RADIUS = 0.5
 #: Issue 12: control throughput of the double integrator and the unicycle at 100 agents.
 TARGET_AGENT_STEPS_PER_S = 50_000
-#: Runs per configuration; the median control time is reported (a shared machine is noisy).
+#: Runs per configuration on the first seed; the median control time is reported (a shared
+#: machine is noisy).
 REPEATS = 3
 
 
-def run(agents: int = AGENTS, seed: int = SEED) -> dict[str, Any]:
+def run(agents: int = AGENTS, seeds: Sequence[int] = SEEDS) -> dict[str, Any]:
     from stldecomp import decompose, simulate
     from stldecomp.generate import generate_scenario
     from stldecomp.scenario import DynamicsSpec
 
-    scenario = generate_scenario(agents, seed=seed)
-    decomposition = decompose(scenario)
     rows = []
-    for model in MODELS:
-        for radius in (None, SAFETY_RADIUS):
-            spec = DynamicsSpec(model)
-            original = replace(scenario.with_dynamics(spec), safety_radius=radius)
-            psi_bar = replace(decomposition.scenario.with_dynamics(spec), safety_radius=radius)
-            load = _load()
-            started = time.perf_counter()
-            runs = [simulate(original, decomposition=replace(decomposition, scenario=psi_bar))
-                    for _ in range(REPEATS)]
-            times = sorted(r.metrics.control_time for r in runs)
-            m = replace(runs[0].metrics, control_time=times[len(times) // 2])
-            rows.append({
-                "model": model, "safety_radius": radius, "agents": agents,
-                "steps": m.steps, "agent_steps": m.agent_steps,
-                "control_time_s": m.control_time,
-                "agent_steps_per_s": m.agent_steps_per_second,
-                "qp_solves": m.qp_solves,
-                "qp_solves_per_s": m.qp_solves / m.control_time if m.control_time > 0 else None,
-                "slack_steps": m.slack_steps, "qp_failures": m.qp_failures,
-                "rho_psi": m.rho_psi, "min_distance": m.min_distance,
-                "saturation_fraction": m.saturation_fraction,
-                "control_times_s": times,
-                "wall_s": time.perf_counter() - started,
-                "load_average_before": load,
-                "meets_target": (None if model == "single-integrator"
-                                 else m.agent_steps_per_second >= TARGET_AGENT_STEPS_PER_S),
-            })
-    return {"machine": machine_info(), "scenario": scenario.name,
-            "target_agent_steps_per_s": TARGET_AGENT_STEPS_PER_S, "runs": rows}
+    for n_seed, seed in enumerate(seeds):
+        scenario = generate_scenario(agents, seed=seed, feasible=True)
+        for model in MODELS:
+            for radius in (None, SAFETY_RADIUS):
+                original = replace(scenario.with_dynamics(DynamicsSpec(model)), safety_radius=radius)
+                load = _load()
+                started = time.perf_counter()
+                decomposition = decompose(original)
+                plan_s = time.perf_counter() - started
+                runs = [simulate(original, decomposition=decomposition)
+                        for _ in range(REPEATS if n_seed == 0 else 1)]
+                times = sorted(r.metrics.control_time for r in runs)
+                m = replace(runs[0].metrics, control_time=times[len(times) // 2])
+                rows.append({
+                    "model": model, "seed": seed, "safety_radius": radius, "agents": agents,
+                    "controller": m.controller,
+                    "steps": m.steps, "agent_steps": m.agent_steps,
+                    "control_time_s": m.control_time,
+                    "agent_steps_per_s": m.agent_steps_per_second,
+                    "qp_solves": m.qp_solves,
+                    "qp_solves_per_s": m.qp_solves / m.control_time if m.control_time > 0 else None,
+                    "slack_steps": m.slack_steps, "max_slack": m.max_slack,
+                    "qp_failures": m.qp_failures,
+                    "rho_psi": m.rho_psi, "tracking_error": m.tracking_error,
+                    "plan_depth": m.plan_depth, "min_distance": m.min_distance,
+                    "max_safety_slack": m.max_safety_slack,
+                    "saturation_fraction": m.saturation_fraction,
+                    "control_times_s": times,
+                    "decompose_s": plan_s,
+                    "wall_s": time.perf_counter() - started,
+                    "load_average_before": load,
+                    "meets_target": (None if model == "single-integrator"
+                                     else m.agent_steps_per_second >= TARGET_AGENT_STEPS_PER_S),
+                })
+    return {"machine": machine_info(), "scenarios": f"generate_scenario({agents}, seed, feasible=True)",
+            "seeds": list(seeds), "target_agent_steps_per_s": TARGET_AGENT_STEPS_PER_S, "runs": rows}
 
 
 def table(report: dict[str, Any]) -> str:
-    lines = [("| model | safety radius | agent-steps/s | QPs solved | QPs/s | slack steps | ρ(ψ) "
-              "| min distance | load (1 min) |"),
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [("| model | seed | safety radius | controller | agent-steps/s | QPs solved | QPs/s "
+              "| slack steps | ρ(ψ) | ε | δ | min distance | load (1 min) |"),
+             "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in report["runs"]:
         load = r["load_average_before"][0] if r["load_average_before"] else ""
         qps = f"{r['qp_solves_per_s']:,.0f}" if r["qp_solves_per_s"] is not None else ""
         lines.append(
-            f"| {r['model']} | {r['safety_radius'] or '-'} | {r['agent_steps_per_s']:,.0f} "
-            f"| {r['qp_solves']} | {qps} | {r['slack_steps']} | {r['rho_psi']:.3f} "
+            f"| {r['model']} | {r['seed']} | {r['safety_radius'] or '-'} | {r['controller']} "
+            f"| {r['agent_steps_per_s']:,.0f} | {r['qp_solves']} | {qps} | {r['slack_steps']} "
+            f"| {r['rho_psi']:.3f} | {r['tracking_error']:.3g} | {r['plan_depth']:.3g} "
             f"| {r['min_distance']:.3f} | {load} |")
     return "\n".join(lines) + "\n"
 
@@ -94,9 +104,10 @@ def table(report: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.dynamics", description=__doc__)
     parser.add_argument("--agents", type=int, default=AGENTS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--out", default=None, help="JSON output file")
     args = parser.parse_args(argv)
-    report = run(args.agents)
+    report = run(args.agents, args.seeds)
     machine = report["machine"]
     out = Path(args.out) if args.out else RESULTS_DIR / f"dynamics-{default_output(machine).name}"
     out.parent.mkdir(parents=True, exist_ok=True)

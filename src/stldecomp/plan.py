@@ -382,6 +382,7 @@ class Plan:
         object.__setattr__(self, "knots", knots)
         object.__setattr__(self, "_link_start", start)
         object.__setattr__(self, "_link_end", seg_end)
+        object.__setattr__(self, "_all", np.arange(N))
         if not self.profiled or K < 2:
             return
         # Positions between knots follow from the knots and the profile (bit-exact at knots).
@@ -408,10 +409,16 @@ class Plan:
     def _segment(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 1))
 
-    def _at(self, k: int, t: float, cols: NDArray[np.intp]) -> tuple[Array, Array, Array]:
-        """(w, ẇ, ẅ) at t in segment k of the agents ``cols``, on their links' profiles."""
-        start: NDArray[np.intp] = self._link_start[k, cols]  # type: ignore[attr-defined]
-        end: NDArray[np.intp] = self._link_end[k, cols]  # type: ignore[attr-defined]
+    def _at(self, k: int, t: float, cols: NDArray[np.intp] | None = None) -> tuple[Array, Array, Array]:
+        """(w, ẇ, ẅ) at t in segment k of the agents ``cols`` (None: all), on their links'
+        profiles."""
+        if cols is None:
+            start: NDArray[np.intp] = self._link_start[k]  # type: ignore[attr-defined]
+            end: NDArray[np.intp] = self._link_end[k]  # type: ignore[attr-defined]
+            cols = self._all  # type: ignore[attr-defined]
+        else:
+            start = self._link_start[k, cols]  # type: ignore[attr-defined]
+            end = self._link_end[k, cols]  # type: ignore[attr-defined]
         ta, tb = self.times[start], self.times[end]
         T = tb - ta
         safe = np.where(T > 0, T, 1.0)
@@ -424,13 +431,24 @@ class Plan:
         return (a + s[:, None] * d, np.where(moving, (ds / safe)[:, None] * d, 0.0),
                 np.where(moving, (dds / (safe * safe))[:, None] * d, 0.0))
 
+    def state(self, t: float) -> tuple[Array, Array, Array]:
+        """(w(t), ẇ(t), ẅ(t)) of all agents, each (N, n), in one evaluation (right derivatives;
+        zero velocity and acceleration before t0 and after the end)."""
+        k = self._segment(t)
+        if k + 1 >= len(self.times) or t < self.times[0]:
+            w = self.positions[k] if t > self.times[0] else self.positions[0]
+            return w, np.zeros_like(w), np.zeros_like(w)
+        if self.profiled:
+            return self._at(k, t)
+        return self.position(t), self.velocity(t), np.zeros_like(self.positions[0])
+
     def position(self, t: float) -> Array:
         """w(t) of all agents, (N, n)."""
         k = self._segment(t)
         if k + 1 >= len(self.times) or t <= self.times[0]:
             return self.positions[k] if t > self.times[0] else self.positions[0]
         if self.profiled:
-            return self._at(k, t, np.arange(len(self.agents)))[0]
+            return self._at(k, t)[0]
         lam = (t - self.times[k]) / (self.times[k + 1] - self.times[k])
         return self.positions[k] + lam * (self.positions[k + 1] - self.positions[k])
 
@@ -440,7 +458,7 @@ class Plan:
         if k + 1 >= len(self.times) or t < self.times[0]:
             return np.zeros_like(self.positions[0])
         if self.profiled:
-            return self._at(k, t, np.arange(len(self.agents)))[1]
+            return self._at(k, t)[1]
         return (self.positions[k + 1] - self.positions[k]) / (self.times[k + 1] - self.times[k])
 
     def acceleration(self, t: float) -> Array:
@@ -448,7 +466,7 @@ class Plan:
         k = self._segment(t)
         if not self.profiled or k + 1 >= len(self.times) or t < self.times[0]:
             return np.zeros_like(self.positions[0])
-        return self._at(k, t, np.arange(len(self.agents)))[2]
+        return self._at(k, t)[2]
 
     def scaled(self, f: float) -> Plan:
         """The same plan with every length times ``f`` (exact for a power of two)."""

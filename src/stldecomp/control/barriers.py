@@ -395,6 +395,19 @@ class Rows:
         grad = p.a - (p.w / root)[:, None] * d
         return h, grad
 
+    def second_order(self, y: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+        """h̃, ∇h̃, ∇h̃·v and vᵀ∇²h̃ v of every row at its own ``y[r]``, ``v[r]``, sharing one
+        evaluation of the ball terms (what the second-order rows need, per step)."""
+        d = y - self.c
+        root = np.sqrt(np.einsum("rk,rk->r", d, d) + self.eps2)
+        h = np.einsum("rk,rk->r", self.a, y) + self.beta + self.w * (self.s - root)
+        ratio = self.w / root
+        grad = self.a - ratio[:, None] * d
+        dv = np.einsum("rk,rk->r", d, v)
+        slope = np.einsum("rk,rk->r", self.a, v) - ratio * dv
+        quad = -ratio * (np.einsum("rk,rk->r", v, v) - dv * dv / (root * root))
+        return h, grad, slope, quad
+
     def curvature(self, y: Array, v: Array) -> Array:
         """vᵀ∇²h̃(y) v of every row at its own ``y[r]`` and ``v[r]`` (only the ball term curves):
         for h̃ = a·y + β + w (s - sqrt(|y - c|² + ε²)) it is -w (|v|²/q - (d·v)²/q³), d = y - c,

@@ -122,28 +122,24 @@ class Reference:
                 _, w_dot2, _, y_dot2 = self.sample(t + period, None)
                 return w, w_dot, (w_dot2 - w_dot) / period, y, y_dot, (y_dot2 - y_dot) / period
             return w, w_dot, zero_w, y, y_dot, zero_y
-        V = plan.velocity(t)
+        W, V, A = plan.state(t)
         if period is not None and period > 0:
-            A = (plan.velocity(t + period) - V) / period
-        else:
-            A = plan.acceleration(t)
-        w, y = self._gather(plan.position(t))
-        w_dot, y_dot = self._gather(V)
-        w_ddot, y_ddot = self._gather(A)
-        return w, w_dot, w_ddot, y, y_dot, y_ddot
+            A = (plan.state(t + period)[1] - V) / period
+        n = W.shape[1]
+        own, rel = self._gather(np.concatenate([W, V, A], axis=1))  # one gather for all three
+        return own[:, :n], own[:, n:2 * n], own[:, 2 * n:], rel[:, :n], rel[:, n:2 * n], rel[:, 2 * n:]
 
     def sample(self, t: float, period: float | None) -> tuple[Array, Array, Array, Array]:
         """(w, ẇ, y_plan, ẏ_plan) at t. With a ``period`` Δ the velocities are the plan's mean
         velocity over [t, t + Δ] (exact feed-forward for an input held over the step)."""
         plan = self.plan
         if plan is not None and plan.profiled:
-            W = plan.position(t)
+            W, V, _ = plan.state(t)
             if period is not None and period > 0:
                 V = (plan.position(t + period) - W) / period
-            else:
-                V = plan.velocity(t)
-            (w, y), (w_dot, y_dot) = self._gather(W), self._gather(V)
-            return w, w_dot, y, y_dot
+            n = W.shape[1]
+            own, rel = self._gather(np.concatenate([W, V], axis=1))
+            return own[:, :n], own[:, n:], rel[:, :n], rel[:, n:]
         own_rate: Array = self._own_rate  # type: ignore[attr-defined]
         rel_rate: Array = self._rel_rate  # type: ignore[attr-defined]
         k, s = self._segment(t)
@@ -269,14 +265,14 @@ def tube_rows_second_order(
     and s κ1 κ2 β_req after it: the plan meets every condition strictly.
     Returns G (R, n), rhs (R,) of G u >= rhs (-inf for rows not active) and b (R,).
     """
-    h, grad = rows.values(y)
-    hp, gradp = rows.values(y_plan)
+    h, grad, h_dot, quad = rows.second_order(y, y_dot)
+    hp, gradp, hp_dot, quad_p = rows.second_order(y_plan, y_plan_dot)
     beta, beta_dot, beta_ddot = _tube(ref, rows, t, gains)
     b = h - hp + beta
-    b_dot = np.einsum("rn,rn->r", grad, y_dot) - np.einsum("rn,rn->r", gradp, y_plan_dot) + beta_dot
+    b_dot = h_dot - hp_dot + beta_dot
     k1, k2 = gains.cbf_gain, gains.cbf_gain_2
-    total = (np.einsum("rn,rn->r", gradp, y_plan_ddot) + rows.curvature(y_plan, y_plan_dot)
-             - rows.curvature(y, y_dot) - beta_ddot - (k1 + k2) * b_dot - k1 * k2 * b)
+    total = (np.einsum("rn,rn->r", gradp, y_plan_ddot) + quad_p
+             - quad - beta_ddot - (k1 + k2) * b_dot - k1 * k2 * b)
     G = rows.sign[:, None] * grad
     if shares == "plan":
         rhs = np.einsum("rn,rn->r", G, w_ddot_owner) + rows.share * (
