@@ -155,9 +155,11 @@ def test_the_double_integrator_follows_the_plan_profile_over_its_reach_within_th
 
 
 def test_the_unicycle_plan_is_bounded_in_the_two_norm_at_its_speed() -> None:
+    from stldecomp.control.dynamics import UNICYCLE_PLAN_RISE
+
     uni = Unicycle(max_speed=1.0, max_turn_rate=2.0, look_ahead=0.05)
-    assert uni.plan_limits() == (1.0, math.inf, True)
-    assert uni.plan_reach(5.0) == pytest.approx(0.9 * 5.0)
+    assert uni.plan_limits() == (1.0, 1.0 / UNICYCLE_PLAN_RISE, True)
+    assert uni.plan_reach(5.0) == pytest.approx(0.9 * (5.0 - UNICYCLE_PLAN_RISE))   # v̄ (T - v̄/a)
     x = np.array([[0.0, 0.0, math.pi / 4]])   # along the heading the look-ahead point moves at v
     x = uni.step(x, np.array([[uni.max_speed, 0.0]]), 5.0)
     assert np.linalg.norm(x[0, :2]) >= uni.plan_reach(5.0)
@@ -174,8 +176,9 @@ def test_a_team_of_mixed_models_pads_states_and_inputs_and_steps_each_with_its_o
     np.testing.assert_allclose(stepped[1, :2], [1.0, 1.5], atol=EXACT_TOL)
     np.testing.assert_allclose(team.position(stepped)[2], [2.0, 2.5])
     assert team.state_columns() == ((), ("theta",), ())
-    with pytest.raises(ValueError, match="relative degree"):
-        TeamDynamics([si, DoubleIntegrator(2)])
+    assert not team.mixed
+    both = TeamDynamics([si, DoubleIntegrator(2)])
+    assert both.mixed and both.degrees.tolist() == [1, 2] and both.relative_degree == 2
 
 
 def test_a_model_is_built_from_its_spec_with_the_scenario_speed_as_default() -> None:

@@ -103,10 +103,11 @@ def test_the_saved_plan_keeps_its_motion_and_knots_and_a_faster_motion_is_refuse
 def test_a_unicycle_plan_is_bounded_in_the_two_norm() -> None:
     s = generate_scenario(8, seed=5, feasible=True).with_dynamics(DynamicsSpec("unicycle"))
     plan = make_plan(s)
-    assert not plan.profiled and plan.motion is not None and all(plan.motion.round)
+    assert plan.profiled and plan.motion is not None and all(plan.motion.round)
     v = Unicycle(max_speed=s.speed_bound).max_speed
-    steps = np.linalg.norm(np.diff(plan.positions, axis=0), axis=2)
-    assert np.all(steps <= (1 - PLAN_SPEED_MARGIN) * v * np.diff(plan.times)[:, None] * (1 + 1e-7))
+    for t in np.linspace(0.0, float(plan.times[-1]), 2001):
+        speeds = np.linalg.norm(plan.velocity(float(t)), axis=1)
+        assert np.all(speeds <= (1 - PLAN_SPEED_MARGIN) * v * (1 + 1e-7))
 
 
 def test_the_motion_of_single_integrators_is_the_constant_speed_plan() -> None:
@@ -175,3 +176,40 @@ def test_the_martian_mission_with_a_safety_radius_holds_with_double_integrators(
     assert m.satisfied and m.clean and m.max_safety_slack == 0.0, m.summary()
     allowance = discretisation_allowance(team_dynamics(s).models, m.dt)
     assert m.min_distance >= radius - allowance, m.summary()
+
+
+# ---------------------------------------------------------------- teams that mix the models
+def _mixed(scenario: Scenario, other: str) -> Scenario:
+    every_other = {a: DI for a in scenario.agent_ids[::2]}
+    return replace(scenario.with_dynamics(DynamicsSpec(other)), agent_dynamics=every_other)
+
+
+@pytest.mark.parametrize("other", ["single-integrator", "unicycle"])
+def test_double_integrators_mixed_with_other_models_each_track_their_own_plan(other) -> None:
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+
+    s = _mixed(load_scenario(Path(__file__).resolve().parent.parent / "examples"
+                             / "paper_8_agents.yaml"), other)
+    result = simulate(s)
+    m = result.metrics
+    assert m.models == {"double-integrator": 4, other: 4}
+    assert m.controller == "witness" and m.satisfied and m.clean, m.summary()
+    assert result.decomposition is not None and result.decomposition.plan is not None
+    assert result.decomposition.plan.profiled   # the team's profile: the double integrators'
+    if other == "single-integrator":
+        assert m.guaranteed, m.summary()        # both models track exactly (ε ~ 1e-14)
+    lo, hi = result.dynamics.input_bounds()
+    assert np.all(result.inputs >= lo - 1e-12) and np.all(result.inputs <= hi + 1e-12)
+
+
+def test_a_mixed_team_runs_the_witness_controller_only_and_without_collision_rows() -> None:
+    from stldecomp.errors import ScenarioError
+
+    s = _mixed(generate_scenario(6, seed=3, feasible=True), "single-integrator")
+    assert simulate(s).metrics.satisfied
+    with pytest.raises(ScenarioError, match="witness controller only"):
+        simulate(s, controller="nominal")
+    with pytest.raises(ScenarioError, match="safety_radius"):
+        simulate(replace(s, safety_radius=0.1))

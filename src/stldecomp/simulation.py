@@ -414,8 +414,8 @@ def _json_safe(value: Any) -> Any:
 def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None) -> Plan | None:
     """The plan to track: the decomposition's, the one saved with ψ̄, or a new one, for the
     agents' models (a model given to :func:`simulate` apart from the scenario's ``dynamics``
-    gets a plan of its own motion). None when the models are not valid (the controller says
-    why)."""
+    gets a plan of its own motion); with a ``safety_radius`` always a new one, kept apart by
+    separation rows. None when the models are not valid (the controller says why)."""
     from .control.dynamics import as_team
     from .plan import Plan, check_plan, make_plan, plan_motion, same_motion
 
@@ -424,6 +424,10 @@ def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics
     except ValueError:
         return None
     motion = plan_motion(controlled, models=team.models)
+    if controlled.safety_radius is not None:
+        # The deepest plan with separation rows around it (plan.make_plan): the witness of the
+        # decomposition joined by straight lines does not keep the robots apart.
+        return make_plan(controlled, motion=motion)
     candidates: list[Plan] = []
     if decomposition is not None and decomposition.plan is not None:
         candidates.append(decomposition.plan)

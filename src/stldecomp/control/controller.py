@@ -611,6 +611,16 @@ class TeamController:
         # y^(r) = u exactly (single and double integrators): rows need no mapping to inputs.
         self._direct = self.team.uniform and isinstance(self.team.models[0],
                                                         (SingleIntegrator, DoubleIntegrator))
+        self._mixed = self.team.mixed
+        if self._mixed and controller != "witness":
+            raise ScenarioError(
+                f"a team mixing double integrators with single integrators or unicycles runs the "
+                f"witness controller only (each agent tracks its own plan), not {controller!r}",
+                "dynamics")
+        if self._mixed and scenario.safety_radius is not None:
+            raise ScenarioError(
+                "collision avoidance (safety_radius) is not available for a team mixing double "
+                "integrators with single integrators or unicycles", "safety_radius")
         self.safety = (SafetyModel.of(self.team.models, scenario.safety_radius,
                                       scenario.sensing_radius)
                        if scenario.safety_radius is not None else None)
@@ -715,11 +725,16 @@ class TeamController:
         lo, hi = team.input_bounds(x)
         sampled = None
         ref = self.reference
-        if ref is not None and self._degree == 2:
+        if self._mixed and ref is not None:
+            G, rhs, u_nom = self._mixed_witness(ref, x, y, a, B, float(t))  # type: ignore[arg-type]
+            ydot = team.output_velocity(x)
+        elif ref is not None and self._degree == 2:
             sampled = ref.states(float(t), self.period)
         elif ref is not None:
             sampled = ref.sample(float(t), self.period)
-        if self.rows.count:
+        if self._mixed:
+            pass  # rows and nominal input above
+        elif self.rows.count:
             V = self.local_views(y).reshape(-1, n)
             y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
             e_dot = None
@@ -745,7 +760,9 @@ class TeamController:
             G, rhs = np.zeros((0, m)), np.zeros(0)
         # The nominal output velocity: the own plan's (witness), else the formation gradient.
         acc_nom: Array | None = None
-        if sampled is not None and ydot is not None:
+        if self._mixed:
+            pass
+        elif sampled is not None and ydot is not None:
             w, w_dot, w_ddot = sampled[0], sampled[1], sampled[2]
             acc_nom = tracking_acceleration(w, w_dot, w_ddot, y, ydot, self.gains)
             v_nom: Array = w_dot
@@ -758,8 +775,9 @@ class TeamController:
             v_nom[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
         else:
             v_nom = np.zeros((N, n))
-        u_nom = (self._nominal_input(v_nom, ydot, a, B) if acc_nom is None
-                 else _from_output(acc_nom, a, B))
+        if not self._mixed:
+            u_nom = (self._nominal_input(v_nom, ydot, a, B) if acc_nom is None
+                     else _from_output(acc_nom, a, B))
         safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
                                  team.position(x))
                 if self.safety is not None else None)
@@ -817,6 +835,46 @@ class TeamController:
         # daqp meets the bounds to its tolerance (~1e-13): the inputs applied lie in the box.
         np.clip(u, lo, hi, out=u)
         return TeamInput(u, slack, status, safety_slack, lo, hi)
+
+    def _mixed_witness(self, ref: Reference, x: Array, y: Array, a: Array, B: Array,
+                       t: float) -> tuple[Array, Array, Array]:
+        """Rows (in inputs) and nominal inputs of a team mixing relative degrees 1 and 2.
+
+        Every agent tracks its own plan in its own degree: u_nom from ẏ = ẇ + k_p (w - y)
+        (degree 1) or ÿ = ẅ + 2 k_p (ẇ - ẏ) + k_p² (w - y) (degree 2), through y^(r) = a + B u.
+        Plan tubes are kept on the rows whose agents share one degree (first- or second-order
+        rows); a row on an edge between agents of different degrees has no split of its
+        condition into the two agents' halves and is left out: there the guarantee is the
+        tracking error alone (2ε < δ, docs/control.md), reported as for every run."""
+        team, n = self.team, self.scenario.dim
+        deg = team.degrees
+        ydot = team.output_velocity(x)
+        w, w_dot, w_ddot, yp, yp_dot, yp_ddot = ref.states(t, self.period)
+        _, w_dot_mean, _, yp_dot_mean = ref.sample(t, self.period)
+        second = deg == 2
+        target = np.where(second[:, None],
+                          tracking_acceleration(w, w_dot, w_ddot, y, ydot, self.gains),
+                          tracking_input(w, w_dot_mean, y, self.gains))
+        u_nom = _from_output(target, a, B)
+        if not self.rows.count:
+            return np.zeros((0, self._m)), np.zeros(0), u_nom
+        V = self.local_views(y).reshape(-1, n)
+        y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
+        Wd = self.local_views(ydot).reshape(-1, n)
+        e_dot = Wd[self._flat_to] - self._from_mask * Wd[self._flat_from]
+        D = self.local_views(deg[:, None].astype(float)).reshape(-1)
+        d_to, d_from = D[self._flat_to], D[self._flat_from]
+        alone = self._from_mask[:, 0] == 0.0
+        first_rows = (d_to == 1) & ((d_from == 1) | alone)
+        second_rows = (d_to == 2) & ((d_from == 2) | alone)
+        G1, rhs1, _ = tube_rows(self.rows, ref, y_rows, yp, yp_dot_mean, w_dot_mean[self._owner],
+                                t, self.gains, self.shares)
+        G2, rhs2, _ = tube_rows_second_order(self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot,
+                                             w_ddot[self._owner], t, self.gains, self.shares)
+        G = np.where(first_rows[:, None], G1, G2)
+        rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2, -np.inf))
+        G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
+        return G, rhs, u_nom
 
     def _nominal_input(self, v_nom: Array, ydot: Array | None, a: Array | None,
                        B: Array | None) -> Array:

@@ -50,12 +50,13 @@ robot has turned (the plan does not model the turn: its tubes guard it). Default
 length units (``DEFAULT_LOOK_AHEAD``): 2ℓ = 0.1 is below the 0.3 × depth margins of the paper's
 sub-tasks for boxes of side >= 0.67 and the turning time at ω̄ = 4 rad/s is under 0.4 s.
 
-Plan limits of the unicycle: (v̄, ∞, round): the look-ahead point moves at up to v̄ in the
+Plan limits of the unicycle: (v̄, v̄/τ, round): the look-ahead point moves at up to v̄ in the
 2-norm along the heading, so the plan bounds its speed in the 2-norm, (1 - μ) v̄ (a second-order
-cone in the plan's program). Headings are not in the plan: at a plan corner the robot turns
-(at most π/2, it may reverse, in π/(2ω̄)) while its look-ahead point falls behind by up to
-about the plan's speed times that time; the witness controller's plan tubes guard the tasks
-then, and the realised tracking error ε is reported (it exceeds δ/2 on the paper's example).
+cone in the plan's program), on the rest-to-rest profile with acceleration v̄/τ
+(:data:`UNICYCLE_PLAN_RISE` τ = 1 s). Headings are not in the plan: at a plan corner the robot
+turns (at most π/2, it may reverse, in π/(2ω̄)) while its look-ahead point falls behind; the
+slow start of the profile keeps that lag small, the witness controller's plan tubes guard the
+tasks, and the realised tracking error ε is reported (it exceeds δ/2 on the paper's example).
 
 Examples
 --------
@@ -96,6 +97,7 @@ __all__ = [
     "DEFAULT_MAX_TURN_RATE",
     "MODELS",
     "SPEED_BARRIER_GAIN",
+    "UNICYCLE_PLAN_RISE",
     "AgentDynamics",
     "ControlAffine",
     "DoubleIntegrator",
@@ -132,6 +134,12 @@ SPEED_BARRIER_GAIN: float = 10.0
 #: μ of the plan (:data:`stldecomp.plan.PLAN_SPEED_MARGIN`, the same number; here to avoid an
 #: import cycle): the room the plan leaves for feedback, in speed and in acceleration.
 PLAN_MARGIN: float = 0.1
+
+#: τ [s] of a unicycle's plan: its plan accelerates at v̄/τ (rest to rest, the double
+#: integrator's profile), so that at a corner of the plan the robot has time to turn while its
+#: look-ahead point (sideways at only ℓω̄) follows. Measured on the paper's example: tracking
+#: error 1.34 at constant speed, 0.58 with τ = 1 s (δ = 1); the martian mission 0.153 -> 0.142.
+UNICYCLE_PLAN_RISE: float = 1.0
 
 
 @runtime_checkable
@@ -581,10 +589,11 @@ class Unicycle(_Model):
         return np.array([*np.asarray(position, dtype=float), 0.0 if heading is None else heading])
 
     def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]:
-        """(v̄, ∞, round): the look-ahead point moves at up to v̄ in the 2-norm along the
-        heading; the plan bounds its speed in the 2-norm (turns are not in the plan: while the
-        robot turns the look-ahead point falls behind, and the plan tubes guard it)."""
-        return self.max_speed, math.inf, True
+        """(v̄, v̄/τ, round): the look-ahead point moves at up to v̄ in the 2-norm along the
+        heading; the plan bounds its speed in the 2-norm and starts and ends every link at rest
+        with acceleration v̄/τ (:data:`UNICYCLE_PLAN_RISE`), which gives the robot time to turn
+        at the plan's corners (headings are not in the plan; the plan tubes guard the rest)."""
+        return self.max_speed, self.max_speed / UNICYCLE_PLAN_RISE, True
 
     def max_step(self) -> float:
         return math.inf
@@ -640,9 +649,9 @@ class TeamDynamics:
 
     Agents are grouped by model; the team state is an array (N, S) with S the largest state
     dimension (unused trailing columns stay 0) and the team input (N, M) likewise. Every
-    method applies each group's model to its own rows. All groups must have the same relative
-    degree (the controller's barrier conditions are written for one degree; see
-    ``docs/dynamics.md``).
+    method applies each group's model to its own rows. Groups of different relative degrees
+    (double integrators with single integrators or unicycles) make a ``mixed`` team, which only
+    the witness controller runs (``docs/dynamics.md``).
     """
 
     def __init__(self, models: Sequence[AgentDynamics]) -> None:
@@ -652,12 +661,11 @@ class TeamDynamics:
         self.dim = models[0].dim
         if any(m.dim != self.dim for m in models):
             raise ValueError("all agents' positions must have the same dimension")
-        degrees = {m.relative_degree for m in models}
-        if len(degrees) > 1:
-            raise ValueError(
-                "agents with outputs of relative degree 1 (single integrators, unicycles) and 2 "
-                "(double integrators) cannot be mixed in one team")
-        self.relative_degree = degrees.pop()
+        #: Every agent's relative degree; a team mixing degrees 1 and 2 is ``mixed`` (only the
+        #: witness controller runs it: each agent tracks its own plan in its own degree).
+        self.degrees = np.asarray([m.relative_degree for m in models], dtype=np.intp)
+        self.mixed = len(set(self.degrees.tolist())) > 1
+        self.relative_degree = int(self.degrees.max())
         groups: dict[AgentDynamics, list[int]] = {}
         for k, m in enumerate(models):
             groups.setdefault(m, []).append(k)
