@@ -203,18 +203,21 @@ def profile(tau: Array, fraction: Array) -> tuple[Array, Array, Array]:
     """
     tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
     f = np.asarray(fraction, dtype=float)
-    f, tau = np.broadcast_arrays(f, tau)
+    if f.shape != tau.shape:
+        f, tau = np.broadcast_arrays(f, tau)
     lin = f <= 0.0
     fs = np.where(lin, 0.5, f)
     peak = 1.0 / (1.0 - fs)
     acc = peak / fs
-    rising, falling = tau < fs, tau > 1.0 - fs
     back = 1.0 - tau
-    s = np.where(rising, 0.5 * acc * tau * tau,
-                 np.where(falling, 1.0 - 0.5 * acc * back * back, 0.5 * acc * fs * fs + peak * (tau - fs)))
+    rising, falling = tau < fs, back < fs
     ds = np.where(rising, acc * tau, np.where(falling, acc * back, peak))
+    s = np.where(rising, 0.5 * ds * tau, np.where(falling, 1.0 - 0.5 * ds * back,
+                                                   peak * (tau - 0.5 * fs)))
     dds = np.where(rising, acc, np.where(falling, -acc, 0.0))
-    return (np.where(lin, tau, s), np.where(lin, 1.0, ds), np.where(lin, 0.0, dds))
+    if lin.any():
+        s, ds, dds = np.where(lin, tau, s), np.where(lin, 1.0, ds), np.where(lin, 0.0, dds)
+    return s, ds, dds
 
 
 @dataclass(frozen=True)
@@ -385,6 +388,15 @@ class Plan:
         object.__setattr__(self, "_all", np.arange(N))
         if not self.profiled or K < 2:
             return
+        # Per segment and agent, the link's start time, duration and profile fraction, once.
+        ta = self.times[start]
+        T = self.times[seg_end] - ta
+        motion = self.motion
+        assert motion is not None
+        object.__setattr__(self, "_ta", ta)
+        object.__setattr__(self, "_T", np.where(T > 0, T, 1.0))
+        object.__setattr__(self, "_moving", T > 0)
+        object.__setattr__(self, "_f", motion.fraction(T))
         # Positions between knots follow from the knots and the profile (bit-exact at knots).
         cols = np.arange(N)
         P = np.array(self.positions, dtype=float)
@@ -412,9 +424,20 @@ class Plan:
     def _at(self, k: int, t: float, cols: NDArray[np.intp] | None = None) -> tuple[Array, Array, Array]:
         """(w, ẇ, ẅ) at t in segment k of the agents ``cols`` (None: all), on their links'
         profiles."""
-        if cols is None:
+        if cols is None and hasattr(self, "_f"):
+            # all agents, from the per-link data of __post_init__ (the step loop's case)
             start: NDArray[np.intp] = self._link_start[k]  # type: ignore[attr-defined]
             end: NDArray[np.intp] = self._link_end[k]  # type: ignore[attr-defined]
+            T_k: Array = self._T[k]  # type: ignore[attr-defined]
+            s, ds, dds = profile((t - self._ta[k]) / T_k, self._f[k])  # type: ignore[attr-defined]
+            a = self.positions[start, self._all]  # type: ignore[attr-defined]
+            d = self.positions[end, self._all] - a  # type: ignore[attr-defined]
+            moving = self._moving[k][:, None]  # type: ignore[attr-defined]
+            return (a + s[:, None] * d, np.where(moving, (ds / T_k)[:, None] * d, 0.0),
+                    np.where(moving, (dds / (T_k * T_k))[:, None] * d, 0.0))
+        if cols is None:
+            start = self._link_start[k]  # type: ignore[attr-defined]
+            end = self._link_end[k]  # type: ignore[attr-defined]
             cols = self._all  # type: ignore[attr-defined]
         else:
             start = self._link_start[k, cols]  # type: ignore[attr-defined]
@@ -952,22 +975,27 @@ SEPARATION_DEPTH_SHARE: float = 0.9
 _OPPOSED: float = -0.5
 
 
+def _side(v: Array, axis: Array, scale: float) -> Array | None:
+    """The unit component of v across the unit ``axis``; where v lies along it, the axis turned
+    by 90° in the first two coordinates; None in one dimension."""
+    side = v - float(v @ axis) * axis
+    if float(np.linalg.norm(side)) <= 1e-12 * max(scale, 1.0):
+        if axis.size < 2:
+            return None
+        side = np.zeros_like(axis)
+        side[0], side[1] = -axis[1], axis[0]
+    return side / float(np.linalg.norm(side))
+
+
 def _beside(d0: Array, d1: Array, closest: Array) -> Array:
     """The unit normal of the relative segment from d0 to d1 on the side of its closest point to
     the origin: n·d >= distance at both ends moves the whole segment beside the origin."""
     path = d1 - d0
     length = float(np.linalg.norm(path))
-    if length <= 1e-12:
+    side = _side(closest, path / length, length) if length > 1e-12 else None
+    if side is None:
         return closest / max(float(np.linalg.norm(closest)), 1e-300)
-    along = path / length
-    side = closest - float(closest @ along) * along
-    if float(np.linalg.norm(side)) <= 1e-12 * max(length, 1.0):
-        side = np.zeros_like(along)
-        if along.size >= 2:
-            side[0], side[1] = -along[1], along[0]
-        else:
-            return closest / max(float(np.linalg.norm(closest)), 1e-300)
-    return side / float(np.linalg.norm(side))
+    return side
 
 
 def _tilted(d0: Array, d1: Array, distance: float) -> Array | None:
@@ -979,14 +1007,9 @@ def _tilted(d0: Array, d1: Array, distance: float) -> Array | None:
     if r0 < distance * (1 + 1e-9):
         return None
     u = d0 / r0
-    side = d1 - float(d1 @ u) * u
-    if float(np.linalg.norm(side)) <= 1e-12 * max(r0, 1.0):
-        side = np.zeros_like(u)
-        if u.size >= 2:
-            side[0], side[1] = -u[1], u[0]
-        else:
-            return u
-    side = side / float(np.linalg.norm(side))
+    side = _side(d1, u, r0)
+    if side is None:
+        return u
     cos = distance / r0
     return cos * u + math.sqrt(max(0.0, 1.0 - cos * cos)) * side
 
