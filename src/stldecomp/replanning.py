@@ -35,9 +35,11 @@ changed part plus the incremental argument for the running plan.
 from __future__ import annotations
 
 import copy
+import gc
 import itertools
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -227,28 +229,29 @@ def redecompose(
 
     met = set(met)
     started = time.perf_counter()
-    psi_rest = remaining_at(original, t0, states, met)
-    remaining = {t.id for t in psi_rest.tasks}
-    local = t0 - bar_start  # t0 in the frame of bar
-    affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
-                                   *(t for t in extra_affected if t in remaining)]))
-    rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
-                   and (rest := remaining_task(t, local, t.id in met)) is not None]
-    note = ""
-    if plan is not None and plan.motion is not None:
-        # A rest-to-rest profile (double integrators) fixes the motion between an agent's
-        # knots from both ends: a new start x(t0) changes it up to the next knot, so the
-        # running plan's points after t0 are no longer what was checked.
-        note = "the running plan moves on a model's profile, not at constant speed"
-    elif plan is not None:
-        running = plan_from(plan, local, states)
-        unmet: list[tuple[str, str]] = []
-        swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running, unmet)
-        if not isinstance(swapped, str) and swapped[1].ok:
-            ms = 1000.0 * (time.perf_counter() - started)
-            return Redecomposition(t0, tuple(affected), ms, True, swapped[0], swapped[1],
-                                   failed=tuple(unmet), method="running plan", plan=running)
-        note = swapped if isinstance(swapped, str) else "; ".join(swapped[1].reasons)
+    with collection_paused():  # a control step waits for this part (docs/communication.md)
+        psi_rest = remaining_at(original, t0, states, met)
+        remaining = {t.id for t in psi_rest.tasks}
+        local = t0 - bar_start  # t0 in the frame of bar
+        affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
+                                       *(t for t in extra_affected if t in remaining)]))
+        rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
+                       and (rest := remaining_task(t, local, t.id in met)) is not None]
+        note = ""
+        if plan is not None and plan.motion is not None:
+            # A rest-to-rest profile (double integrators) fixes the motion between an agent's
+            # knots from both ends: a new start x(t0) changes it up to the next knot, so the
+            # running plan's points after t0 are no longer what was checked.
+            note = "the running plan moves on a model's profile, not at constant speed"
+        elif plan is not None:
+            running = plan_from(plan, local, states)
+            unmet: list[tuple[str, str]] = []
+            swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running, unmet)
+            if not isinstance(swapped, str) and swapped[1].ok:
+                ms = 1000.0 * (time.perf_counter() - started)
+                return Redecomposition(t0, tuple(affected), ms, True, swapped[0], swapped[1],
+                                       failed=tuple(unmet), method="running plan", plan=running)
+            note = swapped if isinstance(swapped, str) else "; ".join(swapped[1].reasons)
     failed: list[tuple[str, str]] = []
     for _ in range(len(affected) + 1):
         keep = [t for t in rest_of_bar if (t.parent or t.id) not in affected
@@ -283,6 +286,26 @@ def redecompose(
                                verdict, "" if verdict.ok else "; ".join(verdict.reasons),
                                tuple(failed), d, plan=d.plan if verdict.ok else None, note=note)
     return _failure(t0, affected, started, "no decomposition found", failed, note)
+
+
+@contextmanager
+def collection_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector for a block, restoring its state after.
+
+    The running-plan re-decomposition happens inside a control step; at 1,000 agents the
+    thousands of small objects it makes (clipped tasks, the new ψ̄) triggered about a hundred
+    collections, some of the older generations, 0.03-0.17 s in all (measured); paused, one
+    young-generation collection follows the block (about 0.02 s). Reference counting still
+    frees those objects at once; cyclic garbage, if any, waits for that collection. Not for
+    long blocks: the program way runs with the collector on.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _failure(t0: float, affected: list[str], started: float, reason: str,
@@ -444,9 +467,14 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
     for st in problem.subtasks:
         r, s_ = index[st.edge[0]], index[st.edge[1]]
         e = (plan.positions[spans[st.parent], s_] - plan.positions[spans[st.parent], r]) / unit
-        for row in e:
-            problem.relations.append(PointInBox(Aff.constant(row), Aff.var(st.p), Aff.var(st.nu),
-                                                rooms[st.parent], f"plan in {st.id}", (st.parent,)))
+        # Every plan point in the box with room f: |e - p| <= (1 - f) ν/2 at each of them is,
+        # component-wise, |m - p| + w/2 <= (1 - f) ν/2 for their bounding box (centre m,
+        # sides w): one relation per box, |m - p| <= (1 - f)(ν - w/(1 - f))/2.
+        room = rooms[st.parent]
+        mid, width = (e.max(axis=0) + e.min(axis=0)) / 2.0, e.max(axis=0) - e.min(axis=0)
+        problem.relations.append(PointInBox(Aff.constant(mid), Aff.var(st.p),
+                                            Aff.var(st.nu) + Aff.constant(-width / (1.0 - room)),
+                                            room, f"plan in {st.id}", (st.parent,)))
     result = solve(problem)
     if not result.solved:
         return f"the boxes that hold the running plan were not found ({result.raw_status})"
