@@ -1075,7 +1075,8 @@ class Satisfiability:
     """Whether some trajectory satisfies every task (G exactly, F at its aimed-at instant).
 
     ``plan`` is the certified plan when satisfiable; ``witness`` its positions per instant
-    (the older form, kept for callers that read it).
+    (the older form, kept for callers that read it; made from the plan when read, since
+    ``verify`` at 1,000 agents spent 0.2 s building it for nobody).
     """
 
     satisfiable: bool
@@ -1083,12 +1084,16 @@ class Satisfiability:
     instant: float | None = None
     tasks: tuple[str, ...] = ()
     message: str = ""
-    witness: dict[float, dict[AgentId, tuple[float, ...]]] = field(default_factory=dict, repr=False)
     #: Satisfiable only with zero robustness: the sets merely touch (|depth| <= tolerance).
     #: Boolean semantics (h >= 0) can hold, but no trajectory has ρ > 0 and no controller can
     #: hold such a task robustly.
     degenerate: bool = False
     plan: Plan | None = field(default=None, repr=False)
+
+    @property
+    def witness(self) -> dict[float, dict[AgentId, tuple[float, ...]]]:
+        """The plan's positions at every instant ({} without a plan)."""
+        return _witness(self.plan) if self.plan is not None else {}
 
 
 def _culprits(tasks: Sequence[Task], scenario: Scenario, t0: float, x0: Mapping,
@@ -1153,7 +1158,7 @@ def _constant_plan(scenario: Scenario, tasks: Sequence[Task], t0: float, x0: Map
                 checked.depth, motion, knots)
     return Satisfiability(True, checked.depth, message=f"satisfiable: a plan that stays at one "
                           f"position per agent, common depth {checked.depth:.3g}",
-                          witness=_witness(plan), plan=plan)
+                          plan=plan)
 
 
 def _own_motion(scenario: Scenario, speed_margin: float, motion: PlanMotion | None) -> PlanMotion | None:
@@ -1220,12 +1225,12 @@ def joint_satisfiability(
         if checked.ok and checked.depth > SATISFIABILITY_TOL:
             return Satisfiability(True, checked.depth, message=f"satisfiable: a plan with common "
                                   f"depth {checked.depth:.3g} at every end point",
-                                  witness=_witness(plan), plan=plan)
+                                  plan=plan)
     if plan is not None and d >= -SATISFIABILITY_TOL:
         # |d| within tolerance (or a plan at depth ~0 that rounding pushes out): the sets
         # touch. Satisfiable in the Boolean sense only.
         return Satisfiability(True, d, message="satisfiable only with zero robustness: some "
-                              "sets merely touch (degenerate)", witness=_witness(plan),
+                              "sets merely touch (degenerate)",
                               degenerate=True, plan=plan)
     instant, names = _culprits(tasks, scenario, t0, x0, v, motion, speed_margin)
     if instant is None:
@@ -1332,5 +1337,5 @@ def certify(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequenc
     if not checked.ok:
         return None
     return Satisfiability(True, checked.depth, message=f"satisfiable: the plan certificate holds "
-                          f"exactly (common depth {checked.depth:.3g})", witness=_witness(plan),
+                          f"exactly (common depth {checked.depth:.3g})",
                           plan=plan)

@@ -237,6 +237,9 @@ def subtask_scales(problem: Problem) -> NDArray[np.float64]:
     ``max_distance`` D) and whose path has L edges gets L boxes with sides of about ℓ / L,
     so each term is about (L / ℓ)^n.
     """
+    cached = problem.__dict__.get("_scales")  # one value per sub-task, fixed once they exist
+    if cached is not None and cached[0] == len(problem.subtasks):
+        return cached[1]
     n = problem.scenario.dim
     distance = problem.scenario.max_distance
     typical: dict[str, float] = {}
@@ -250,7 +253,9 @@ def subtask_scales(problem: Problem) -> NDArray[np.float64]:
         else:
             ell = 1.0
         typical[parent] = (L / ell) ** n
-    return np.asarray([typical[st.parent] for st in problem.subtasks], dtype=float)
+    scales = np.asarray([typical[st.parent] for st in problem.subtasks], dtype=float)
+    problem.__dict__["_scales"] = (len(problem.subtasks), scales)
+    return scales
 
 
 def objective_scale(problem: Problem) -> float:

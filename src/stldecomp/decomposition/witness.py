@@ -210,10 +210,11 @@ def add_witness_constraints(
     start = dict(scenario.agents) if x0 is None else dict(x0)
     reach_of = link_reach(scenario, speed_margin)
     if held:
+        made: dict[tuple[float, bool], Ball | Aff] = {}
         for (agent, m), idx in block_vars.items():
             k = held_blocks[agent][m][0]
             _speed_link(problem, idx, Aff.constant(start[agent]), reach_of(agent, times[k] - instants.t0),
-                        f"speed of {agent} up to t={times[k]:g} (from t0)")
+                        f"speed of {agent} up to t={times[k]:g} (from t0)", made)
     else:
         _speed_relations(problem, index, instants, start, reach_of)
     pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index
@@ -305,6 +306,7 @@ def add_block_links(problem: Problem, layout: WitnessLayout, links: Sequence[Blo
     """Write the speed bound of ``links`` between consecutive blocks (the linked program);
     returns the variables the new relations touch."""
     touched = []
+    made: dict[tuple[float, bool], Ball | Aff] = {}
     for link in links:
         blocks = layout.blocks[link.agent]
         cur = layout.index[(blocks[link.block][0], link.agent)]
@@ -313,22 +315,27 @@ def add_block_links(problem: Problem, layout: WitnessLayout, links: Sequence[Blo
         assert layout.reach is not None
         _speed_link(problem, cur, Aff(prev[:, None], np.ones((n, 1)), np.zeros(n)),
                     layout.reach(link.agent, link.dt),
-                    f"speed of {link.agent} between blocks {link.block - 1} and {link.block}")
+                    f"speed of {link.agent} between blocks {link.block - 1} and {link.block}", made)
         touched += [cur, prev]
     return np.concatenate(touched) if touched else np.zeros(0, np.int64)
 
 
-def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[float, bool], tag: str) -> None:
+def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[float, bool], tag: str,
+                made: dict[tuple[float, bool], Ball | Aff]) -> None:
     """||w - before|| <= radius: the ∞-norm as a box of half-size radius around ``before``, the
-    2-norm (a round reach, :func:`stldecomp.plan.link_reach`) as a ball."""
+    2-norm (a round reach, :func:`stldecomp.plan.link_reach`) as a ball; ``made`` keeps the
+    ball or box size of each reach, made once."""
     n = idx.size
     radius, round_ = reach
     cur = Aff(idx[:, None], np.ones((n, 1)), np.zeros(n))
-    if round_:
-        problem.relations.append(PointInSet(Ball(tuple(np.zeros(n)), radius), cur + (-before), 0.0, tag, ()))
-        return
-    size = Aff(np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.full(n, 2.0 * radius))
-    problem.relations.append(PointInBox(cur, before, size, 0.0, tag, ()))
+    shape = made.get(reach)
+    if shape is None:
+        shape = made[reach] = (Ball(tuple(np.zeros(n)), radius) if round_ else
+                               Aff(np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.full(n, 2.0 * radius)))
+    if isinstance(shape, Ball):
+        problem.relations.append(PointInSet(shape, cur + (-before), 0.0, tag, ()))
+    else:
+        problem.relations.append(PointInBox(cur, before, shape, 0.0, tag, ()))
 
 
 def _kept_depths(kept: list[Task]) -> dict[int, float]:
