@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .cases import BENCH_SEED
+from .cases import BENCH_SEED, PAPER_EXAMPLE
 from .suite import RESULTS_DIR, machine_info
 
 __all__ = ["capture_program", "main", "measure_methods"]
@@ -28,9 +28,12 @@ __all__ = ["capture_program", "main", "measure_methods"]
 METHODS: tuple[str, ...] = ("qdldl", "faer", "auto")
 
 
-def capture_program(agents: int, dim: int):  # -> StandardForm
-    """The standard form of the largest conic program ``decompose`` solves on the case."""
-    from stldecomp import conic, decompose
+def capture_program(agents: int, dim: int, method: str = "coupled"):  # -> StandardForm
+    """The standard form of the largest conic program ``decompose(method=...)`` assembles on
+    the case (``agents`` 0: the paper example). On the two-stage path that is the whole
+    restricted program, of which Clarabel sees the independent batches (:mod:`stldecomp.
+    decomposition.blocks`; the largest batch is most of it)."""
+    from stldecomp import conic, decompose, load_scenario
     from stldecomp.generate import generate_scenario
 
     forms = []
@@ -43,7 +46,9 @@ def capture_program(agents: int, dim: int):  # -> StandardForm
 
     conic.ConicProgram.standard_form = keep  # type: ignore[method-assign]
     try:
-        decompose(generate_scenario(agents, dim=dim, seed=BENCH_SEED))
+        scenario = (load_scenario(PAPER_EXAMPLE) if agents == 0 else
+                    generate_scenario(agents, dim=dim, seed=BENCH_SEED))
+        decompose(scenario, method=method)  # type: ignore[arg-type]
     finally:
         conic.ConicProgram.standard_form = original  # type: ignore[method-assign]
     return max(forms, key=lambda f: f.A.nnz)
@@ -68,17 +73,21 @@ def measure_methods(form: Any, repeats: int, methods: Sequence[str] = METHODS) -
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.kkt", description=__doc__)
     parser.add_argument("--cases", default="1000x2,1000x3,3000x3",
-                        help="comma-separated AGENTSxDIM (default 1000x2,1000x3,3000x3)")
+                        help="comma-separated AGENTSxDIM or 'paper' (default 1000x2,1000x3,3000x3)")
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--method", choices=("coupled", "two-stage"), default="coupled",
+                        help="which path's program to measure (decompose's method)")
     parser.add_argument("--out", default=str(RESULTS_DIR / "kkt_solvers.json"))
     args = parser.parse_args(argv)
     report: dict[str, Any] = {"machine": machine_info(), "cases": []}
     for spec in args.cases.split(","):
-        agents, dim = (int(v) for v in spec.split("x"))
-        form = capture_program(agents, dim)
+        agents, dim = (0, 2) if spec == "paper" else (int(v) for v in spec.split("x"))
+        form = capture_program(agents, dim, args.method)
         big = agents >= 3000
-        result = measure_methods(form, 1 if big else args.repeats, ("qdldl", "auto") if big else METHODS)
-        entry = {"agents": agents, "dim": dim, "rows": int(form.A.shape[0]), "vars": int(form.A.shape[1]),
+        result = measure_methods(form, 1 if big else args.repeats if agents else 20 * args.repeats,
+                                 ("qdldl", "auto") if big else METHODS)
+        entry = {"agents": agents, "dim": dim, "method": args.method, "rows": int(form.A.shape[0]),
+                 "vars": int(form.A.shape[1]),
                  "nnz": int(form.A.nnz), "methods": result}
         report["cases"].append(entry)
         line = ", ".join(f"{m} {r['median_wall']:.2f} s wall / {r['median_cpu']:.2f} s CPU"

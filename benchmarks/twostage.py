@@ -9,7 +9,7 @@ by default, which the method was not tuned on) in one process, in turns:
   fall-back to the coupled program), CPU time, objective, lower bound, verified;
 * ``decompose(method="coupled")``: CPU time and objective (today's program);
 * the restricted program with its blocks *unlinked first* (:func:`solve_two_stage` with
-  ``unlinked_first=True``): whether the unlinked answer keeps the speed between blocks, how
+  ``strategy="rounds"``): whether the unlinked answer keeps the speed between blocks, how
   many links and rounds it needed and its CPU time;
 * the common depth of the plans the controller could get: the two-stage witness, the coupled
   witness and (up to :data:`DEEPEST_MAX_AGENTS` agents) the deepest plan on ψ̄.
@@ -64,7 +64,7 @@ def measure_case(agents: int, dim: int, seed: int) -> dict[str, Any]:
     unit = unit_of(s)
     work = s if unit == 1.0 else scale_scenario(s, 1.0 / unit)
     paths = paths_of(work)
-    unlinked, unlinked_cpu = _cpu(lambda: solve_two_stage(work, paths, unlinked_first=True))
+    unlinked, unlinked_cpu = _cpu(lambda: solve_two_stage(work, paths, strategy="rounds"))
     row.update(
         subtasks=len(two.subtasks), method=two.info.method, certified=two.info.certified,
         verified=bool(two.verdict.ok), two_stage_cpu_s=two_cpu, coupled_cpu_s=one_cpu,

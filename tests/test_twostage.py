@@ -75,9 +75,13 @@ def _two_far_visits(**kw) -> Scenario:
 
 def test_an_answer_that_breaks_the_speed_between_blocks_is_solved_again_linked() -> None:
     s = _two_far_visits()
-    staged = solve_two_stage(s, plan(s), unlinked_first=True)
-    assert staged.path == "linked" and staged.links >= 1 and staged.rounds >= 1
-    assert staged.objective <= staged.bound * (1 + OPTIMALITY_TOL)
+    for strategy in ("repair", "rounds"):  # unlinked first, then the broken links
+        staged = solve_two_stage(s, plan(s), strategy=strategy)
+        assert staged.path == "linked" and staged.links >= 1 and staged.rounds >= 1, strategy
+        assert staged.objective <= staged.bound * (1 + OPTIMALITY_TOL)
+    linked = solve_two_stage(s, plan(s), strategy="linked")
+    assert linked.path == "linked" and linked.rounds == 0
+    assert linked.objective == pytest.approx(staged.objective, rel=OPTIMALITY_TOL)
     # the same case in decompose: linked blocks, certified, verified
     d = decompose(s, method="two-stage")
     assert d.info.method == "two-stage, linked" and d.info.certified

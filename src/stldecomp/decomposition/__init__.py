@@ -379,8 +379,9 @@ def decompose(
         ``"two-stage"`` or ``"coupled"``; the path taken is ``info.method`` and the summary
         line says when the answer is certified optimal by the lower bound of eq. 12.
     plan : the plan returned as ``Decomposition.plan`` (:data:`PlanChoice`): ``"witness"``
-        (default, free), ``"deepest"`` (the largest common depth, one more program) or
-        ``"none"``; :func:`stldecomp.simulate` asks for ``"deepest"`` (docs/control.md).
+        (default: no further program), ``"deepest"`` (the largest common depth, one more
+        program) or ``"none"``; :func:`stldecomp.simulate` tracks the decomposition's plan
+        (docs/control.md compares what the controller gets from each).
 
     Returns a :class:`Decomposition` whose ``scenario`` is ψ̄; it has passed
     :func:`stldecomp.verify` (soundness, and for ``"witness"``/``"lemmas"`` freedom from

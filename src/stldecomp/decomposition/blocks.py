@@ -99,7 +99,9 @@ def components(form: StandardForm) -> tuple[int, NDArray[np.int64], NDArray[np.i
 
 def solve_in_blocks(form: StandardForm, typical: NDArray[np.float64] | None = None,
                     batch_min_nnz: int = BATCH_MIN_NNZ, previous: BlockSolution | None = None,
-                    changed: NDArray[np.bool_] | None = None, executor: Any = None) -> BlockSolution:
+                    changed: NDArray[np.bool_] | None = None, executor: Any = None,
+                    fixed: NDArray[np.bool_] | None = None,
+                    values: NDArray[np.float64] | None = None) -> BlockSolution:
     """Solve ``form`` as its independent components, batch by batch (module docstring).
 
     With ``previous`` (an answer of a program with the same variables whose components are
@@ -115,8 +117,31 @@ def solve_in_blocks(form: StandardForm, typical: NDArray[np.float64] | None = No
 
     ``executor`` (anything with ``map``, e.g. a process pool) solves the batches; default one
     after the other in this process (a pool did not pay on 2 cores: docs/performance.md).
+
+    ``fixed`` (per variable) with ``values`` solves the program with those variables held at
+    their values: their columns move into the right-hand side, which also splits the
+    components they joined (:mod:`.twostage` repairs broken links this way). With
+    ``previous`` and ``changed`` too, only the parts with a changed variable are solved: the
+    others keep ``previous``'s values, optimal for them if ``previous`` solved a relaxation
+    of each (fewer constraints) whose values ``values`` holds.
     """
     import scipy.sparse as sp
+
+    if fixed is not None and values is not None:
+        A0 = _scipy_csc(form)
+        held = np.asarray(fixed, dtype=bool)
+        b_held = form.b - A0 @ np.where(held, values, 0.0)
+        per_nnz = np.repeat(np.arange(A0.shape[1]), np.diff(A0.indptr))
+        data = np.where(held[per_nnz], 0.0, A0.data)
+        A1 = sp.csc_matrix((data, A0.indices.copy(), A0.indptr.copy()), shape=A0.shape)
+        A1.eliminate_zeros()
+        sol = solve_in_blocks(StandardForm(form.q, A1, b_held, form.cones), typical, batch_min_nnz,
+                              previous, changed, executor)
+        x = np.where(held, values, sol.x)
+        objective = float(form.q @ x)
+        return BlockSolution(sol.status, sol.raw_status, x, objective,
+                             objective - float(np.sum(sol.gaps)) if sol.gaps is not None else float("nan"),
+                             sol.iterations, sol.solve_time, sol.components, sol.calls, sol.gaps)
 
     count, var_label, row_label = components(form)
     n = form.num_vars
@@ -124,9 +149,7 @@ def solve_in_blocks(form: StandardForm, typical: NDArray[np.float64] | None = No
     row_order = np.argsort(row_label, kind="stable")  # keeps the cones' order within a block
     col_start = np.searchsorted(var_label[col_order], np.arange(count + 1))
     row_start = np.searchsorted(row_label[row_order], np.arange(count + 1))
-    A = (form.A.tocsc() if sp.issparse(form.A) else
-         sp.csc_matrix((form.A.data, form.A.indices, form.A.indptr), shape=form.A.shape))
-    A = A[row_order][:, col_order].tocsc()
+    A = _scipy_csc(form)[row_order][:, col_order].tocsc()
     nnz_of = np.diff(A.indptr)
     col_nnz = np.concatenate([[0], np.cumsum(nnz_of)])
     _, cone_of_row = _row_groups(form.cones)
@@ -148,27 +171,39 @@ def solve_in_blocks(form: StandardForm, typical: NDArray[np.float64] | None = No
         if previous.gaps is not None:
             gaps[keep] = previous.gaps[keep]
     jobs: list[tuple[NDArray[np.int64], float, StandardForm]] = []
-    c = 0
-    while c < count:
-        if not todo[c]:
-            c += 1
-            continue
-        # consecutive components to solve, up to BATCH_MIN_NNZ nonzeros (at least one)
-        e = c + 1
-        while (e < count and todo[e]
-               and col_nnz[col_start[e]] - col_nnz[col_start[c]] < batch_min_nnz):
+    wanted = np.flatnonzero(todo)
+    sizes = col_nnz[col_start[wanted + 1]] - col_nnz[col_start[wanted]]
+    j = 0
+    while j < wanted.size:
+        # components to solve, up to BATCH_MIN_NNZ nonzeros (at least one), gathered into
+        # one program (block-diagonal: their rows and columns in component order)
+        e, total = j + 1, int(sizes[j])
+        while e < wanted.size and total < batch_min_nnz:
+            total += int(sizes[e])
             e += 1
-        c0, c1, r0, r1 = col_start[c], col_start[e], row_start[c], row_start[e]
-        c = e
-        if r1 == r0:
+        members = wanted[j:e]
+        j = e
+        cols = np.concatenate([np.arange(col_start[c], col_start[c + 1]) for c in members])
+        rows = np.concatenate([np.arange(row_start[c], row_start[c + 1]) for c in members])
+        if not rows.size:
             continue  # variables in no constraint and (here) without cost: 0
-        sub_cones = _cones_of(form.cones, cone_of_row[r0:r1])
+        contiguous = bool(cols[-1] - cols[0] + 1 == cols.size and rows[-1] - rows[0] + 1 == rows.size)
+        c0, c1, r0, r1 = int(cols[0]), int(cols[-1]) + 1, int(rows[0]), int(rows[-1]) + 1
+        if contiguous:
+            sub_cones = _cones_of(form.cones, cone_of_row[r0:r1])
+            A_sub, b_sub, q_sub, w_sub, col_ids = A[r0:r1, c0:c1], b[r0:r1], q[c0:c1], None, col_order[c0:c1]
+            if weight is not None:
+                w_sub = weight[c0:c1]
+        else:
+            sub_cones = _cones_of(form.cones, cone_of_row[rows])
+            A_sub, b_sub, q_sub, col_ids = A[rows][:, cols], b[rows], q[cols], col_order[cols]
+            w_sub = weight[cols] if weight is not None else None
         scale = 1.0
-        if weight is not None and total_weight > 0.0:
-            share = float(weight[c0:c1].sum()) / total_weight
+        if w_sub is not None and total_weight > 0.0:
+            share = float(w_sub.sum()) / total_weight
             scale = 1.0 / share if share > 0.0 else 1.0
-        sub = StandardForm(q[c0:c1] * scale, A[r0:r1, c0:c1].tocsc(), b[r0:r1], tuple(sub_cones))
-        jobs.append((col_order[c0:c1], scale, sub))
+        sub = StandardForm(q_sub * scale, A_sub.tocsc(), b_sub, tuple(sub_cones))
+        jobs.append((col_ids, scale, sub))
     solutions = (executor.map(solve_standard_form, [job[2] for job in jobs]) if executor is not None
                  else map(solve_standard_form, [job[2] for job in jobs]))
     for (cols, scale, _), sol in zip(jobs, solutions):
@@ -181,6 +216,14 @@ def solve_in_blocks(form: StandardForm, typical: NDArray[np.float64] | None = No
     objective = float(form.q @ x)
     return BlockSolution(status, raw, x, objective, objective - float(gaps.sum()), iterations,
                          solve_time, count, calls, gaps)
+
+
+def _scipy_csc(form: StandardForm) -> Any:
+    import scipy.sparse as sp
+
+    if sp.issparse(form.A):
+        return form.A.tocsc()
+    return sp.csc_matrix((form.A.data, form.A.indices, form.A.indptr), shape=form.A.shape)
 
 
 def _cones_of(cones: Sequence[Cone], cone_ids: NDArray[np.int64]) -> list[Cone]:

@@ -142,7 +142,8 @@ def solve_clarabel(problem: Problem) -> SolverResult:
 
 
 def solve_clarabel_blocks(problem: Problem, previous: BlockSolution | None = None,
-                          changed: np.ndarray | None = None) -> tuple[SolverResult, BlockSolution]:
+                          changed: np.ndarray | None = None, fixed: np.ndarray | None = None,
+                          values: np.ndarray | None = None) -> tuple[SolverResult, BlockSolution]:
     """Solve with Clarabel, one batch of independent components at a time (:mod:`.blocks`).
 
     The same program and answer as :func:`solve_clarabel` (up to the solver's tolerance), for
@@ -151,6 +152,8 @@ def solve_clarabel_blocks(problem: Problem, previous: BlockSolution | None = Non
     ``changed`` (the problem's variables that the new relations touch), only the components
     that hold a changed variable are solved again. A batch that stalls is reported as such
     (no second formulation: the caller falls back to the coupled program, which has it).
+    ``fixed`` (the problem's variables to hold) with ``values`` (the problem's variables)
+    solves with those variables held at their values (:func:`.blocks.solve_in_blocks`).
     Returns the result and the batches' answer (to pass as ``previous``).
     """
     from .blocks import solve_in_blocks
@@ -164,7 +167,14 @@ def solve_clarabel_blocks(problem: Problem, previous: BlockSolution | None = Non
     if previous is not None and changed is not None and previous.x.size == form.num_vars:
         mask = np.zeros(form.num_vars, dtype=bool)
         mask[np.asarray(changed, dtype=np.int64)] = True
-    sol = solve_in_blocks(form, typical, previous=previous if mask is not None else None, changed=mask)
+    held = held_values = None
+    if fixed is not None and values is not None:
+        held = np.zeros(form.num_vars, dtype=bool)
+        held[np.asarray(fixed, dtype=np.int64)] = True
+        held_values = np.zeros(form.num_vars)
+        held_values[: problem.num_vars] = values[: problem.num_vars]
+    sol = solve_in_blocks(form, typical, previous=previous if mask is not None else None, changed=mask,
+                          fixed=held, values=held_values)
     scale = objective_scale(problem) if problem.subtasks else 1.0
     result = SolverResult(status=sol.status, raw_status=sol.raw_status, x=sol.x[: problem.num_vars],
                           objective=sol.objective * scale, dual_objective=sol.dual_objective * scale,
