@@ -52,6 +52,14 @@ def test_a_block_diagonal_program_is_solved_as_its_components() -> None:
     assert parts.objective == pytest.approx(whole.objective, rel=1e-7)
     np.testing.assert_allclose(parts.x[x], c, atol=1e-6)
     assert parts.x[u[0]] == pytest.approx(np.sqrt(10.0), rel=1e-6)
+    # x_0 held at c_0 + 2: its column moves to the right-hand side, t_0 = 2 follows
+    held = np.zeros(form.num_vars, dtype=bool)
+    held[x[0]] = True
+    values = np.zeros(form.num_vars)
+    values[x[0]] = c[0] + 2.0
+    fixed = solve_in_blocks(form, batch_min_nnz=1, fixed=held, values=values)
+    assert fixed.solved and fixed.x[x[0]] == c[0] + 2.0
+    assert fixed.objective == pytest.approx(whole.objective + 2.0, rel=1e-7)
 
 
 # ---------------------------------------------------------------------- held blocks
