@@ -124,14 +124,18 @@ class Communication:
         horizon), so that the copies of a scenario that share its model are not checked again
         edge by edge (re-decompositions build several).
         """
-        key = (tuple(agents), start, horizon)
+        key = (tuple(agents), start)
         passed = self.__dict__.setdefault("_passed", set())
-        if key in passed:
-            return
-        self._validate(agents, start, horizon)
-        passed.add(key)
+        if key not in passed:
+            self._validate(agents, start)
+            passed.add(key)
+        if horizon is not None:
+            for k, event in enumerate(self.events):
+                if event.at > horizon:
+                    raise ScenarioError(f"expected a time within the horizon of ψ ({horizon:g}), got "
+                                        f"{event.at:g}", f"communication.events[{k}].at")
 
-    def _validate(self, agents: Sequence[AgentId], start: float, horizon: float | None) -> None:
+    def _validate(self, agents: Sequence[AgentId], start: float) -> None:
         known = set(agents)
         if self.range is not None and not (math.isfinite(self.range) and self.range > 0):
             raise ScenarioError(f"expected a finite number > 0, got {self.range!r}", "communication.range")
@@ -157,9 +161,6 @@ class Communication:
             if event.at <= start:
                 raise ScenarioError(f"expected a time after the start {start:g} (write the initial "
                                     f"graph in 'edges' instead), got {event.at:g}", f"{where}.at")
-            if horizon is not None and event.at > horizon:
-                raise ScenarioError(f"expected a time within the horizon of ψ ({horizon:g}), got "
-                                    f"{event.at:g}", f"{where}.at")
             if not event.drop and not event.add:
                 raise ScenarioError("expected 'drop' or 'add' (a list of pairs)", where)
             # A drop needs the link to exist at that time, an add needs it absent.
@@ -208,10 +209,17 @@ class Communication:
         For every-pair models only the pairs within range are listed (all others are off
         anyway), so that the set stays small for large teams.
         """
+        if self.edges is not None:
+            # Listed pairs do not depend on the states, only on the events applied by t: kept
+            # per number of events applied (the model is immutable; at most one per event).
+            cache = self.__dict__.setdefault("_enabled", {})
+            applied = sum(1 for e in self.events if e.at <= t)
+            if applied not in cache:
+                added, dropped = self._switches(t)
+                cache[applied] = frozenset(({pair_key(*e) for e in self.edges} | added) - dropped)
+            return set(cache[applied])
         added, dropped = self._switches(t)
-        if self.edges is None:
-            return (in_range(states, self.range) | added) - dropped  # type: ignore[arg-type]
-        return ({pair_key(*e) for e in self.edges} | added) - dropped
+        return (in_range(states, self.range) | added) - dropped  # type: ignore[arg-type]
 
 
 def _checked_pair(pair: Sequence[AgentId], known: set[AgentId], where: str) -> frozenset[AgentId]:

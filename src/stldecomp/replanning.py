@@ -34,7 +34,6 @@ changed part plus the incremental argument for the running plan.
 
 from __future__ import annotations
 
-import copy
 import gc
 import itertools
 import time
@@ -87,8 +86,9 @@ def _with_operator(task: Task, op: Always | Eventually) -> Task:
     """``task`` with another (valid) operator: a copy, as ``replace`` would give, without
     running the task's checks again (only the operator changes; thousands of tasks per
     re-decomposition)."""
-    out = copy.copy(task)
-    object.__setattr__(out, "operator", op)
+    out = object.__new__(Task)
+    out.__dict__.update(task.__dict__)
+    out.__dict__["operator"] = op
     return out
 
 
