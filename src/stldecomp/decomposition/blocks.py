@@ -35,8 +35,11 @@ from ..solvers import SolverStatus
 __all__ = ["BATCH_MIN_NNZ", "BlockSolution", "components", "solve_in_blocks"]
 
 #: Components are gathered into batches of at least this many nonzeros of A before a solve:
-#: fewer solver calls, each still small enough that its factorisation stays local.
-BATCH_MIN_NNZ: int = 20_000
+#: fewer solver calls, each still small enough that its factorisation stays local. Measured on
+#: the 3,000-agent 2-D programs (CPU s, eq. 12 alone / restricted unlinked): one call 1.28 /
+#: 2.53, batches of 80,000 nnz 0.95 / 1.82, 20,000 0.61 / 1.28, 5,000 0.56 / 1.21, 2,000
+#: 0.72 / 1.11 (docs/performance.md).
+BATCH_MIN_NNZ: int = 5_000
 
 
 @dataclass(frozen=True)
