@@ -21,7 +21,7 @@ from stldecomp import conflicts as conflicts_module
 from stldecomp import plan as satisfiability_module  # the plan program (issue 10)
 from stldecomp.check import check
 from stldecomp.errors import quote
-from stldecomp.files import MANIFEST, atomic_write_text, read_text
+from stldecomp.files import MANIFEST, atomic_write_text, gc_paused, read_text
 from stldecomp.schema import MAX_ALIAS_EXPANSION, MAX_DEPTH
 from stldecomp.verification import verify
 
@@ -90,6 +90,25 @@ def test_aliases_that_nest_deeper_than_the_limit_are_refused(tmp_path, capsys):
 def test_a_recursive_alias_is_refused(tmp_path, capsys):
     code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", "x: &a [*a]\n" + BASE))
     assert_clean_error(code, err, "recursive")
+
+
+def test_reading_holds_the_garbage_collector_and_restores_it_also_after_an_error(tmp_path, capsys):
+    import gc
+
+    assert gc.isenabled()
+    with pytest.raises(RuntimeError), gc_paused():
+        assert not gc.isenabled()
+        raise RuntimeError
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with gc_paused():
+            pass
+        assert not gc.isenabled()  # a caller's own choice is kept
+    finally:
+        gc.enable()
+    code, _, err = run(capsys, "check", write(tmp_path, "s.yaml", "x: &a [*a]\n" + BASE))
+    assert code == 2 and "recursive" in err and gc.isenabled()
 
 
 def test_the_limits_are_documented_constants():

@@ -76,6 +76,16 @@ def _load(args: argparse.Namespace) -> Any:
     return scenario
 
 
+def _keep_inputs() -> None:
+    """The loaded inputs live until the command ends: move them out of the garbage
+    collector's sight (``gc.freeze``), so that its passes during the work do not scan
+    millions of objects that cannot be garbage (``verify`` at 10,000 agents:
+    docs/performance.md). The command owns the process; the library never does this."""
+    import gc
+
+    gc.freeze()
+
+
 # --------------------------------------------------------------------------- check
 def _configure_check(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (YAML)")
@@ -140,6 +150,7 @@ def _run_decompose(args: argparse.Namespace) -> int:
 
     check_outputs([args.output], [args.scenario], force=args.force)
     scenario = load_scenario(args.scenario)
+    _keep_inputs()
     with _naming_input(args.scenario):
         result = decompose(scenario, backend=args.backend, conflicts=args.conflicts,
                            max_cycle_length=args.max_cycle_length, method=args.method, plan=args.plan)
@@ -169,7 +180,9 @@ def _run_verify(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
     from .verification import verify
 
-    verdict = verify(load_scenario(args.original), load_scenario(args.decomposed),
+    original, decomposed = load_scenario(args.original), load_scenario(args.decomposed)
+    _keep_inputs()
+    verdict = verify(original, decomposed,
                      conflicts=not args.no_conflicts, max_cycle_length=args.max_cycle_length)
     print(json.dumps(verdict.to_dict(), indent=2) if args.json else verdict.format())
     return verdict.exit_code

@@ -11,6 +11,7 @@ guarantees of ``docs/reliability.md`` hold in one place:
   the new one, never a part; when the path is a symbolic link, the file it points to is
   replaced and the link stays;
 * :func:`check_outputs` refuses an output path that is empty or names an input file;
+* :func:`gc_paused` holds Python's cyclic garbage collector while a file becomes objects;
 * :func:`prepare_run_directory` and :func:`commit_run_directory` give ``simulate --out`` a
   directory that it owns: a manifest (:data:`MANIFEST`) lists the files a run wrote; a later
   run removes exactly those, and refuses a non-empty directory without a manifest.
@@ -21,11 +22,12 @@ Errors are :class:`~stldecomp.errors.ScenarioError` (exit code 2) naming the fil
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import stat
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from .errors import ScenarioError
@@ -37,6 +39,7 @@ __all__ = [
     "atomic_write_text",
     "check_outputs",
     "commit_run_directory",
+    "gc_paused",
     "prepare_run_directory",
     "read_text",
 ]
@@ -98,6 +101,26 @@ def read_text(path: str | os.PathLike[str], limit: int = MAX_INPUT_BYTES) -> str
         return data.decode("utf-8")
     except UnicodeDecodeError:
         raise ScenarioError("not a UTF-8 text file", file=file) from None
+
+
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """Hold Python's cyclic garbage collector for the duration (restored as it was, also on an
+    error).
+
+    Reading a large file creates millions of objects that all stay alive (YAML nodes, then the
+    data, then the scenario), and the collector's passes over the growing heap find nothing to
+    free: reading the 10,000-agent files of ``stldecomp verify`` (28 MB) took 35.8 s of CPU
+    with it and 17.8 s without (docs/performance.md). Garbage made meanwhile is collected
+    after it.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _final_target(path: Path) -> Path:

@@ -341,6 +341,9 @@ class _Loader(_safe_base()):  # type: ignore[misc]
     """
 
     _depth = 0
+    #: Whether an alias was met: without one, the tree is as deep as composing saw and has
+    #: one node per value, so the expansion check has nothing to find.
+    _aliased = False
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
         self._depth += 1
@@ -348,13 +351,16 @@ class _Loader(_safe_base()):  # type: ignore[misc]
             if self._depth > MAX_DEPTH:
                 raise yaml.composer.ComposerError(
                     None, None, f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+            if self.check_event(yaml.AliasEvent):
+                self._aliased = True
             return super().compose_node(parent, index)  # type: ignore[no-any-return]
         finally:
             self._depth -= 1
 
     def compose_document(self) -> yaml.Node:
         node = super().compose_document()
-        _check_expansion(node)
+        if self._aliased:
+            _check_expansion(node)
         return node  # type: ignore[no-any-return]
 
     def construct_scalar(self, node: yaml.Node) -> Any:
@@ -515,10 +521,16 @@ def load_scenario_file(path: str | Path,
         For a missing or unreadable file, a YAML syntax error, or any schema violation; the
         message names the file, the place in it and what was expected.
     """
-    from .files import read_text
+    from .files import gc_paused, read_text
 
     file = str(path)
     text = read_text(path)  # regular files only, bounded size
+    with gc_paused():
+        return _load_text(text, file, Path(path).stem, monitored)
+
+
+def _load_text(text: str, file: str, default_name: str,
+               monitored: dict[int, tuple[str, Formula]] | None) -> dict[str, Any]:
     try:
         data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
     except yaml.MarkedYAMLError as exc:
@@ -531,7 +543,7 @@ def load_scenario_file(path: str | Path,
         raise ScenarioError(f"invalid YAML: {problem}", where, file) from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"invalid YAML: {exc}", file=file) from None
-    return parse_scenario(data, file=file, default_name=Path(path).stem, monitored=monitored)
+    return parse_scenario(data, file=file, default_name=default_name, monitored=monitored)
 
 
 def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario",
