@@ -51,7 +51,10 @@ class Case:
     ``"file"`` (the command-line path of a generated scenario: ``stldecomp generate`` writes
     it, ``stldecomp decompose`` and ``stldecomp verify`` run on the files, each a whole
     process with its own peak memory, next to the in-process ``decompose`` of the same
-    scenario in the same run).
+    scenario in the same run) or ``"verify"`` (the same path without the in-process call:
+    what it measures is ``stldecomp verify``) or ``"throughput"`` (``python -m
+    benchmarks.throughput``: both controllers' agent-steps/s and solved QPs/s, ``repeats``
+    runs each).
     ``agents`` is None for the paper example. ``warmup`` runs of the case itself are made
     and discarded before ``repeats`` measured runs; when ``warmup`` is 0 the process is warmed
     up on the paper example instead (for cases too large to run twice in the time budget).
@@ -136,6 +139,9 @@ def full_cases() -> tuple[Case, ...]:
         Case("file-1000-2d", "file", agents=1000, dim=2, backends=("clarabel",), repeats=1,
              warmup=0),
         Case("file-10000-2d", "file", agents=10000, dim=2, backends=("clarabel",), repeats=1,
+             warmup=0),
+        Case("verify-10000-3d", "verify", agents=10000, dim=3, backends=(), repeats=1, warmup=0),
+        Case("throughput-1000-2d", "throughput", agents=1000, dim=2, backends=(), repeats=1,
              warmup=0),
         Case("cli-help", "cli", backends=(), argv=("--help",), repeats=5, warmup=1),
         Case("cli-check-paper", "cli", backends=(), argv=("check", str(PAPER_EXAMPLE)),

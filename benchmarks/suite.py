@@ -90,13 +90,19 @@ TARGETS: dict[str, Target] = {
     "simulation_1000": Target("simulation of the 1,000-agent scenario, agent-steps per second",
                               100_000.0, "1/s", upper=False),
     "cli_help": Target("`stldecomp --help`, whole process", 0.5, "s"),
-    "cli_check": Target("`stldecomp check` on the paper example, whole process", 0.3, "s"),
+    # CPU time of the process: at least its wall time on an idle machine (numpy's BLAS threads
+    # add theirs), and on a shared one the part of the wall time that is the command's own.
+    "cli_check": Target("`stldecomp check` on the paper example, whole process, CPU time", 0.3, "s"),
     # issue 15: the command line costs what the in-process call costs, verify at scale.
     "file_1000_2d": Target("`stldecomp decompose` of a 1,000-agent 2-D file / in-process decompose, "
                            "CPU time (imports, reading and writing included)", 1.5, "x"),
     "verify_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, whole process",
                               30.0, "s"),
     "verify_memory_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, peak RSS",
+                                     2048.0, "MiB"),
+    "verify_10000_3d": Target("`stldecomp verify` of a 10,000-agent 3-D result, whole process",
+                              30.0, "s"),
+    "verify_memory_10000_3d": Target("`stldecomp verify` of a 10,000-agent 3-D result, peak RSS",
                                      2048.0, "MiB"),
 }
 
@@ -203,29 +209,62 @@ def _skip_reason(case: Case, backend: str, done: dict[str, dict[str, Any]]) -> s
     return None
 
 
-def _run_cli(case: Case) -> dict[str, Any]:
+def _stldecomp() -> list[str]:
+    """The ``stldecomp`` console script of this interpreter's environment (as pip installed
+    it), else ``python -m stldecomp.cli``. Not the first ``stldecomp`` on PATH: a version
+    manager's shim there (pyenv's is a shell script) adds its own start-up to every run."""
+    script = Path(sys.executable).parent / "stldecomp"
+    if script.is_file() and os.access(script, os.X_OK):
+        return [str(script)]
     exe = shutil.which("stldecomp")
-    cmd = [exe, *case.argv] if exe else [sys.executable, "-m", "stldecomp.cli", *case.argv]
-    walls = []
-    code = None
-    for run in range(case.warmup + case.repeats):
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, check=False)
-        wall = time.perf_counter() - t0
-        code = proc.returncode
-        if run >= case.warmup:
-            walls.append(wall)
+    return [exe] if exe else [sys.executable, "-m", "stldecomp.cli"]
+
+
+def _run_cli(case: Case) -> dict[str, Any]:
+    """A whole ``stldecomp`` process, ``warmup + repeats`` times, each in turn with a bare
+    interpreter (``python -c pass``: the floor of any Python process under the same load).
+
+    Wall and CPU time and peak RSS of each run (:func:`_run_command`). The processes may write
+    bytecode, to a directory of their own (``PYTHONPYCACHEPREFIX``), as an installed package
+    has it: a checkout run with ``PYTHONDONTWRITEBYTECODE`` would otherwise compile every
+    module of the package at every start, which no user's installation does; the warm-up run
+    writes it.
+    """
+    cmd = [*_stldecomp(), *case.argv]
+    runs, floor = [], []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = cache
+        for run in range(max(case.warmup, 1) + case.repeats):
+            this = _run_command(cmd, 60.0, env)
+            bare = _run_command([sys.executable, "-c", "pass"], 60.0, env)
+            if run >= max(case.warmup, 1):
+                runs.append(this)
+                floor.append(bare)
+    code = runs[-1]["exit_code"]
     return {"ok": code in (0, 1), "command": ["stldecomp", *case.argv], "exit_code": code,
-            "samples": [{"wall": w} for w in walls], "median": {"wall": statistics.median(walls)}}
+            "samples": [{"wall": r["wall"], "cpu": r["cpu"], "peak_rss_mib": r["peak_rss_mib"]}
+                        for r in runs],
+            "median": {"wall": statistics.median(r["wall"] for r in runs),
+                       "cpu": statistics.median(r["cpu"] for r in runs)},
+            "floor": {"command": ["python", "-c", "pass"],
+                      "wall": statistics.median(r["wall"] for r in floor),
+                      "cpu": statistics.median(r["cpu"] for r in floor)}}
 
 
 def _run_process(argv: Sequence[str], timeout: float = CASE_TIMEOUT) -> dict[str, Any]:
     """One whole ``stldecomp`` process: wall time, exit code and its own peak RSS (wait4)."""
-    exe = shutil.which("stldecomp")
-    cmd = [exe, *argv] if exe else [sys.executable, "-m", "stldecomp.cli", *argv]
+    out = _run_command([*_stldecomp(), *argv], timeout)
+    out["command"] = ["stldecomp", *argv]
+    return out
+
+
+def _run_command(cmd: Sequence[str], timeout: float = CASE_TIMEOUT,
+                 env: dict[str, str] | None = None) -> dict[str, Any]:
+    """One process: wall time, CPU time, exit code and its own peak RSS (wait4)."""
     with tempfile.TemporaryFile() as output:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=output, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=output, stderr=subprocess.STDOUT, env=env)
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
             if pid:
@@ -239,7 +278,7 @@ def _run_process(argv: Sequence[str], timeout: float = CASE_TIMEOUT) -> dict[str
         proc.returncode = os.waitstatus_to_exitcode(status)
         output.seek(0)
         tail = output.read().decode("utf-8", "replace").strip().splitlines()[-2:]
-    return {"command": ["stldecomp", *argv], "exit_code": proc.returncode, "wall": wall,
+    return {"command": list(cmd), "exit_code": proc.returncode, "wall": wall,
             "cpu": usage.ru_utime + usage.ru_stime, "peak_rss_mib": usage.ru_maxrss / 1024.0,
             "timed_out": wall > timeout, "tail": tail}
 
@@ -251,7 +290,9 @@ def _run_file_case(case: Case) -> dict[str, Any]:
     ``stldecomp verify`` reads both; every one a whole process (imports, reading, writing
     included). The in-process ``decompose`` of the same scenario runs in a worker next to
     them, so ``cli_over_in_process`` (CPU time of the ``decompose`` process over the CPU time
-    of the in-process call) compares two numbers taken under the same load.
+    of the in-process call) compares two numbers taken under the same load. A ``verify``
+    case is the same path without the in-process call: its measurement is ``stldecomp
+    verify``.
     """
     assert case.agents is not None
     out: dict[str, Any] = {}
@@ -264,6 +305,9 @@ def _run_file_case(case: Case) -> dict[str, Any]:
         out["file_mib"] = {"scenario": os.path.getsize(scenario) / 2**20,
                            "decomposed": os.path.getsize(decomposed) / 2**20
                            if os.path.exists(decomposed) else None}
+    if case.kind == "verify":
+        out["ok"] = out["decompose"]["exit_code"] == 0 and out["verify"]["exit_code"] == 0
+        return out
     in_process = Case(case.name, "decompose", agents=case.agents, dim=case.dim,
                       repeats=case.repeats, warmup=case.warmup)
     out["in_process"] = _run_worker(in_process, "clarabel", CASE_TIMEOUT)
@@ -283,8 +327,11 @@ def run_case(case: Case) -> dict[str, Any]:
     if case.kind == "cli":
         record["cli"] = _run_cli(case)
         return record
-    if case.kind == "file":
+    if case.kind in ("file", "verify"):
         record["file"] = _run_file_case(case)
+        return record
+    if case.kind == "throughput":
+        record["throughput"] = _run_throughput(case)
         return record
     done: dict[str, dict[str, Any]] = {}
     for backend in case.backends:
@@ -301,6 +348,19 @@ def run_case(case: Case) -> dict[str, Any]:
                            for k in ("build", "solve", "verify", "total")
                            if a["median"].get(k) and k in b["median"]}
     return record
+
+
+def _run_throughput(case: Case) -> dict[str, Any]:
+    """``python -m benchmarks.throughput`` on ``case.agents`` agents (its own process): the
+    agent-steps/s and solved QPs/s of the witness and nominal controllers in one run."""
+    assert case.agents is not None
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "throughput.json"
+        run = _run_command([sys.executable, "-m", "benchmarks.throughput", "--agents",
+                            str(case.agents), "--dim", str(case.dim), "--seed", str(BENCH_SEED),
+                            "--repeat", str(case.repeats), "--out", str(out)])
+        rows = json.loads(out.read_text())["runs"] if out.exists() else []
+    return {"ok": run["exit_code"] == 0 and bool(rows), "process": run, "runs": rows}
 
 
 # -------------------------------------------------------------------------- analysis
@@ -413,15 +473,18 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
     rec = _find(records, "file-1000-2d")
     if rec is not None:
         measured["file_1000_2d"] = rec["file"].get("cli_over_in_process")
-    rec = _find(records, "file-10000-2d")
-    if rec is not None:
-        ok = rec["file"]["verify"]["exit_code"] == 0
-        measured["verify_10000_2d"] = rec["file"]["verify"]["wall"] if ok else None
-        measured["verify_memory_10000_2d"] = rec["file"]["verify"]["peak_rss_mib"] if ok else None
-    for key, name in (("cli_help", "cli-help"), ("cli_check", "cli-check-paper")):
+    for name, dim in (("file-10000-2d", 2), ("verify-10000-3d", 3)):
+        rec = _find(records, name)
+        if rec is not None:
+            ok = rec["file"]["verify"]["exit_code"] == 0
+            measured[f"verify_10000_{dim}d"] = rec["file"]["verify"]["wall"] if ok else None
+            measured[f"verify_memory_10000_{dim}d"] = (rec["file"]["verify"]["peak_rss_mib"]
+                                                      if ok else None)
+    for key, name, clock in (("cli_help", "cli-help", "wall"), ("cli_check", "cli-check-paper", "cpu")):
         rec = _find(records, name)
         if rec is not None and rec.get("cli", {}).get("ok"):
-            measured[key] = rec["cli"]["median"]["wall"]
+            median = rec["cli"]["median"]
+            measured[key] = median.get(clock, median["wall"])  # older files: wall only
     out = []
     for key, value in measured.items():
         target = TARGETS[key]
@@ -458,14 +521,26 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
         if case["kind"] == "cli":
             cli = rec["cli"]
             rows.append((case["name"], "process", "-", "-", "-", "-", "-", _ms(cli["median"]["wall"]),
-                         "-", "-", f"exit {cli['exit_code']}", "-"))
+                         _ms(cli["median"].get("cpu")), "-", f"exit {cli['exit_code']}", "-"))
+            if "floor" in cli:
+                rows.append((case["name"], "python -c pass", "-", "-", "-", "-", "-",
+                             _ms(cli["floor"]["wall"]), _ms(cli["floor"]["cpu"]), "-", "-", "-"))
             continue
-        if case["kind"] == "file":
+        if case["kind"] == "throughput":
+            for r in rec["throughput"]["runs"]:
+                qp = r["solved_qps_per_second"]
+                rows.append((case["name"], r["controller"], str(r["agents"]), "-", "-", "-", "-",
+                             "-", "-", "-", f"{r['agent_steps_per_second']:,.0f} agent-steps/s, "
+                             f"{r['qp_solves']:,} QPs" + (f" ({qp:,.0f}/s)" if qp else ""), "-"))
+            continue
+        if case["kind"] in ("file", "verify"):
             for step in ("generate", "decompose", "verify"):
                 run = rec["file"][step]
                 rows.append((case["name"], f"stldecomp {step}", str(case["agents"]), "-", "-", "-",
                              "-", _ms(run["wall"]), _ms(run["cpu"]), f"{run['peak_rss_mib']:.0f}",
                              f"exit {run['exit_code']}", "-"))
+            if case["kind"] == "verify":
+                continue
             ratio = rec["file"].get("cli_over_in_process")
             rows.append((case["name"], "in-process", str(case["agents"]), "-", "-", "-", "-",
                          _ms(rec["file"]["in_process"].get("median", {}).get("wall")),
@@ -550,15 +625,28 @@ def markdown_report(report: dict[str, Any]) -> str:
         if case["kind"] == "cli":
             cli = rec["cli"]
             lines.append(f"| `stldecomp {' '.join(case['argv'][:1])}` | process | | | | | | "
-                         f"{_md_ms(cli['median']['wall'])} | | | exit {cli['exit_code']} | |")
+                         f"{_md_ms(cli['median']['wall'])} | {_md_ms(cli['median'].get('cpu'))} | "
+                         f"| exit {cli['exit_code']} | |")
+            if "floor" in cli:
+                lines.append(f"| `python -c pass` (same turns) | process | | | | | | "
+                             f"{_md_ms(cli['floor']['wall'])} | {_md_ms(cli['floor']['cpu'])} | | | |")
             continue
-        if case["kind"] == "file":
+        if case["kind"] == "throughput":
+            for r in rec["throughput"]["runs"]:
+                qp = r["solved_qps_per_second"]
+                lines.append(f"| {name} | {r['controller']} | {r['agents']} | | | | | | | | "
+                             f"{r['agent_steps_per_second']:,.0f} agent-steps/s, {r['qp_solves']:,} "
+                             f"QPs solved{f' ({qp:,.0f}/s of solver time)' if qp else ''} | |")
+            continue
+        if case["kind"] in ("file", "verify"):
             file = rec["file"]
             for step in ("generate", "decompose", "verify"):
                 run = file[step]
                 lines.append(f"| {name} | `stldecomp {step}` | {case['agents']} | | | | | "
                              f"**{_md_ms(run['wall'])}** | {_md_ms(run['cpu'])} | "
                              f"{run['peak_rss_mib']:.0f} | exit {run['exit_code']} | |")
+            if case["kind"] == "verify":
+                continue
             inner = file["in_process"]
             ratio = file.get("cli_over_in_process")
             lines.append(f"| {name} | in-process decompose | {case['agents']} | "

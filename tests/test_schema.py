@@ -546,3 +546,90 @@ def test_loading_what_was_saved_gives_an_equal_scenario(tmp_path, scenario):
     assert scenario_to_dict(again) == scenario_to_dict(scenario)
     # The file is plain YAML any reader can parse into the same data (agent types included).
     assert yaml.safe_load(path.read_text(encoding="utf-8"))["dim"] == scenario.dim
+
+
+# ----------------------------------------------------------------- the plain form (issue 15)
+def _both_readings(top: dict) -> tuple[object, object]:
+    """What the plain reader and the models make of one document: None for the plain reader
+    when it leaves the document to the models, else the scenario data (or the error) each
+    reading builds."""
+    from stldecomp import schema
+    from stldecomp.schema_models import validate
+
+    def built(read):
+        try:
+            spec, comm = read()
+            return scenario_to_dict(Scenario(**schema._build(spec, "doc", comm)))
+        except ScenarioError as exc:
+            return ("error", str(exc))
+
+    plain = schema._read_plain(dict(top))
+    fast = None if plain is None else built(lambda: (plain, None))
+    try:
+        models = built(lambda: validate(dict(top), top))
+    except ScenarioError as exc:
+        models = ("refused by the models", str(exc))
+    return fast, models
+
+
+def _documents() -> list[dict]:
+    root = Path(__file__).resolve().parent.parent
+    files = sorted((root / "examples").glob("*.yaml")) + sorted((root / "tests" / "data").glob("*.yaml"))
+    docs = [yaml.safe_load(f.read_text()) for f in files]
+    from stldecomp.generate import generate_scenario
+
+    docs += [scenario_to_dict(generate_scenario(6, dim=d, seed=1, cycles=True)) for d in (2, 3)]
+    return docs
+
+
+def test_the_plain_form_fields_are_fields_of_the_models() -> None:
+    from stldecomp.schema import PLAIN_TASK, PLAIN_TOP
+    from stldecomp.schema_models import ScenarioSpec, TaskSpec
+
+    assert set(PLAIN_TOP) <= set(ScenarioSpec.model_fields)
+    assert set(PLAIN_TASK) <= set(TaskSpec.model_fields)
+
+
+def test_the_examples_are_read_alike_with_and_without_the_models() -> None:
+    plain = 0
+    for doc in _documents():
+        fast, models = _both_readings(doc)
+        if fast is not None:
+            plain += 1
+            assert fast == models
+    assert plain >= 4  # the paper example, the generated ones and more take the plain path
+
+
+_ODD_VALUES = st.sampled_from([None, True, False, 0, -1, 3, 2.5, 1e13, math.nan, math.inf, "",
+                               "x", "1e3", [], [1], [1.0, "a"], [[1, 2]], {}, {"radius": 1},
+                               {"center": [0, 0], "radius": 1}, (1, 2)])
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_a_changed_document_is_read_by_the_plain_form_only_as_the_models_read_it(data) -> None:
+    """Replace, drop or add one value anywhere: when the plain reader takes the document, the
+    models accept it too and both build the same scenario (or refuse it with the same message)."""
+    import copy
+
+    docs = _documents()
+    doc = copy.deepcopy(docs[data.draw(st.integers(0, len(docs) - 1))])
+    node, key = doc, None
+    for _ in range(data.draw(st.integers(0, 5))):  # walk down a random path
+        keys = list(node) if isinstance(node, dict) else list(range(len(node))) if isinstance(node, list) else []
+        if not keys:
+            break
+        key = data.draw(st.sampled_from(keys))
+        if not isinstance(node[key], (dict, list)) or data.draw(st.booleans()):
+            break
+        node, key = node[key], None
+    action = data.draw(st.sampled_from(["replace", "drop", "add"]))
+    if isinstance(node, dict) and action == "add":
+        node[data.draw(st.sampled_from(["extra", "radius", "id", "at", 7, "ball", "spec"]))] = data.draw(_ODD_VALUES)
+    elif key is not None and action == "drop" and isinstance(node, dict):
+        del node[key]
+    elif key is not None:
+        node[key] = data.draw(_ODD_VALUES)
+    fast, models = _both_readings(doc)
+    if fast is not None:
+        assert fast == models

@@ -35,13 +35,24 @@ def test_importing_the_cli_or_check_loads_no_solver_plot_or_schema_stack(module)
     assert not _imported_after(f"import {module}") & set(HEAVY)
 
 
-def test_stldecomp_check_on_the_paper_example_loads_no_networkx_scipy_cvxpy_or_matplotlib() -> None:
+def test_stldecomp_check_on_the_paper_example_loads_no_networkx_pydantic_scipy_or_plots() -> None:
     code = ("import sys\nfrom stldecomp import cli\n"
             f"sys.argv = ['stldecomp', 'check', {str(PAPER)!r}]\n"
             "try:\n    cli.main()\nexcept SystemExit:\n    pass")
     loaded = _imported_after(code)
     assert "clarabel" in loaded  # the exact end-point test did solve its conic program
-    assert not loaded & {"networkx", "scipy", "cvxpy", "matplotlib", "casadi"}
+    # the paper example is in the plain form: read without the pydantic models
+    assert not loaded & {"networkx", "pydantic", "pydantic_core", "scipy", "cvxpy", "matplotlib",
+                         "casadi"}
+
+
+def test_a_document_outside_the_plain_form_is_read_by_the_pydantic_models(tmp_path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("dim: 2\nagents: {1: {position: [0, 0]}, 2: [1, 0]}\ncommunication: [[1, 2]]\n")
+    code = ("import sys\nfrom stldecomp import cli\n"
+            f"sys.argv = ['stldecomp', 'check', {str(path)!r}]\n"
+            "try:\n    cli.main()\nexcept SystemExit:\n    pass")
+    assert "pydantic" in _imported_after(code)
 
 
 def test_compressed_columns_from_numpy_equal_scipy_with_duplicates_added() -> None:

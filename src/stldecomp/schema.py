@@ -6,7 +6,9 @@ file, the place (``tasks[3] (id phi_58).ball.radius``) and what was expected:
 
 1. YAML syntax (with duplicate mapping keys rejected, and YAML 1.2 numbers such as ``1e3``
    read as numbers rather than strings);
-2. structure and types, checked by pydantic models with ``extra="forbid"`` and no coercion;
+2. structure and types, checked by the pydantic models of :mod:`stldecomp.schema_models` with
+   ``extra="forbid"`` and no coercion (a document in the plain form, :data:`PLAIN_TOP`, is
+   checked here without them: the same checks, without their cost at start-up);
 3. meaning: vector lengths against ``dim``, intervals, radii, sizes, non-empty polytopes,
    known agents, edges and paths (the last ones by :class:`Scenario` itself).
 
@@ -29,20 +31,9 @@ import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Discriminator,
-    PlainValidator,
-    Tag,
-    ValidationError,
-    create_model,
-    field_validator,
-)
-from pydantic_core import PydanticCustomError
 
 from .communication import Communication, LinkEvent
 from .errors import QUOTE_LIMIT, ScenarioError, quote
@@ -51,6 +42,7 @@ from .tasks import AgentId, Always, Eventually, Task, TemporalOperator
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module, not the reverse
     from .scenario import Scenario
+    from .schema_models import CommunicationSpec, DynamicsModelSpec, ScenarioSpec, _TaskFields
     from .stl import Formula
 
 __all__ = [
@@ -82,6 +74,15 @@ MAX_ALIAS_EXPANSION: int = 1_000_000
 
 
 # --------------------------------------------------------------------------- scalar types
+class _Refused(ValueError):
+    """A value the schema refuses: an error kind, a message template and its values (the
+    models of :mod:`stldecomp.schema_models` report it as pydantic's custom error)."""
+
+    def __init__(self, kind: str, template: str, context: dict[str, Any] | None = None) -> None:
+        super().__init__(kind)
+        self.kind, self.template, self.context = kind, template, context or {}
+
+
 def _show(value: Any) -> str:
     """A value as the user wrote it in YAML, for messages."""
     if isinstance(value, float):
@@ -103,17 +104,17 @@ def _short(text: str) -> str:
 
 def _number(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PydanticCustomError("number", "expected a number, got {got}", {"got": _show(value)})
+        raise _Refused("number", "expected a number, got {got}", {"got": _show(value)})
     try:
         result = float(value)
     except OverflowError:
         result = math.inf
     if not math.isfinite(result):
-        raise PydanticCustomError(
+        raise _Refused(
             "finite", "expected a finite number, got {got}", {"got": _show(value)}
         )
     if abs(result) > MAX_MAGNITUDE:
-        raise PydanticCustomError(
+        raise _Refused(
             "magnitude", "expected a number of magnitude at most {limit}, got {got}",
             {"got": _show(value), "limit": f"{MAX_MAGNITUDE:g}"},
         )
@@ -122,7 +123,7 @@ def _number(value: Any) -> float:
 
 def _integer(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise PydanticCustomError(
+        raise _Refused(
             "integer", "expected an integer, got {got}", {"got": _show(value)}
         )
     return value
@@ -130,7 +131,7 @@ def _integer(value: Any) -> int:
 
 def _text(value: Any) -> str:
     if not isinstance(value, str) or not value:
-        raise PydanticCustomError(
+        raise _Refused(
             "text", "expected a non-empty string, got {got}", {"got": _show(value)}
         )
     return value
@@ -138,7 +139,7 @@ def _text(value: Any) -> str:
 
 def _agent_id(value: Any) -> AgentId:
     if isinstance(value, bool) or not isinstance(value, (int, str)) or value == "":
-        raise PydanticCustomError(
+        raise _Refused(
             "agent_id",
             "expected an agent id (an integer or a non-empty string), got {got}",
             {"got": _show(value)},
@@ -148,158 +149,11 @@ def _agent_id(value: Any) -> AgentId:
 
 def _mapping(value: Any) -> dict[Any, Any]:
     if not isinstance(value, Mapping):
-        raise PydanticCustomError("mapping", "expected a mapping, got {got}", {"got": _show(value)})
+        raise _Refused("mapping", "expected a mapping, got {got}", {"got": _show(value)})
     return dict(value)
 
 
-Number = Annotated[float, PlainValidator(_number)]
-Integer = Annotated[int, PlainValidator(_integer)]
-Text = Annotated[str, PlainValidator(_text)]
-AgentIdField = Annotated[AgentId, PlainValidator(_agent_id)]
-FreeMapping = Annotated[dict[Any, Any], PlainValidator(_mapping)]
 
-
-# --------------------------------------------------------------------------- the schema
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _not_null(cls, value: Any) -> Any:
-        # Optional keys are left out, never written as null: a null is most often a value
-        # the user forgot to fill in.
-        if value is None:
-            raise PydanticCustomError("null", "expected a value, got null (leave the key out instead)")
-        return value
-
-
-#: The file types of a predicate kind's fields (``Predicate.FILE_FIELDS``).
-_FIELD_TYPES: dict[str, Any] = {"number": Number, "vector": list[Number], "matrix": list[list[Number]]}
-
-#: One strict model per predicate kind, made from the kind's ``FILE_FIELDS`` (file key -> model).
-PREDICATE_SPECS: dict[str, type[_Spec]] = {
-    key: create_model(  # type: ignore[call-overload]
-        f"{kind.__name__}Spec", __base__=_Spec,
-        **{name: (_FIELD_TYPES[t], ...) for name, t in kind.FILE_FIELDS.items()},
-    )
-    for key, kind in PREDICATE_KINDS.items()
-}
-
-
-class _TaskFields(_Spec):
-    """One entry of ``tasks``."""
-
-    id: Text | None = None
-    parent: Text | None = None
-    agent: AgentIdField | None = None
-    edge: list[AgentIdField] | None = None
-    path: list[AgentIdField] | None = None
-    always: list[Number] | None = None
-    eventually: list[Number] | None = None
-    at: Number | None = None
-    spec: Text | None = None
-
-
-#: One entry of ``tasks``: the fields above and one optional key per predicate kind.
-if TYPE_CHECKING:
-    TaskSpec = _TaskFields
-else:
-    TaskSpec = create_model(
-        "TaskSpec", __base__=_TaskFields,
-        **{key: (spec | None, None) for key, spec in PREDICATE_SPECS.items()},
-    )
-
-
-class EventSpec(_Spec):
-    """One entry of ``communication.events``: ``{at: 12.0, drop: [[1, 4]], add: [[2, 3]]}``."""
-
-    at: Number
-    drop: list[list[AgentIdField]] = []
-    add: list[list[AgentIdField]] = []
-
-
-class CommunicationSpec(_Spec):
-    """``communication`` as a mapping: ``edges``, ``range`` and ``events`` (docs/communication.md)."""
-
-    edges: list[list[AgentIdField]] | None = None
-    range: Number | None = None
-    events: list[EventSpec] = []
-    off: list[list[AgentIdField]] = []
-
-
-class DynamicsModelSpec(_Spec):
-    """``dynamics: {model, ...}``: an agent model and its parameters
-    (:mod:`stldecomp.control.dynamics`; which parameters a model takes is checked there)."""
-
-    model: Text
-    max_speed: Number | None = None
-    max_acceleration: Number | None = None
-    max_turn_rate: Number | None = None
-    look_ahead: Number | None = None
-
-
-class AgentSpec(_Spec):
-    """An agent written as a mapping: its position and, where its model needs them, more."""
-
-    position: list[Number]
-    velocity: list[Number] | None = None
-    heading: Number | None = None
-    dynamics: DynamicsModelSpec | None = None
-
-
-def _agent_kind(value: Any) -> str | None:
-    if isinstance(value, list):
-        return "list"
-    if isinstance(value, Mapping):
-        return "mapping"
-    return None
-
-
-#: An agent's entry: its initial position as a list, or an :class:`AgentSpec` mapping.
-AgentEntry = Annotated[
-    Annotated[list[Number], Tag("list")] | Annotated[AgentSpec, Tag("mapping")],
-    Discriminator(
-        _agent_kind, custom_error_type="agent_entry",
-        custom_error_message="expected a position (a list of numbers) or a mapping with "
-                             "'position' (and optionally 'velocity', 'heading', 'dynamics')"),
-]
-
-
-class ScenarioSpec(_Spec):
-    """The top level of a scenario file."""
-
-    name: Text | None = None
-    dim: Integer
-    agents: dict[AgentIdField, AgentEntry]
-    communication: list[list[AgentIdField]] = []
-    tasks: list[TaskSpec] = []
-    max_distance: Number | None = None
-    max_speed: Number | None = None
-    dynamics: DynamicsModelSpec | None = None
-    safety_radius: Number | None = None
-    sensing_radius: Number | None = None
-    decomposition: FreeMapping | None = None
-
-
-def _spec_at(loc: tuple[Any, ...]) -> type[_Spec] | None:
-    """The model that validates the mapping at ``loc`` (for listing its keys)."""
-    if len(loc) == 0:
-        return ScenarioSpec
-    if loc[0] == "tasks" and len(loc) == 2:
-        return TaskSpec
-    if loc[0] == "communication" and len(loc) == 1:
-        return CommunicationSpec
-    if loc[0] == "communication" and len(loc) == 3 and loc[1] == "events":
-        return EventSpec
-    if loc[0] == "dynamics" and len(loc) == 1:
-        return DynamicsModelSpec
-    if loc[0] == "agents" and len(loc) == 3 and loc[2] == "mapping":
-        return AgentSpec
-    if loc[0] == "agents" and len(loc) == 4 and loc[3] == "dynamics":
-        return DynamicsModelSpec
-    if loc[0] == "tasks" and len(loc) == 3:
-        return PREDICATE_SPECS.get(loc[2])
-    return None
 
 
 # --------------------------------------------------------------------------- YAML dialect
@@ -561,27 +415,121 @@ def parse_scenario(data: Any, file: str | None = None, default_name: str = "scen
             got = "an empty file" if data is None else f"a {_yaml_kind(data)}"
             raise ScenarioError(f"expected a mapping at the top level, got {got}")
         top = dict(data)
-        comm = top.get("communication")
-        comm_spec = None
-        if isinstance(comm, Mapping):
-            for key in comm:
-                if not isinstance(key, str):
-                    raise ScenarioError(f"unknown key {_show(key)}; expected a list of edges or a "
-                                        f"mapping of: {', '.join(CommunicationSpec.model_fields)}",
-                                        "communication")
-            # The mapping form is validated on its own so that messages name its keys.
-            try:
-                comm_spec = CommunicationSpec.model_validate(dict(comm))
-            except ValidationError as exc:
-                raise _first_error(exc, data, ("communication",)) from None
-            top["communication"] = []
-        try:
-            spec = ScenarioSpec.model_validate(top)
-        except ValidationError as exc:
-            raise _first_error(exc, data) from None
+        plain = _read_plain(top)
+        if plain is not None:
+            return _build(plain, default_name, None, monitored)
+        from .schema_models import validate
+
+        spec, comm_spec = validate(top, data)
         return _build(spec, default_name, comm_spec, monitored)
     except ScenarioError as exc:
         raise (exc.in_file(file) if file else exc) from None
+
+
+# ------------------------------------------------------------------------- the plain form
+class _Fields:
+    """The checked fields of one mapping of the plain form, read as :func:`_build` reads the
+    models' specs: by attribute, an absent key reading None like an optional field left out."""
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.__dict__.update(values)
+
+    def __getattr__(self, name: str) -> Any:  # called only for the keys not given
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return None
+
+    def model_dump(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+class _NotPlain(Exception):
+    """The document is not in the plain form: the models read it (and name any fault)."""
+
+
+def _given(value: Any) -> Any:
+    if value is None:
+        raise _NotPlain
+    return value
+
+
+def _list(value: Any, item: Any) -> list[Any]:
+    if type(value) is not list:
+        raise _NotPlain
+    return [item(_given(v)) for v in value]
+
+
+def _numbers(value: Any) -> list[float]:
+    return _list(value, _number)
+
+
+def _agents(value: Any) -> list[AgentId]:
+    return _list(value, _agent_id)
+
+
+def _matrix(value: Any) -> list[list[float]]:
+    return _list(value, _numbers)
+
+
+#: The plain form of a scenario file: the scalar keys of the top level and the keys of a task
+#: (besides one predicate), each with its check. It is what ``generate`` and ``decompose``
+#: write and the examples use; :func:`_read_plain` reads it without the pydantic models
+#: (whose import and construction cost more than the rest of ``stldecomp check``). Every key
+#: here is a field of the models with the same check (tests/test_schema.py); anything else
+#: (agents as mappings, ``dynamics``, ``communication`` as a mapping, ``spec`` tasks, a null,
+#: an unknown key, a refused value) is read by the models.
+PLAIN_TOP: dict[str, Any] = {"name": _text, "dim": _integer, "max_distance": _number,
+                             "max_speed": _number, "safety_radius": _number,
+                             "sensing_radius": _number, "decomposition": _mapping}
+PLAIN_TASK: dict[str, Any] = {"id": _text, "parent": _text, "agent": _agent_id, "edge": _agents,
+                              "path": _agents, "always": _numbers, "eventually": _numbers,
+                              "at": _number}
+#: The checks of a predicate's file fields by their type (``Predicate.FILE_FIELDS``).
+_PLAIN_FIELD: dict[str, Any] = {"number": _number, "vector": _numbers, "matrix": _matrix}
+
+
+def _read_plain(top: dict[Any, Any]) -> _Fields | None:
+    """The document as :func:`_build` reads it when it is in the plain form, else None."""
+    try:
+        return _plain_scenario(top)
+    except (_NotPlain, _Refused):
+        return None
+
+
+def _plain_scenario(top: dict[Any, Any]) -> _Fields:
+    if "dim" not in top or "agents" not in top:
+        raise _NotPlain
+    values: dict[str, Any] = {}
+    for key, value in top.items():
+        if key in PLAIN_TOP:
+            values[key] = PLAIN_TOP[key](_given(value))
+        elif key not in ("agents", "communication", "tasks"):
+            raise _NotPlain
+    agents = _given(top["agents"])
+    if type(agents) is not dict:
+        raise _NotPlain
+    values["agents"] = {_agent_id(a): _numbers(p) for a, p in agents.items()}
+    values["communication"] = _list(top.get("communication", []), _agents)
+    values["tasks"] = _list(top.get("tasks", []), _plain_task)
+    return _Fields(values)
+
+
+def _plain_task(task: Any) -> _Fields:
+    if type(task) is not dict:
+        raise _NotPlain
+    values: dict[str, Any] = {}
+    for key, value in task.items():
+        if key in PLAIN_TASK:
+            values[key] = PLAIN_TASK[key](_given(value))
+        elif key in PREDICATE_KINDS:
+            fields = PREDICATE_KINDS[key].FILE_FIELDS
+            if type(value) is not dict or value.keys() != fields.keys():
+                raise _NotPlain
+            values[key] = _Fields({name: _PLAIN_FIELD[kind](_given(value[name]))
+                                   for name, kind in fields.items()})
+        else:
+            raise _NotPlain
+    return _Fields(values)
 
 
 def _yaml_kind(value: Any) -> str:
@@ -590,65 +538,6 @@ def _yaml_kind(value: Any) -> str:
     if isinstance(value, str):
         return "string"
     return "scalar"
-
-
-def _first_error(
-    exc: ValidationError, data: Mapping[str, Any], prefix: tuple[Any, ...] = ()
-) -> ScenarioError:
-    errors: list[dict[str, Any]] = [{**e, "loc": prefix + tuple(e["loc"])} for e in exc.errors(include_url=False)]
-    err = errors[0]
-    if err["type"] == "missing":
-        # A missing key next to an unknown one is most often a typo of it: report the typo.
-        parent = tuple(err["loc"])[:-1]
-        typos = [e for e in errors if e["type"] == "extra_forbidden" and tuple(e["loc"])[:-1] == parent]
-        err = typos[0] if typos else err
-    loc = tuple(err["loc"])
-    kind = err["type"]
-    value = err.get("input")
-    if kind == "extra_forbidden":
-        spec = _spec_at(loc[:-1])
-        expected = f"; expected one of: {', '.join(spec.model_fields)}" if spec else ""
-        message, loc = f"unknown key {_show(loc[-1])}{expected}", loc[:-1]
-    elif kind == "missing":
-        message, loc = f"missing required key {_show(loc[-1])}", loc[:-1]
-    elif kind in ("model_type", "dict_type"):
-        message = f"expected a mapping, got {_show(value)}"
-    elif kind == "list_type":
-        message = f"expected a list, got {_show(value)}"
-    elif kind == "string_type":
-        message = f"expected a string, got {_show(value)}"
-    else:
-        message = err["msg"]
-    if loc and loc[-1] == "[key]":
-        message, loc = f"invalid key: {message}", loc[:-2]
-    if len(errors) > 1:
-        more = len(errors) - 1
-        message += f" (and {more} more error{'s' if more > 1 else ''})"
-    return ScenarioError(message, _where(loc, data))
-
-
-def _where(loc: tuple[Any, ...], data: Mapping[str, Any]) -> str:
-    """``('tasks', 3, 'ball', 'radius')`` -> ``tasks[3] (id phi_58).ball.radius``."""
-    text = ""
-    for k, part in enumerate(loc):
-        if k == 2 and loc[0] == "agents" and part in ("list", "mapping"):
-            continue  # the tag of the agent entry's form, not a place in the file
-        if isinstance(part, int) and not (k == 1 and loc[0] == "agents"):
-            text += f"[{part}]"
-            if k == 1 and loc[0] == "tasks":
-                text += _id_note(data, part)
-        else:
-            text += f".{part}" if text else str(part)
-    return text
-
-
-def _id_note(data: Mapping[str, Any], position: int) -> str:
-    tasks = data.get("tasks")
-    if isinstance(tasks, list) and 0 <= position < len(tasks) and isinstance(tasks[position], dict):
-        task_id = tasks[position].get("id")
-        if isinstance(task_id, str) and task_id:
-            return f" (id {_short(task_id)})"
-    return ""
 
 
 def _pairs(pairs: list[list[AgentId]], where: str) -> tuple[tuple[AgentId, AgentId], ...]:
@@ -679,7 +568,7 @@ def _build_communication(spec: CommunicationSpec) -> Communication:
                          off=_pairs(spec.off, "communication.off"))
 
 
-def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None = None,
+def _build(spec: ScenarioSpec | _Fields, default_name: str, comm: CommunicationSpec | None = None,
            monitored: dict[int, tuple[str, Formula]] | None = None) -> dict[str, Any]:
     for key in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
         value = getattr(spec, key)
@@ -710,7 +599,9 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
     network = _build_communication(comm) if comm is not None else None
     positions, velocities, headings, models = {}, {}, {}, {}
     for agent, entry in spec.agents.items():
-        if isinstance(entry, AgentSpec):
+        if isinstance(entry, list):
+            positions[agent] = tuple(entry)
+        else:  # an AgentSpec
             positions[agent] = tuple(entry.position)
             if entry.velocity is not None:
                 velocities[agent] = tuple(entry.velocity)
@@ -718,8 +609,6 @@ def _build(spec: ScenarioSpec, default_name: str, comm: CommunicationSpec | None
                 headings[agent] = entry.heading
             if entry.dynamics is not None:
                 models[agent] = _dynamics_spec(entry.dynamics)
-        else:
-            positions[agent] = tuple(entry)
     return {
         "name": spec.name if spec.name is not None else default_name,
         "dim": spec.dim,
@@ -743,7 +632,7 @@ def _dynamics_spec(spec: DynamicsModelSpec) -> dict[str, Any]:
     return {k: v for k, v in spec.model_dump().items() if v is not None}
 
 
-def _prebuilt_predicates(specs: list[_TaskFields]) -> dict[int, Predicate]:
+def _prebuilt_predicates(specs: list[_TaskFields] | list[_Fields]) -> dict[int, Predicate]:
     """The tasks' predicates of kinds that build many at once cheaper than one by one
     (``Predicate.build_many``: the polytopes, with one Chebyshev LP for all).
 
@@ -765,8 +654,9 @@ def _prebuilt_predicates(specs: list[_TaskFields]) -> dict[int, Predicate]:
 SPEC_KEYS: tuple[str, ...] = ("id", "parent", "path", "at")
 
 
-def _build_spec_task(spec: _TaskFields, where: str, dim: int, monitor: bool) -> Task | Formula:
+def _build_spec_task(spec: _TaskFields | _Fields, where: str, dim: int, monitor: bool) -> Task | Formula:
     """A ``spec:`` task: the formula, as a Task when it is in the fragment of eq. 3."""
+    from .schema_models import TaskSpec
     from .stl import FragmentError, as_task
     from .stl_text import FormulaSyntaxError, parse
 
@@ -798,7 +688,7 @@ def _build_spec_task(spec: _TaskFields, where: str, dim: int, monitor: bool) -> 
                 parent=spec.parent, path=tuple(spec.path) if spec.path is not None else None)
 
 
-def _build_task(spec: _TaskFields, position: int, dim: int, prebuilt: Predicate | None = None,
+def _build_task(spec: _TaskFields | _Fields, position: int, dim: int, prebuilt: Predicate | None = None,
                 monitor: bool = False) -> Task | Formula:
     where = f"tasks[{position}] (id {_short(spec.id)})" if spec.id else f"tasks[{position}]"
     if spec.spec is not None:
@@ -840,7 +730,7 @@ def _build_task(spec: _TaskFields, position: int, dim: int, prebuilt: Predicate 
     )
 
 
-def _build_operator(spec: _TaskFields, where: str) -> TemporalOperator:
+def _build_operator(spec: _TaskFields | _Fields, where: str) -> TemporalOperator:
     given = [k for k in OPERATOR_KEYS if getattr(spec, k) is not None]
     if len(given) != 1:
         got = "both" if given else "neither"
@@ -874,7 +764,7 @@ def _build_operator(spec: _TaskFields, where: str) -> TemporalOperator:
     return Eventually(a, b, spec.at)
 
 
-def _build_predicate(spec: _TaskFields, where: str, dim: int, prebuilt: Predicate | None = None) -> Predicate:
+def _build_predicate(spec: _TaskFields | _Fields, where: str, dim: int, prebuilt: Predicate | None = None) -> Predicate:
     given = [k for k in PREDICATE_KEYS if getattr(spec, k) is not None]
     if len(given) != 1:
         got = ", ".join(given) if given else "none"
