@@ -96,12 +96,13 @@ TARGETS: dict[str, Target] = {
     # issue 15: the command line costs what the in-process call costs, verify at scale.
     "file_1000_2d": Target("`stldecomp decompose` of a 1,000-agent 2-D file / in-process decompose, "
                            "CPU time (imports, reading and writing included)", 1.5, "x"),
-    "verify_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, whole process",
-                              30.0, "s"),
+    # CPU time, as for `check`: on a shared machine the wall time is mostly waiting.
+    "verify_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, whole process, "
+                              "CPU time", 30.0, "s"),
     "verify_memory_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, peak RSS",
                                      2048.0, "MiB"),
-    "verify_10000_3d": Target("`stldecomp verify` of a 10,000-agent 3-D result, whole process",
-                              30.0, "s"),
+    "verify_10000_3d": Target("`stldecomp verify` of a 10,000-agent 3-D result, whole process, "
+                              "CPU time", 30.0, "s"),
     "verify_memory_10000_3d": Target("`stldecomp verify` of a 10,000-agent 3-D result, peak RSS",
                                      2048.0, "MiB"),
 }
@@ -477,7 +478,7 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
         rec = _find(records, name)
         if rec is not None:
             ok = rec["file"]["verify"]["exit_code"] == 0
-            measured[f"verify_10000_{dim}d"] = rec["file"]["verify"]["wall"] if ok else None
+            measured[f"verify_10000_{dim}d"] = rec["file"]["verify"]["cpu"] if ok else None
             measured[f"verify_memory_10000_{dim}d"] = (rec["file"]["verify"]["peak_rss_mib"]
                                                       if ok else None)
     for key, name, clock in (("cli_help", "cli-help", "wall"), ("cli_check", "cli-check-paper", "cpu")):

@@ -78,6 +78,19 @@ def test_metrics_are_the_robustness_of_psi_and_psi_bar_on_the_trajectory(line_re
     assert set(r.metrics.subtasks) == {t.id for t in r.scenario.tasks}
 
 
+def test_the_rates_count_what_they_say(line_result) -> None:
+    """Every agent-step is on the nominal input or calls the QP solver (issue 15); the rates
+    divide those counts by the loop's time (agent-steps, QPs) or the solver's (solved QPs)."""
+    m = line_result.metrics
+    assert m.agent_steps == m.steps * 3 == m.nominal_steps + m.qp_solves
+    assert m.agent_steps_per_second == pytest.approx(m.agent_steps / m.control_time)
+    assert m.qp_solves_per_second == pytest.approx(m.qp_solves / m.control_time)
+    if m.qp_solves:
+        assert 0 < m.qp_time <= m.control_time
+        assert m.solved_qps_per_second == pytest.approx(m.qp_solves / m.qp_time)
+    assert f"{m.nominal_steps} agent-steps on the nominal input" in m.summary()
+
+
 def test_save_writes_the_trajectory_metrics_and_figures(line_result, tmp_path) -> None:
     out = tmp_path / "run"
     written = line_result.save(out)

@@ -75,7 +75,9 @@ class SimulationMetrics:
     ran on (equal to ψ when nothing was decomposed); ``tasks`` and ``subtasks`` hold ρ(x, 0) of
     every task of ψ and of ψ̄. ``max_slack`` is the largest slack any agent's QP used,
     ``slack_steps`` how many agent-steps used one, ``qp_failures`` how many agent-steps had
-    both QPs fail.
+    both QPs fail. Every agent-step either keeps the nominal input (``nominal_steps``: it
+    meets every condition, no solver call) or calls the QP solver (``qp_solves``: solved,
+    with slack, or failed); ``agent_steps`` counts both.
     """
 
     rho_psi: float
@@ -180,7 +182,7 @@ class SimulationMetrics:
             (f"dt = {self.dt:g} s, t_end = {self.t_end:g} s, {self.steps} steps, "
              f"{self.agent_steps_per_second:,.0f} agent-steps/s, {self.qp_solves:,} QPs solved "
              f"({self.qp_solves_per_second:,.0f}/s of the loop, {self.solved_qps_per_second:,.0f}/s "
-             f"of solver time), {self.nominal_steps} steps on the nominal input"),
+             f"of solver time), {self.nominal_steps} agent-steps on the nominal input"),
             (f"models: {', '.join(f'{k} x{v}' for k, v in self.models.items())}; "
              f"inputs saturated in {100 * self.saturation_fraction:.1f}% of agent-steps"),
         ]
