@@ -633,3 +633,59 @@ def test_a_changed_document_is_read_by_the_plain_form_only_as_the_models_read_it
     fast, models = _both_readings(doc)
     if fast is not None:
         assert fast == models
+
+
+# ------------------------------------------------------------- reading YAML from its events
+def _read_both_ways(text: str) -> tuple[object, object]:
+    """(the one-pass reading or None when it leaves the text to yaml.load, yaml.load's result
+    or ('error', message))."""
+    from stldecomp import schema
+
+    try:
+        fast = repr(schema._load_events(text))
+    except schema._NotPlain:
+        fast = None
+    try:
+        slow = repr(yaml.load(text, Loader=schema._Loader))
+    except yaml.YAMLError as exc:
+        slow = ("error", str(exc))
+    return fast, slow
+
+
+def test_files_are_read_from_events_as_yaml_load_reads_them() -> None:
+    root = Path(__file__).resolve().parent.parent
+    from stldecomp.generate import generate_scenario
+
+    texts = [f.read_text() for f in sorted((root / "examples").glob("*.yaml"))]
+    texts += [dump_scenario(generate_scenario(8, dim=d, seed=2, cycles=True)) for d in (2, 3)]
+    for text in texts:
+        fast, slow = _read_both_ways(text)
+        assert fast is not None and fast == slow
+
+
+_TOKENS = ["1", "-2", "0x1F", "0o17", "0b11", "1_000", "1.5", "1e3", "-1E-3", "1.", ".5", ".inf",
+           "-.inf", ".nan", "yes", "No", "true", "False", "on", "~", "null", "", "abc", "'q'",
+           '"d\\u00e9"', '"\\ud800"', "2001-12-14", "<<", "=", "!!str 5", "!!int 3", "!x 1",
+           "&a 1", "*a", "1:20", "x y", "'it''s'", "+12", "0", "-0.0", "12e", "!", "? a"]
+
+
+def _yaml_texts() -> st.SearchStrategy[str]:
+    scalar = st.sampled_from(_TOKENS)
+    node = st.recursive(scalar, lambda inner: st.one_of(
+        st.lists(inner, max_size=4).map(lambda xs: "[" + ", ".join(xs) + "]"),
+        st.lists(st.tuples(scalar, inner), max_size=4).map(
+            lambda kv: "{" + ", ".join(f"{k}: {v}" for k, v in kv) + "}")), max_leaves=12)
+    block = st.lists(st.tuples(scalar, node), min_size=1, max_size=5).map(
+        lambda kv: "".join(f"{k}: {v}\n" for k, v in kv))
+    deep = st.integers(25, 40).map(lambda d: "a: " + "[" * d + "1" + "]" * d + "\n")
+    return st.one_of(block, node, deep, st.just(""), st.just("--- 1\n--- 2\n"), st.just("# c\n"))
+
+
+@settings(max_examples=300, deadline=None)
+@given(_yaml_texts())
+def test_a_document_read_from_events_reads_as_yaml_load_reads_it(text: str) -> None:
+    """Whatever the one-pass reading accepts, yaml.load accepts and reads alike; what it does
+    not accept (aliases, tags, timestamps, duplicates, depth, errors) yaml.load reads."""
+    fast, slow = _read_both_ways(text)
+    if fast is not None:
+        assert fast == slow

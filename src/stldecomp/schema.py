@@ -386,7 +386,15 @@ def load_scenario_file(path: str | Path,
 def _load_text(text: str, file: str, default_name: str,
                monitored: dict[int, tuple[str, Formula]] | None) -> dict[str, Any]:
     try:
-        data = yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
+        data = _load_events(text)
+    except _NotPlain:
+        data = _load_yaml(text, file)
+    return parse_scenario(data, file=file, default_name=default_name, monitored=monitored)
+
+
+def _load_yaml(text: str, file: str) -> Any:
+    try:
+        return yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -397,7 +405,109 @@ def _load_text(text: str, file: str, default_name: str,
         raise ScenarioError(f"invalid YAML: {problem}", where, file) from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"invalid YAML: {exc}", file=file) from None
-    return parse_scenario(data, file=file, default_name=default_name, monitored=monitored)
+
+
+#: The tags :func:`_load_events` constructs (plain and quoted scalars resolve to them).
+_EVENT_TAGS: frozenset[str] = frozenset(
+    f"tag:yaml.org,2002:{t}" for t in ("null", "bool", "int", "float", "str"))
+_SEQ_TAG, _MAP_TAG = "tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"
+_UNSET = object()
+
+
+def _load_events(text: str) -> Any:
+    """What ``yaml.load(text, Loader=_Loader)`` returns, built in one pass from the parser's
+    events, for a document of scalars, lists and mappings only.
+
+    The composer's node tree and the constructor's second walk over it cost about twice the
+    parsing of a large file; here each collection is built as its events arrive and each
+    distinct scalar is resolved and constructed once, by the loader's own resolver and
+    constructors (so numbers, booleans, nulls and strings read exactly as there). Anything
+    else raises :class:`_NotPlain` and is read by ``yaml.load`` itself, which reports the
+    faults: an alias or anchor, an explicit tag, another tag (a timestamp, a merge key), a
+    node deeper than :data:`MAX_DEPTH`, a duplicate or unhashable key, more than one document,
+    and any error.
+    """
+    loader = _Loader(text)
+    try:
+        return _build_from_events(loader)
+    except _NotPlain:
+        raise
+    except Exception:  # noqa: BLE001 - yaml.load reads it again and reports the fault
+        raise _NotPlain from None
+    finally:
+        loader.dispose()
+
+
+class _Mapping:
+    """A mapping being built from events: its items so far and the key awaiting its value."""
+
+    __slots__ = ("items", "key")
+
+    def __init__(self) -> None:
+        self.items: dict[Any, Any] = {}
+        self.key: Any = _UNSET
+
+
+def _build_from_events(loader: Any) -> Any:
+    get = loader.get_event
+    if type(get()) is not yaml.StreamStartEvent:
+        raise _NotPlain
+    event = get()
+    if type(event) is yaml.StreamEndEvent:
+        return None  # an empty stream, as yaml.load reads it
+    if type(event) is not yaml.DocumentStartEvent:
+        raise _NotPlain
+    scalars: dict[tuple[str, Any], Any] = {}
+    stack: list[list[Any] | _Mapping] = []  # the open collections
+    while True:
+        event = get()
+        kind = type(event)
+        if kind is yaml.SequenceEndEvent:
+            value: Any = stack.pop()
+        elif kind is yaml.MappingEndEvent:
+            done = stack.pop()
+            value = done.items if isinstance(done, _Mapping) else done
+        elif kind is yaml.ScalarEvent or kind is yaml.SequenceStartEvent or kind is yaml.MappingStartEvent:
+            # a node: at depth len(stack) + 1, as the composer counts it
+            if len(stack) >= MAX_DEPTH or event.anchor is not None:
+                raise _NotPlain
+            if event.tag is not None and event.tag != "!":
+                raise _NotPlain
+            if kind is yaml.ScalarEvent:
+                key = (event.value, event.implicit)
+                value = scalars.get(key, _UNSET)
+                if value is _UNSET:
+                    tag = loader.resolve(yaml.ScalarNode, event.value, event.implicit)
+                    if tag not in _EVENT_TAGS:
+                        raise _NotPlain
+                    node = yaml.ScalarNode(tag, event.value, event.start_mark, event.end_mark,
+                                           event.style)
+                    value = scalars[key] = loader.yaml_constructors[tag](loader, node)
+            else:
+                sequence = kind is yaml.SequenceStartEvent
+                node_kind = yaml.SequenceNode if sequence else yaml.MappingNode
+                if loader.resolve(node_kind, None, event.implicit) != (_SEQ_TAG if sequence else _MAP_TAG):
+                    raise _NotPlain
+                stack.append([] if sequence else _Mapping())
+                continue
+        else:
+            raise _NotPlain  # an alias
+        if not stack:
+            break
+        parent = stack[-1]
+        if isinstance(parent, list):
+            parent.append(value)
+        elif parent.key is _UNSET:
+            hash(value)  # an unhashable key: TypeError, and yaml.load reports it
+            if value in parent.items:
+                raise _NotPlain  # a duplicate key, reported by yaml.load
+            parent.key = value
+        else:
+            parent.items[parent.key] = value
+            parent.key = _UNSET
+    if type(get()) is not yaml.DocumentEndEvent or type(get()) is not yaml.StreamEndEvent:
+        raise _NotPlain
+    return value
 
 
 def parse_scenario(data: Any, file: str | None = None, default_name: str = "scenario",
