@@ -35,6 +35,16 @@ def test_importing_the_cli_or_check_loads_no_solver_plot_or_schema_stack(module)
     assert not _imported_after(f"import {module}") & set(HEAVY)
 
 
+def test_stldecomp_help_loads_no_solver_stack_nor_the_decomposition_package() -> None:
+    code = ("from stldecomp import cli\n"
+            "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass")
+    probe = code + "\nimport sys\nprint('decomposition' in str(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""}, cwd=ROOT)
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert not _imported_after(code) & set(HEAVY)
+
+
 def test_stldecomp_check_on_the_paper_example_loads_no_networkx_pydantic_scipy_or_plots() -> None:
     code = ("import sys\nfrom stldecomp import cli\n"
             f"sys.argv = ['stldecomp', 'check', {str(PAPER)!r}]\n"

@@ -400,8 +400,9 @@ def build_parser(commands: Sequence[Command] = COMMANDS, only: str | None = None
     """The argument parser with one subparser per command.
 
     With ``only``, just that command's arguments are configured (the others keep their name
-    and help line): configuring ``decompose`` imports the backend registry, and with it the
-    decomposition package, which ``stldecomp check`` does not need at start-up.
+    and help line; ``only=""`` configures none, for ``stldecomp --help``): configuring
+    ``decompose`` imports the backend registry, and with it the decomposition package, which
+    neither ``stldecomp check`` nor the list of commands needs at start-up.
     """
     parser = argparse.ArgumentParser(
         prog="stldecomp",
@@ -422,7 +423,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_in = list(sys.argv[1:] if argv is None else argv)
     names = {command.name for command in COMMANDS}
     chosen = next((a for a in args_in if not a.startswith("-")), None)
-    parser = build_parser(only=chosen) if chosen in names else build_parser()
+    # no command named (--help, --version, a usage error): the list of commands is enough
+    parser = build_parser(only=chosen if chosen in names else "")
     try:
         args = parser.parse_args(args_in)
     except SystemExit as exc:  # --help, --version and usage errors
