@@ -689,3 +689,59 @@ def test_a_document_read_from_events_reads_as_yaml_load_reads_it(text: str) -> N
     fast, slow = _read_both_ways(text)
     if fast is not None:
         assert fast == slow
+
+
+# ------------------------------------------------------------- writing YAML as events
+def test_a_scenario_is_written_from_events_as_yaml_dump_writes_it(monkeypatch) -> None:
+    from stldecomp import decompose, schema
+    from stldecomp.generate import generate_scenario
+
+    root = Path(__file__).resolve().parent.parent
+    scenarios = [load_scenario(f) for f in sorted((root / "examples").glob("*.yaml"))]
+    result = decompose(generate_scenario(12, dim=2, seed=4, cycles=True))
+    scenarios += [result.scenario, generate_scenario(9, dim=3, seed=5)]
+    texts = [dump_scenario(s) for s in scenarios]
+    for s in scenarios:
+        data = scenario_to_dict(s)
+        assert schema._dump_events(data) == schema._dump_yaml(data)
+
+    def refuse(data):
+        raise schema._NotPlain
+
+    monkeypatch.setattr(schema, "_dump_events", refuse)  # dump_scenario through yaml.dump
+    assert [dump_scenario(s) for s in scenarios] == texts
+
+
+def _yaml_data() -> st.SearchStrategy[object]:
+    from stldecomp import schema
+
+    scalar = st.one_of(
+        st.sampled_from(["", "1e3", "yes", "null", "~", "a: b", "- x", "'", '"', "\x85", "é",
+                         "#c", "0x1F", "1_0", "  pad", "true", "1:20", "<<", "="]),
+        st.text(max_size=6), st.integers(-10**20, 10**20), st.booleans(), st.none(),
+        st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -0.0, 1e17, 1e-7]))
+    keys = st.one_of(st.text(max_size=4), st.integers(-5, 5))
+    return st.recursive(scalar, lambda inner: st.one_of(
+        st.lists(inner, max_size=4), st.lists(inner, max_size=4).map(schema._Flow),
+        st.dictionaries(keys, inner, max_size=4),
+        st.dictionaries(keys, inner, max_size=4).map(schema._FlowMap)), max_leaves=15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_yaml_data())
+def test_any_data_is_written_from_events_as_yaml_dump_writes_it(data) -> None:
+    from stldecomp import schema
+
+    try:
+        fast = schema._dump_events(data)
+    except schema._NotPlain:
+        return
+    assert fast == schema._dump_yaml(data)
+
+
+def test_a_list_held_twice_is_left_to_yaml_dump() -> None:
+    from stldecomp import schema
+
+    shared = [1.0, 2.0]
+    with pytest.raises(schema._NotPlain):
+        schema._dump_events({"a": shared, "b": shared})

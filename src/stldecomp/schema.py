@@ -1041,10 +1041,80 @@ def dump_scenario(scenario: Scenario) -> str:
                 task[key] = _FlowMap(
                     {k: _Flow(_styled(v)) if isinstance(v, list) else v for k, v in pred.items()}
                 )
-    return yaml.dump(
-        styled, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
-        allow_unicode=True, width=100,
-    )
+    try:
+        return _dump_events(styled)
+    except _NotPlain:
+        return _dump_yaml(styled)
+
+
+#: How :func:`dump_scenario` writes YAML (``yaml.dump``'s keyword arguments).
+_DUMP_OPTIONS: dict[str, Any] = {"sort_keys": False, "default_flow_style": False,
+                                 "allow_unicode": True, "width": 100}
+
+
+def _dump_yaml(data: Any) -> str:
+    return yaml.dump(data, Dumper=_Dumper, **_DUMP_OPTIONS)  # type: ignore[no-any-return]
+
+
+def _dump_events(data: Any) -> str:
+    """What :func:`_dump_yaml` writes for ``data``, emitted from events made in one walk.
+
+    ``yaml.dump`` first represents the data as a node tree and then walks it again (looking
+    for shared nodes to write as aliases) to make the emitter's events; here the events are
+    made as the data is walked, each distinct scalar represented once by the dumper's own
+    representers and resolver, as the serializer does it. Data that is not plain dicts,
+    lists (and their flow-style marks) and scalars, or that holds one list or dict twice
+    (``yaml.dump`` would write an alias), raises :class:`_NotPlain`.
+    """
+    import io
+
+    stream = io.StringIO()
+    dumper = _Dumper(stream, **_DUMP_OPTIONS)
+    try:
+        events: list[Any] = [yaml.StreamStartEvent(), yaml.DocumentStartEvent()]
+        _data_events(dumper, data, events, {}, set())
+        events += [yaml.DocumentEndEvent(), yaml.StreamEndEvent()]
+        for event in events:
+            dumper.emit(event)
+    finally:
+        dumper.dispose()
+    return stream.getvalue()
+
+
+_SCALAR_TYPES = (str, int, float, bool, type(None))
+_COLLECTIONS: dict[type, tuple[str, bool]] = {
+    dict: (_MAP_TAG, False), _FlowMap: (_MAP_TAG, True), list: (_SEQ_TAG, False), _Flow: (_SEQ_TAG, True)}
+
+
+def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[type, Any], Any],
+                 seen: set[int]) -> None:
+    kind = type(value)
+    if kind in _SCALAR_TYPES:
+        key = (kind, repr(value) if kind is float else value)  # 0.0 == -0.0, but not in YAML
+        event = scalars.get(key)
+        if event is None:
+            node = dumper.represent_data(value)
+            implicit = (node.tag == dumper.resolve(yaml.ScalarNode, node.value, (True, False)),
+                        node.tag == dumper.resolve(yaml.ScalarNode, node.value, (False, True)))
+            event = scalars[key] = yaml.ScalarEvent(None, node.tag, implicit, node.value,
+                                                    style=node.style)
+        out.append(event)
+        return
+    if kind not in _COLLECTIONS or id(value) in seen:
+        raise _NotPlain
+    seen.add(id(value))
+    tag, flow = _COLLECTIONS[kind]
+    if tag == _SEQ_TAG:
+        out.append(yaml.SequenceStartEvent(None, tag, True, flow_style=flow))
+        for item in value:
+            _data_events(dumper, item, out, scalars, seen)
+        out.append(yaml.SequenceEndEvent())
+    else:
+        out.append(yaml.MappingStartEvent(None, tag, True, flow_style=flow))
+        for k, v in value.items():
+            _data_events(dumper, k, out, scalars, seen)
+            _data_events(dumper, v, out, scalars, seen)
+        out.append(yaml.MappingEndEvent())
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
