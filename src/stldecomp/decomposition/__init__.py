@@ -483,7 +483,14 @@ def _with_method(info: DecompositionInfo, staged: TwoStage | None, unit: float, 
     # eq. 12a scales as length^-n: the bound in the user's units, as the objective is.
     bound = staged.bound * unit ** (-dim) if math.isfinite(staged.bound) else None
     if staged.accepted:
-        return replace(info, method=f"two-stage, {staged.path}", lower_bound=bound, certified=True)
+        # certified on the returned boxes (after any shrink of stage 4), not only the solver's
+        from .twostage import OPTIMALITY_TOL
+
+        certified = bound is not None and info.objective <= bound * (1.0 + OPTIMALITY_TOL)
+        late = "two-stage: the shrunk boxes' objective is above the lower bound by more than the tolerance"
+        notes = info.notes if certified else (*info.notes, late)
+        return replace(info, method=f"two-stage, {staged.path}", lower_bound=bound, certified=certified,
+                       notes=notes)
     note = f"two-stage solve not accepted ({staged.reason}): the coupled program was solved"
     return replace(info, method="two-stage fall-back, coupled", lower_bound=bound,
                    notes=(*info.notes, note))
