@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
 
 from stldecomp import Always, Ball, Eventually, InfeasibleError, Scenario, Task, decompose, verify
 from stldecomp.conic import ConicProgram, solve_standard_form
@@ -19,6 +20,7 @@ from stldecomp.decomposition.twostage import OPTIMALITY_TOL, solve_two_stage
 from stldecomp.decomposition.witness import witness_blocks
 from stldecomp.generate import generate_scenario
 from stldecomp.plan import plan_instants
+from strategies import scenarios
 
 LINE: dict = {"agents": {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}, "communication": ((1, 2), (2, 3))}
 
@@ -182,3 +184,18 @@ def test_the_command_line_takes_the_method_and_the_plan(tmp_path, capsys) -> Non
     assert section["method"].startswith("two-stage, ") and section["certified"] is True
     assert section["lower_bound"] <= section["objective"] * (1 + 1e-6)
     assert cli.main(["verify", str(src), str(out)]) == 0
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=scenarios())
+def test_every_two_stage_result_verifies_and_is_as_good_as_the_coupled_one(scenario: Scenario) -> None:
+    """On random scenarios (all kinds of sets, conjunctions, kept tasks): the two-stage path's
+    answer verifies, and when it is certified its objective is the coupled program's."""
+    staged = decompose(scenario, method="two-stage")
+    assert staged.verdict.ok and verify(scenario, staged.scenario).ok
+    if staged.info.certified:
+        coupled = decompose(scenario, method="coupled")
+        assert staged.objective <= coupled.objective * (1 + 10 * OPTIMALITY_TOL)
+    else:  # nothing to decompose, the fall-back, or boxes shrunk beyond the tolerance
+        assert (staged.info.method in ("coupled", "two-stage fall-back, coupled")
+                or any("shrunk boxes" in note for note in staged.info.notes))
