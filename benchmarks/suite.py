@@ -437,10 +437,16 @@ def _steps_per_s(res: dict[str, Any] | None) -> float | None:
 
 
 def _rates(res: dict[str, Any]) -> str:
-    """'N agent-steps/s, M solved QPs/s' of a simulation record."""
+    """'N agent-steps/s, K QPs solved (M/s of the loop)' of a simulation record.
+
+    ``qp_solves_per_s`` is the QPs solved per second of the control loop's time (as
+    ``SimulationMetrics.qp_solves_per_second``), not of the solver's own time (which is
+    ``solved_qps_per_second``, reported by ``benchmarks.throughput``)."""
     qp = res.get("qp_solves_per_s")
+    count = res.get("qp_solves")
+    solved = f"{count:,} QPs solved" if count is not None else "QPs solved"
     return (f"{_steps_per_s(res) or 0:,.0f} agent-steps/s"
-            + (f", {qp:,.0f} solved QPs/s" if qp is not None else ""))
+            + (f", {solved} ({qp:,.0f}/s of the loop)" if qp is not None else ""))
 
 
 def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> list[dict[str, Any]]:

@@ -63,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
               "python": platform.python_version(), "runs": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
-    print("| agents | controller | agent-steps/s | QPs solved | solved QPs/s | max slack | ρ(ψ) | load |")
+    print("| agents | controller | agent-steps/s | QPs solved | solved QPs/s (of solver time) "
+          "| max slack | ρ(ψ) | load |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['agents']} | {r['controller']} | {r['agent_steps_per_second']:,.0f} | "
