@@ -111,6 +111,10 @@ def test_states_off_the_running_plan_fall_back_to_the_program():
     far = {a: (p[0] + 2.0, p[1]) for a, p in x.items()}
     red = redecompose(s, d.scenario, 14.9, far, plan=d.plan)
     assert red.method == "program" and "cannot reach the running plan" in red.note, red.note
+    # a plan of other agents is not used at all
+    other = replace(d.plan, agents=tuple(reversed(d.plan.agents)))
+    red = redecompose(s, d.scenario, 12.0, _on_plan(d, 12.0), plan=other)
+    assert red.method == "program" and "agents" in red.note and red.verified
 
 
 def test_a_loss_that_disconnects_a_task_names_it_and_exits_1(tmp_path, capsys):

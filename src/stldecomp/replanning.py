@@ -243,6 +243,9 @@ def redecompose(
             # knots from both ends: a new start x(t0) changes it up to the next knot, so the
             # running plan's points after t0 are no longer what was checked.
             note = "the running plan moves on a model's profile, not at constant speed"
+        elif plan is not None and (tuple(plan.agents) != psi_rest.agent_ids
+                                   or plan.positions.shape[2:] != (psi_rest.dim,)):
+            note = "the running plan's agents or dimension differ from the scenario's"
         elif plan is not None:
             running = plan_from(plan, local, states)
             unmet: list[tuple[str, str]] = []
