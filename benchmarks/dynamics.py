@@ -33,7 +33,8 @@ from .suite import RESULTS_DIR, _load, default_output, machine_info
 AGENTS = 100
 SEEDS = (1, 2, 3)
 MODELS = ("single-integrator", "double-integrator", "unicycle")
-#: The safety radius of the runs with collision avoidance (the generated agents start >= 1 apart).
+#: The safety radius of the runs with collision avoidance, at most half the least initial
+#: distance of the scenario's agents (generated scenarios may start pairs closer than 1).
 SAFETY_RADIUS = 0.5
 #: Issue 12: control throughput of the double integrator and the unicycle at 100 agents.
 TARGET_AGENT_STEPS_PER_S = 50_000
@@ -43,15 +44,20 @@ REPEATS = 3
 
 
 def run(agents: int = AGENTS, seeds: Sequence[int] = SEEDS) -> dict[str, Any]:
+    import numpy as np
+
     from stldecomp import decompose, simulate
+    from stldecomp.control.safety import min_pairwise_distance
     from stldecomp.generate import generate_scenario
     from stldecomp.scenario import DynamicsSpec
 
     rows = []
     for n_seed, seed in enumerate(seeds):
         scenario = generate_scenario(agents, seed=seed, feasible=True)
+        start = np.array([scenario.agents[a] for a in scenario.agent_ids], dtype=float)
+        radius_here = min(SAFETY_RADIUS, 0.5 * min_pairwise_distance(start[None])[0])
         for model in MODELS:
-            for radius in (None, SAFETY_RADIUS):
+            for radius in (None, radius_here):
                 original = replace(scenario.with_dynamics(DynamicsSpec(model)), safety_radius=radius)
                 load = _load()
                 started = time.perf_counter()
