@@ -161,7 +161,8 @@ def test_with_a_safety_radius_the_plan_keeps_the_swapping_lines_apart_where_the_
     assert separation_distance(replace(s, safety_radius=None)) is None
 
 
-def test_the_martian_mission_with_a_safety_radius_holds_with_double_integrators() -> None:
+@pytest.mark.parametrize("model", ["single-integrator", "double-integrator", "unicycle"])
+def test_the_martian_mission_with_a_safety_radius_holds_and_keeps_the_radius(model) -> None:
     from pathlib import Path
 
     from stldecomp import load_scenario
@@ -170,10 +171,14 @@ def test_the_martian_mission_with_a_safety_radius_holds_with_double_integrators(
 
     radius = 0.1   # the robots start 0.46 apart; they regather within 2 of robot 1
     s = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "martian_mission.yaml")
-    s = replace(s, safety_radius=radius).with_dynamics(DI)
+    s = replace(s, safety_radius=radius).with_dynamics(DynamicsSpec(model))
     result = simulate(s)
     m = result.metrics
-    assert m.satisfied and m.clean and m.max_safety_slack == 0.0, m.summary()
+    assert m.satisfied and m.max_safety_slack == 0.0, m.summary()
+    if model == "double-integrator":
+        assert m.clean, m.summary()
+    # Measured: single integrators need task slack in 3 agent-steps, unicycles in 28 (the
+    # collision rows win where the plan's robots pass each other fast; docs/dynamics.md).
     allowance = discretisation_allowance(team_dynamics(s).models, m.dt)
     assert m.min_distance >= radius - allowance, m.summary()
 
