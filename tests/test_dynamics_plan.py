@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Scenario, Task, check, simulate
 from stldecomp.control.dynamics import DoubleIntegrator, Unicycle
@@ -218,3 +220,19 @@ def test_a_mixed_team_runs_the_witness_controller_only_and_without_collision_row
         simulate(s, controller="nominal")
     with pytest.raises(ScenarioError, match="safety_radius"):
         simulate(replace(s, safety_radius=0.1))
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), other=st.sampled_from(["single-integrator", "unicycle"]))
+def test_random_mixed_teams_keep_every_input_in_its_box_and_the_double_integrators_within_their_speed(
+        seed, other) -> None:
+    s = _mixed(generate_scenario(5, seed=seed, feasible=True), other)
+    result = simulate(s, t_end=min(s.horizon, 20.0))
+    team = result.dynamics
+    lo, hi = team.input_bounds()
+    assert np.all(result.inputs >= lo[None] - LIMIT_TOL) and np.all(result.inputs <= hi[None] + LIMIT_TOL)
+    for model, idx in team.groups:
+        if isinstance(model, DoubleIntegrator):
+            speeds = result.states[:, idx, model.dim: 2 * model.dim]
+            assert np.all(np.abs(speeds) <= model.max_speed + LIMIT_TOL)
+    assert result.metrics.controller == "witness" and result.metrics.qp_failures == 0
