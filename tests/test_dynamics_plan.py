@@ -176,11 +176,9 @@ def test_the_martian_mission_with_a_safety_radius_holds_and_keeps_the_radius(mod
     s = replace(s, safety_radius=radius).with_dynamics(DynamicsSpec(model))
     result = simulate(s)
     m = result.metrics
-    assert m.satisfied and m.max_safety_slack == 0.0, m.summary()
-    if model == "double-integrator":
-        assert m.clean, m.summary()
-    # Measured: single integrators need task slack in 3 agent-steps, unicycles in 28 (the
-    # collision rows win where the plan's robots pass each other fast; docs/dynamics.md).
+    # the plan keeps robots apart where it can, and the collision rows follow the plan's
+    # clearance (plan collision tubes): no slack with any model
+    assert m.satisfied and m.clean and m.max_safety_slack == 0.0, m.summary()
     allowance = discretisation_allowance(team_dynamics(s).models, m.dt)
     assert m.min_distance >= radius - allowance, m.summary()
 

@@ -684,6 +684,8 @@ class TeamController:
             if tuple(witness_plan.agents) != ids:
                 raise ValueError("the plan's agents differ from the scenario's")
             self.plan = witness_plan
+            if self.safety is not None:
+                self.safety = self.safety.with_plan(witness_plan)
             flat = self._views.reshape(-1)
             # Row r's y_plan comes from the same agents as its y (through the owner's view).
             self.reference = reference_for(witness_plan, self.rows, np.arange(N, dtype=np.intp),
@@ -778,8 +780,11 @@ class TeamController:
         if not self._mixed:
             u_nom = (self._nominal_input(v_nom, ydot, a, B) if acc_nom is None
                      else _from_output(acc_nom, a, B))
+        plan_y = plan_v = None
+        if sampled is not None and ydot is None:  # witness, relative degree 1: w and ẇ of all
+            plan_y, plan_v = sampled[0], sampled[1]
         safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
-                                 team.position(x))
+                                 team.position(x), plan_y, plan_v, self.period)
                 if self.safety is not None else None)
         if safe is not None and safe.count:
             Gs, rs = self._to_inputs(safe.G, safe.rhs, safe.agent, a, B)  # type: ignore[arg-type]
@@ -787,6 +792,10 @@ class TeamController:
             # it can (brake as hard as possible): alone it stays feasible.
             best = np.maximum(Gs * lo[safe.agent], Gs * hi[safe.agent]).sum(axis=1)
             rs = np.minimum(rs, best - _SAFETY_ROOM * np.abs(best))
+            rs_plain = None
+            if safe.rhs_plain is not None:
+                rs_plain = np.minimum(self._to_inputs(safe.G, safe.rhs_plain, safe.agent, a, B)[1],  # type: ignore[arg-type]
+                                      best - _SAFETY_ROOM * np.abs(best))
         u: Array = np.clip(u_nom, lo, hi)
         if team._stateful_bounds:
             self._lower[self._box_pos] = lo
@@ -814,7 +823,8 @@ class TeamController:
                 if metric is not None:
                     qp.H = 2.0 * metric[k]
                 mine = safe.agent == k  # type: ignore[union-attr]
-                result = _solve_guarded(qp, A[k], u_nom[k], Gs[mine], rs[mine])
+                result = _solve_guarded(qp, A[k], u_nom[k], Gs[mine], rs[mine],
+                                        None if rs_plain is None else rs_plain[mine])
                 u[k], slack[k], status[k], safety_slack[k] = result
                 continue
             if metric is not None:  # min ||B (u - u_nom)||²: distance in output velocities
@@ -891,10 +901,10 @@ _SAFETY_ROOM: float = 1e-9
 
 
 def _solve_guarded(qp: _LocalQP, A_task: Array, u_nom: Array, A_safe: Array,
-                   r_safe: Array) -> tuple[Array, float, int, float]:
-    """One agent's QP with its collision rows: hard; else slack on the task rows only (safety
-    wins); else slack on every row (reported as safety slack). Returns u, task slack, status,
-    safety slack."""
+                   r_safe: Array, r_plain: Array | None = None) -> tuple[Array, float, int, float]:
+    """One agent's QP with its collision rows: hard; with plan tubes (``r_plain``), hard with
+    the plain collision rows instead; else slack on the task rows only (safety wins); else
+    slack on every row (reported as safety slack). Returns u, task slack, status, safety slack."""
     m = qp.m
     lo, hi = qp.lower[:m], qp.upper[:m]
     rhs_t = qp.lower[m:]
@@ -903,10 +913,15 @@ def _solve_guarded(qp: _LocalQP, A_task: Array, u_nom: Array, A_safe: Array,
     k, s = At.shape[0], A_safe.shape[0]
     f = -qp.H @ u_nom
     A = np.vstack([At, A_safe])
-    x, _, flag, _ = daqp.solve(qp.H, f, A, np.r_[hi, np.full(k + s, np.inf)],
-                               np.r_[lo, rt, r_safe], np.zeros(m + k + s, dtype=np.int32))
-    if flag >= 1:
-        return np.asarray(x), 0.0, QPStatus.SOLVED, 0.0
+    for r_try in (r_safe, r_plain):
+        if r_try is None:
+            continue
+        x, _, flag, _ = daqp.solve(qp.H, f, A, np.r_[hi, np.full(k + s, np.inf)],
+                                   np.r_[lo, rt, r_try], np.zeros(m + k + s, dtype=np.int32))
+        if flag >= 1:
+            return np.asarray(x), 0.0, QPStatus.SOLVED, 0.0
+    if r_plain is not None:
+        r_safe = r_plain
     W = qp.slack_weight
     for soft_safety in (False, True):
         soft = k + (s if soft_safety else 0)

@@ -53,7 +53,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,13 +62,19 @@ from scipy.spatial import cKDTree
 
 from .dynamics import AgentDynamics, DoubleIntegrator, Unicycle
 
+if TYPE_CHECKING:
+    from ..plan import Plan
+
 __all__ = [
     "BRAKING_FRACTION",
+    "CLEARANCE_SAMPLES",
+    "PLAN_TUBE_SHARE",
     "SAFETY_GAIN",
     "SafetyModel",
     "SafetyRows",
     "discretisation_allowance",
     "min_pairwise_distance",
+    "plan_clearances",
 ]
 
 Array = NDArray[np.float64]
@@ -102,6 +109,9 @@ class SafetyRows:
     G: Array
     rhs: Array
     pair: NDArray[np.intp]
+    #: With plan tubes: the plain barrier's right-hand sides of the same rows, the fall-back
+    #: when the tubes leave an agent's QP infeasible (either keeps h >= 0; None without tubes).
+    rhs_plain: Array | None = None
 
     @property
     def count(self) -> int:
@@ -115,6 +125,45 @@ def _output_speed(model: AgentDynamics) -> float:
     return model.max_speed * math.sqrt(model.dim)
 
 
+#: c of the plan's collision tubes b = h - g_p(t) + c g_min (:meth:`SafetyModel.with_plan`):
+#: the tube keeps h >= (1 - c) g_min, half the plan's least clearance of the pair.
+PLAN_TUBE_SHARE: float = 0.5
+#: Samples per plan segment at which the plan's clearance of a pair is measured (besides the
+#: instants; between samples the closest approach of the straight relative segment counts).
+CLEARANCE_SAMPLES: int = 8
+
+
+def plan_clearances(plan: Plan, inflation: Array, radius: float, reach: float) -> dict[tuple[int, int], float]:
+    """g_min of every pair (i, j), i < j, that the plan brings within ``reach``: the least over
+    the plan of ||w_j - w_i|| - r_e (r_e = radius + inflation_i + inflation_j), measured at the
+    instants and :data:`CLEARANCE_SAMPLES` points inside every segment, with the closest
+    approach of the straight relative segment between consecutive samples (exact for the
+    constant-speed plan)."""
+    times = np.concatenate([np.linspace(plan.times[g], plan.times[g + 1], CLEARANCE_SAMPLES + 2)[:-1]
+                            for g in range(len(plan.times) - 1)] + [plan.times[-1:]])
+    P = np.stack([plan.position(float(t)) for t in times])
+    move = float(np.max(np.linalg.norm(np.diff(P, axis=0), axis=2), initial=0.0))
+    best: dict[tuple[int, int], float] = {}
+    for m in range(len(times)):
+        a = P[m]
+        b = P[m + 1] if m + 1 < len(times) else a
+        pairs = cKDTree(0.5 * (a + b)).query_pairs(reach + move, output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        d0 = a[j] - a[i]
+        delta = (b[j] - b[i]) - d0
+        dd = np.einsum("kn,kn->k", delta, delta)
+        lam = np.clip(-np.einsum("kn,kn->k", d0, delta) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        closest = np.linalg.norm(d0 + lam[:, None] * delta, axis=1)
+        gap = closest - (radius + inflation[i] + inflation[j])
+        for ii, jj, g in zip(i.tolist(), j.tolist(), gap.tolist()):
+            key = (ii, jj) if ii < jj else (jj, ii)
+            if g < best.get(key, math.inf):
+                best[key] = g
+    return best
+
+
 @dataclass(frozen=True, eq=False)
 class SafetyModel:
     """The collision barriers of a team: radius, sensing radius, gains and per-agent data."""
@@ -126,6 +175,30 @@ class SafetyModel:
     active_range: float
     gain: float = SAFETY_GAIN
     braking: float = 0.0  # α of the braking barrier (relative degree 2)
+    #: g_min of the pairs the plan keeps apart (:meth:`with_plan`), as an (N, N) matrix
+    #: (nan: no tube for the pair); None without a plan.
+    clearance: Array | None = None
+
+    def with_plan(self, plan: Plan) -> SafetyModel:
+        """The model with *plan collision tubes* for the pairs the plan keeps apart (relative
+        degree 1; docs/dynamics.md). For a pair with plan clearance g_p(t) = ||d_p(t)|| - r_e
+        whose least value g_min is positive, the barrier b = h - g_p(t) + c g_min
+        (:data:`PLAN_TUBE_SHARE`) replaces h = ||d|| - r_e while b >= 0: b >= 0 implies
+        h >= g_p - c g_min >= (1 - c) g_min > 0, and along the plan b = c g_min with ḃ = 0, so
+        the row never binds while the pair follows its plan (the plain barrier binds whenever
+        the plan passes within a few radii at a speed above κ_s h). Where b < 0 (the pair is
+        off its plan) the plain barrier is used, and an agent whose QP the tubes make
+        infeasible falls back to the plain rows (``SafetyRows.rhs_plain``) before any slack:
+        at each step either condition keeps h >= 0 at the next sample (the plain one directly,
+        the tube's through b >= 0), so the switch is safe."""
+        if self.relative_degree != 1:
+            return self
+        N = self.inflation.shape[0]
+        C = np.full((N, N), np.nan)
+        for (i, j), g in plan_clearances(plan, self.inflation, self.radius, self.query_radius).items():
+            if g > 0:
+                C[i, j] = C[j, i] = g
+        return replace(self, clearance=C)
 
     @classmethod
     def of(cls, models: Sequence[AgentDynamics], radius: float,
@@ -167,9 +240,18 @@ class SafetyModel:
         pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
         return np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
 
-    def rows(self, y: Array, ydot: Array, positions: Array | None = None) -> SafetyRows:
+    def rows(self, y: Array, ydot: Array, positions: Array | None = None,
+             plan_y: Array | None = None, plan_v: Array | None = None,
+             period: float | None = None) -> SafetyRows:
         """Both halves of every sensed pair's condition, from outputs y (N, n) and, for
-        relative degree 2, output velocities ẏ (N, n). ``positions`` (real) decide sensing."""
+        relative degree 2, output velocities ẏ (N, n). ``positions`` (real) decide sensing.
+        With :meth:`with_plan` and the plan's outputs ``plan_y`` and velocities ``plan_v`` at
+        this instant, pairs within their plan tube get the tube's row instead (each agent
+        answering for its own plan velocity and half of the rest, as the task tubes). With a
+        ``period`` Δ (``plan_v`` then the plan's mean velocity over [t, t + Δ]) the tube uses
+        the mean rate of g_p over the step, (g_p(t + Δ) - g_p(t))/Δ: ||d_p|| is convex along
+        the plan's segments, and its tangent would under-estimate how fast the plan's
+        clearance changes at a fast close pass (measured: 0.174 against a radius of 0.2)."""
         pairs = self.pairs(y if positions is None else positions)
         n = y.shape[1]
         if pairs.shape[0] == 0:
@@ -183,9 +265,32 @@ class SafetyModel:
         unit = np.where(dist[:, None] > _COINCIDENT, d / np.maximum(dist, _COINCIDENT)[:, None],
                         fallback)
         r_e = self.radius + self.inflation[i] + self.inflation[j]
+        own = np.zeros((2 * i.shape[0],))
+        plain: Array | None = None
         if self.relative_degree == 1:
             h = dist - r_e
             half = -0.5 * self.gain * h
+            if self.clearance is not None and plan_y is not None and plan_v is not None:
+                g_min = self.clearance[i, j]
+                dp = plan_y[j] - plan_y[i]
+                gp = np.sqrt(np.einsum("kn,kn->k", dp, dp)) - r_e
+                b = h - gp + PLAN_TUBE_SHARE * np.where(np.isnan(g_min), 0.0, g_min)
+                tube = ~np.isnan(g_min) & (b >= 0.0)
+                if tube.any():
+                    unit_p = dp / np.maximum(gp + r_e, _COINCIDENT)[:, None]
+                    vj, vi = plan_v[j], plan_v[i]
+                    if period is not None and period > 0:
+                        ahead = dp + period * (vj - vi)
+                        g_dot = (np.sqrt(np.einsum("kn,kn->k", ahead, ahead)) - (gp + r_e)) / period
+                    else:
+                        g_dot = np.einsum("kn,kn->k", unit_p, vj - vi)
+                    along = np.einsum("kn,kn->k", unit, vj - vi)
+                    # agent j: d̂·u_j >= d̂·ẇ_j + ½(ġ_p - d̂·(ẇ_j - ẇ_i) - κ_s b); agent i mirrored.
+                    rest = 0.5 * (g_dot - along - self.gain * b)
+                    plain = np.concatenate([half, half])
+                    half = np.where(tube, rest, half)
+                    own = np.concatenate([np.where(tube, np.einsum("kn,kn->k", unit, vj), 0.0),
+                                          np.where(tube, -np.einsum("kn,kn->k", unit, vi), 0.0)])
         else:
             dd = ydot[j] - ydot[i]
             closing = np.einsum("kn,kn->k", unit, dd)
@@ -202,9 +307,9 @@ class SafetyModel:
             half = 0.5 * (-self.gain * h - tangential - slope * closing)
         agent = np.concatenate([j, i])
         G = np.concatenate([unit, -unit])
-        rhs = np.concatenate([half, half])
+        rhs = np.concatenate([half, half]) + own
         pair = np.concatenate([pairs, pairs])
-        return SafetyRows(agent.astype(np.intp), G, rhs, pair)
+        return SafetyRows(agent.astype(np.intp), G, rhs, pair, plain)
 
 
 def discretisation_allowance(models: Sequence[AgentDynamics], dt: float,
