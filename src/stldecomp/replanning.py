@@ -394,8 +394,9 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
     A task on a communication edge now is kept as it is. A task to decompose gets the path of
     :func:`stldecomp.graphs.task_paths` on G_c at t0 and one box per path edge from eq. 12
     (the Minkowski sum inside its set, Prop. 3; under a range each box inside the range ball),
-    with one more relation per instant of the plan in the task's span: the plan's relative
-    state on that edge lies in the box with the room of :data:`PLAN_BOX_ROOMS`. An F task
+    with one more relation per box: the plan's relative states on that edge at every plan
+    instant in the task's span lie in the box with the room of :data:`PLAN_BOX_ROOMS` (written
+    once, for their bounding box: the same condition component-wise). An F task
     takes as t̄ its aimed-at instant if the plan meets it there, else the plan instant in its
     window where the plan meets it deepest. The program is tiny: no witness, no plan variables.
     """
