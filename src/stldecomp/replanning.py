@@ -34,11 +34,9 @@ changed part plus the incremental argument for the running plan.
 
 from __future__ import annotations
 
-import gc
 import itertools
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -46,6 +44,7 @@ import numpy as np
 
 from .communication import Communication, LinkEvent, pair_key
 from .errors import StldecompError
+from .files import gc_paused
 from .plan import Plan
 from .scenario import Scenario, edge_key
 from .tasks import TIME_EPS, AgentId, Always, Eventually, Task
@@ -229,7 +228,9 @@ def redecompose(
 
     met = set(met)
     started = time.perf_counter()
-    with collection_paused():  # a control step waits for this part (docs/communication.md)
+    # The thousands of small objects made here (clipped tasks, the new ψ̄) triggered about a hundred
+    # collections at 1,000 agents (0.03-0.17 s, measured); paused, one follows the block.
+    with gc_paused():  # a control step waits for this part (docs/communication.md)
         psi_rest = remaining_at(original, t0, states, met)
         remaining = {t.id for t in psi_rest.tasks}
         local = t0 - bar_start  # t0 in the frame of bar
@@ -289,26 +290,6 @@ def redecompose(
                                verdict, "" if verdict.ok else "; ".join(verdict.reasons),
                                tuple(failed), d, plan=d.plan if verdict.ok else None, note=note)
     return _failure(t0, affected, started, "no decomposition found", failed, note)
-
-
-@contextmanager
-def collection_paused() -> Iterator[None]:
-    """Pause Python's cyclic garbage collector for a block, restoring its state after.
-
-    The running-plan re-decomposition happens inside a control step; at 1,000 agents the
-    thousands of small objects it makes (clipped tasks, the new ψ̄) triggered about a hundred
-    collections, some of the older generations, 0.03-0.17 s in all (measured); paused, one
-    young-generation collection follows the block (about 0.02 s). Reference counting still
-    frees those objects at once; cyclic garbage, if any, waits for that collection. Not for
-    long blocks: the program way runs with the collector on.
-    """
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 def _failure(t0: float, affected: list[str], started: float, reason: str,
