@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .solvers import SolverStatus
 
-__all__ = ["KKT_SOLVER", "NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "CscMatrix",
+__all__ = ["ITERATIVE_REFINEMENT", "KKT_SOLVER", "NUMPY_CSC_MAX_NNZ", "SOLVER_TOL", "Cone", "ConicProgram", "ConicSolution", "CscMatrix",
            "StandardForm", "solve_standard_form"]
 
 #: Clarabel's feasibility and gap tolerances as used here (its defaults are 1e-8).
@@ -38,6 +38,14 @@ SOLVER_TOL: float = 1e-8
 #: of solve) and never faster (1,000 agents: equal within 5 %). ``python -m benchmarks.kkt``
 #: measures the methods in turns; docs/performance.md has the numbers.
 KKT_SOLVER: str = "qdldl"
+
+#: Clarabel's iterative refinement of every KKT solve (its default: on). Off here: on the
+#: programs of eq. 12 it cost about a third of Clarabel's time (paper example 2.4 -> 1.55 ms,
+#: 100 agents 3-D 172 -> 116 ms, 1,000 agents 2-D 1.60 -> 1.20 s, measured in turns) and changed
+#: neither the iterations nor the objective beyond 1e-7 relative; the answer is not trusted on
+#: the solver's word anyway (the exact check, the shrink of Prop. 3 and :func:`stldecomp.verify`).
+#: ``benchmarks/refinement.py`` compares both settings on generated cases (results JSON).
+ITERATIVE_REFINEMENT: bool = False
 
 
 @dataclass
@@ -325,6 +333,7 @@ def solve_standard_form(
     if np.isfinite(time_limit):
         settings.time_limit = time_limit
     settings.direct_solve_method = KKT_SOLVER if kkt is None else kkt
+    settings.iterative_refinement_enable = ITERATIVE_REFINEMENT
     try:
         solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
     except (KeyboardInterrupt, SystemExit):
