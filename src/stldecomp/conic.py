@@ -41,9 +41,10 @@ KKT_SOLVER: str = "qdldl"
 
 #: Clarabel's iterative refinement of every KKT solve (its default: on). Off here: on the
 #: programs of eq. 12 it cost about a third of Clarabel's time (paper example 2.4 -> 1.55 ms,
-#: 100 agents 3-D 172 -> 116 ms, 1,000 agents 2-D 1.60 -> 1.20 s, measured in turns) and changed
-#: neither the iterations nor the objective beyond 1e-7 relative; the answer is not trusted on
-#: the solver's word anyway (the exact check, the shrink of Prop. 3 and :func:`stldecomp.verify`).
+#: 100 agents 3-D 172 -> 116 ms, 1,000 agents 2-D 1.60 -> 1.20 s, measured in turns) with the
+#: same iterations up to 100 agents (18 instead of 20 at 1,000) and objectives within 1e-7
+#: relative; the answer is not trusted on the solver's word anyway (the exact check, the shrink
+#: of Prop. 3 and :func:`stldecomp.verify`).
 #: ``benchmarks/refinement.py`` compares both settings on generated cases (results JSON).
 ITERATIVE_REFINEMENT: bool = False
 
