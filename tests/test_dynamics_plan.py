@@ -209,15 +209,71 @@ def test_double_integrators_mixed_with_other_models_each_track_their_own_plan(ot
     assert np.all(result.inputs >= lo - 1e-12) and np.all(result.inputs <= hi + 1e-12)
 
 
-def test_a_mixed_team_runs_the_witness_controller_only_and_without_collision_rows() -> None:
+def test_a_mixed_team_runs_the_witness_controller_only() -> None:
     from stldecomp.errors import ScenarioError
 
     s = _mixed(generate_scenario(6, seed=3, feasible=True), "single-integrator")
     assert simulate(s).metrics.satisfied
     with pytest.raises(ScenarioError, match="witness controller only"):
         simulate(s, controller="nominal")
-    with pytest.raises(ScenarioError, match="safety_radius"):
-        simulate(replace(s, safety_radius=0.1))
+    with pytest.raises(ScenarioError, match="witness controller only"):
+        simulate(s, controller="paper")
+
+
+@pytest.mark.parametrize("other", ["single-integrator", "unicycle"])
+def test_a_mixed_paper_team_keeps_the_safety_radius_and_satisfies_psi(other) -> None:
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+
+    radius = 1.0
+    s = _mixed(replace(load_scenario(Path(__file__).resolve().parent.parent / "examples"
+                                     / "paper_8_agents.yaml"), safety_radius=radius), other)
+    result = simulate(s)
+    m = result.metrics
+    assert m.models == {"double-integrator": 4, other: 4}
+    assert m.satisfied and m.clean and m.max_safety_slack == 0.0, m.summary()
+    assert m.min_distance >= radius, m.summary()
+    lo, hi = result.dynamics.input_bounds()
+    assert np.all(result.inputs >= lo - LIMIT_TOL) and np.all(result.inputs <= hi + LIMIT_TOL)
+
+
+def test_in_a_mixed_pair_the_degree_1_agent_takes_the_whole_condition_when_the_double_integrator_rushes_in() -> None:
+    from stldecomp.control.dynamics import SingleIntegrator
+    from stldecomp.control.safety import SafetyModel
+
+    team = SafetyModel.of([DoubleIntegrator(2, 10.0, 5.0), SingleIntegrator(2, 10.0)], radius=1.0)
+    y = np.array([[0.0, 0.0], [2.0, 0.0]])            # h = 1, û = +x from the DI to the other
+    k = team.gain
+    for speed, rhs_b in ((0.0, -0.5 * k), (4.0, 4.0 - k)):   # ½κh = 2.5 < 4: its half is not kept
+        ydot = np.array([[speed, 0.0], [0.0, 0.0]])
+        rows = team.rows(y, ydot)
+        by_agent = dict(zip(rows.agent.tolist(), zip(rows.G.tolist(), rows.rhs.tolist())))
+        G_b, r_b = by_agent[1]
+        assert G_b == [1.0, 0.0] and r_b == pytest.approx(rhs_b)
+        # the DI's own half h_a = ½κh - c: -û·u_a >= -½κ²h + 3/2 κ c + ½κ min(s_b, ½κh)
+        G_a, r_a = by_agent[0]
+        assert G_a == [-1.0, 0.0]
+        assert r_a == pytest.approx(-0.5 * k * k + 1.5 * k * speed + 0.5 * k * 0.5 * k)
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), other=st.sampled_from(["single-integrator", "unicycle"]))
+def test_random_mixed_teams_with_a_safety_radius_keep_it_up_to_the_allowance(seed, other) -> None:
+    from stldecomp.control.dynamics import team_dynamics
+    from stldecomp.control.safety import discretisation_allowance, min_pairwise_distance
+
+    s = _mixed(generate_scenario(5, seed=seed, feasible=True), other)
+    start = np.array([s.agents[a] for a in s.agent_ids])
+    radius = min(1.0, 0.5 * min_pairwise_distance(start[None])[0])
+    s = replace(s, safety_radius=radius)
+    result = simulate(s, t_end=min(s.horizon, 20.0))
+    m = result.metrics
+    allowance = discretisation_allowance(team_dynamics(s).models, m.dt)
+    assert m.max_safety_slack == 0.0 and m.qp_failures == 0, m.summary()
+    assert m.min_distance >= radius * (1 - 1e-6) - allowance, m.summary()
+    lo, hi = result.dynamics.input_bounds()
+    assert np.all(result.inputs >= lo[None] - LIMIT_TOL) and np.all(result.inputs <= hi[None] + LIMIT_TOL)
 
 
 @settings(max_examples=4, deadline=None)

@@ -617,10 +617,6 @@ class TeamController:
                 f"a team mixing double integrators with single integrators or unicycles runs the "
                 f"witness controller only (each agent tracks its own plan), not {controller!r}",
                 "dynamics")
-        if self._mixed and scenario.safety_radius is not None:
-            raise ScenarioError(
-                "collision avoidance (safety_radius) is not available for a team mixing double "
-                "integrators with single integrators or unicycles", "safety_radius")
         self.safety = (SafetyModel.of(self.team.models, scenario.safety_radius,
                                       scenario.sensing_radius)
                        if scenario.safety_radius is not None else None)
@@ -727,8 +723,9 @@ class TeamController:
         lo, hi = team.input_bounds(x)
         sampled = None
         ref = self.reference
+        plan_y = plan_v = None
         if self._mixed and ref is not None:
-            G, rhs, u_nom = self._mixed_witness(ref, x, y, a, B, float(t))  # type: ignore[arg-type]
+            G, rhs, u_nom, plan_y, plan_v = self._mixed_witness(ref, x, y, a, B, float(t))  # type: ignore[arg-type]
             ydot = team.output_velocity(x)
         elif ref is not None and self._degree == 2:
             sampled = ref.states(float(t), self.period)
@@ -780,7 +777,6 @@ class TeamController:
         if not self._mixed:
             u_nom = (self._nominal_input(v_nom, ydot, a, B) if acc_nom is None
                      else _from_output(acc_nom, a, B))
-        plan_y = plan_v = None
         if sampled is not None and ydot is None:  # witness, relative degree 1: w and ẇ of all
             plan_y, plan_v = sampled[0], sampled[1]
         safe = (self.safety.rows(y, ydot if ydot is not None else np.zeros_like(y),
@@ -847,7 +843,7 @@ class TeamController:
         return TeamInput(u, slack, status, safety_slack, lo, hi)
 
     def _mixed_witness(self, ref: Reference, x: Array, y: Array, a: Array, B: Array,
-                       t: float) -> tuple[Array, Array, Array]:
+                       t: float) -> tuple[Array, Array, Array, Array, Array]:
         """Rows (in inputs) and nominal inputs of a team mixing relative degrees 1 and 2.
 
         Every agent tracks its own plan in its own degree: u_nom from ẏ = ẇ + k_p (w - y)
@@ -855,7 +851,9 @@ class TeamController:
         Plan tubes are kept on the rows whose agents share one degree (first- or second-order
         rows); a row on an edge between agents of different degrees has no split of its
         condition into the two agents' halves and is left out: there the guarantee is the
-        tracking error alone (2ε < δ, docs/control.md), reported as for every run."""
+        tracking error alone (2ε < δ, docs/control.md), reported as for every run. Also
+        returns the plan's outputs w and mean velocities over the step (for the collision
+        tubes of the pairs of degree 1)."""
         team, n = self.team, self.scenario.dim
         deg = team.degrees
         ydot = team.output_velocity(x)
@@ -867,7 +865,7 @@ class TeamController:
                           tracking_input(w, w_dot_mean, y, self.gains))
         u_nom = _from_output(target, a, B)
         if not self.rows.count:
-            return np.zeros((0, self._m)), np.zeros(0), u_nom
+            return np.zeros((0, self._m)), np.zeros(0), u_nom, w, w_dot_mean
         V = self.local_views(y).reshape(-1, n)
         y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
         Wd = self.local_views(ydot).reshape(-1, n)
@@ -884,7 +882,7 @@ class TeamController:
         G = np.where(first_rows[:, None], G1, G2)
         rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2, -np.inf))
         G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
-        return G, rhs, u_nom
+        return G, rhs, u_nom, w, w_dot_mean
 
     def _nominal_input(self, v_nom: Array, ydot: Array | None, a: Array | None,
                        B: Array | None) -> Array:

@@ -178,6 +178,13 @@ class SafetyModel:
     #: g_min of the pairs the plan keeps apart (:meth:`with_plan`), as an (N, N) matrix
     #: (nan: no tube for the pair); None without a plan.
     clearance: Array | None = None
+    #: A team mixing relative degrees 1 and 2: every agent's degree, and the active ranges of
+    #: the pairs of degrees (1, 1), (2, 2) and (1, 2) (:meth:`of`); None for one degree.
+    degrees: NDArray[np.intp] | None = None
+    ranges: tuple[float, float, float] | None = None
+    #: The largest output speed of the team's agents of relative degree 1 (2-norm): the bound
+    #: on the disturbance a degree-1 agent is to a double integrator in a mixed pair.
+    first_order_speed: Array | None = None
 
     def with_plan(self, plan: Plan) -> SafetyModel:
         """The model with *plan collision tubes* for the pairs the plan keeps apart (relative
@@ -191,12 +198,15 @@ class SafetyModel:
         infeasible falls back to the plain rows (``SafetyRows.rhs_plain``) before any slack:
         at each step either condition keeps h >= 0 at the next sample (the plain one directly,
         the tube's through b >= 0), so the switch is safe."""
-        if self.relative_degree != 1:
+        if self.relative_degree != 1 and self.degrees is None:
             return self
         N = self.inflation.shape[0]
         C = np.full((N, N), np.nan)
-        for (i, j), g in plan_clearances(plan, self.inflation, self.radius, self.query_radius).items():
-            if g > 0:
+        first = np.ones(N, dtype=bool) if self.degrees is None else self.degrees == 1
+        reach = (self.query_radius if self.ranges is None
+                 else min(self.sensing_radius, max(self.ranges[0], self.ranges[2])))
+        for (i, j), g in plan_clearances(plan, self.inflation, self.radius, reach).items():
+            if g > 0 and (first[i] or first[j]):  # no tubes for two double integrators
                 C[i, j] = C[j, i] = g
         return replace(self, clearance=C)
 
@@ -204,22 +214,40 @@ class SafetyModel:
     def of(cls, models: Sequence[AgentDynamics], radius: float,
            sensing_radius: float | None = None, gain: float = SAFETY_GAIN,
            braking_fraction: float = BRAKING_FRACTION) -> SafetyModel:
-        degrees = {m.relative_degree for m in models}
-        if len(degrees) != 1:
-            raise ValueError("collision barriers need one relative degree for the whole team")
-        degree = degrees.pop()
+        degree_of = np.asarray([m.relative_degree for m in models], dtype=np.intp)
         inflation = np.array([m.look_ahead if isinstance(m, Unicycle) else 0.0 for m in models])
         r_e = radius + 2.0 * float(inflation.max(initial=0.0))
+        root_n = math.sqrt(models[0].dim)
+        first = [m for m in models if m.relative_degree == 1]
+        second = [m for m in models if isinstance(m, DoubleIntegrator)]
+        if len(first) + len(second) != len(models):
+            raise ValueError("collision barriers are written for relative degrees 1 and 2")
         braking = 0.0
-        if degree == 1:
-            active = r_e + 2.0 * max(_output_speed(m) for m in models) / gain
-        else:
-            accel = min(m.max_acceleration for m in models if isinstance(m, DoubleIntegrator))
-            braking = braking_fraction * accel
-            V = 2.0 * max(m.max_speed for m in models) * math.sqrt(models[0].dim)
-            active = r_e + (V + braking / gain) ** 2 / (2.0 * braking)
+        range_1 = range_2 = range_12 = 0.0
+        speed_1 = max((_output_speed(m) for m in first), default=0.0)
+        if first:
+            range_1 = r_e + 2.0 * speed_1 / gain
+        if second:
+            braking = braking_fraction * min(m.max_acceleration for m in second)
+            V = 2.0 * max(m.max_speed for m in second) * root_n
+            range_2 = r_e + (V + braking / gain) ** 2 / (2.0 * braking)
+        if first and second:
+            # Mixed pairs (:meth:`_mixed_pairs`): the degree-1 agent's row holds for any input
+            # once κ_s h >= V_a + s_b, the double integrator's once ½κ_s² h >= ½κ_s s_b
+            # + 3/2 κ_s V_a + ā √n (its right-hand side below the least -û·u of the box).
+            V_a = max(m.max_speed for m in second) * root_n
+            a_max = max(m.max_acceleration for m in second) * root_n
+            h_di = 2.0 * (0.5 * gain * speed_1 + 1.5 * gain * V_a + a_max) / gain**2
+            range_12 = r_e + max((V_a + speed_1) / gain, h_di)
         sensing = math.inf if sensing_radius is None else float(sensing_radius)
-        return cls(float(radius), sensing, degree, inflation, active, gain, braking)
+        mixed = bool(first and second)
+        degree = 2 if second else 1
+        active = max(range_1, range_2, range_12)
+        return cls(float(radius), sensing, degree, inflation, active, gain, braking,
+                   degrees=degree_of if mixed else None,
+                   ranges=(range_1, range_2, range_12) if mixed else None,
+                   first_order_speed=(np.array([_output_speed(m) if m.relative_degree == 1 else 0.0
+                                                for m in models]) if mixed else None))
 
     @property
     def query_radius(self) -> float:
@@ -236,9 +264,23 @@ class SafetyModel:
             i, j = np.triu_indices(N, 1)
             diff = positions[j] - positions[i]
             close = np.einsum("kn,kn->k", diff, diff) <= radius * radius
-            return np.stack([i[close], j[close]], axis=1).astype(np.intp)
+            found = np.stack([i[close], j[close]], axis=1).astype(np.intp)
+            return found if self.degrees is None else self._within_class_range(positions, found)
         pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-        return np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        return pairs if self.degrees is None else self._within_class_range(positions, pairs)
+
+    def _within_class_range(self, positions: Array, pairs: NDArray[np.intp]) -> NDArray[np.intp]:
+        """Of the pairs found within the largest range, those within their own class's."""
+        assert self.degrees is not None and self.ranges is not None
+        if pairs.shape[0] == 0:
+            return pairs
+        i, j = pairs[:, 0], pairs[:, 1]
+        kind = self.degrees[i] + self.degrees[j] - 2  # 0: (1, 1), 2: (2, 2), 1: mixed
+        limit = np.array([self.ranges[0], self.ranges[2], self.ranges[1]])[kind]
+        limit = np.minimum(limit, self.sensing_radius)
+        diff = positions[j] - positions[i]
+        return pairs[np.einsum("kn,kn->k", diff, diff) <= limit * limit]
 
     def rows(self, y: Array, ydot: Array, positions: Array | None = None,
              plan_y: Array | None = None, plan_v: Array | None = None,
@@ -265,51 +307,157 @@ class SafetyModel:
         unit = np.where(dist[:, None] > _COINCIDENT, d / np.maximum(dist, _COINCIDENT)[:, None],
                         fallback)
         r_e = self.radius + self.inflation[i] + self.inflation[j]
-        own = np.zeros((2 * i.shape[0],))
+        h = dist - r_e
+        K = i.shape[0]
         plain: Array | None = None
-        if self.relative_degree == 1:
-            h = dist - r_e
-            half = -0.5 * self.gain * h
-            if self.clearance is not None and plan_y is not None and plan_v is not None:
-                g_min = self.clearance[i, j]
-                dp = plan_y[j] - plan_y[i]
-                gp = np.sqrt(np.einsum("kn,kn->k", dp, dp)) - r_e
-                b = h - gp + PLAN_TUBE_SHARE * np.where(np.isnan(g_min), 0.0, g_min)
-                tube = ~np.isnan(g_min) & (b >= 0.0)
-                if tube.any():
-                    unit_p = dp / np.maximum(gp + r_e, _COINCIDENT)[:, None]
-                    vj, vi = plan_v[j], plan_v[i]
-                    if period is not None and period > 0:
-                        ahead = dp + period * (vj - vi)
-                        g_dot = (np.sqrt(np.einsum("kn,kn->k", ahead, ahead)) - (gp + r_e)) / period
-                    else:
-                        g_dot = np.einsum("kn,kn->k", unit_p, vj - vi)
-                    along = np.einsum("kn,kn->k", unit, vj - vi)
-                    # agent j: d̂·u_j >= d̂·ẇ_j + ½(ġ_p - d̂·(ẇ_j - ẇ_i) - κ_s b); agent i mirrored.
-                    rest = 0.5 * (g_dot - along - self.gain * b)
-                    plain = np.concatenate([half, half])
-                    half = np.where(tube, rest, half)
-                    own = np.concatenate([np.where(tube, np.einsum("kn,kn->k", unit, vj), 0.0),
-                                          np.where(tube, -np.einsum("kn,kn->k", unit, vi), 0.0)])
+        if self.degrees is None and self.relative_degree == 1:
+            rhs_j, rhs_i, plain = self._first_order(i, j, h, unit, r_e, plan_y, plan_v, period)
+        elif self.degrees is None:
+            rhs_j, rhs_i = self._second_order(h, dist, unit, ydot[j] - ydot[i])
         else:
-            dd = ydot[j] - ydot[i]
-            closing = np.einsum("kn,kn->k", unit, dd)
-            gap = dist - r_e
-            # φ(D) = min(κ_s D, √(2αD)): the braking distance far out, linear near D = 0, where
-            # √ has an unbounded slope (measured: riding the boundary with it chatters and
-            # asks for accelerations of 10³).
-            knee = 2.0 * self.braking / self.gain**2
-            far = gap > knee
-            phi = np.where(far, np.sqrt(2.0 * self.braking * np.maximum(gap, knee)), self.gain * gap)
-            slope = np.where(far, self.braking / np.maximum(phi, 1e-300), self.gain)
-            h = closing + phi
-            tangential = (np.einsum("kn,kn->k", dd, dd) - closing**2) / np.maximum(dist, _COINCIDENT)
-            half = 0.5 * (-self.gain * h - tangential - slope * closing)
+            rhs_j, rhs_i = np.empty(K), np.empty(K)
+            filled = np.zeros(2 * K, dtype=bool)
+            kind = self.degrees[i] + self.degrees[j] - 2  # 0: (1, 1), 2: (2, 2), 1: mixed
+            for c in (0, 1, 2):
+                k = np.flatnonzero(kind == c)
+                if k.size == 0:
+                    continue
+                ik, jk = i[k], j[k]
+                if c == 0:
+                    rj, ri, pl = self._first_order(ik, jk, h[k], unit[k], r_e[k], plan_y, plan_v,
+                                                   period)
+                    if pl is not None:
+                        plain = np.zeros(2 * K) if plain is None else plain
+                        plain[k], plain[K + k] = pl[: k.size], pl[k.size:]
+                        filled[k] = filled[K + k] = True
+                elif c == 2:
+                    rj, ri = self._second_order(h[k], dist[k], unit[k], ydot[jk] - ydot[ik])
+                else:
+                    rj, ri, pl = self._mixed_pairs(ik, jk, h[k], dist[k], unit[k], ydot, r_e[k],
+                                                   plan_y, plan_v, period)
+                    if pl is not None:
+                        plain = np.zeros(2 * K) if plain is None else plain
+                        plain[k], plain[K + k] = pl[: k.size], pl[k.size:]
+                        filled[k] = filled[K + k] = True
+                rhs_j[k], rhs_i[k] = rj, ri
+            if plain is not None:  # the plain rows of the pairs without tubes are their rows
+                plain = np.where(filled, plain, np.concatenate([rhs_j, rhs_i]))
         agent = np.concatenate([j, i])
         G = np.concatenate([unit, -unit])
-        rhs = np.concatenate([half, half]) + own
+        rhs = np.concatenate([rhs_j, rhs_i])
         pair = np.concatenate([pairs, pairs])
         return SafetyRows(agent.astype(np.intp), G, rhs, pair, plain)
+
+    def _first_order(self, i: NDArray[np.intp], j: NDArray[np.intp], h: Array, unit: Array,
+                     r_e: Array, plan_y: Array | None, plan_v: Array | None,
+                     period: float | None) -> tuple[Array, Array, Array | None]:
+        """Right-hand sides of agents j and i for pairs of relative degree 1 (ḣ >= -κ_s h,
+        half each), with the plan's collision tubes where they apply; and the plain rows'
+        right-hand sides (j's then i's) when some pair got a tube, else None."""
+        half = -0.5 * self.gain * h
+        if self.clearance is None or plan_y is None or plan_v is None:
+            return half, half, None
+        g_min = self.clearance[i, j]
+        dp = plan_y[j] - plan_y[i]
+        gp = np.sqrt(np.einsum("kn,kn->k", dp, dp)) - r_e
+        b = h - gp + PLAN_TUBE_SHARE * np.where(np.isnan(g_min), 0.0, g_min)
+        tube = ~np.isnan(g_min) & (b >= 0.0)
+        if not tube.any():
+            return half, half, None
+        unit_p = dp / np.maximum(gp + r_e, _COINCIDENT)[:, None]
+        vj, vi = plan_v[j], plan_v[i]
+        if period is not None and period > 0:
+            ahead = dp + period * (vj - vi)
+            g_dot = (np.sqrt(np.einsum("kn,kn->k", ahead, ahead)) - (gp + r_e)) / period
+        else:
+            g_dot = np.einsum("kn,kn->k", unit_p, vj - vi)
+        along = np.einsum("kn,kn->k", unit, vj - vi)
+        # agent j: d̂·u_j >= d̂·ẇ_j + ½(ġ_p - d̂·(ẇ_j - ẇ_i) - κ_s b); agent i mirrored.
+        rest = np.where(tube, 0.5 * (g_dot - along - self.gain * b), half)
+        rhs_j = rest + np.where(tube, np.einsum("kn,kn->k", unit, vj), 0.0)
+        rhs_i = rest + np.where(tube, -np.einsum("kn,kn->k", unit, vi), 0.0)
+        return rhs_j, rhs_i, np.concatenate([half, half])
+
+    def _second_order(self, gap: Array, dist: Array, unit: Array, dd: Array) -> tuple[Array, Array]:
+        """Right-hand sides (j's, i's) of the braking barrier of two double integrators, from
+        the gap D = ||d|| - r_e and the relative velocity ḋ = ``dd``."""
+        closing = np.einsum("kn,kn->k", unit, dd)
+        # φ(D) = min(κ_s D, √(2αD)): the braking distance far out, linear near D = 0, where
+        # √ has an unbounded slope (measured: riding the boundary with it chatters and
+        # asks for accelerations of 10³).
+        knee = 2.0 * self.braking / self.gain**2
+        far = gap > knee
+        phi = np.where(far, np.sqrt(2.0 * self.braking * np.maximum(gap, knee)), self.gain * gap)
+        slope = np.where(far, self.braking / np.maximum(phi, 1e-300), self.gain)
+        h = closing + phi
+        tangential = (np.einsum("kn,kn->k", dd, dd) - closing**2) / np.maximum(dist, _COINCIDENT)
+        half = 0.5 * (-self.gain * h - tangential - slope * closing)
+        return half, half
+
+    def _mixed_pairs(self, i: NDArray[np.intp], j: NDArray[np.intp], h: Array, dist: Array,
+                     unit: Array, ydot: Array, r_e: Array, plan_y: Array | None,
+                     plan_v: Array | None, period: float | None
+                     ) -> tuple[Array, Array, Array | None]:
+        """Right-hand sides (j's, i's, on rows ±d̂·y^(r)) of pairs of a double integrator a and
+        an agent b of relative degree 1 (module doc, "Mixed pairs"). With û the direction from
+        a to b, h = ||y_b - y_a|| - r_e and c = û·v_a the double integrator's closing speed:
+
+        * b keeps its first-order share, or the whole condition when a does not keep its half:
+          û·ẏ_b >= max(-½κ_s h, c - κ_s h) (v_a is sensed), so that ḣ >= -κ_s h whenever
+          c <= ½κ_s h, and in every case while b's row is met;
+        * a keeps its half as a barrier of its own, h_a = ½κ_s h - c >= 0, of relative degree 1
+          in its acceleration: ḣ_a >= -κ_s h_a, robust to b's approach (b's closing speed is at
+          most min(s_b, ½κ_s h) by b's row and speed bound), exact in the turning of û by a's
+          own motion, but not robust to the turning by b's tangential motion, which would add
+          s_b||P v_a||/||d|| (measured: with it the paper's example fails, ρ(ψ) = -1.2, the
+          double integrators fleeing every close pass at full acceleration):
+          -û·u_a >= -½κ_s² h + 3/2 κ_s c + ½κ_s min(s_b, ½κ_s h) - ||P v_a||²/||d||, P = I - ûûᵀ.
+
+        Safety rests on b's row, which alone gives ḣ >= -κ_s h; a's row keeps it no stricter
+        than b's share (met by standing still while h >= 0) and b's row is always feasible for
+        a single integrator at least as fast per coordinate as a (c <= v̄_a||û||₁ <= v̄_b||û||₁).
+
+        With the plan's collision tubes (:meth:`with_plan`; the pair's plan clearance g_min > 0
+        and b_p = h - g_p(t) + ½g_min >= 0) b writes the whole tube instead, reading v_a:
+        û·ẏ_b >= c + ġ_p - κ_s b_p, met along the plan with room κ_s b_p, and a writes no row;
+        the plain rows (returned third, j's then i's) are the fall-back of an infeasible QP."""
+        assert self.degrees is not None and self.first_order_speed is not None
+        flip = self.degrees[i] == 1          # i of degree 1: a = j, b = i
+        a = np.where(flip, j, i)
+        b = np.where(flip, i, j)
+        u_ab = np.where(flip[:, None], -unit, unit)
+        va = ydot[a]
+        closing = np.einsum("kn,kn->k", u_ab, va)
+        k = self.gain
+        s_b = self.first_order_speed[b]
+        tangent = np.sqrt(np.maximum(np.einsum("kn,kn->k", va, va) - closing**2, 0.0))
+        rhs_b = np.maximum(-0.5 * k * h, closing - k * h)
+        rhs_a = (-0.5 * k * k * h + 1.5 * k * closing + 0.5 * k * np.minimum(s_b, 0.5 * k * h)
+                 - tangent**2 / np.maximum(dist, _COINCIDENT))
+        # Rows are d̂·y_j^(r) >= rhs_j and -d̂·y_i^(r) >= rhs_i with d̂ from i to j: b = j has
+        # û = d̂ and a = i has -û·u_a = -d̂·u_i (no flip); flipped, b = i and a = j likewise.
+        plain: Array | None = None
+        if self.clearance is not None and plan_y is not None and plan_v is not None:
+            g_min = self.clearance[i, j]
+            dp = plan_y[b] - plan_y[a]
+            gp = np.sqrt(np.einsum("kn,kn->k", dp, dp)) - r_e
+            tube_b = h - gp + PLAN_TUBE_SHARE * np.where(np.isnan(g_min), 0.0, g_min)
+            tube = ~np.isnan(g_min) & (tube_b >= 0.0)
+            if tube.any():
+                vb, va_p = plan_v[b], plan_v[a]
+                if period is not None and period > 0:
+                    ahead = dp + period * (vb - va_p)
+                    g_dot = (np.sqrt(np.einsum("kn,kn->k", ahead, ahead)) - (gp + r_e)) / period
+                else:
+                    g_dot = np.einsum("kn,kn->k", dp / np.maximum(gp + r_e, _COINCIDENT)[:, None],
+                                      vb - va_p)
+                plain = np.concatenate([np.where(flip, rhs_a, rhs_b), np.where(flip, rhs_b, rhs_a)])
+                # b answers for the whole tube, ḃ = û·(ẏ_b - v_a) - ġ_p >= -κ_s b; a writes none.
+                rhs_b = np.where(tube, closing + g_dot - k * tube_b, rhs_b)
+                rhs_a = np.where(tube, -np.inf, rhs_a)
+        rhs_j = np.where(flip, rhs_a, rhs_b)
+        rhs_i = np.where(flip, rhs_b, rhs_a)
+        return rhs_j, rhs_i, plain
 
 
 def discretisation_allowance(models: Sequence[AgentDynamics], dt: float,
