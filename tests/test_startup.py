@@ -93,3 +93,33 @@ def test_a_small_program_is_solved_through_the_numpy_form() -> None:
     sol = prog.solve()
     assert sol.solved
     np.testing.assert_allclose(sol.x, [2 ** -0.5, 2 ** -0.5], atol=1e-7)
+
+
+def _threads_after(argv0: str, module: str, extra_env: dict[str, str]) -> tuple[int, bool]:
+    """(threads of the process, whether OPENBLAS_NUM_THREADS is set) after importing ``module``
+    in a fresh process whose sys.argv[0] is ``argv0``."""
+    code = (f"import sys\nsys.argv = [{argv0!r}]\nimport os, {module}\n"
+            "print(len(os.listdir('/proc/self/task')), 'OPENBLAS_NUM_THREADS' in os.environ)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(ROOT / "src"), "PATH": "", **extra_env}, cwd=ROOT)
+    threads, left = out.stdout.split()
+    return int(threads), left == "True"
+
+
+LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/task").is_dir(),
+                                reason="counts a process's threads through Linux's /proc")
+
+
+@LINUX_PROC
+def test_the_command_line_loads_openblas_with_one_thread_and_leaves_the_environment_alone() -> None:
+    # the stldecomp console script: OpenBLAS starts no worker thread, and the variable that
+    # told it so is gone again (the processes the command starts keep their defaults)
+    assert _threads_after("/usr/bin/stldecomp", "stldecomp", {}) == (1, False)
+    # a user's own setting wins, and stays
+    assert _threads_after("/usr/bin/stldecomp", "stldecomp", {"OPENBLAS_NUM_THREADS": "2"}) == (
+        _threads_after("-c", "numpy", {"OPENBLAS_NUM_THREADS": "2"})[0], True)
+
+
+@LINUX_PROC
+def test_a_program_importing_the_library_keeps_numpys_own_blas_threads() -> None:
+    assert _threads_after("-c", "stldecomp", {}) == _threads_after("-c", "numpy", {})

@@ -11,8 +11,47 @@ the command line start fast.
 
 from __future__ import annotations
 
+import os
+import sys
 from importlib import import_module
+from itertools import pairwise
 from typing import Any
+
+#: Environment variables that set the thread count of numpy's BLAS; when the user sets none of
+#: them, the command line loads OpenBLAS with one thread (:func:`_load_numpy`).
+BLAS_THREAD_VARIABLES: tuple[str, ...] = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "GOTO_NUM_THREADS",
+                                          "MKL_NUM_THREADS")
+
+
+def _command_line() -> bool:
+    """Whether this process is the ``stldecomp`` command line (its console script, or
+    ``python -m stldecomp.cli``), as opposed to a program that imports the library."""
+    argv = getattr(sys, "argv", None) or [""]
+    orig = list(getattr(sys, "orig_argv", ()))
+    return os.path.basename(argv[0]) == "stldecomp" or any(
+        a == "-m" and b == "stldecomp.cli" for a, b in pairwise(orig))
+
+
+def _load_numpy() -> None:
+    """Load numpy, with a one-thread OpenBLAS when this process is the command line.
+
+    OpenBLAS starts a worker per core when it loads, and each spins for a while before it
+    sleeps: about 0.1 s of CPU time on 2 cores, a third of ``stldecomp check``, and more after
+    every larger BLAS call, for arrays that are small here (docs/performance.md, issue 15). The
+    command line owns its process, so it loads OpenBLAS single-threaded unless the user set
+    one of BLAS_THREAD_VARIABLES; the variable is removed again at once, so that the processes
+    it starts and the library in any other program keep their defaults.
+    """
+    if "numpy" in sys.modules or not _command_line() or any(v in os.environ for v in BLAS_THREAD_VARIABLES):
+        return
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    try:
+        import numpy  # noqa: F401 - loaded here, with the variable set
+    finally:
+        del os.environ["OPENBLAS_NUM_THREADS"]
+
+
+_load_numpy()
 
 from .check import CheckReport, check
 from .errors import (

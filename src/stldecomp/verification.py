@@ -21,7 +21,7 @@ Further checks (conflicts of Sec. V, joint satisfiability) add their findings th
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -43,6 +43,10 @@ class Verdict:
     reasons: tuple[str, ...] = ()
     checked: tuple[str, ...] = field(default=())
     notes: tuple[str, ...] = ()
+    #: The plan whose exact check proved ψ̄ satisfiable (the witness joined by straight lines,
+    #: or the plan given or saved), with its common depth; None when the proof came from
+    #: elsewhere. ``Decomposition.plan`` takes it instead of checking the same plan again.
+    plan: Any = field(default=None, repr=False, compare=False)
 
     def __bool__(self) -> bool:
         return self.ok
@@ -256,7 +260,7 @@ def verify(
         notes.append(f"ψ̄ has tasks that are not in ψ (they only strengthen ψ̄): {extra}")
     if witness is None:
         witness = _saved_witness(decomposed, notes)
-    fails, passes = _conflict_checks(decomposed, max_cycle_length, witness)
+    fails, passes, plan = _conflict_checks(decomposed, max_cycle_length, witness)
     if conflicts:
         reasons.extend(fails)
         checked.extend(passes)
@@ -270,7 +274,7 @@ def verify(
         fails, passes = check(original, decomposed)
         reasons.extend(fails)
         checked.extend(passes)
-    return Verdict(not reasons, tuple(reasons), tuple(checked), tuple(notes))
+    return Verdict(not reasons, tuple(reasons), tuple(checked), tuple(notes), plan=plan)
 
 
 def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str], list[str]]:
@@ -346,12 +350,13 @@ def _saved_witness(decomposed: Scenario, notes: list[str]) -> dict | None:
 
 def _conflict_checks(
     decomposed: Scenario, max_cycle_length: int | None, witness: Any = None
-) -> tuple[list[str], list[str]]:
+) -> tuple[list[str], list[str], Any]:
     """Theorem 2's conclusion, checked directly: no conflicts of types 1-4, and satisfiable.
 
     Satisfiable means here what the controller needs: a plan reaches every task from the
     initial states at the speed bound (:mod:`stldecomp.plan`); a ψ̄ that only Def. 2's
     question (some trajectory, any speed) answers yes fails, naming tasks and instant.
+    Returns the failures, the checks passed and the certificate's plan (:attr:`Verdict.plan`).
     """
     from .conflicts import DEFAULT_MAX_CYCLE_LENGTH, find_conflicts
     from .plan import Plan, certify, check_plan, joint_satisfiability
@@ -386,7 +391,8 @@ def _conflict_checks(
                       f"(common depth {certified.depth:.3g}, reachable from the initial states "
                       f"at the speed bound {decomposed.speed_bound:g}), so no conjunction of ψ̄ "
                       f"conflicts (Def. 2), in particular none of types 1-4")
-        return fails, passes
+        shown = None if certified.plan is None else replace(certified.plan, depth=certified.depth)
+        return fails, passes, shown
     planned = joint_satisfiability(decomposed)  # a plan at the speed bound from x(0)
     if planned.satisfiable and not planned.degenerate and planned.depth > 0.0:
         # Its plan passed the exact check: ψ̄ is satisfiable, so no conjunction conflicts
@@ -396,7 +402,7 @@ def _conflict_checks(
                       f"{planned.depth:.3g}, reachable from the initial states at the speed "
                       f"bound {decomposed.speed_bound:g}), so no conjunction of ψ̄ conflicts "
                       f"(Def. 2), in particular none of types 1-4")
-        return fails, passes
+        return fails, passes, None
     sat = joint_satisfiability(decomposed, speed=False)  # Def. 2: does any trajectory satisfy ψ̄?
     if sat.satisfiable and not sat.degenerate and sat.depth > 0.0:
         passes.append(f"satisfiable: witness positions hold exactly at every end point (common "
@@ -412,6 +418,6 @@ def _conflict_checks(
             passes.append(f"jointly satisfiable at every end point (common depth {sat.depth:.3g})")
         else:
             fails.append(sat.message)
-            return fails, passes
+            return fails, passes, None
     fails.append(planned.message + " from the initial states")
-    return fails, passes
+    return fails, passes, None

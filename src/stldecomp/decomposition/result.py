@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -158,11 +159,16 @@ class Decomposition:
             from ..plan import certify
             from . import reference_plan
 
-            checked = certify(self.scenario, self.witness) if self.witness is not None else None
-            made: Plan | None
-            if checked is not None and checked.plan is not None and checked.depth > 0.0:
-                made = replace(checked.plan, depth=checked.depth)
-            else:
+            made: Plan | None = None
+            if self.witness is not None:
+                # the verification checked the witness as a plan exactly (Verdict.plan), in
+                # decompose; the same check is not run again
+                made = self.verdict.plan if isinstance(self.verdict.plan, Plan) else None
+                if made is None:
+                    checked = certify(self.scenario, self.witness)
+                    if checked is not None and checked.plan is not None and checked.depth > 0.0:
+                        made = replace(checked.plan, depth=checked.depth)
+            if made is None:
                 # no witness (the Lemma and no-conflict modes), or one that holds only up to
                 # rounding: the deepest plan, if ψ̄ has one
                 made = reference_plan(self.scenario, self.info.conflicts)  # type: ignore[arg-type]
@@ -196,12 +202,15 @@ class Decomposition:
         """
         scenario = self.scenario
         section = dict(scenario.decomposition or {})
-        if self.witness is not None:
+        if self.witness is not None and WITNESS_KEY not in section:  # decompose stored it
             section[WITNESS_KEY] = witness_to_data(self.witness)
         if "plan" not in section and self.plan is not None:
             section["plan"] = self.plan.to_dict()
         if section != (scenario.decomposition or {}):
-            scenario = replace(scenario, decomposition=section)
+            # ψ̄ with the completed section: a copy, not validated again (its tasks and
+            # agents are those of the verified ψ̄)
+            scenario = copy.copy(scenario)
+            object.__setattr__(scenario, "decomposition", section)
         scenario.save(path)
 
     def table(self) -> str:
