@@ -84,6 +84,8 @@ def _edges_at(
     scenario: Scenario, t: float | None, states: Mapping[AgentId, Sequence[float]] | None
 ) -> Iterable[tuple[AgentId, AgentId]]:
     if t is None and states is None:
+        if not scenario.stretched_links():
+            return scenario.communication
         return (e for e in scenario.communication if scenario.communicates(*e))
     return links_at(scenario, 0.0 if t is None else t, states)
 

@@ -65,14 +65,53 @@ PLAN_BOX_ROOMS: tuple[float, ...] = (0.25, 0.02)
 
 def remaining_task(task: Task, t0: float, met: bool = False) -> Task | None:
     """What remains of ``task`` at t0, in the frame τ = t - t0; None if nothing does."""
-    op = task.operator
     if _is_over(task, t0, met):
         return None
-    if isinstance(op, Always):
-        return _with_operator(task, Always(max(op.a - t0, 0.0), max(op.b - t0, 0.0)))
-    target = max(op.target, t0) - t0
-    b = max(op.b - t0, 0.0)
-    return _with_operator(task, Eventually(max(op.a - t0, 0.0), b, at=min(target, b)))
+    return _with_operator(task, _remaining_operator(task.operator, t0))
+
+
+def _remaining_operator(op: Always | Eventually, t0: float) -> Always | Eventually:
+    """G_[a,b] -> G_[max(a - t0, 0), max(b - t0, 0)]; F_[a,b] aiming at t̄ -> F_[a', b'] aiming at
+    min(max(t̄, t0) - t0, b'). Built without the operator's checks: a valid interval stays
+    valid (0 <= a' <= b', and a' <= t̄' <= b' since a <= t̄), and thousands are made per
+    re-decomposition."""
+    a, b = max(op.a - t0, 0.0), max(op.b - t0, 0.0)
+    out = object.__new__(type(op))
+    values = out.__dict__
+    values["a"], values["b"] = a, b
+    if isinstance(op, Eventually):
+        target = max(op.target, t0) - t0
+        values["at"] = min(target, b)
+    return out
+
+
+class _Remaining:
+    """:func:`remaining_task` at one t0 for many tasks, each task and each operator clipped once.
+
+    Within one re-decomposition the kept tasks of ψ̄ are ψ's own task objects and a chain's
+    sub-tasks share their parent's operator: one clipped copy serves all of them (fewer new
+    objects, less for the garbage collector). Lives as long as the call that made it (the
+    keys are object ids of tasks it holds alive through the scenarios it reads).
+    """
+
+    def __init__(self, t0: float) -> None:
+        self.t0 = t0
+        self._tasks: dict[tuple[int, bool], Task | None] = {}
+        self._operators: dict[int, Always | Eventually] = {}
+
+    def __call__(self, task: Task, met: bool = False) -> Task | None:
+        key = (id(task), met)
+        if key in self._tasks:
+            return self._tasks[key]
+        out = None
+        if not _is_over(task, self.t0, met):
+            op = task.operator
+            clipped = self._operators.get(id(op))
+            if clipped is None:
+                clipped = self._operators[id(op)] = _remaining_operator(op, self.t0)
+            out = _with_operator(task, clipped)
+        self._tasks[key] = out
+        return out
 
 
 def _is_over(task: Task, t0: float, met: bool = False) -> bool:
@@ -91,17 +130,31 @@ def _with_operator(task: Task, op: Always | Eventually) -> Task:
     return out
 
 
-def network_at(model: Communication, states: Mapping[AgentId, Sequence[float]], t0: float) -> Communication:
-    """The communication model in force at t0, in the frame τ = t - t0."""
-    later = tuple(LinkEvent(e.at - t0, e.drop, e.add) for e in model.events if e.at > t0 + TIME_EPS)
+def network_at(model: Communication, states: Mapping[AgentId, Sequence[float]], t0: float,
+               horizon: float | None = None) -> Communication:
+    """The communication model in force at t0, in the frame τ = t - t0 (events after
+    ``horizon``, in that frame, left out).
+
+    If ``model`` passed its checks (:meth:`Communication.validate`) for some agents, so does
+    the result, which is not checked again for them: its pairs are ``model``'s, each once;
+    its events are the later ones of ``model``, each at a time > 0, and each finds the pairs
+    it drops or adds as ``model``'s did (the same switches come before it).
+    """
+    later = tuple(LinkEvent(e.at - t0, e.drop, e.add) for e in model.events if e.at > t0 + TIME_EPS
+                  and (horizon is None or e.at - t0 <= horizon))
     added, dropped = model._switches(t0)
     if model.edges is None:
         off = tuple(tuple(k) for k in dropped)
-        return Communication(None, model.range, later, off=off)  # type: ignore[arg-type]
-    listed = [tuple(e) for e in model.edges]
-    listed += [tuple(k) for k in added if all(pair_key(*e) != k for e in listed)]
-    edges = tuple(e for e in listed if pair_key(*e) not in dropped)
-    return Communication(edges, model.range, later)  # type: ignore[arg-type]
+        out = Communication(None, model.range, later, off=off)  # type: ignore[arg-type]
+    else:
+        listed = [tuple(e) for e in model.edges]
+        if added:
+            known = {pair_key(*e) for e in listed}
+            listed += [tuple(k) for k in added if k not in known]
+        edges = tuple(e for e in listed if pair_key(*e) not in dropped) if dropped else tuple(listed)
+        out = Communication(edges, model.range, later)  # type: ignore[arg-type]
+    out.__dict__["_passed"] = {(agents, 0.0) for agents, _ in model.__dict__.get("_passed", ())}
+    return out
 
 
 def remaining_at(
@@ -115,21 +168,24 @@ def remaining_at(
     Sub-tasks keep their ``parent`` but lose their ``path`` (a path may use a link lost at t0;
     :func:`redecompose` decides what to keep).
     """
-    met_ids = set(met)
-    x = dict(scenario.agents) if states is None else {a: tuple(float(v) for v in states[a])
-                                                      for a in scenario.agent_ids}
+    return _remaining_at(scenario, t0, states, set(met), _Remaining(t0))
+
+
+def _remaining_at(scenario: Scenario, t0: float, states: Mapping[AgentId, Sequence[float]] | None,
+                  met_ids: set[str], clip: _Remaining) -> Scenario:
+    x = scenario.agents if states is None else {a: states[a] for a in scenario.agent_ids}
     tasks = []
     for task in scenario.tasks:
-        rest = remaining_task(task, t0, task.id in met_ids or (task.parent in met_ids))
+        rest = clip(task, task.id in met_ids or (task.parent in met_ids))
         if rest is not None:
             tasks.append(replace(rest, path=None) if rest.parent is not None else rest)
-    network = None
+    changes: dict[str, Any] = {}
     if scenario.network is not None:
-        network = network_at(scenario.network, x, t0)
-        horizon = max((t.interval[1] for t in tasks), default=0.0)
-        network = replace(network, events=tuple(e for e in network.events if e.at <= horizon))
-    return replace(scenario, agents=x, tasks=tuple(tasks), network=network, decomposition=None,
-                   communication=scenario.communication if network is None else ())
+        horizon = max((t.operator.b for t in tasks), default=0.0)
+        changes["network"] = network_at(scenario.network, x, t0, horizon)
+    # Derived from a validated scenario: only the states, the model and the clipped tasks'
+    # paths against E_c at t0 are checked again (Scenario.derive).
+    return scenario.derive(agents=x, tasks=tuple(tasks), decomposition=None, **changes)
 
 
 @dataclass(frozen=True)
@@ -184,15 +240,16 @@ def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str]) 
     """
     chains = _chains(bar)
     kept = {t.id for t in bar.tasks if t.parent is None}
+    comm = psi_rest._comm_keys  # E_c at t0, as psi_rest.communicates reads it (edges only)
     out = []
     for task in psi_rest.tasks:
         chain = chains.get(task.id)
         if chain is not None:
-            lost = any(not psi_rest.communicates(*s.edge) for s in chain)  # type: ignore[misc]
+            lost = any(frozenset(s.edge) not in comm for s in chain)  # type: ignore[arg-type]
             over = any(_is_over(s, t0, s.id in met) for s in chain)
             if lost or over:
                 out.append(task.id)
-        elif task.id not in kept or (task.edge is not None and not psi_rest.communicates(*task.edge)):
+        elif task.id not in kept or (task.edge is not None and frozenset(task.edge) not in comm):
             out.append(task.id)
     return out
 
@@ -231,13 +288,15 @@ def redecompose(
     # The thousands of small objects made here (clipped tasks, the new ψ̄) triggered about a hundred
     # collections at 1,000 agents (0.03-0.17 s, measured); paused, one follows the block.
     with gc_paused():  # a control step waits for this part (docs/communication.md)
-        psi_rest = remaining_at(original, t0, states, met)
+        clip = _Remaining(t0)
+        psi_rest = _remaining_at(original, t0, states, met, clip)
         remaining = {t.id for t in psi_rest.tasks}
         local = t0 - bar_start  # t0 in the frame of bar
         affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
                                        *(t for t in extra_affected if t in remaining)]))
+        clip_bar = clip if local == t0 else _Remaining(local)
         rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
-                       and (rest := remaining_task(t, local, t.id in met)) is not None]
+                       and (rest := clip_bar(t, t.id in met)) is not None]
         note = ""
         if plan is not None and plan.motion is not None:
             # A rest-to-rest profile (double integrators) fixes the motion between an agent's
@@ -250,7 +309,7 @@ def redecompose(
         elif plan is not None:
             running = plan_from(plan, local, states)
             unmet: list[tuple[str, str]] = []
-            swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running, unmet)
+            swapped = swap_on_plan(psi_rest, rest_of_bar, affected, running, unmet, bar=bar)
             if not isinstance(swapped, str) and swapped[1].ok:
                 ms = 1000.0 * (time.perf_counter() - started)
                 return Redecomposition(t0, tuple(affected), ms, True, swapped[0], swapped[1],
@@ -449,17 +508,23 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
     problem = build_problem(work, paths)
     if R is not None:
         range_box_relations(problem, R / unit)
-    for st in problem.subtasks:
-        r, s_ = index[st.edge[0]], index[st.edge[1]]
-        e = (plan.positions[spans[st.parent], s_] - plan.positions[spans[st.parent], r]) / unit
+    for parent in paths:
+        chain = problem.chain(parent)
+        r = [index[st.edge[0]] for st in chain]
+        s_ = [index[st.edge[1]] for st in chain]
+        at = plan.positions[spans[parent]]
+        e = (at[:, s_] - at[:, r]) / unit  # (instants, boxes, n)
         # Every plan point in the box with room f: |e - p| <= (1 - f) ν/2 at each of them is,
         # component-wise, |m - p| + w/2 <= (1 - f) ν/2 for their bounding box (centre m,
         # sides w): one relation per box, |m - p| <= (1 - f)(ν - w/(1 - f))/2.
-        room = rooms[st.parent]
-        mid, width = (e.max(axis=0) + e.min(axis=0)) / 2.0, e.max(axis=0) - e.min(axis=0)
-        problem.relations.append(PointInBox(Aff.constant(mid), Aff.var(st.p),
-                                            Aff.var(st.nu) + Aff.constant(-width / (1.0 - room)),
-                                            room, f"plan in {st.id}", (st.parent,)))
+        room = rooms[parent]
+        high, low = e.max(axis=0), e.min(axis=0)
+        mids, shrink = (high + low) / 2.0, -(high - low) / (1.0 - room)
+        for st, mid, less in zip(chain, mids, shrink, strict=True):
+            nu = np.asarray(st.nu, dtype=np.int64).reshape(-1, 1)
+            problem.relations.append(PointInBox(Aff.constant(mid), Aff.var(st.p),
+                                                Aff(nu, np.ones(nu.shape), less),  # ν - w/(1 - f)
+                                                room, f"plan in {st.id}", (parent,)))
     result = solve(problem)
     if not result.solved:
         return f"the boxes that hold the running plan were not found ({result.raw_status})"
@@ -511,25 +576,26 @@ def _room(task: Task, path: Sequence[AgentId], ks: np.ndarray, plan: Plan,
 
 
 def _holds_at_start(tasks: Sequence[Task], plan: Plan) -> tuple[bool, float]:
-    """Every task required at τ = 0 holds at x(t0) = the plan's first point, exactly; the least ĥ."""
+    """Every task required at τ = 0 holds at x(t0) = the plan's first point, exactly; with the
+    least ĥ there when one does not (NaN when all hold: then only the exact test runs)."""
     from .exact import points_in_sets
     from .plan import unit_h
 
     index = {a: k for k, a in enumerate(plan.agents)}
     x0 = plan.positions[0]
     items = []
-    depth = np.inf
     for task in tasks:
-        if task.active_interval[0] > TIME_EPS:
+        op = task.operator
+        if (op.target if isinstance(op, Eventually) else op.a) > TIME_EPS:
             continue
         head = x0[index[task.agents[-1]]][None, :]
         tail = x0[index[task.agents[0]]][None, :] if task.edge is not None else None
-        value = float(unit_h(task.predicate, head - (0.0 if tail is None else tail))[0])
-        if value <= 0.0:
-            return False, value
-        depth = min(depth, value)
         items.append((task.predicate, head, tail))
-    return (not items or points_in_sets(items)), depth
+    if not items or points_in_sets(items):
+        return True, float("nan")
+    least = min(float(unit_h(pred, head - (0.0 if tail is None else tail))[0])
+                for pred, head, tail in items)
+    return False, least
 
 
 def _links_in_range(bar: Scenario, plan: Plan) -> str:
@@ -558,7 +624,7 @@ def _links_in_range(bar: Scenario, plan: Plan) -> str:
 
 def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequence[str],
                  plan: Plan, failed: list[tuple[str, str]] | None = None,
-                 ) -> tuple[Scenario, Verdict] | str:
+                 bar: Scenario | None = None) -> tuple[Scenario, Verdict] | str:
     """The new ψ̄ on the running plan, and its verdict against the remaining ψ; or why not.
 
     ``plan`` is :func:`plan_from` of the plan the controllers track, which passed
@@ -568,7 +634,9 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     plan already satisfies (:func:`_new_chains`), so that the *same* plan, started from
     x(t0), certifies the whole new ψ̄ and the controllers can keep tracking it. An affected
     task without a path on G_c at t0 is named in ``failed`` and left out; the verdict is then
-    against the remaining ψ without it, as for the program (:func:`redecompose`).
+    against the remaining ψ without it, as for the program (:func:`redecompose`). ``bar``,
+    when given, is ψ̄_old itself: its tasks, clipped, are not validated again as tasks of the
+    new ψ̄ (:meth:`stldecomp.scenario.Scenario.derive`; the result is the same).
 
     **Why checking less than the whole ψ̄ is sound.** :func:`stldecomp.verify` of the new ψ̄
     against the remaining ψ with this plan as certificate would check (1) soundness of every
@@ -599,7 +667,7 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
 
     affected_set = set(affected)
     unchanged = [t for t in rest_of_bar if (t.parent or t.id) not in affected_set]
-    kept_ok, start_depth = _holds_at_start(unchanged, plan)
+    kept_ok, start_depth = _holds_at_start(unchanged, plan)  # the least ĥ if not
     if not kept_ok:
         return f"a task required at t0 does not hold at the states x(t0) (ĥ = {start_depth:.3g})"
     failed = [] if failed is None else failed
@@ -607,6 +675,7 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     if isinstance(new, str):
         return new
     lost = {f for f, _ in failed}
+    comm = psi_rest._comm_keys  # E_c at t0, as psi_rest.communicates reads it
     by_parent: dict[str, list[Task]] = {}
     for t in unchanged:
         by_parent.setdefault(t.parent or t.id, []).append(t)
@@ -616,14 +685,17 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
         mine = by_parent.get(task.id)
         if not mine:
             return f"{task.id} is not served by the running ψ̄"
-        if any(t.edge is not None and not psi_rest.communicates(*t.edge) for t in mine):
+        if any(t.edge is not None and frozenset(t.edge) not in comm for t in mine):
             return f"{task.id} relies on a link lost at t0"
         if len(mine) == 1 and mine[0].parent is None:
-            if not _same_task(mine[0], task):
+            # (the same object when ψ̄ kept ψ's task: both clipped once, by _Remaining)
+            if mine[0] is not task and not _same_task(mine[0], task):
                 return f"{task.id} differs from its form in the running ψ̄"
             continue
         a, b = task.interval
         for t in mine:
+            if t.operator is task.operator and not task.is_eventually and t.parent == task.id:
+                continue  # a G chain clipped with its parent (one operator, by _Remaining)
             lo, hi = t.interval
             follows = (t.interval == task.interval if not task.is_eventually
                        else lo == hi and a - TIME_EPS <= lo <= b + TIME_EPS)
@@ -643,7 +715,9 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
             continue
         tasks.append(t)
     tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
-    new_bar = psi_rest.with_tasks(tasks, name=f"{psi_rest.name}-decomposed", decomposition=None)
+    # The unchanged tasks are ψ̄_old's (``bar``), clipped: not checked again (Scenario.derive).
+    new_bar = psi_rest.derive(tasks=tasks, name=f"{psi_rest.name}-decomposed", decomposition=None,
+                              known=() if bar is None else (bar,))
     parents = [psi_rest.task(a) for a in affected if a not in lost]
     # The changed tasks on the agents they involve (their paths): verify sees the same agents,
     # states, links and range there, and the plan of those agents.
@@ -657,7 +731,7 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
             reasons.append(why)
     checked = [*sub.checked,
                (f"the {len(unchanged)} unchanged tasks of ψ̄ are the running ψ̄'s, clipped at t0; "
-                f"those required at t0 hold at x(t0) exactly (least ĥ = {start_depth:.3g}); the "
+                f"those required at t0 hold at x(t0) exactly; the "
                 f"running plan from x(t0) certifies every instant after t0 (swap_on_plan)")]
     return new_bar, Verdict(not reasons, tuple(reasons), tuple(checked), sub.notes)
 

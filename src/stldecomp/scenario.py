@@ -25,7 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -141,16 +141,7 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.dim, int) or isinstance(self.dim, bool) or self.dim < 1:
             raise ScenarioError(f"expected a positive integer, got {quote(self.dim)}", "dim")
-        agents: dict[AgentId, tuple[float, ...]] = {}
-        for agent, state in dict(self.agents).items():
-            values = tuple(float(v) for v in state)
-            if len(values) != self.dim:
-                raise ScenarioError(
-                    f"expected {self.dim} numbers (dim), got {len(values)}", f"agents.{agent}"
-                )
-            if not all(math.isfinite(v) for v in values):
-                raise ScenarioError("initial state must be finite", f"agents.{agent}")
-            agents[agent] = values
+        agents = _checked_agents(self.agents, self.dim)
         if not agents:
             raise ScenarioError("a scenario needs at least one agent", "agents")
         object.__setattr__(self, "agents", agents)
@@ -163,13 +154,10 @@ class Scenario:
             object.__setattr__(self, "communication", self._links_at_start(agents))
         object.__setattr__(self, "communication", self._checked_edges(agents))
         # Looked up once per task by decompose and verify: keep the set, not the edge list.
-        object.__setattr__(self, "_comm_key_set", frozenset(edge_key(*e) for e in self.communication))
+        object.__setattr__(self, "_link_key_set", frozenset(edge_key(*e) for e in self.communication))
+        object.__setattr__(self, "_comm_key_set", self._link_key_set)  # type: ignore[attr-defined]
         object.__setattr__(self, "tasks", self._checked_tasks(agents))
-        if self.network is not None:
-            self.network.validate(tuple(agents), 0.0, self.horizon)
-            stretched = frozenset(edge_key(*e) for e in self.stretched_links())
-            if stretched:
-                object.__setattr__(self, "_comm_key_set", self._comm_keys - stretched)
+        self._check_network_over_tasks()
         for name in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
             value = getattr(self, name)
             if value is not None:
@@ -183,6 +171,75 @@ class Scenario:
                 f"expected a sensing radius larger than safety_radius {self.safety_radius:g}, "
                 f"got {self.sensing_radius:g}", "sensing_radius")
         self._check_dynamics(agents)
+
+    def _check_network_over_tasks(self) -> None:
+        """What of the communication model depends on the tasks: events within the horizon of
+        ψ, and the stretched links (:meth:`stretched_links`), which are no edges for paths."""
+        if self.network is None:
+            return
+        self.network.validate(tuple(self.agents), 0.0, self.horizon)
+        stretched = frozenset(edge_key(*e) for e in self.stretched_links())
+        if stretched:
+            object.__setattr__(self, "_comm_key_set", self._comm_keys - stretched)
+
+    def derive(self, *, known: Iterable[Scenario] = (), **changes: Any) -> Scenario:
+        """``dataclasses.replace(self, **changes)`` for a scenario derived from this validated
+        one, re-checking only what changed (online re-decomposition builds a few per event).
+
+        The result has the same fields, E_c and stretched links as ``replace`` would give, and
+        raises the same :class:`ScenarioError` where ``replace`` raises (a test compares both on
+        random derivations). Handled here: ``name``, ``decomposition``, ``tasks``, ``agents``
+        with the same ids in the same order (the states are checked), and ``network`` (a
+        model replacing this scenario's model; ``communication`` is then ignored, as in
+        ``replace``, and E_c at the start recomputed). Any other change, or agents with other
+        ids, is handed to ``replace`` (full validation).
+
+        A task is checked again in full unless it is a task of this scenario or of one in
+        ``known`` (validated scenarios with the same agent ids and dimension) up to its
+        interval: the same id, agents, predicate object, parent, and the same path or none
+        (:func:`stldecomp.replanning.remaining_task` makes such tasks). What Scenario checks
+        of such a task besides its path's links (its agents, its predicate's dimension, the
+        shape of its path) does not depend on the interval or the states and held where it
+        was validated; its path's steps are checked against the new E_c. Ids (unique, the
+        defaults of tasks without one), the events against the new horizon and the stretched
+        links are always worked out anew.
+        """
+        if not changes.keys() <= _DERIVABLE:
+            return replace(self, **changes)
+        agents: Mapping[AgentId, Any] = changes.get("agents", self.agents)
+        network = changes.get("network", self.network)
+        if (list(agents) != list(self.agents)
+                or ("network" in changes and (network is None or self.network is None))
+                or ("communication" in changes
+                    and (network is None or isinstance(changes["communication"], Communication)))):
+            return replace(self, **changes)
+        out = object.__new__(Scenario)
+        for f in fields(Scenario):
+            out.__dict__[f.name] = changes.get(f.name, getattr(self, f.name))
+        if "agents" in changes:
+            out.__dict__["agents"] = _checked_agents(agents, self.dim)
+        if network is not None and ("agents" in changes or "network" in changes):
+            network.validate(tuple(out.agents), 0.0, None)
+            # The pairs come from the model just validated (agents known, no self-loops, no
+            # pair twice), so Scenario._checked_edges finds nothing in them: not run again.
+            links, keys = out._links_and_keys_at_start(out.agents)
+            out.__dict__["communication"], out.__dict__["_link_key_set"] = links, keys
+        else:
+            out.__dict__["communication"] = self.communication
+            out.__dict__["_link_key_set"] = self._link_key_set  # type: ignore[attr-defined]
+        out.__dict__["_comm_key_set"] = out._link_key_set  # type: ignore[attr-defined]
+        if "tasks" in changes:
+            out.__dict__["tasks"] = tuple(changes["tasks"])
+            sources = [self, *known]
+            if all(s.dim == self.dim and s.agents.keys() == self.agents.keys() for s in sources):
+                index: dict[str, Task] = {}
+                for s in reversed(sources):  # this scenario's own tasks win
+                    index.update(s._index())
+                out.__dict__["tasks"] = out._checked_tasks(out.agents, index)
+            else:
+                out.__dict__["tasks"] = out._checked_tasks(out.agents)
+        out._check_network_over_tasks()
+        return out
 
     def _check_dynamics(self, agents: Mapping[AgentId, Any]) -> None:
         """Every agent's model builds; initial velocities and headings fit the models."""
@@ -235,19 +292,31 @@ class Scenario:
 
     def _links_at_start(self, agents: Mapping[AgentId, tuple[float, ...]]) -> tuple[tuple[AgentId, AgentId], ...]:
         """E_c at the initial states: enabled pairs within range, listed order (else agent order)."""
+        return self._links_and_keys_at_start(agents)[0]
+
+    def _links_and_keys_at_start(self, agents: Mapping[AgentId, tuple[float, ...]],
+                                 ) -> tuple[tuple[tuple[AgentId, AgentId], ...], frozenset[frozenset[AgentId]]]:
+        """:meth:`_links_at_start` and the set of its pairs."""
         from .communication import links_at
 
         assert self.network is not None
         keys = links_at(self.network, agents, 0.0)
         if not self.network.all_pairs:
-            listed = [tuple(e) for e in self.network.edges or ()]
-            listed += [e for ev in self.network.events for e in ev.add]  # never before the start
-            first = {edge_key(*e): (e[0], e[1]) for e in reversed(listed)}  # first listing wins
-            return tuple(first[k] for k in dict.fromkeys(edge_key(*e) for e in listed) if k in keys)
+            # Listed pairs, then pairs added by events (never before the start): the first
+            # listing of a pair gives its orientation and its place.
+            seen: set[frozenset[AgentId]] = set()
+            out = []
+            for e in itertools.chain(self.network.edges or (),
+                                     (e for ev in self.network.events for e in ev.add)):
+                key = frozenset(e)
+                if key in keys and key not in seen:
+                    seen.add(key)
+                    out.append((e[0], e[1]))
+            return tuple(out), frozenset(seen)
         rank = {a: k for k, a in enumerate(agents)}
         pairs = sorted((tuple(sorted(k, key=rank.__getitem__)) for k in keys),
                        key=lambda p: (rank[p[0]], rank[p[1]]))
-        return tuple((p[0], p[1]) for p in pairs)
+        return tuple((p[0], p[1]) for p in pairs), frozenset(keys)
 
     def stretched_links(self) -> tuple[tuple[AgentId, AgentId], ...]:
         """Links of E_c whose own task would carry them beyond range (range-limited only).
@@ -301,7 +370,13 @@ class Scenario:
             edges.append((edge[0], edge[1]))
         return tuple(edges)
 
-    def _checked_tasks(self, agents: Mapping[AgentId, Any]) -> tuple[Task, ...]:
+    def _checked_tasks(self, agents: Mapping[AgentId, Any],
+                       known: Mapping[str, Task] | None = None) -> tuple[Task, ...]:
+        """The tasks with default ids, or the first fault of the first faulty task.
+
+        ``known``: validated tasks by id (:meth:`derive`); a task equal to one of them up to
+        its interval gets only its path's links checked.
+        """
         comm = self._comm_keys
         ids = {t.id for t in self.tasks if t.id}
         taken = set()
@@ -310,19 +385,31 @@ class Scenario:
                 raise ScenarioError(f"duplicate task id {quote(task.id)}", f"tasks[{position}].id")
             taken.add(task.id)
         result = []
+        linked: dict[tuple[AgentId, ...], bool] = {}  # path -> every step in E_c
         for position, task in enumerate(self.tasks):
-            where = _task_where(position, task)
+            source = None if known is None or not task.id else known.get(task.id)
+            if source is not None and _same_up_to_interval(source, task):
+                path = task.path
+                if path is not None:
+                    ok = linked.get(path)
+                    if ok is None:
+                        ok = linked[path] = all(edge_key(r, s) in comm for r, s in itertools.pairwise(path))
+                    if not ok:  # raises the same error as a full check (the only one left)
+                        self._check_path(task, comm, agents, f"{_task_where(position, task)}.path")
+                result.append(task)
+                continue
             for agent in task.agents:
                 if agent not in agents:
                     field_name = "edge" if task.is_collaborative else "agent"
-                    raise ScenarioError(f"unknown agent {quote(agent)}", f"{where}.{field_name}")
+                    raise ScenarioError(f"unknown agent {quote(agent)}",
+                                        f"{_task_where(position, task)}.{field_name}")
             if task.predicate.dim != self.dim:
                 raise ScenarioError(
                     f"predicate has dimension {task.predicate.dim}, expected {self.dim} (dim)",
-                    f"{where}.{task.predicate.kind}",
+                    f"{_task_where(position, task)}.{task.predicate.kind}",
                 )
             if task.path is not None:
-                self._check_path(task, comm, agents, f"{where}.path")
+                self._check_path(task, comm, agents, f"{_task_where(position, task)}.path")
             if not task.id:
                 task = replace(task, id=_default_id(task, ids))
                 ids.add(task.id)
@@ -380,13 +467,17 @@ class Scenario:
 
     def task(self, task_id: str) -> Task:
         """The task with id ``task_id``."""
+        return self._index()[task_id]
+
+    def _index(self) -> dict[str, Task]:
+        """Task id -> task (built once: the scenario is immutable)."""
         index = self.__dict__.get("_task_index")
         if index is None:
             index = {}
             for t in self.tasks:
                 index.setdefault(t.id, t)
             object.__setattr__(self, "_task_index", index)
-        return index[task_id]
+        return index  # type: ignore[no-any-return]
 
     @property
     def speed_bound(self) -> float:
@@ -440,6 +531,30 @@ class Scenario:
         from .schema import save_scenario
 
         save_scenario(self, path)
+
+
+#: The changes :meth:`Scenario.derive` re-checks itself (others go through ``replace``).
+_DERIVABLE = frozenset({"name", "decomposition", "tasks", "agents", "network", "communication"})
+
+
+def _checked_agents(agents: Mapping[AgentId, Any], dim: int) -> dict[AgentId, tuple[float, ...]]:
+    """agent -> initial state as floats; every state has ``dim`` finite numbers."""
+    out: dict[AgentId, tuple[float, ...]] = {}
+    for agent, state in dict(agents).items():
+        values = tuple(float(v) for v in state)
+        if len(values) != dim:
+            raise ScenarioError(f"expected {dim} numbers (dim), got {len(values)}", f"agents.{agent}")
+        if not all(math.isfinite(v) for v in values):
+            raise ScenarioError("initial state must be finite", f"agents.{agent}")
+        out[agent] = values
+    return out
+
+
+def _same_up_to_interval(known: Task, task: Task) -> bool:
+    """Whether ``task`` is ``known`` with another interval and perhaps without its path."""
+    return (task.predicate is known.predicate and task.edge == known.edge
+            and task.agent == known.agent and task.parent == known.parent
+            and (task.path is None or task.path == known.path))
 
 
 def _default_id(task: Task, taken: set[str]) -> str:
