@@ -123,3 +123,18 @@ def test_the_command_line_loads_openblas_with_one_thread_and_leaves_the_environm
 @LINUX_PROC
 def test_a_program_importing_the_library_keeps_numpys_own_blas_threads() -> None:
     assert _threads_after("-c", "stldecomp", {}) == _threads_after("-c", "numpy", {})
+
+
+def test_reading_a_file_with_polytopes_does_not_import_scipy_optimize(tmp_path) -> None:
+    from stldecomp.generate import generate_scenario
+
+    path = tmp_path / "s.yaml"
+    scenario = generate_scenario(30, dim=2, seed=4)
+    assert any(t.predicate.kind == "halfspaces" for t in scenario.tasks)
+    scenario.save(path)
+    code = (f"import sys\nfrom stldecomp import load_scenario\ns = load_scenario({str(path)!r})\n"
+            "print(len(s.tasks), 'scipy.optimize' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""}, cwd=ROOT)
+    count, imported = out.stdout.split()
+    assert int(count) == len(scenario.tasks) and imported == "False"

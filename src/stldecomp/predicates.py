@@ -930,27 +930,32 @@ def _chebyshev_many(checked: list[tuple[NDArray[np.float64], NDArray[np.float64]
     Returns {} when the stacked LP is not solved (one block infeasible): the caller then
     solves them one by one, which names the empty polytope.
     """
-    from scipy.optimize import linprog
-    from scipy.sparse import block_diag
+    from .lp import solve_lp
 
-    blocks, rhs, bounds, cost, starts = [], [], [], [], []
-    start = 0
+    rows, cols, vals, rhs, lower, upper, cost, starts = [], [], [], [], [], [], [], []
+    start = row = 0
     scales = []
     anchors = []
     for a, bb in checked:
-        n = a.shape[1]
+        m, n = a.shape
         p, rest, scale = _anchored(a, bb)
-        blocks.append(np.hstack([a, np.linalg.norm(a, axis=1)[:, None]]))
+        block = np.hstack([a, np.linalg.norm(a, axis=1)[:, None]])
+        r, c = np.nonzero(block)  # row by row, as the block-diagonal matrix holds them
+        rows.append(r + row)
+        cols.append(c + start)
+        vals.append(block[r, c])
         rhs.append(rest / scale)
         anchors.append(p)
-        bounds += [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP)]
+        lower += [-np.inf] * n + [0.0]
+        upper += [np.inf] * n + [_CHEBYSHEV_CAP]
         cost += [0.0] * n + [-1.0]
         starts.append(start)
         scales.append(scale)
         start += n + 1
-    res = linprog(np.array(cost), A_ub=block_diag(blocks, format="csr"), b_ub=np.concatenate(rhs),
-                  bounds=bounds, method="highs")
-    if res.status != 0:
+        row += m
+    res = solve_lp(np.array(cost), (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)),
+                   np.concatenate(rhs), np.array(lower), np.array(upper))
+    if not res.optimal or res.x is None:
         return {}
     out: dict[int, tuple[tuple[float, ...], float | None, float]] = {}
     for key, (a, _), s0, scale, p in zip(keys, checked, starts, scales, anchors, strict=True):
@@ -986,14 +991,14 @@ def _chebyshev(A: NDArray[np.float64],
         r = _CHEBYSHEV_CAP * scale
         c, *_ = np.linalg.lstsq(A, rest - r * norms, rcond=None)
         return tuple(float(v) for v in c + p), r, scale
-    from scipy.optimize import linprog
+    from .lp import solve_lp
 
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
     A_ub = np.hstack([A, norms[:, None]])
-    bounds = [(None, None)] * n + [(0.0, _CHEBYSHEV_CAP * scale)]
-    res = linprog(cost, A_ub=A_ub, b_ub=rest, bounds=bounds, method="highs")
-    if res.status != 0:
+    res = solve_lp(cost, A_ub, rest, np.array([-np.inf] * n + [0.0]),
+                   np.array([np.inf] * n + [_CHEBYSHEV_CAP * scale]))
+    if not res.optimal or res.x is None:
         return tuple([0.0] * n), None, scale
     return tuple(float(v) for v in res.x[:n] + p), float(res.x[-1]), scale
 
@@ -1035,13 +1040,13 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
 def _is_bounded_lp(A: NDArray[np.float64]) -> bool:
     """The LP form of :func:`_is_bounded`: no d in [-1, 1]^n with A d <= 0 and d_k != 0."""
     m, n = A.shape
-    from scipy.optimize import linprog
+    from .lp import solve_lp
 
     for k in range(n):
         for sign in (1.0, -1.0):
             cost = np.zeros(n)
             cost[k] = -sign
-            res = linprog(cost, A_ub=A, b_ub=np.zeros(m), bounds=[(-1.0, 1.0)] * n, method="highs")
-            if res.status == 0 and -res.fun > _BOUNDED_TOL:
+            res = solve_lp(cost, A, np.zeros(m), np.full(n, -1.0), np.full(n, 1.0))
+            if res.optimal and -res.objective > _BOUNDED_TOL:
                 return False
     return True
