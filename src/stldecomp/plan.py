@@ -506,11 +506,12 @@ class Plan:
         p = self.positions[:, k, :]
         own = np.flatnonzero(self.knots[:, k])  # type: ignore[index]
         keep = [0]
-        for prev, m, nxt in zip(own[:-2], own[1:-1], own[2:]):
+        if own.size > 2:
             # Only points inside a stretch where the agent stands still (bit for bit) are left
             # out: interpolation gives them back exactly, whatever the scale.
-            if not (np.array_equal(p[m], p[prev]) and np.array_equal(p[m], p[nxt])):
-                keep.append(int(m))
+            mid = own[1:-1]
+            still = np.all(p[mid] == p[own[:-2]], axis=1) & np.all(p[mid] == p[own[2:]], axis=1)
+            keep.extend(int(m) for m in mid[~still])
         if len(self.times) > 1:
             keep.append(len(self.times) - 1)
         return self.times[keep].copy(), p[keep].copy()

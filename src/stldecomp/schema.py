@@ -1089,32 +1089,63 @@ _COLLECTIONS: dict[type, tuple[str, bool]] = {
 def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[type, Any], Any],
                  seen: set[int]) -> None:
     kind = type(value)
-    if kind in _SCALAR_TYPES:
-        key = (kind, repr(value) if kind is float else value)  # 0.0 == -0.0, but not in YAML
-        event = scalars.get(key)
-        if event is None:
-            node = dumper.represent_data(value)
-            implicit = (node.tag == dumper.resolve(yaml.ScalarNode, node.value, (True, False)),
-                        node.tag == dumper.resolve(yaml.ScalarNode, node.value, (False, True)))
-            event = scalars[key] = yaml.ScalarEvent(None, node.tag, implicit, node.value,
-                                                    style=node.style)
-        out.append(event)
+    if kind in _SCALAR_KINDS:
+        out.append(_scalar_event(dumper, value, kind, scalars))
         return
     if kind not in _COLLECTIONS or id(value) in seen:
         raise _NotPlain
     seen.add(id(value))
     tag, flow = _COLLECTIONS[kind]
+    # Scalars inside a collection are written here, not by a call per scalar (most of a
+    # scenario's nodes are numbers in short lists).
+    append, get = out.append, scalars.get
     if tag == _SEQ_TAG:
-        out.append(yaml.SequenceStartEvent(None, tag, True, flow_style=flow))
+        append(_SEQ_START[flow])
         for item in value:
-            _data_events(dumper, item, out, scalars, seen)
-        out.append(yaml.SequenceEndEvent())
+            k = type(item)
+            if k in _SCALAR_KINDS:
+                event = get((k, repr(item) if k is float else item))
+                append(event if event is not None else _scalar_event(dumper, item, k, scalars))
+            else:
+                _data_events(dumper, item, out, scalars, seen)
+        append(_SEQ_END)
     else:
-        out.append(yaml.MappingStartEvent(None, tag, True, flow_style=flow))
-        for k, v in value.items():
-            _data_events(dumper, k, out, scalars, seen)
-            _data_events(dumper, v, out, scalars, seen)
-        out.append(yaml.MappingEndEvent())
+        append(_MAP_START[flow])
+        for key, item in value.items():
+            k = type(key)
+            if k in _SCALAR_KINDS:
+                event = get((k, repr(key) if k is float else key))
+                append(event if event is not None else _scalar_event(dumper, key, k, scalars))
+            else:
+                _data_events(dumper, key, out, scalars, seen)
+            k = type(item)
+            if k in _SCALAR_KINDS:
+                event = get((k, repr(item) if k is float else item))
+                append(event if event is not None else _scalar_event(dumper, item, k, scalars))
+            else:
+                _data_events(dumper, item, out, scalars, seen)
+        append(_MAP_END)
+
+
+_SCALAR_KINDS = frozenset(_SCALAR_TYPES)
+# The events of collections carry no anchor and no position: one of each serves every node
+# (the emitter only reads them).
+_SEQ_START = {flow: yaml.SequenceStartEvent(None, _SEQ_TAG, True, flow_style=flow) for flow in (False, True)}
+_MAP_START = {flow: yaml.MappingStartEvent(None, _MAP_TAG, True, flow_style=flow) for flow in (False, True)}
+_SEQ_END, _MAP_END = yaml.SequenceEndEvent(), yaml.MappingEndEvent()
+
+
+def _scalar_event(dumper: Any, value: Any, kind: type, scalars: dict[tuple[type, Any], Any]) -> Any:
+    """The event of a scalar, represented once per distinct (type, value) by the dumper's own
+    representer and resolver (a float keyed by its repr: 0.0 == -0.0, but not in YAML)."""
+    key = (kind, repr(value) if kind is float else value)
+    event = scalars.get(key)
+    if event is None:
+        node = dumper.represent_data(value)
+        implicit = (node.tag == dumper.resolve(yaml.ScalarNode, node.value, (True, False)),
+                    node.tag == dumper.resolve(yaml.ScalarNode, node.value, (False, True)))
+        event = scalars[key] = yaml.ScalarEvent(None, node.tag, implicit, node.value, style=node.style)
+    return event
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
