@@ -14,9 +14,10 @@ controller's tracking error is below the plan's depth; docs/control.md). Two way
 
 Times are medians of ``--repeat`` runs (default 3) after one warm-up, wall clock and process
 CPU time (the CPU time is less sensitive to other jobs on a shared machine), with the full
-decomposition's beside them; every re-decomposition is checked once more by the whole
-verifier (``full_verify_ok``: :func:`stldecomp.verify` of the new ψ̄ against the remaining ψ
-with its certificate, not timed).
+decomposition's beside them (``redecompose_first_s``: the warm-up itself, the first call on
+that ψ̄); the load average is recorded before and after the run; every re-decomposition is checked once more by the whole
+verifier (``full_verify_ok``: :func:`stldecomp.verify` of the new ψ̄ against the remaining ψ,
+less any task it names as impossible, with its certificate, not timed).
 
     python -m benchmarks.redecompose [--agents 100 1000] [--repeat 3] [-o FILE]
 """
@@ -63,19 +64,23 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
     x = {a: tuple(float(v) for v in p) for a, p in zip(d.plan.agents, d.plan.position(t0))}
 
     def timed(plan):  # type: ignore[no-untyped-def]
-        runs, cpu, red = [], [], None
+        runs, cpu, red, first = [], [], None, 0.0
         for k in range(repeat + 1):
             started, started_cpu = time.perf_counter(), time.process_time()
             red = redecompose(lossy, d.scenario, t0, x, plan=plan)
             if k:
                 runs.append(time.perf_counter() - started)
                 cpu.append(time.process_time() - started_cpu)
-        return statistics.median(runs), statistics.median(cpu), red
+            else:
+                first = time.perf_counter() - started
+        return statistics.median(runs), statistics.median(cpu), red, first
 
-    redo_s, redo_cpu_s, red = timed(d.plan)
-    program_s, _, by_program = timed(None)
+    redo_s, redo_cpu_s, red, first_s = timed(d.plan)
+    program_s, _, by_program, _ = timed(None)
     full_s = statistics.median(full)
     rest = remaining_at(lossy, t0, x)
+    failed = {f for f, _ in red.failed}  # against the remaining ψ less the tasks named impossible
+    rest = rest.with_tasks([u for u in rest.tasks if u.id not in failed]) if failed else rest
     whole = verify(rest, red.scenario, witness=red.plan) if red.scenario is not None else None
     return {
         "agents": agents, "tasks": len(s.tasks), "subtasks": len(d.subtasks),
@@ -85,6 +90,7 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
         "failed": [list(f) for f in red.failed], "reason": red.reason,
         "full_s": full_s, "redecompose_s": redo_s, "ratio": redo_s / full_s,
         "full_cpu_s": statistics.median(full_cpu), "redecompose_cpu_s": redo_cpu_s,
+        "cpu_ratio": redo_cpu_s / statistics.median(full_cpu), "redecompose_first_s": first_s,
         "program_s": program_s, "program_ratio": program_s / full_s,
         "program_verified": by_program.verified,
         "target_ratio": 0.10, "target_s_at_1000": 0.2,
@@ -97,16 +103,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("-o", "--output", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
+    load_before = list(os.getloadavg())
     cases = []
     for n in args.agents:
         case = _case(n, args.repeat)
         cases.append(case)
         print(f"{n:>6} agents: full {case['full_s']:.3f} s, re-decomposition {case['redecompose_s']:.3f} s "
-              f"({100 * case['ratio']:.1f} %, {case['method']}), program {case['program_s']:.3f} s "
+              f"({100 * case['ratio']:.1f} %, CPU {100 * case['cpu_ratio']:.1f} %, {case['method']}), program {case['program_s']:.3f} s "
               f"({100 * case['program_ratio']:.1f} %), affected {len(case['affected'])} task(s), "
               f"verified {case['verified']} (whole verifier: {case['full_verify_ok']})")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    machine = {**machine_info(), "load_average": list(os.getloadavg())}
+    machine = {**machine_info(), "load_average_before": load_before,
+               "load_average": list(os.getloadavg())}
     args.output.write_text(json.dumps({"machine": machine, "cases": cases}, indent=2) + "\n")
     print(f"wrote {args.output}")
     return 0

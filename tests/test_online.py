@@ -273,3 +273,19 @@ def test_random_losses_under_a_range_on_the_running_plan_agree_with_the_whole_ve
     if red.verified:
         whole = verify(_served(lossy, at, x, red), red.scenario, witness=red.plan)
         assert whole.ok, (red.method, whole.reasons)
+
+
+def test_the_re_decomposition_benchmark_runs_and_every_result_verifies(tmp_path):
+    import sys
+
+    sys.path.insert(0, str(EXAMPLES.parent))
+    from benchmarks.redecompose import main
+
+    out = tmp_path / "redecompose.json"
+    assert main(["--agents", "12", "--repeat", "1", "-o", str(out)]) == 0
+    report = json.loads(out.read_text())
+    (case,) = report["cases"]
+    assert case["agents"] == 12 and case["verified"] and case["full_verify_ok"]
+    assert case["program_verified"] and case["method"] in ("running plan", "program")
+    assert {"full_s", "redecompose_s", "ratio", "cpu_ratio", "redecompose_first_s"} <= set(case)
+    assert len(report["machine"]["load_average_before"]) == 3

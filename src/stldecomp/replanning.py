@@ -96,13 +96,14 @@ class _Remaining:
 
     def __init__(self, t0: float) -> None:
         self.t0 = t0
-        self._tasks: dict[tuple[int, bool], Task | None] = {}
+        self._tasks: tuple[dict[int, Task | None], dict[int, Task | None]] = ({}, {})  # by met
         self._operators: dict[int, Always | Eventually] = {}
 
     def __call__(self, task: Task, met: bool = False) -> Task | None:
-        key = (id(task), met)
-        if key in self._tasks:
-            return self._tasks[key]
+        done = self._tasks[met]
+        out = done.get(id(task), task)
+        if out is not task:
+            return out
         out = None
         if not _is_over(task, self.t0, met):
             op = task.operator
@@ -110,7 +111,7 @@ class _Remaining:
             if clipped is None:
                 clipped = self._operators[id(op)] = _remaining_operator(op, self.t0)
             out = _with_operator(task, clipped)
-        self._tasks[key] = out
+        done[id(task)] = out
         return out
 
 
@@ -124,9 +125,15 @@ def _with_operator(task: Task, op: Always | Eventually) -> Task:
     """``task`` with another (valid) operator: a copy, as ``replace`` would give, without
     running the task's checks again (only the operator changes; thousands of tasks per
     re-decomposition)."""
+    return _copied(task, operator=op)
+
+
+def _copied(task: Task, **values: Any) -> Task:
+    """``replace(task, **values)`` for values that Task's checks accept as they are (a valid
+    operator, a path as a tuple, a parent id): the same task, without running them again."""
     out = object.__new__(Task)
     out.__dict__.update(task.__dict__)
-    out.__dict__["operator"] = op
+    out.__dict__.update(values)
     return out
 
 
@@ -178,7 +185,7 @@ def _remaining_at(scenario: Scenario, t0: float, states: Mapping[AgentId, Sequen
     for task in scenario.tasks:
         rest = clip(task, task.id in met_ids or (task.parent in met_ids))
         if rest is not None:
-            tasks.append(replace(rest, path=None) if rest.parent is not None else rest)
+            tasks.append(_copied(rest, path=None) if rest.parent is not None else rest)
     changes: dict[str, Any] = {}
     if scenario.network is not None:
         horizon = max((t.operator.b for t in tasks), default=0.0)
@@ -487,7 +494,7 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
             ks = found
         spans[task.id] = ks
         paths[task.id] = tuple(path)
-        todo.append(replace(task, path=tuple(path)))
+        todo.append(_copied(task, path=tuple(path)))
     if not todo:
         return out
     agents = list(dict.fromkeys(a for p in paths.values() for a in p))
@@ -508,6 +515,8 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
     problem = build_problem(work, paths)
     if R is not None:
         range_box_relations(problem, R / unit)
+    n = psi_rest.dim  # the parts of Aff.constant(m), Aff.var(p), Aff.var(ν) + Aff.constant(c)
+    none, empty, ones, zeros = np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.ones((n, 1)), np.zeros(n)
     for parent in paths:
         chain = problem.chain(parent)
         r = [index[st.edge[0]] for st in chain]
@@ -521,9 +530,10 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
         high, low = e.max(axis=0), e.min(axis=0)
         mids, shrink = (high + low) / 2.0, -(high - low) / (1.0 - room)
         for st, mid, less in zip(chain, mids, shrink, strict=True):
+            p = np.asarray(st.p, dtype=np.int64).reshape(-1, 1)
             nu = np.asarray(st.nu, dtype=np.int64).reshape(-1, 1)
-            problem.relations.append(PointInBox(Aff.constant(mid), Aff.var(st.p),
-                                                Aff(nu, np.ones(nu.shape), less),  # ν - w/(1 - f)
+            problem.relations.append(PointInBox(Aff(none, empty, mid), Aff(p, ones, zeros),
+                                                Aff(nu, ones, less),  # ν - w/(1 - f)
                                                 room, f"plan in {st.id}", (parent,)))
     result = solve(problem)
     if not result.solved:

@@ -378,12 +378,14 @@ class Scenario:
         its interval gets only its path's links checked.
         """
         comm = self._comm_keys
-        ids = {t.id for t in self.tasks if t.id}
-        taken = set()
-        for position, task in enumerate(self.tasks):
-            if task.id and task.id in taken:
-                raise ScenarioError(f"duplicate task id {quote(task.id)}", f"tasks[{position}].id")
-            taken.add(task.id)
+        given = [t.id for t in self.tasks if t.id]
+        ids = set(given)
+        if len(ids) != len(given):  # the first repeated id, in task order
+            taken = set()
+            for position, task in enumerate(self.tasks):
+                if task.id and task.id in taken:
+                    raise ScenarioError(f"duplicate task id {quote(task.id)}", f"tasks[{position}].id")
+                taken.add(task.id)
         result = []
         linked: dict[tuple[AgentId, ...], bool] = {}  # path -> every step in E_c
         for position, task in enumerate(self.tasks):
