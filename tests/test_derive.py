@@ -53,7 +53,7 @@ def derivations(draw):  # type: ignore[no-untyped-def]
     s = draw(scenarios(max_agents=6))
     model = draw(st.sampled_from(["list", "edges", "range", "edges+range"]))
     if model != "list":
-        longest = max(1.0, *(math.dist(s.agents[i], s.agents[j]) for i, j in s.communication))
+        longest = max([1.0, *(math.dist(s.agents[i], s.agents[j]) for i, j in s.communication)])
         R = draw(st.floats(0.5, 1.5)) * longest if "range" in model else None
         edges = s.communication if "edges" in model else None
         s = replace(s, network=Communication(edges=edges, range=R))
@@ -61,9 +61,9 @@ def derivations(draw):  # type: ignore[no-untyped-def]
         bar = decompose(s).scenario
     except StldecompError:
         bar = None  # (a range may make it infeasible)
-    if s.network is not None and draw(st.booleans()):
+    used = sorted({st_.edge for st_ in (bar.tasks if bar else ()) if st_.parent}, key=str)
+    if s.network is not None and (used or s.communication) and draw(st.booleans()):
         # drop a link, most often one that a path of ψ̄ uses
-        used = sorted({st_.edge for st_ in (bar.tasks if bar else ()) if st_.parent}, key=str)
         pair = draw(st.sampled_from(used or list(s.communication)))
         at = draw(st.floats(0.1, max(s.horizon, 0.2)))
         try:
