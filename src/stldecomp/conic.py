@@ -17,6 +17,7 @@ row numbers: :meth:`ConicProgram.add_le` for ``M x <= d``, :meth:`ConicProgram.a
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -188,7 +189,7 @@ class ConicProgram:
     # ------------------------------------------------------------------ variables
     def variables(self, *shape: int) -> NDArray[np.int64]:
         """Allocate ``prod(shape)`` new variables and return their indices in that shape."""
-        count = int(np.prod(shape)) if shape else 1
+        count = math.prod(shape)
         idx = np.arange(self.n, self.n + count, dtype=np.int64).reshape(shape)
         self.n += count
         return idx

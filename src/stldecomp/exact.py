@@ -157,6 +157,14 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
     return bool(np.all(pred.h(z) >= 0.0))
 
 
+def _rows(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points as a float array of shape (m, n) (``np.atleast_2d``, without its overhead for
+    what is one already)."""
+    if isinstance(points, np.ndarray) and points.ndim == 2 and points.dtype == np.float64:
+        return points
+    return np.atleast_2d(np.asarray(points, dtype=float))
+
+
 def points_in_sets(items: Sequence[tuple[Predicate, NDArray[np.float64], NDArray[np.float64] | None]]) -> bool:
     """:func:`points_in_set` for many (set, heads, tails) at once: True iff all hold, exactly.
 
@@ -174,29 +182,35 @@ def points_in_sets(items: Sequence[tuple[Predicate, NDArray[np.float64], NDArray
             if not all(points_in_set(*items[k]) for k in members):
                 return False
             continue
-        owner: list[int] = []
+        counts: list[int] = []
         z_parts, mags = [], []
         for k in members:
             _, heads, tails = items[k]
-            h = np.atleast_2d(np.asarray(heads, dtype=float))
-            t = None if tails is None else np.atleast_2d(np.asarray(tails, dtype=float))
+            h = _rows(heads)
+            t = None if tails is None else _rows(tails)
             z_parts.append(h if t is None else h - t)
-            mags.append(np.abs(h) + (0.0 if t is None else np.abs(t)))
-            owner.extend([k] * len(h))
-        z, mag, who = np.concatenate(z_parts), np.concatenate(mags), np.asarray(owner)
+            mags.append(np.abs(h) if t is None else np.abs(h) + np.abs(t))
+            counts.append(len(h))
+        z, mag = np.concatenate(z_parts), np.concatenate(mags)
+        who = np.repeat(np.asarray(members), counts)
         n = z.shape[1]
+
+        def per_point(values: list[object], counts: list[int] = counts) -> NDArray[np.float64]:
+            """One value per member (its set's centre, size, ...) repeated for its points."""
+            return np.repeat(np.array(values, dtype=float), counts, axis=0)
+
         if kind == "box":
-            c = np.array([items[k][0].center for k in who], dtype=float)  # type: ignore[attr-defined]
-            s = np.array([items[k][0].size for k in who], dtype=float)  # type: ignore[attr-defined]
+            c = per_point([items[k][0].center for k in members])  # type: ignore[attr-defined]
+            s = per_point([items[k][0].size for k in members])  # type: ignore[attr-defined]
             value = np.min(s / 2.0 - np.abs(z - c) - ERROR_FACTOR * 4 * _U * (mag + np.abs(c) + s), axis=1)
         elif kind == "ball":
-            c = np.array([items[k][0].center for k in who], dtype=float)  # type: ignore[attr-defined]
-            r = np.array([items[k][0].radius for k in who], dtype=float)  # type: ignore[attr-defined]
+            c = per_point([items[k][0].center for k in members])  # type: ignore[attr-defined]
+            r = per_point([items[k][0].radius for k in members])  # type: ignore[attr-defined]
             bound = ERROR_FACTOR * (2 * n + 4) * _U * (r + np.linalg.norm(mag + np.abs(c), axis=1))
             value = r - np.linalg.norm(z - c, axis=1) - bound
         else:
-            A = np.array([items[k][0].halfspaces()[0] for k in who], dtype=float)
-            b = np.array([items[k][0].halfspaces()[1] for k in who], dtype=float)
+            A = per_point([items[k][0].halfspaces()[0] for k in members])  # type: ignore[attr-defined]
+            b = per_point([items[k][0].halfspaces()[1] for k in members])  # type: ignore[attr-defined]
             bound = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.einsum("pn,pmn->pm", mag, np.abs(A)))
             value = np.min(b - np.einsum("pmn,pn->pm", A, z) - bound, axis=1)
         unsure = sorted({int(k) for k in who[value <= 0.0]})

@@ -146,8 +146,23 @@ class AffBatch:
 
     @staticmethod
     def of(affs: Sequence[Aff]) -> AffBatch:
+        slot: dict[int, int] = {}
+        inverse = [slot.setdefault(id(a), len(slot)) for a in affs]
+        if len(slot) < len(affs):
+            # one object given many times (witness relations share each sub-task's box): the
+            # distinct ones batched once, then repeated
+            distinct = AffBatch.of(list({id(a): a for a in affs}.values()))
+            at = np.asarray(inverse)
+            return AffBatch(distinct.cols[at], distinct.vals[at], distinct.const[at])
         n = affs[0].dim
-        width = max(a.cols.shape[1] for a in affs)
+        widths = [a.cols.shape[1] for a in affs]
+        width = max(widths)
+        if width and min(widths) == width:
+            # one width (the common case: every witness relation has the same terms per
+            # component): the stacked arrays are the batch, without padding
+            return AffBatch(np.array([a.cols for a in affs], dtype=np.int64),
+                            np.array([a.vals for a in affs], dtype=float),
+                            np.array([a.const for a in affs], dtype=float))
         cols = np.zeros((len(affs), n, width), np.int64)
         vals = np.zeros((len(affs), n, width))
         by_width: dict[int, list[int]] = {}

@@ -430,7 +430,7 @@ class Box(Predicate):
     def kind(self) -> str:
         return "box"
 
-    @property
+    @cached_property
     def volume(self) -> float:
         return float(np.prod(self.size))
 

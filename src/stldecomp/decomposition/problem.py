@@ -17,6 +17,7 @@ relations into its own constraints; :mod:`stldecomp.decomposition.conflicts` and
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -113,7 +114,7 @@ class Problem:
     notes: list[str] = field(default_factory=list)
 
     def new_vars(self, *shape: int) -> NDArray[np.int64]:
-        count = int(np.prod(shape))
+        count = math.prod(shape)
         idx = np.arange(self.num_vars, self.num_vars + count, dtype=np.int64).reshape(shape)
         self.num_vars += count
         return idx
