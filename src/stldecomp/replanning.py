@@ -110,7 +110,11 @@ class _Remaining:
             clipped = self._operators.get(id(op))
             if clipped is None:
                 clipped = self._operators[id(op)] = _remaining_operator(op, self.t0)
-            out = _with_operator(task, clipped)
+            # _with_operator(task, clipped), written out: the one copy per task of ψ and ψ̄
+            out = object.__new__(Task)
+            values = out.__dict__
+            values.update(task.__dict__)
+            values["operator"] = clipped
         done[id(task)] = out
         return out
 
