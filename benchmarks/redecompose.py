@@ -14,8 +14,9 @@ controller's tracking error is below the plan's depth; docs/control.md). Two way
 
 Times are medians of ``--repeat`` runs (default 3) after one warm-up, wall clock and process
 CPU time (the CPU time is less sensitive to other jobs on a shared machine), with the full
-decomposition's beside them (``redecompose_first_s``: the warm-up itself, the first call on
-that ψ̄); the load average is recorded before and after the run; every re-decomposition is checked once more by the whole
+decomposition's beside them, the three measured in turn in each round so that a change of
+load on a shared machine affects them alike (``redecompose_first_s``: the warm-up itself, the
+first call on that ψ̄); the load average is recorded before and after the run; every re-decomposition is checked once more by the whole
 verifier (``full_verify_ok``: :func:`stldecomp.verify` of the new ψ̄ against the remaining ψ,
 less any task it names as impossible, with its certificate, not timed).
 
@@ -45,15 +46,16 @@ from .suite import machine_info
 RESULTS = Path(__file__).resolve().parent / "results" / "redecompose.json"
 
 
+def _timed(call):  # type: ignore[no-untyped-def]
+    """(result, wall s, CPU s) of one call."""
+    started, started_cpu = time.perf_counter(), time.process_time()
+    out = call()
+    return out, time.perf_counter() - started, time.process_time() - started_cpu
+
+
 def _case(agents: int, repeat: int) -> dict[str, Any]:
     s = generate_scenario(agents, dim=2, seed=0)
-    full, full_cpu = [], []
-    for k in range(repeat + 1):
-        started, started_cpu = time.perf_counter(), time.process_time()
-        d = decompose(s)
-        if k:
-            full.append(time.perf_counter() - started)
-            full_cpu.append(time.process_time() - started_cpu)
+    d = decompose(s)  # the warm-up; the ψ̄ and plan every re-decomposition starts from
     load = Counter(edge_key(*t.edge) for t in d.subtasks)
     link, carried = load.most_common(1)[0]
     t0 = min(t.interval[0] for t in d.subtasks if edge_key(*t.edge) == link)
@@ -62,21 +64,20 @@ def _case(agents: int, repeat: int) -> dict[str, Any]:
     lossy = replace(s, network=Communication(edges=s.communication, events=(LinkEvent(t0, drop=((i, j),)),)))
     assert d.plan is not None
     x = {a: tuple(float(v) for v in p) for a, p in zip(d.plan.agents, d.plan.position(t0))}
-
-    def timed(plan):  # type: ignore[no-untyped-def]
-        runs, cpu, red, first = [], [], None, 0.0
-        for k in range(repeat + 1):
-            started, started_cpu = time.perf_counter(), time.process_time()
-            red = redecompose(lossy, d.scenario, t0, x, plan=plan)
-            if k:
-                runs.append(time.perf_counter() - started)
-                cpu.append(time.process_time() - started_cpu)
-            else:
-                first = time.perf_counter() - started
-        return statistics.median(runs), statistics.median(cpu), red, first
-
-    redo_s, redo_cpu_s, red, first_s = timed(d.plan)
-    program_s, _, by_program, _ = timed(None)
+    red, first_s, _ = _timed(lambda: redecompose(lossy, d.scenario, t0, x, plan=d.plan))  # warm-up
+    _timed(lambda: redecompose(lossy, d.scenario, t0, x, plan=None))
+    # Interleaved, so that other jobs on a shared machine slow all three alike.
+    full, full_cpu, runs, cpu, program = [], [], [], [], []
+    for _ in range(repeat):
+        _, wall, used = _timed(lambda: decompose(s))
+        full.append(wall)
+        full_cpu.append(used)
+        red, wall, used = _timed(lambda: redecompose(lossy, d.scenario, t0, x, plan=d.plan))
+        runs.append(wall)
+        cpu.append(used)
+        by_program, wall, _ = _timed(lambda: redecompose(lossy, d.scenario, t0, x, plan=None))
+        program.append(wall)
+    redo_s, redo_cpu_s, program_s = statistics.median(runs), statistics.median(cpu), statistics.median(program)
     full_s = statistics.median(full)
     rest = remaining_at(lossy, t0, x)
     failed = {f for f, _ in red.failed}  # against the remaining ψ less the tasks named impossible
