@@ -92,6 +92,66 @@ def run(agents: int = AGENTS, seeds: Sequence[int] = SEEDS) -> dict[str, Any]:
             "seeds": list(seeds), "target_agent_steps_per_s": TARGET_AGENT_STEPS_PER_S, "runs": rows}
 
 
+#: The mixed-team runs (``--mixed``): every other agent a double integrator, the rest single
+#: integrators or unicycles, on seeds not used while developing, with a safety radius.
+MIXED_SEEDS = (41, 42)
+MIXED_SIZES = (10, 30, 100)
+
+
+def run_mixed(sizes: Sequence[int] = MIXED_SIZES, seeds: Sequence[int] = MIXED_SEEDS) -> dict[str, Any]:
+    """Mixed teams with collision avoidance: ρ(ψ), slack, least distance against the radius
+    minus the discretisation allowance (one run each; the loop's time is reported too)."""
+    import numpy as np
+
+    from stldecomp import decompose, simulate
+    from stldecomp.control.dynamics import team_dynamics
+    from stldecomp.control.safety import discretisation_allowance, min_pairwise_distance
+    from stldecomp.generate import generate_scenario
+    from stldecomp.scenario import DynamicsSpec
+
+    rows = []
+    for agents in sizes:
+        for seed in seeds:
+            scenario = generate_scenario(agents, seed=seed, feasible=True)
+            start = np.array([scenario.agents[a] for a in scenario.agent_ids], dtype=float)
+            radius = min(SAFETY_RADIUS, 0.5 * min_pairwise_distance(start[None])[0])
+            for other in ("single-integrator", "unicycle"):
+                mixed = replace(scenario.with_dynamics(DynamicsSpec(other)), safety_radius=radius,
+                                agent_dynamics={a: DynamicsSpec("double-integrator")
+                                                for a in scenario.agent_ids[::2]})
+                load = _load()
+                started = time.perf_counter()
+                result = simulate(mixed, decomposition=decompose(mixed))
+                m = result.metrics
+                allowance = discretisation_allowance(team_dynamics(mixed).models, m.dt)
+                rows.append({
+                    "agents": agents, "seed": seed, "other": other, "safety_radius": radius,
+                    "allowance": allowance, "min_distance": m.min_distance,
+                    "keeps_radius": m.min_distance >= radius - allowance,
+                    "rho_psi": m.rho_psi, "slack_steps": m.slack_steps, "max_slack": m.max_slack,
+                    "max_safety_slack": m.max_safety_slack, "qp_failures": m.qp_failures,
+                    "tracking_error": m.tracking_error, "plan_depth": m.plan_depth,
+                    "agent_steps_per_s": m.agent_steps_per_second,
+                    "wall_s": time.perf_counter() - started, "load_average_before": load,
+                })
+    return {"machine": machine_info(), "scenarios": "generate_scenario(N, seed, feasible=True), "
+            "every other agent a double integrator", "runs": rows}
+
+
+def mixed_table(report: dict[str, Any]) -> str:
+    lines = [("| agents | seed | others | radius | ρ(ψ) | slack steps (max) | safety slack "
+              "| min distance | radius - allowance | agent-steps/s | load (1 min) |"),
+             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in report["runs"]:
+        load = r["load_average_before"][0] if r["load_average_before"] else ""
+        lines.append(
+            f"| {r['agents']} | {r['seed']} | {r['other']} | {r['safety_radius']:.3g} "
+            f"| {r['rho_psi']:.3f} | {r['slack_steps']} ({r['max_slack']:.2g}) "
+            f"| {r['max_safety_slack']:.2g} | {r['min_distance']:.3f} "
+            f"| {r['safety_radius'] - r['allowance']:.3f} | {r['agent_steps_per_s']:,.0f} | {load} |")
+    return "\n".join(lines) + "\n"
+
+
 def table(report: dict[str, Any]) -> str:
     lines = [("| model | seed | safety radius | controller | agent-steps/s | QPs solved | QPs/s "
               "| slack steps | ρ(ψ) | ε | δ | min distance | load (1 min) |"),
@@ -112,13 +172,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--agents", type=int, default=AGENTS)
     parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     parser.add_argument("--out", default=None, help="JSON output file")
+    parser.add_argument("--mixed", action="store_true",
+                        help="mixed teams with a safety radius (sizes MIXED_SIZES, seeds MIXED_SEEDS)")
     args = parser.parse_args(argv)
-    report = run(args.agents, args.seeds)
+    report = run_mixed() if args.mixed else run(args.agents, args.seeds)
     machine = report["machine"]
-    out = Path(args.out) if args.out else RESULTS_DIR / f"dynamics-{default_output(machine).name}"
+    prefix = "dynamics-mixed-" if args.mixed else "dynamics-"
+    out = Path(args.out) if args.out else RESULTS_DIR / f"{prefix}{default_output(machine).name}"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2) + "\n")
-    print(table(report), end="")
+    print((mixed_table if args.mixed else table)(report), end="")
     print(f"wrote {out}")
     return 0
 

@@ -257,6 +257,33 @@ def test_in_a_mixed_pair_the_degree_1_agent_takes_the_whole_condition_when_the_d
         assert r_a == pytest.approx(-0.5 * k * k + 1.5 * k * speed + 0.5 * k * 0.5 * k)
 
 
+def test_the_degree_1_agent_of_a_mixed_edge_writes_the_whole_first_order_tube() -> None:
+    from stldecomp import decompose
+    from stldecomp.control.controller import TeamController
+    from stldecomp.control.tracking import _tube, tube_rows_whole
+
+    s = decompose(_mixed(generate_scenario(6, seed=3, feasible=True), "single-integrator")).scenario
+    team = TeamController(s)
+    ref = team.reference
+    assert ref is not None
+    rows = team.rows
+    t = 0.5 * s.horizon
+    _, _, yp, yp_dot = ref.sample(t, None)
+    rng = np.random.default_rng(5)
+    own = rng.normal(size=yp.shape)                 # any velocity of the writing agent...
+    known = yp_dot - rows.sign[:, None] * own       # ...and the rest of ė along the plan
+    G, rhs = tube_rows_whole(rows, ref, yp, yp, yp_dot, known, t, team.gains)
+    beta, beta_dot, _ = _tube(ref, rows, t, team.gains)
+    live = np.isfinite(rhs)
+    assert live.any()
+    # on the plan (b = β) the whole condition holds with room κβ + β̇ = β(κ - λ), whatever
+    # the split of ė between the writing agent and the other
+    room = np.einsum("rn,rn->r", G, own) - rhs
+    np.testing.assert_allclose(room[live], (team.gains.cbf_gain * beta + beta_dot)[live],
+                               rtol=1e-9, atol=1e-9)
+    assert np.all(room[live] > 0)
+
+
 @settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 10_000), other=st.sampled_from(["single-integrator", "unicycle"]))
 def test_random_mixed_teams_with_a_safety_radius_keep_it_up_to_the_allowance(seed, other) -> None:

@@ -168,3 +168,29 @@ def test_simulate_takes_a_model_name_as_the_cli_does() -> None:
     np.testing.assert_array_equal(by_name.trajectory.states, by_spec.trajectory.states)
     with pytest.raises(ValueError, match="dynamics must be one of"):
         simulate(s, t_end=1.0, dynamics="warp-drive")
+
+
+def test_beyond_the_braking_range_every_input_in_the_box_meets_the_double_integrators_rows() -> None:
+    """The pair search of double integrators uses the range of the current speeds
+    (SafetyModel.braking_range): the rows it leaves out must hold for every input."""
+    model = DoubleIntegrator(2, 3.0, 2.0)
+    team = SafetyModel.of([model, model], radius=0.5)
+    rng = np.random.default_rng(12)
+    for _ in range(400):
+        speed = float(rng.uniform(0.0, model.max_speed))
+        v = rng.normal(size=(2, 2))
+        v *= (speed * rng.uniform(0.0, 1.0, size=(2, 1))) / np.linalg.norm(v, axis=1, keepdims=True)
+        v = np.clip(v, -model.max_speed, model.max_speed)
+        reach = team.braking_range(float(np.linalg.norm(v, axis=1).max()))
+        direction = rng.normal(size=2)
+        y = np.array([[0.0, 0.0], (reach * rng.uniform(1.0, 1.5)) * direction / np.linalg.norm(direction)])
+        assert team.pairs(y, float(np.linalg.norm(v, axis=1).max())).shape[0] == 0
+        # the rows the search leaves out: agent 1 writes d̂·u_1 >= rhs_j, agent 0 -d̂·u_0 >= rhs_i
+        d = y[1] - y[0]
+        dist = np.linalg.norm(d)
+        rhs_j, rhs_i = team._second_order(np.array([dist - 0.5]), np.array([dist]),
+                                          (d / dist)[None], (v[1] - v[0])[None])
+        lo, hi = model.input_bounds(np.concatenate([y, v], axis=1))
+        for agent, G, rhs in ((1, d / dist, rhs_j[0]), (0, -d / dist, rhs_i[0])):
+            least = np.minimum(G * lo[agent], G * hi[agent]).sum()
+            assert rhs <= least + 1e-12

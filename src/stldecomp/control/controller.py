@@ -76,6 +76,7 @@ from .tracking import (
     tracking_input,
     tube_rows,
     tube_rows_second_order,
+    tube_rows_whole,
 )
 
 if TYPE_CHECKING:
@@ -850,8 +851,10 @@ class TeamController:
         (degree 1) or ÿ = ẅ + 2 k_p (ẇ - ẏ) + k_p² (w - y) (degree 2), through y^(r) = a + B u.
         Plan tubes are kept on the rows whose agents share one degree (first- or second-order
         rows); a row on an edge between agents of different degrees has no split of its
-        condition into the two agents' halves and is left out: there the guarantee is the
-        tracking error alone (2ε < δ, docs/control.md), reported as for every run. Also
+        condition into the two agents' halves (one half would be a condition on a state): the
+        agent of degree 1 answers for the whole first-order tube, reading the double
+        integrator's sensed velocity (:func:`~.tracking.tube_rows_whole`), and the double
+        integrator writes none (it tracks its plan). Also
         returns the plan's outputs w and mean velocities over the step (for the collision
         tubes of the pairs of degree 1)."""
         team, n = self.team, self.scenario.dim
@@ -879,8 +882,15 @@ class TeamController:
                                 t, self.gains, self.shares)
         G2, rhs2, _ = tube_rows_second_order(self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot,
                                              w_ddot[self._owner], t, self.gains, self.shares)
-        G = np.where(first_rows[:, None], G1, G2)
-        rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2, -np.inf))
+        # An edge between degrees 1 and 2: the degree-1 agent answers for the whole
+        # first-order tube, reading the double integrator's sensed velocity (in e_dot, where
+        # its own output velocity is 0); the double integrator writes no row.
+        own_first = deg[self._owner] == 1
+        cross = ~alone & (d_to != d_from) & own_first
+        G3, rhs3 = tube_rows_whole(self.rows, ref, y_rows, yp, yp_dot_mean, e_dot, t, self.gains)
+        G = np.where(first_rows[:, None], G1, np.where(cross[:, None], G3, G2))
+        rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2,
+                                                  np.where(cross, rhs3, -np.inf)))
         G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
         return G, rhs, u_nom, w, w_dot_mean
 

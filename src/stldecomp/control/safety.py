@@ -32,7 +32,12 @@ Pairs far apart cannot make their row bind: a row is written only for pairs clos
 *active range*, beyond which no input in the box violates it (derivation in
 ``docs/dynamics.md``): r_e + 2 s/κ_s for relative degree 1 (s the largest output speed), and
 r_e + (V + α/κ_s)²/(2α) for relative degree 2 (V = 2 v̄ √n the largest relative speed).
-Dropping those rows leaves every QP unchanged, so the pruning is exact.
+Dropping those rows leaves every QP unchanged, so the pruning is exact. For a team of double
+integrators the search radius is also capped, at every step, by
+:meth:`SafetyModel.braking_range` of the team's current largest speed, beyond which every
+input in the box meets the row (at 100 agents: 378 rows a step on average instead of 8,629,
+the same inputs, twice the throughput). Mixed pairs (a double integrator and an agent of
+relative degree 1) are described at :meth:`SafetyModel._mixed_pairs`.
 
 Discretisation allowance (what a sampled run may lose below r, tested): with the input held
 over dt, the output's deviation from its first-order prediction over one step is at most
@@ -185,6 +190,8 @@ class SafetyModel:
     #: The largest output speed of the team's agents of relative degree 1 (2-norm): the bound
     #: on the disturbance a degree-1 agent is to a double integrator in a mixed pair.
     first_order_speed: Array | None = None
+    #: ā√n of the team's largest acceleration bound (double integrators; 0 without).
+    max_acceleration_norm: float = 0.0
 
     def with_plan(self, plan: Plan) -> SafetyModel:
         """The model with *plan collision tubes* for the pairs the plan keeps apart (relative
@@ -247,19 +254,43 @@ class SafetyModel:
                    degrees=degree_of if mixed else None,
                    ranges=(range_1, range_2, range_12) if mixed else None,
                    first_order_speed=(np.array([_output_speed(m) if m.relative_degree == 1 else 0.0
-                                                for m in models]) if mixed else None))
+                                                for m in models]) if mixed else None),
+                   max_acceleration_norm=max((m.max_acceleration for m in second), default=0.0) * root_n)
 
     @property
     def query_radius(self) -> float:
         """Pairs closer than this get a row: sensed and within the active range."""
         return min(self.sensing_radius, self.active_range)
 
-    def pairs(self, positions: Array) -> NDArray[np.intp]:
-        """The pairs (i, j), i < j, of agents closer than :attr:`query_radius` (positions)."""
+    def braking_range(self, speed: float) -> float:
+        """The range beyond which the braking barrier's row of two double integrators, both
+        at most ``speed`` fast (2-norm), is met by every input in the box (relative degree 2).
+
+        The row's right-hand side is at most ½(-κ_s φ + (κ_s + φ') V) with V = 2·``speed``
+        (the closing speed's bound; the tangential term only lowers it), and the least of
+        ±d̂·u over the box is >= -ā√n: the row holds for every input once
+        κ_s φ >= (κ_s + φ') V + 2ā√n, i.e. D >= (2κ_s V + c)/κ_s² where φ = κ_s D and
+        φ >= φ* = (κ_s V + c + √((κ_s V + c)² + 4κ_s α V))/(2κ_s) where φ = √(2αD)
+        (c = 2ā√n, ā the largest bound). Smaller than :attr:`active_range` (its V is twice the
+        speed bound) whenever the team moves below its bound, which is most of the time."""
+        k, alpha = self.gain, self.braking
+        V = 2.0 * speed
+        c = 2.0 * self.max_acceleration_norm
+        linear = (2.0 * k * V + c) / (k * k)
+        b = k * V + c
+        phi = (b + math.sqrt(b * b + 4.0 * k * alpha * V)) / (2.0 * k)
+        return self.radius + 2.0 * float(self.inflation.max(initial=0.0)) + max(linear, phi * phi / (2.0 * alpha))
+
+    def pairs(self, positions: Array, speed: float | None = None) -> NDArray[np.intp]:
+        """The pairs (i, j), i < j, of agents closer than :attr:`query_radius` (positions);
+        for a team of double integrators whose outputs are at most ``speed`` fast, closer
+        than :meth:`braking_range` too (the rows of the others hold for every input)."""
         N = positions.shape[0]
         if N < 2:
             return np.zeros((0, 2), dtype=np.intp)
         radius = self.query_radius
+        if speed is not None and self.degrees is None and self.relative_degree == 2:
+            radius = min(radius, self.braking_range(speed))
         if N <= _DENSE_PAIRS:
             i, j = np.triu_indices(N, 1)
             diff = positions[j] - positions[i]
@@ -294,7 +325,11 @@ class SafetyModel:
         the mean rate of g_p over the step, (g_p(t + Δ) - g_p(t))/Δ: ||d_p|| is convex along
         the plan's segments, and its tangent would under-estimate how fast the plan's
         clearance changes at a fast close pass (measured: 0.174 against a radius of 0.2)."""
-        pairs = self.pairs(y if positions is None else positions)
+        speed = None
+        if self.degrees is None and self.relative_degree == 2 and y.shape[0] > 1:
+            # (a double integrator's output is its position: the range applies to either)
+            speed = math.sqrt(float(np.einsum("kn,kn->k", ydot, ydot).max()))
+        pairs = self.pairs(y if positions is None else positions, speed)
         n = y.shape[1]
         if pairs.shape[0] == 0:
             empty = np.zeros(0, dtype=np.intp)

@@ -228,6 +228,36 @@ def tube_rows(
     return G, np.where(active, rhs, -np.inf), b
 
 
+def tube_rows_whole(
+    rows: Rows,
+    ref: Reference,
+    y: Array,
+    y_plan: Array,
+    y_plan_dot: Array,
+    e_dot_known: Array,
+    t: float,
+    gains: Gains,
+) -> tuple[Array, Array]:
+    """First-order plan tubes that one agent answers for alone: the whole condition
+    ḃ = ∇h̃(y)·ė - ∇h̃(y_p)·ẏ_p - β̇ >= -κ b, with the part of ė the agent does not set
+    (``e_dot_known``: ė with the writing agent's own velocity left out, e.g. a double
+    integrator's sensed velocity) moved to the right-hand side:
+
+        σ∇h̃(y)·ẏ_own >= ∇h̃(y_p)·ẏ_p - β̇ - κ b - ∇h̃(y)·e_dot_known.
+
+    Used on an edge between an agent of relative degree 1 and a double integrator (whose half
+    would be a condition on its state): along the plan it holds with room β (κ - λ) > 0 before
+    t* and κ β_req after. Returns G (R, n) and rhs (R,; -inf for rows not active)."""
+    h, grad = rows.values(y)
+    hp, gradp = rows.values(y_plan)
+    beta, beta_dot, _ = _tube(ref, rows, t, gains)
+    b = h - hp + beta
+    rhs = (np.einsum("rn,rn->r", gradp, y_plan_dot) - beta_dot - gains.cbf_gain * b
+           - np.einsum("rn,rn->r", grad, e_dot_known))
+    active = (t >= ref.t0 - TIME_TOL) & (t < rows.release - TIME_TOL)
+    return rows.sign[:, None] * grad, np.where(active, rhs, -np.inf)
+
+
 def _tube(ref: Reference, rows: Rows, t: float, gains: Gains) -> tuple[Array, Array, Array]:
     """β(t), β̇(t), β̈(t) of every row (module docstring)."""
     lam = gains.tail_fraction * gains.cbf_gain
