@@ -209,15 +209,30 @@ def test_double_integrators_mixed_with_other_models_each_track_their_own_plan(ot
     assert np.all(result.inputs >= lo - 1e-12) and np.all(result.inputs <= hi + 1e-12)
 
 
-def test_a_mixed_team_runs_the_witness_controller_only() -> None:
-    from stldecomp.errors import ScenarioError
+@pytest.mark.parametrize("other", ["single-integrator", "unicycle"])
+def test_the_nominal_and_paper_controllers_run_mixed_teams_and_safety_wins(other) -> None:
+    from pathlib import Path
 
-    s = _mixed(generate_scenario(6, seed=3, feasible=True), "single-integrator")
-    assert simulate(s).metrics.satisfied
-    with pytest.raises(ScenarioError, match="witness controller only"):
-        simulate(s, controller="nominal")
-    with pytest.raises(ScenarioError, match="witness controller only"):
-        simulate(s, controller="paper")
+    from stldecomp import load_scenario
+    from stldecomp.control.dynamics import team_dynamics
+    from stldecomp.control.safety import discretisation_allowance
+
+    radius = 1.0
+    s = _mixed(replace(load_scenario(Path(__file__).resolve().parent.parent / "examples"
+                                     / "paper_8_agents.yaml"), safety_radius=radius), other)
+    allowance = discretisation_allowance(team_dynamics(s).models, 0.05)
+    for controller in ("nominal", "paper"):
+        result = simulate(s, controller=controller)
+        m = result.metrics
+        assert m.controller == controller and m.qp_failures == 0, m.summary()
+        assert m.min_distance >= radius - allowance, m.summary()
+        lo, hi = result.dynamics.input_bounds()
+        assert np.all(result.inputs >= lo - LIMIT_TOL) and np.all(result.inputs <= hi + LIMIT_TOL)
+        if controller == "nominal":   # the formation law satisfies the paper's example
+            assert m.satisfied and m.max_safety_slack == 0.0, m.summary()
+        # (the paper's min ||u||² needs slack on the tasks, as for one model; a double
+        # integrator rushing at two single integrators may even need it on its own halves of
+        # the mixed pairs, which the single integrators' whole conditions then make up for)
 
 
 @pytest.mark.parametrize("other", ["single-integrator", "unicycle"])

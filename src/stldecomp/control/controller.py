@@ -613,11 +613,6 @@ class TeamController:
         self._direct = self.team.uniform and isinstance(self.team.models[0],
                                                         (SingleIntegrator, DoubleIntegrator))
         self._mixed = self.team.mixed
-        if self._mixed and controller != "witness":
-            raise ScenarioError(
-                f"a team mixing double integrators with single integrators or unicycles runs the "
-                f"witness controller only (each agent tracks its own plan), not {controller!r}",
-                "dynamics")
         self.safety = (SafetyModel.of(self.team.models, scenario.safety_radius,
                                       scenario.sensing_radius)
                        if scenario.safety_radius is not None else None)
@@ -728,6 +723,9 @@ class TeamController:
         if self._mixed and ref is not None:
             G, rhs, u_nom, plan_y, plan_v = self._mixed_witness(ref, x, y, a, B, float(t))  # type: ignore[arg-type]
             ydot = team.output_velocity(x)
+        elif self._mixed:
+            ydot = team.output_velocity(x)
+            G, rhs, u_nom = self._mixed_ramp(x, y, ydot, a, B, float(t))  # type: ignore[arg-type]
         elif ref is not None and self._degree == 2:
             sampled = ref.states(float(t), self.period)
         elif ref is not None:
@@ -893,6 +891,58 @@ class TeamController:
                                                   np.where(cross, rhs3, -np.inf)))
         G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
         return G, rhs, u_nom, w, w_dot_mean
+
+    def _mixed_ramp(self, x: Array, y: Array, ydot: Array, a: Array, B: Array,
+                    t: float) -> tuple[Array, Array, Array]:
+        """Rows (in inputs) and nominal inputs of the ``nominal`` and ``paper`` controllers for
+        a team mixing relative degrees 1 and 2: the ramp barriers of :func:`_conditions`, each
+        row in its agents' degree (first-order rows for two agents of degree 1, or one alone;
+        the exponential CBF of :func:`_second_order_rhs` for double integrators). On an edge
+        between a double integrator and an agent of degree 1 the agent of degree 1 writes the
+        whole first-order condition ∇h̃·ė >= dℓ/dt - κ b, reading the double integrator's
+        sensed velocity (the part of ė it does not set), and the double integrator writes none,
+        as for the witness controller's tubes (:meth:`_mixed_witness`). Nominal inputs: the
+        formation gradient v_nom as the output velocity (degree 1), tracked by the capped
+        velocity law of :func:`_nominal` (degree 2)."""
+        team, n, N = self.team, self.scenario.dim, x.shape[0]
+        deg = team.degrees
+        u_nom_v = np.zeros((N, n))
+        if not self.rows.count:
+            return np.zeros((0, self._m)), np.zeros(0), self._mixed_nominal(u_nom_v, ydot, a, B)
+        V = self.local_views(y).reshape(-1, n)
+        y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
+        Wd = self.local_views(ydot).reshape(-1, n)
+        e_dot = Wd[self._flat_to] - self._from_mask * Wd[self._flat_from]
+        D = self.local_views(deg[:, None].astype(float)).reshape(-1)
+        d_to, d_from = D[self._flat_to], D[self._flat_from]
+        alone = self._from_mask[:, 0] == 0.0
+        first_rows = (d_to == 1) & ((d_from == 1) | alone)
+        second_rows = (d_to == 2) & ((d_from == 2) | alone)
+        cross = ~alone & (d_to != d_from) & (deg[self._owner] == 1)
+        G, rhs2, push = _conditions(self.rows, self._memory, y_rows, t, self.gains, ydot=e_dot)
+        rows, memory, gains = self.rows, self._memory, self.gains
+        h, grad = rows.values(y_rows)
+        ell, ell_dot = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
+                            memory.t_init, memory.duration, t)
+        whole = ell_dot - gains.cbf_gain * (h - ell)
+        active = np.isfinite(rhs2)
+        rhs = np.where(first_rows, rows.share * whole,
+                       np.where(second_rows, rhs2,
+                                np.where(cross, whole - np.einsum("rn,rn->r", grad, e_dot), -np.inf)))
+        rhs = np.where(active, rhs, -np.inf)
+        u_nom_v[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
+        G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
+        return G, rhs, self._mixed_nominal(u_nom_v, ydot, a, B)
+
+    def _mixed_nominal(self, v_nom: Array, ydot: Array, a: Array, B: Array) -> Array:
+        """u_nom of a mixed team from nominal output velocities: ẏ = v_nom for agents of degree
+        1, the capped velocity law of :func:`_nominal` for double integrators."""
+        second = self.team.degrees == 2
+        target = np.where(second[:, None], 0.0, v_nom)
+        if second.any():
+            acc = _nominal(v_nom[second], ydot[second], None, None, self.gains, self._accel[second])
+            target[second] = acc
+        return _from_output(target, a, B)
 
     def _nominal_input(self, v_nom: Array, ydot: Array | None, a: Array | None,
                        B: Array | None) -> Array:

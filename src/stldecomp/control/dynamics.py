@@ -650,8 +650,9 @@ class TeamDynamics:
     Agents are grouped by model; the team state is an array (N, S) with S the largest state
     dimension (unused trailing columns stay 0) and the team input (N, M) likewise. Every
     method applies each group's model to its own rows. Groups of different relative degrees
-    (double integrators with single integrators or unicycles) make a ``mixed`` team, which only
-    the witness controller runs (``docs/dynamics.md``).
+    (double integrators with single integrators or unicycles) make a ``mixed`` team: every row
+    between two agents of different degrees is written by the agent of degree 1, for the whole
+    condition (``docs/dynamics.md``).
     """
 
     def __init__(self, models: Sequence[AgentDynamics]) -> None:
@@ -661,8 +662,7 @@ class TeamDynamics:
         self.dim = models[0].dim
         if any(m.dim != self.dim for m in models):
             raise ValueError("all agents' positions must have the same dimension")
-        #: Every agent's relative degree; a team mixing degrees 1 and 2 is ``mixed`` (only the
-        #: witness controller runs it: each agent tracks its own plan in its own degree).
+        #: Every agent's relative degree; a team mixing degrees 1 and 2 is ``mixed``.
         self.degrees = np.asarray([m.relative_degree for m in models], dtype=np.intp)
         self.mixed = len(set(self.degrees.tolist())) > 1
         self.relative_degree = int(self.degrees.max())
