@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Scenario, Task, decompose
-from stldecomp.communication import Communication, LinkEvent
+from stldecomp.communication import Communication, LinkEvent, links_at
 from stldecomp.errors import ScenarioError, StldecompError
 from stldecomp.replanning import network_at, remaining_at, remaining_task
 from strategies import scenarios
@@ -157,3 +157,30 @@ def test_a_clipped_task_whose_path_lost_a_link_is_rejected_as_by_full_validation
     with pytest.raises(ScenarioError) as derived:
         lossy.derive(tasks=clipped, network=model)
     assert str(derived.value) == str(full.value)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(3, 7), st.booleans(), st.data())
+def test_the_model_at_t0_passes_the_checks_it_inherits(n, listed, data):
+    # network_at marks its model as checked for the agents the original passed: a fresh copy
+    # of it (no remembered checks) passes them in full.
+    agents = tuple(range(1, n + 1))
+    pairs = list(itertools.combinations(agents, 2))
+    edges = tuple(data.draw(st.lists(st.sampled_from(pairs), min_size=1, unique=True))) if listed else None
+    events, on = [], set(edges) if listed else set(pairs)
+    for k in range(data.draw(st.integers(0, 4))):
+        pair = data.draw(st.sampled_from(pairs))
+        events.append(LinkEvent(1.0 + k, drop=(pair,)) if pair in on else LinkEvent(1.0 + k, add=(pair,)))
+        on ^= {pair}
+    model = Communication(edges=edges, range=None if listed else 2.0, events=tuple(events))
+    model.validate(agents, 0.0, None)
+    x = {a: (float(a), 0.0) for a in agents}
+    t0 = data.draw(st.floats(0.0, 6.0))
+    horizon = data.draw(st.one_of(st.none(), st.floats(0.0, 6.0)))
+    derived = network_at(model, x, t0, horizon)
+    fresh = Communication(derived.edges, derived.range, derived.events, off=derived.off)
+    assert fresh == derived and "_passed" not in fresh.__dict__
+    fresh.validate(agents, 0.0, None)  # raises if the inherited check was wrong
+    # and it is the model in force at t0: the same links at every time up to the horizon
+    for tau in np.linspace(0.0, 6.0 if horizon is None else horizon, 25):
+        assert links_at(derived, x, float(tau)) == links_at(model, x, t0 + float(tau))
