@@ -97,3 +97,21 @@ def test_without_a_satisfying_witness_conflicts_are_still_found() -> None:
     verdict = verify(s, s)
     assert not verdict.ok
     assert any("conflict of type 1" in r for r in verdict.reasons)
+
+
+def test_the_plan_of_a_decomposition_is_the_witness_plan_the_verification_checked() -> None:
+    """Decomposition.plan takes the verifier's checked plan (Verdict.plan) instead of checking
+    the same plan again: it is the plan a fresh exact check of the witness gives, same depth."""
+    from stldecomp.plan import certify, check_plan
+
+    d = sd.decompose(sd.load_scenario(PAPER))
+    assert d.verdict.plan is not None
+    fresh = certify(d.scenario, d.witness)
+    assert fresh is not None and fresh.plan is not None
+    assert d.plan is d.verdict.plan
+    np.testing.assert_array_equal(d.plan.times, fresh.plan.times)
+    np.testing.assert_array_equal(d.plan.positions, fresh.plan.positions)
+    assert d.plan.depth == fresh.depth > 0.0
+    assert check_plan(d.scenario, d.plan).ok
+    # without a witness certificate (the paper's own modes) there is none to take
+    assert sd.decompose(sd.load_scenario(PAPER), conflicts="lemmas").verdict.plan is None
