@@ -1097,34 +1097,22 @@ def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[ty
     seen.add(id(value))
     tag, flow = _COLLECTIONS[kind]
     # Scalars inside a collection are written here, not by a call per scalar (most of a
-    # scenario's nodes are numbers in short lists).
-    append, get = out.append, scalars.get
+    # scenario's nodes are numbers in short lists); a mapping's keys and values alternate.
     if tag == _SEQ_TAG:
-        append(_SEQ_START[flow])
-        for item in value:
-            k = type(item)
-            if k in _SCALAR_KINDS:
-                event = get((k, repr(item) if k is float else item))
-                append(event if event is not None else _scalar_event(dumper, item, k, scalars))
-            else:
-                _data_events(dumper, item, out, scalars, seen)
-        append(_SEQ_END)
+        out.append(_SEQ_START[flow])
+        nodes, end = value, _SEQ_END
     else:
-        append(_MAP_START[flow])
-        for key, item in value.items():
-            k = type(key)
-            if k in _SCALAR_KINDS:
-                event = get((k, repr(key) if k is float else key))
-                append(event if event is not None else _scalar_event(dumper, key, k, scalars))
-            else:
-                _data_events(dumper, key, out, scalars, seen)
-            k = type(item)
-            if k in _SCALAR_KINDS:
-                event = get((k, repr(item) if k is float else item))
-                append(event if event is not None else _scalar_event(dumper, item, k, scalars))
-            else:
-                _data_events(dumper, item, out, scalars, seen)
-        append(_MAP_END)
+        out.append(_MAP_START[flow])
+        nodes, end = itertools.chain.from_iterable(value.items()), _MAP_END
+    append, get = out.append, scalars.get
+    for item in nodes:
+        k = type(item)
+        if k in _SCALAR_KINDS:
+            event = get((k, repr(item) if k is float else item))
+            append(event if event is not None else _scalar_event(dumper, item, k, scalars))
+        else:
+            _data_events(dumper, item, out, scalars, seen)
+    append(end)
 
 
 _SCALAR_KINDS = frozenset(_SCALAR_TYPES)
