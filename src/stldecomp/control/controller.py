@@ -855,7 +855,7 @@ class TeamController:
         integrator writes none (it tracks its plan). Also
         returns the plan's outputs w and mean velocities over the step (for the collision
         tubes of the pairs of degree 1)."""
-        team, n = self.team, self.scenario.dim
+        team = self.team
         deg = team.degrees
         ydot = team.output_velocity(x)
         w, w_dot, w_ddot, yp, yp_dot, yp_ddot = ref.states(t, self.period)
@@ -867,6 +867,29 @@ class TeamController:
         u_nom = _from_output(target, a, B)
         if not self.rows.count:
             return np.zeros((0, self._m)), np.zeros(0), u_nom, w, w_dot_mean
+        y_rows, e_dot, first_rows, second_rows, cross = self._mixed_rows(y, ydot)
+        G1, rhs1, _ = tube_rows(self.rows, ref, y_rows, yp, yp_dot_mean, w_dot_mean[self._owner],
+                                t, self.gains, self.shares)
+        G2, rhs2, _ = tube_rows_second_order(self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot,
+                                             w_ddot[self._owner], t, self.gains, self.shares)
+        # An edge between degrees 1 and 2: the degree-1 agent answers for the whole
+        # first-order tube, reading the double integrator's sensed velocity (in e_dot, where
+        # its own output velocity is 0); the double integrator writes no row.
+        G3, rhs3 = tube_rows_whole(self.rows, ref, y_rows, yp, yp_dot_mean, e_dot, t, self.gains)
+        G = np.where(first_rows[:, None], G1, np.where(cross[:, None], G3, G2))
+        rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2,
+                                                  np.where(cross, rhs3, -np.inf)))
+        G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
+        return G, rhs, u_nom, w, w_dot_mean
+
+    def _mixed_rows(self, y: Array, ydot: Array) -> tuple[Array, Array, NDArray[np.bool_],
+                                                          NDArray[np.bool_], NDArray[np.bool_]]:
+        """A mixed team's rows, read from the owners' views: y_r and ė_r (ė with 0 for the
+        output velocity of an agent of degree 1), and which rows are first-order (agents of
+        degree 1, or one alone), second-order (double integrators), or on an edge between the
+        degrees and owned by its agent of degree 1 (``cross``: it writes the whole condition;
+        the double integrator's copy of the row is dropped)."""
+        n, deg = self.scenario.dim, self.team.degrees
         V = self.local_views(y).reshape(-1, n)
         y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
         Wd = self.local_views(ydot).reshape(-1, n)
@@ -876,21 +899,8 @@ class TeamController:
         alone = self._from_mask[:, 0] == 0.0
         first_rows = (d_to == 1) & ((d_from == 1) | alone)
         second_rows = (d_to == 2) & ((d_from == 2) | alone)
-        G1, rhs1, _ = tube_rows(self.rows, ref, y_rows, yp, yp_dot_mean, w_dot_mean[self._owner],
-                                t, self.gains, self.shares)
-        G2, rhs2, _ = tube_rows_second_order(self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot,
-                                             w_ddot[self._owner], t, self.gains, self.shares)
-        # An edge between degrees 1 and 2: the degree-1 agent answers for the whole
-        # first-order tube, reading the double integrator's sensed velocity (in e_dot, where
-        # its own output velocity is 0); the double integrator writes no row.
-        own_first = deg[self._owner] == 1
-        cross = ~alone & (d_to != d_from) & own_first
-        G3, rhs3 = tube_rows_whole(self.rows, ref, y_rows, yp, yp_dot_mean, e_dot, t, self.gains)
-        G = np.where(first_rows[:, None], G1, np.where(cross[:, None], G3, G2))
-        rhs = np.where(first_rows, rhs1, np.where(second_rows, rhs2,
-                                                  np.where(cross, rhs3, -np.inf)))
-        G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
-        return G, rhs, u_nom, w, w_dot_mean
+        cross = ~alone & (d_to != d_from) & (deg[self._owner] == 1)
+        return y_rows, e_dot, first_rows, second_rows, cross
 
     def _mixed_ramp(self, x: Array, y: Array, ydot: Array, a: Array, B: Array,
                     t: float) -> tuple[Array, Array, Array]:
@@ -904,21 +914,11 @@ class TeamController:
         as for the witness controller's tubes (:meth:`_mixed_witness`). Nominal inputs: the
         formation gradient v_nom as the output velocity (degree 1), tracked by the capped
         velocity law of :func:`_nominal` (degree 2)."""
-        team, n, N = self.team, self.scenario.dim, x.shape[0]
-        deg = team.degrees
+        n, N = self.scenario.dim, x.shape[0]
         u_nom_v = np.zeros((N, n))
         if not self.rows.count:
             return np.zeros((0, self._m)), np.zeros(0), self._mixed_nominal(u_nom_v, ydot, a, B)
-        V = self.local_views(y).reshape(-1, n)
-        y_rows = V[self._flat_to] - self._from_mask * V[self._flat_from]
-        Wd = self.local_views(ydot).reshape(-1, n)
-        e_dot = Wd[self._flat_to] - self._from_mask * Wd[self._flat_from]
-        D = self.local_views(deg[:, None].astype(float)).reshape(-1)
-        d_to, d_from = D[self._flat_to], D[self._flat_from]
-        alone = self._from_mask[:, 0] == 0.0
-        first_rows = (d_to == 1) & ((d_from == 1) | alone)
-        second_rows = (d_to == 2) & ((d_from == 2) | alone)
-        cross = ~alone & (d_to != d_from) & (deg[self._owner] == 1)
+        y_rows, e_dot, first_rows, second_rows, cross = self._mixed_rows(y, ydot)
         G, rhs2, push = _conditions(self.rows, self._memory, y_rows, t, self.gains, ydot=e_dot)
         rows, memory, gains = self.rows, self._memory, self.gains
         h, grad = rows.values(y_rows)
