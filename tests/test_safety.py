@@ -194,3 +194,14 @@ def test_beyond_the_braking_range_every_input_in_the_box_meets_the_double_integr
         for agent, G, rhs in ((1, d / dist, rhs_j[0]), (0, -d / dist, rhs_i[0])):
             least = np.minimum(G * lo[agent], G * hi[agent]).sum()
             assert rhs <= least + 1e-12
+
+
+def test_the_summary_says_when_the_unicycles_look_ahead_is_too_large_for_the_plan_depth() -> None:
+    s = load_scenario(EXAMPLES / "swap.yaml")
+    small = simulate(s.with_dynamics(DynamicsSpec("unicycle")), t_end=1.0).metrics
+    assert small.look_ahead == pytest.approx(0.05) and 2 * small.look_ahead < small.plan_depth
+    assert "look-ahead" not in small.summary()
+    large = simulate(s.with_dynamics(DynamicsSpec.of("unicycle", look_ahead=0.6)), t_end=1.0).metrics
+    assert 2 * large.look_ahead >= large.plan_depth
+    assert "look-ahead 2 l = 1.2 >= plan depth" in large.summary()
+    assert simulate(s, t_end=1.0).metrics.look_ahead == 0.0

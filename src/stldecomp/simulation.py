@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .control import ControlAffine, ControllerKind, Gains, QPStatus, TeamController
-from .control.dynamics import TeamDynamics, initial_team_state
+from .control.dynamics import TeamDynamics, Unicycle, initial_team_state
 from .control.safety import min_pairwise_distance
 from .control.tracking import Shares
 from .scenario import Scenario
@@ -116,6 +116,10 @@ class SimulationMetrics:
     plan_depth: float = math.nan
     nominal_steps: int = 0
     qp_time: float = 0.0
+    #: The largest look-ahead distance ℓ of the team's unicycles (0 without unicycles): the
+    #: tubes on the look-ahead points carry over to the real positions only for 2ℓ < δ
+    #: (docs/dynamics.md), which :meth:`summary` points out when it fails.
+    look_ahead: float = 0.0
 
     @property
     def satisfied(self) -> bool:
@@ -198,6 +202,10 @@ class SimulationMetrics:
             lines.append(f"min pairwise distance = {self.min_distance:.4g} between "
                          f"{self.min_distance_pair[0]} and {self.min_distance_pair[1]} at "
                          f"t = {self.min_distance_time:g}{radius}")
+        if self.look_ahead > 0 and math.isfinite(self.plan_depth) and 2 * self.look_ahead >= self.plan_depth:
+            lines.append(f"note: the unicycles' look-ahead 2 l = {2 * self.look_ahead:.3g} >= plan depth "
+                         f"delta = {self.plan_depth:.3g}: the tasks on the real positions are not "
+                         f"guaranteed by the tubes (choose look_ahead < delta / 2; docs/dynamics.md)")
         if not self.clean:
             lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
         for r in self.redecompositions:
@@ -653,6 +661,7 @@ def simulate(
         plan_depth=float(plan.depth) if plan is not None and controller == "witness" else math.nan,
         nominal_steps=int((status == QPStatus.NOMINAL).sum()),
         qp_time=float(qp_time + team.qp_time),
+        look_ahead=max((md.look_ahead for md in model.models if isinstance(md, Unicycle)), default=0.0),
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,
