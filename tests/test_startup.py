@@ -138,3 +138,19 @@ def test_reading_a_file_with_polytopes_does_not_import_scipy_optimize(tmp_path) 
                          env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""}, cwd=ROOT)
     count, imported = out.stdout.split()
     assert int(count) == len(scenario.tasks) and imported == "False"
+
+
+def test_decompose_loads_no_networkx_nor_scipy_optimize() -> None:
+    """The paths of eq. 12 come from G_c as neighbour sets (the same shortest paths as on a
+    networkx graph), and reading the polytopes needs no scipy.optimize (stldecomp.lp)."""
+    code = ("import sys\nfrom stldecomp import cli\n"
+            f"sys.argv = ['stldecomp', 'decompose', {str(PAPER)!r}, '-o', sys.argv[1], '--quiet']\n"
+            "try:\n    cli.main()\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('networkx', 'scipy.optimize', 'pydantic', 'matplotlib') if m in sys.modules))")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = subprocess.run([sys.executable, "-c", code, str(Path(tmp) / "out.yaml")], capture_output=True,
+                             text=True, check=True, env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""}, cwd=ROOT)
+        assert (Path(tmp) / "out.yaml").is_file()
+    assert out.stdout.strip().splitlines()[-1] == "[]"

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
 from ..exact import box_sum_in_set
-from ..graphs import communication_graph, task_paths
+from ..graphs import neighbours, task_paths
 from ..plan import Plan
 from ..predicates import Box, Predicate
 from ..scenario import Scenario
@@ -137,7 +137,8 @@ def plan(scenario: Scenario, conflicts: ConflictMode = "witness",
         raise ValueError(f"unknown conflict mode {conflicts!r}: expected 'witness', 'lemmas' or 'none'")
     if conflicts != "witness":
         _check_original(scenario, max_cycle_length)
-    paths = task_paths(scenario, communication_graph(scenario))
+    # G_c as neighbour sets (the same shortest paths as networkx's graph, without importing it)
+    paths = task_paths(scenario, neighbours(scenario))
     for task_id in paths:
         task = scenario.task(task_id)
         if not task.predicate.is_bounded and scenario.max_distance is None:
