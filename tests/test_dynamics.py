@@ -165,6 +165,19 @@ def test_the_unicycle_plan_is_bounded_in_the_two_norm_at_its_speed() -> None:
     assert np.linalg.norm(x[0, :2]) >= uni.plan_reach(5.0)
 
 
+def test_a_fast_unicycles_plan_moves_at_most_k_look_aheads_during_a_quarter_turn() -> None:
+    from stldecomp.control.dynamics import UNICYCLE_LAG_LOOK_AHEADS, UNICYCLE_PLAN_RISE
+
+    fast = Unicycle(max_speed=10.0, max_turn_rate=4.0, look_ahead=0.05)
+    _, accel, _ = fast.plan_limits()
+    quarter = 0.5 * math.pi / fast.max_turn_rate
+    assert accel < fast.max_speed / UNICYCLE_PLAN_RISE
+    assert 0.5 * accel * quarter**2 == pytest.approx(UNICYCLE_LAG_LOOK_AHEADS * fast.look_ahead)
+    # a slow one keeps the rise time: its plan point lags less than K look-aheads anyway
+    slow = Unicycle(max_speed=1.8, max_turn_rate=4.0, look_ahead=0.05)
+    assert slow.plan_limits()[1] == pytest.approx(1.8 / UNICYCLE_PLAN_RISE)
+
+
 def test_a_team_of_mixed_models_pads_states_and_inputs_and_steps_each_with_its_own() -> None:
     si, uni = SingleIntegrator(2, 1.0), Unicycle(max_speed=1.0)
     team = TeamDynamics([si, uni, si])

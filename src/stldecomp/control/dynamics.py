@@ -52,8 +52,9 @@ sub-tasks for boxes of side >= 0.67 and the turning time at ω̄ = 4 rad/s is un
 
 Plan limits of the unicycle: (v̄, v̄/τ, round): the look-ahead point moves at up to v̄ in the
 2-norm along the heading, so the plan bounds its speed in the 2-norm, (1 - μ) v̄ (a second-order
-cone in the plan's program), on the rest-to-rest profile with acceleration v̄/τ
-(:data:`UNICYCLE_PLAN_RISE` τ = 1 s). Headings are not in the plan: at a plan corner the robot
+cone in the plan's program), on the rest-to-rest profile with acceleration
+min(v̄/τ, 2Kℓ/t_q²) (:data:`UNICYCLE_PLAN_RISE` τ = 1 s, :data:`UNICYCLE_LAG_LOOK_AHEADS` K = 8,
+t_q = π/(2ω̄) a quarter turn). Headings are not in the plan: at a plan corner the robot
 turns (at most π/2, it may reverse, in π/(2ω̄)) while its look-ahead point falls behind; the
 slow start of the profile keeps that lag small, the witness controller's plan tubes guard the
 tasks, and the realised tracking error ε is reported (it exceeds δ/2 on the paper's example).
@@ -97,6 +98,7 @@ __all__ = [
     "DEFAULT_MAX_TURN_RATE",
     "MODELS",
     "SPEED_BARRIER_GAIN",
+    "UNICYCLE_LAG_LOOK_AHEADS",
     "UNICYCLE_PLAN_RISE",
     "AgentDynamics",
     "ControlAffine",
@@ -140,6 +142,18 @@ PLAN_MARGIN: float = 0.1
 #: look-ahead point (sideways at only ℓω̄) follows. Measured on the paper's example: tracking
 #: error 1.34 at constant speed, 0.58 with τ = 1 s (δ = 1); the martian mission 0.153 -> 0.142.
 UNICYCLE_PLAN_RISE: float = 1.0
+
+#: K of a unicycle's plan acceleration a = min(v̄/τ, 2Kℓ/t_q²), t_q = π/(2ω̄) the time of a
+#: quarter turn: while the robot turns at the start of a link (the plan is at rest at its knots,
+#: the robot may be heading across the new link) the plan point moves ½ a t_q² <= Kℓ ahead,
+#: about 5 times the ℓπ/2 the look-ahead point itself moves sideways meanwhile. The lag was
+#: the unicycles' tracking error: with v̄ = 10, ω̄ = 4 and v̄/τ = 10 m/s² the plan point is
+#: ½·10·0.39² = 0.77 ahead after a quarter turn. Measured (K = 8: a = 5.2 m/s² at the default
+#: ℓ = 0.05, ω̄ = 4): ε 0.58 -> 0.36 on the paper's example, 0.61 / 0.67 / 0.55 -> 0.42 / 0.43 /
+#: 0.36 on generated 100-agent seeds 1-3, which all satisfy ψ with a safety radius (seed 2
+#: had failed: ρ(ψ) -0.298 -> 0.139); the martian mission (v̄ = 1.8) is unchanged. K = 4
+#: (a = 2.6) makes seeds 1 and 3 infeasible (the links' reach is too short).
+UNICYCLE_LAG_LOOK_AHEADS: float = 8.0
 
 
 @runtime_checkable
@@ -589,11 +603,16 @@ class Unicycle(_Model):
         return np.array([*np.asarray(position, dtype=float), 0.0 if heading is None else heading])
 
     def plan_limits(self, speed_margin: float = PLAN_MARGIN) -> tuple[float, float, bool]:
-        """(v̄, v̄/τ, round): the look-ahead point moves at up to v̄ in the 2-norm along the
+        """(v̄, a, round): the look-ahead point moves at up to v̄ in the 2-norm along the
         heading; the plan bounds its speed in the 2-norm and starts and ends every link at rest
-        with acceleration v̄/τ (:data:`UNICYCLE_PLAN_RISE`), which gives the robot time to turn
-        at the plan's corners (headings are not in the plan; the plan tubes guard the rest)."""
-        return self.max_speed, self.max_speed / UNICYCLE_PLAN_RISE, True
+        with acceleration a = min(v̄/τ, 2Kℓ/t_q²) (:data:`UNICYCLE_PLAN_RISE` τ,
+        :data:`UNICYCLE_LAG_LOOK_AHEADS` K, t_q = π/(2ω̄)), which gives the robot time to turn
+        at the plan's corners: the plan point moves at most Kℓ ahead during a quarter turn
+        (headings are not in the plan; the plan tubes guard the rest)."""
+        quarter = 0.5 * math.pi / self.max_turn_rate
+        accel = min(self.max_speed / UNICYCLE_PLAN_RISE,
+                    2.0 * UNICYCLE_LAG_LOOK_AHEADS * self.look_ahead / quarter**2)
+        return self.max_speed, accel, True
 
     def max_step(self) -> float:
         return math.inf
