@@ -153,7 +153,14 @@ class Communication:
         if self.off and self.edges is not None:
             raise ScenarioError("'off' is only for every-pair models (without 'edges')", "communication.off")
         for k, pair in enumerate(self.off):
-            dropped.add(_checked_pair(pair, known, f"communication.off[{k}]"))
+            key = _checked_pair(pair, known, f"communication.off[{k}]")
+            if key in dropped:
+                raise ScenarioError(f"pair {list(pair)} is listed twice", f"communication.off[{k}]")
+            dropped.add(key)
+        # The pairs switched by the events of one time: a pair switched twice at one instant
+        # (dropped and added again) would leave G_c at that instant to the order of the lists.
+        switched: dict[frozenset[AgentId], str] = {}
+        switched_at: float | None = None
         for k, event in enumerate(self.events):
             where = f"communication.events[{k}]"
             if not math.isfinite(event.at):
@@ -163,11 +170,18 @@ class Communication:
                                     f"graph in 'edges' instead), got {event.at:g}", f"{where}.at")
             if not event.drop and not event.add:
                 raise ScenarioError("expected 'drop' or 'add' (a list of pairs)", where)
+            if event.at != switched_at:
+                switched, switched_at = {}, event.at
             # A drop needs the link to exist at that time, an add needs it absent.
             for kind, pairs, must_exist in (("drop", event.drop, True), ("add", event.add, False)):
                 for n, pair in enumerate(pairs):
                     at = f"{where}.{kind}[{n}]"
                     key = _checked_pair(pair, known, at)
+                    if key in switched:
+                        raise ScenarioError(f"link {list(pair)} is switched twice at t={event.at:g} "
+                                            f"(first at {switched[key]}): give one change per link "
+                                            "and time", at)
+                    switched[key] = at
                     present = key in enabled if enabled is not None else key not in dropped
                     if present != must_exist:
                         state = "does not exist" if must_exist else "exists already"

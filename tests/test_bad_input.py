@@ -1,0 +1,91 @@
+"""Bad input of the newer features (issues 11, 12, 15) through the command line, as a user meets it.
+
+Charter: "Bad input never yields a traceback, a hang or a silently wrong answer: it yields a
+clear error that names the file, the field and what is wrong, a non-zero exit code, and no
+partial output file." Each case below is one fault found by driving the CLI with a damaged
+scenario; each asserts the exit code 2, the one line ``error: <file>: <where>: <what>`` and
+that the command wrote nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from stldecomp import cli
+
+#: A valid three-agent line: the task on [1, 3] needs decomposition along 1-2-3.
+LINE: dict[str, Any] = {
+    "name": "line",
+    "dim": 2,
+    "agents": {1: [0, 0], 2: [1, 0], 3: [2, 0]},
+    "communication": [[1, 2], [2, 3]],
+    "max_speed": 2.0,
+    "tasks": [
+        {"id": "far", "edge": [1, 3], "always": [3, 5], "ball": {"center": [2, 0], "radius": 1}},
+        {"id": "near", "edge": [2, 3], "eventually": [1, 4], "at": 2,
+         "box": {"center": [1, 0], "size": [1, 1]}},
+    ],
+}
+
+
+def _scenario(tmp_path: Path, **changes: Any) -> Path:
+    data = copy.deepcopy(LINE)
+    data.update(changes)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _refused(capsys: Any, argv: list[str], file: Path, where: str, what: str,
+             output: Path | None = None) -> None:
+    """``argv`` exits 2 with the one line ``error: <file>: <where>: ...<what>...`` and no output."""
+    code = cli.main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"error: {file}: {where}: "), err
+    assert what in lines[0], err
+    if output is not None:
+        assert not output.exists()
+
+
+def _refused_by_check_and_decompose(tmp_path: Path, capsys: Any, path: Path, where: str, what: str) -> None:
+    _refused(capsys, ["check", str(path)], path, where, what)
+    out = tmp_path / "out.yaml"
+    _refused(capsys, ["decompose", str(path), "-o", str(out), "--quiet"], path, where, what, out)
+
+
+E = [[1, 2], [2, 3]]
+
+#: A link switched twice at one instant left G_c to the order of the lists: ``check`` said the
+#: link "is dropped at t=2: simulate re-decomposes", while the model kept it.
+SWITCHED_TWICE = [
+    ({"edges": E, "events": [{"at": 2, "drop": [[1, 2]], "add": [[1, 2]]}]},
+     "communication.events[0].add[0]", "link [1, 2] is switched twice at t=2"),
+    ({"edges": E, "events": [{"at": 2, "drop": [[1, 2]]}, {"at": 2, "add": [[2, 1]]}]},
+     "communication.events[1].add[0]", "link [2, 1] is switched twice at t=2"),
+    ({"range": 5, "events": [{"at": 2, "drop": [[1, 2], [2, 1]]}]},
+     "communication.events[0].drop[1]", "switched twice"),
+    # 'off' took a repeated pair that 'edges' refuses.
+    ({"range": 5, "off": [[1, 2], [2, 1]]}, "communication.off[1]", "pair [2, 1] is listed twice"),
+]
+
+
+@pytest.mark.parametrize("communication, where, what", SWITCHED_TWICE, ids=[c[1] for c in SWITCHED_TWICE])
+def test_a_link_switched_twice_at_one_time_is_refused(tmp_path: Path, capsys: Any, communication: Any,
+                                                      where: str, what: str) -> None:
+    path = _scenario(tmp_path, communication=communication)
+    _refused_by_check_and_decompose(tmp_path, capsys, path, where, what)
+
+
+def test_a_link_dropped_and_added_at_different_times_is_still_valid(tmp_path: Path, capsys: Any) -> None:
+    path = _scenario(tmp_path, communication={"edges": E, "events": [{"at": 2, "drop": [[1, 2]]},
+                                                                      {"at": 3, "add": [[1, 2]]}]})
+    assert cli.main(["check", str(path)]) in (0, 1)
+    assert "error" not in capsys.readouterr().err
