@@ -89,3 +89,63 @@ def test_a_link_dropped_and_added_at_different_times_is_still_valid(tmp_path: Pa
                                                                       {"at": 3, "add": [[1, 2]]}]})
     assert cli.main(["check", str(path)]) in (0, 1)
     assert "error" not in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ a ψ̄ file edited by hand
+@pytest.fixture(scope="module")
+def decomposed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """The line's original file and its ψ̄ (with the saved plan) as data."""
+    folder = tmp_path_factory.mktemp("decomposed")
+    original = folder / "line.yaml"
+    original.write_text(yaml.safe_dump(LINE, sort_keys=False))
+    out = folder / "line_dec.yaml"
+    assert cli.main(["decompose", str(original), "-o", str(out), "--quiet"]) == 0
+    data = yaml.safe_load(out.read_text())
+    assert "plan" in data["decomposition"]
+    return original, data
+
+
+def _positions(data: dict[str, Any]) -> dict[str, Any]:
+    return data["decomposition"]["plan"]["points"]["instants"][-1]
+
+
+def _nan_position(data: dict[str, Any]) -> None:
+    entry = _positions(data)
+    numbers = entry["positions"].split()
+    numbers[1] = "nan"
+    entry["positions"] = " ".join(numbers)
+
+
+#: Edits of the saved plan, the place and the words of the error. Before: a missing key or a
+#: plan that is no mapping reached the boundary as an internal error (exit 3), the other
+#: malformed plans gave ``error: <what>`` without the file or the field, and a NaN in the
+#: plan passed verify's exact check ("the plan saved with ψ̄ holds exactly ... speed <= nan v").
+PLAN_EDITS = {
+    "points missing": (lambda d: d["decomposition"]["plan"].pop("points"), "missing key 'points'"),
+    "speed missing": (lambda d: d["decomposition"]["plan"].pop("speed"), "missing key 'speed'"),
+    "a list": (lambda d: d["decomposition"].__setitem__("plan", [1, 2]), "expected a mapping"),
+    "depth nan": (lambda d: d["decomposition"]["plan"].__setitem__("depth", float("nan")),
+                  "depth: expected a finite number"),
+    "a position nan": (_nan_position, "expected finite numbers"),
+    "a record cut": (lambda d: _positions(d).__setitem__("positions", _positions(d)["positions"] + " 7"),
+                     "expected records"),
+}
+
+
+@pytest.mark.parametrize("edit", list(PLAN_EDITS), ids=list(PLAN_EDITS))
+def test_a_malformed_saved_plan_is_named_by_simulate_and_fails_verify(
+        tmp_path: Path, capsys: Any, decomposed: tuple[Path, dict[str, Any]], edit: str) -> None:
+    original, data = decomposed
+    data = copy.deepcopy(data)
+    change, what = PLAN_EDITS[edit]
+    change(data)
+    data["decomposition"].pop("witness", None)  # the plan is then verify's only certificate
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", "--t-end", "0.5"],
+             path, "decomposition.plan", what, run)
+    assert cli.main(["verify", str(original), str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL: the plan saved with ψ̄ is malformed" in out and what in out
+    assert "the plan saved with ψ̄ holds exactly" not in out

@@ -25,6 +25,7 @@ certificate at a fraction of a second.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -72,6 +73,9 @@ def witness_from_data(data: Any, dim: int) -> dict[float, dict[AgentId, tuple[fl
             values = np.array(entry["positions"].split(), dtype=float)
         except ValueError:
             raise ValueError(f"instants[{j}].positions: expected numbers") from None
+        if not (math.isfinite(t) and np.all(np.isfinite(values))):
+            # A NaN compares false with every bound: the exact checks would pass it.
+            raise ValueError(f"instants[{j}]: expected finite numbers")
         if values.size % (dim + 1):
             raise ValueError(f"instants[{j}].positions: expected records 'k x_1 ... x_{dim}'")
         rows = values.reshape(-1, dim + 1)

@@ -538,6 +538,15 @@ class Plan:
         (or KeyError) saying what is malformed."""
         from .certificate import witness_from_data
 
+        if not isinstance(data, Mapping):
+            raise ValueError("expected a mapping")  # noqa: TRY004 - malformed data, reported as a value
+        for key in ("points", "speed", "speed_margin", "depth"):
+            if key not in data:
+                raise ValueError(f"missing key {key!r}")
+        for key in ("speed", "speed_margin", "depth"):
+            value = data[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{key}: expected a finite number, got {value!r}")
         points = witness_from_data(data["points"], scenario.dim)
         tracks: dict[AgentId, list[tuple[float, tuple[float, ...]]]] = {}
         for t in sorted(points):

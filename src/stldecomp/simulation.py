@@ -41,6 +41,7 @@ from .control import ControlAffine, ControllerKind, Gains, QPStatus, TeamControl
 from .control.dynamics import TeamDynamics, Unicycle, initial_team_state
 from .control.safety import min_pairwise_distance
 from .control.tracking import Shares
+from .errors import ScenarioError
 from .scenario import Scenario
 from .stl import Trajectory, task_robustness
 from .tasks import Task
@@ -443,7 +444,10 @@ def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics
         candidates.append(decomposition.plan)
     saved = (controlled.decomposition or {}).get("plan")
     if saved is not None:
-        plan = Plan.from_dict(saved, controlled)
+        try:
+            plan = Plan.from_dict(saved, controlled)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ScenarioError(f"malformed saved plan: {exc}", "decomposition.plan") from None
         if check_plan(controlled, plan, motion=motion).ok:
             candidates.append(plan)
     for plan in candidates:
