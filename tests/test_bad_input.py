@@ -149,3 +149,48 @@ def test_a_malformed_saved_plan_is_named_by_simulate_and_fails_verify(
     out = capsys.readouterr().out
     assert "FAIL: the plan saved with ψ̄ is malformed" in out and what in out
     assert "the plan saved with ψ̄ holds exactly" not in out
+
+
+# ------------------------------------------------------------ agents inside the safety radius
+#: Before: two agents 0.5 apart with safety_radius 1 passed check ("ready: yes") and simulate
+#: exited 0 with "rho(psi) = 0.5 (satisfied)" and "min pairwise distance = 0.5 ... (safety
+#: radius 1)": the start itself breaks the constraint collision avoidance keeps.
+CLOSE: dict[str, Any] = {
+    "name": "close", "dim": 2, "safety_radius": 1.0,
+    "agents": {"a": [0, 0], "b": [0.5, 0]},
+    "communication": [["a", "b"]],
+    "tasks": [{"id": "apart", "edge": ["a", "b"], "always": [4, 5],
+               "ball": {"center": [3, 0], "radius": 0.5}}],
+}
+
+
+def test_agents_starting_inside_the_safety_radius_are_refused(tmp_path: Path, capsys: Any) -> None:
+    path = tmp_path / "close.yaml"
+    path.write_text(yaml.safe_dump(CLOSE, sort_keys=False))
+    what = "starts 0.5 from agent 'a', closer than safety_radius 1"
+    _refused_by_check_and_decompose(tmp_path, capsys, path, "agents.b", what)
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet"], path, "agents.b", what, run)
+
+
+def test_agents_exactly_at_the_safety_radius_are_valid(tmp_path: Path, capsys: Any) -> None:
+    data = copy.deepcopy(CLOSE)
+    data["agents"]["b"] = [1.0, 0]
+    path = tmp_path / "touching.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert cli.main(["check", str(path)]) == 0, capsys.readouterr().err
+
+
+def test_a_large_team_inside_the_safety_radius_is_refused_by_the_tree_search(tmp_path: Path, capsys: Any) -> None:
+    from stldecomp.scenario import SEPARATION_TREE_AGENTS
+
+    side = 18  # 324 agents on a grid of spacing 1: every neighbour exactly at the radius
+    assert side * side > SEPARATION_TREE_AGENTS
+    agents = {f"r{x}_{y}": [float(x), float(y)] for x in range(side) for y in range(side)}
+    data = {"name": "grid", "dim": 2, "safety_radius": 1.0, "agents": agents, "tasks": []}
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert cli.main(["check", str(path)]) == 0, capsys.readouterr().err
+    agents["r7_9"] = [7.0, 8.75]  # 0.75 from r7_8, 1.25 from r7_10
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    _refused(capsys, ["check", str(path)], path, "agents.r7_9", "starts 0.75 from agent 'r7_8'")

@@ -574,7 +574,7 @@ def load_scenario(path: str | Path) -> Scenario:
 
     fields = load_scenario_file(path)
     try:
-        return Scenario(**fields)
+        return _check_start_separation(Scenario(**fields))
     except ScenarioError as exc:
         raise exc.in_file(str(path)) from None
 
@@ -588,6 +588,45 @@ def parse_scenario(data: Any, file: str | None = None, default_name: str = "scen
 
     fields = parse_fields(data, file=file, default_name=default_name)
     try:
-        return Scenario(**fields)
+        return _check_start_separation(Scenario(**fields))
     except ScenarioError as exc:
         raise (exc.in_file(file) if file else exc) from None
+
+
+#: Above this many agents the closest pairs are found with a k-d tree, not a distance matrix.
+SEPARATION_TREE_AGENTS: int = 256
+
+
+def _check_start_separation(scenario: Scenario) -> Scenario:
+    """``scenario``, if no two agents start closer than its ``safety_radius``.
+
+    Read from a file, such a start is refused like a velocity above ``max_speed``: collision
+    avoidance keeps ||x_i - x_j|| >= safety_radius for every pair that senses each other from
+    t = 0 (docs/dynamics.md), and a pair closer than the radius senses each other whatever the
+    ``sensing_radius`` (which is larger). A simulation would report ψ satisfied while the
+    pair starts inside the radius. Scenarios built in code (re-decompositions from the states
+    of a run, which may lie within the discretisation allowance of the radius) are not checked.
+    """
+    radius = scenario.safety_radius
+    if radius is None or len(scenario.agents) < 2:
+        return scenario
+    import numpy as np
+
+    ids = scenario.agent_ids
+    points = np.asarray([scenario.agents[a] for a in ids], dtype=float)
+    if len(ids) <= SEPARATION_TREE_AGENTS:
+        i, j = np.triu_indices(len(ids), k=1)
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+        i, j = pairs[:, 0], pairs[:, 1]
+    dist = np.linalg.norm(points[j] - points[i], axis=1)
+    close = np.flatnonzero(dist < radius)
+    if close.size:
+        k = int(close[np.argmin(dist[close])])
+        a, b = ids[int(i[k])], ids[int(j[k])]
+        raise ScenarioError(f"starts {dist[k]:.6g} from agent {a!r}, closer than safety_radius "
+                            f"{radius:g} (every pair keeps its distance >= safety_radius from t = 0)",
+                            f"agents.{b}")
+    return scenario
