@@ -194,3 +194,17 @@ def test_a_large_team_inside_the_safety_radius_is_refused_by_the_tree_search(tmp
     agents["r7_9"] = [7.0, 8.75]  # 0.75 from r7_8, 1.25 from r7_10
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     _refused(capsys, ["check", str(path)], path, "agents.r7_9", "starts 0.75 from agent 'r7_8'")
+
+
+def test_a_model_given_with_dynamics_is_named_as_the_option(tmp_path: Path, capsys: Any) -> None:
+    # Before: "error: <file>: dynamics: a unicycle moves in the plane", for a file that has no
+    # 'dynamics' at all.
+    data = {"name": "d3", "dim": 3, "agents": {1: [0, 0, 0], 2: [1, 0, 0]},
+            "communication": [[1, 2]], "tasks": []}
+    path = tmp_path / "d3.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    _refused(capsys, ["check", str(path), "--dynamics", "unicycle"], path, "--dynamics unicycle",
+             "a unicycle moves in the plane (dim 2), got dim 3")
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--dynamics", "unicycle"], path,
+             "--dynamics unicycle", "moves in the plane", run)

@@ -72,7 +72,9 @@ def _load(args: argparse.Namespace) -> Any:
         try:
             scenario = scenario.with_dynamics(DynamicsSpec(args.dynamics))
         except ScenarioError as exc:
-            raise exc.in_file(args.scenario) from None
+            # The global model is the option's, not the file's 'dynamics'.
+            where = f"--dynamics {args.dynamics}" if exc.where == "dynamics" else exc.where
+            raise ScenarioError(exc.message, where, args.scenario) from None
     return scenario
 
 
