@@ -15,6 +15,8 @@ from typing import Any
 
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from stldecomp import cli
 
@@ -208,3 +210,85 @@ def test_a_model_given_with_dynamics_is_named_as_the_option(tmp_path: Path, caps
     run = tmp_path / "run"
     _refused(capsys, ["simulate", str(path), "--out", str(run), "--dynamics", "unicycle"], path,
              "--dynamics unicycle", "moves in the plane", run)
+
+
+# ------------------------------------------- random damage to the features of issues 11 and 12
+#: A scenario with every newer field: a mixed team given as mappings (velocity, heading,
+#: per-agent models), a global model, safety and sensing radii, communication as a mapping
+#: with a range and link events.
+RICH: dict[str, Any] = {
+    "name": "rich", "dim": 2, "max_speed": 2.0, "safety_radius": 0.2, "sensing_radius": 3.0,
+    "dynamics": {"model": "double-integrator", "max_acceleration": 4},
+    "agents": {
+        1: {"position": [0, 0], "velocity": [0.1, 0]},
+        2: {"position": [1, 0], "dynamics": {"model": "unicycle", "max_turn_rate": 2}, "heading": 0.5},
+        3: {"position": [2, 0], "dynamics": {"model": "single-integrator"}},
+        4: [2, 1],
+    },
+    "communication": {"edges": [[1, 2], [2, 3], [3, 4]], "range": 4,
+                      "events": [{"at": 2, "drop": [[3, 4]]}, {"at": 3, "add": [[2, 4]]}]},
+    "tasks": [
+        {"id": "far", "edge": [1, 3], "always": [3, 5], "ball": {"center": [2, 0], "radius": 1}},
+        {"id": "near", "edge": [2, 3], "eventually": [1, 4], "at": 2,
+         "box": {"center": [1, 0], "size": [1, 1]}},
+        {"id": "up", "agent": 4, "always": [4, 5], "halfspaces": {"A": [[0, -1]], "b": [-0.5]}},
+    ],
+}
+EXAMPLES_DIR = Path(__file__).resolve().parents[1] / "examples"
+#: Damaged scenarios per test run (each is one in-process ``check``).
+DAMAGE_EXAMPLES: int = 40
+
+_junk = st.one_of(
+    st.none(), st.booleans(), st.integers(-5, 5),
+    st.sampled_from([0.0, -1.0, 1e300, float("nan"), float("inf")]), st.text(max_size=5),
+    st.lists(st.integers(-3, 5), max_size=4), st.just({}), st.just([]),
+    st.dictionaries(st.sampled_from(["model", "at", "drop", "position"]), st.integers(0, 3), max_size=2),
+)
+
+
+@st.composite
+def _damaged(draw: st.DrawFn) -> tuple[dict[str, Any], str]:
+    """A base scenario with one field dropped, duplicated or given a value of another type;
+    the place is reached by walking down from the top (shallow places are drawn more often)."""
+    bases = [RICH, *(yaml.safe_load((EXAMPLES_DIR / name).read_text())
+                     for name in ("paper_link_loss.yaml", "swap.yaml"))]
+    data = copy.deepcopy(draw(st.sampled_from(bases)))
+    parent: Any = None
+    key: Any = None
+    node: Any = data
+    trail: list[Any] = []
+    while isinstance(node, (dict, list)) and node and (parent is None or draw(st.booleans())):
+        keys = list(node) if isinstance(node, dict) else list(range(len(node)))
+        parent, key = node, draw(st.sampled_from(keys))
+        node = parent[key]
+        trail.append(key)
+    action = draw(st.sampled_from(["drop", "duplicate", "retype"]))
+    if action == "drop":
+        del parent[key]
+    elif action == "duplicate":
+        if isinstance(parent, list):
+            parent.insert(key, copy.deepcopy(node))
+        else:
+            parent[key] = [node, copy.deepcopy(node)]
+    else:
+        parent[key] = draw(_junk)
+    return data, f"{action} {trail}"
+
+
+@settings(max_examples=DAMAGE_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(case=_damaged())
+def test_damage_to_the_newer_fields_gives_an_exit_code_and_at_most_one_line(
+        tmp_path: Path, capsys: Any, case: tuple[dict[str, Any], str]) -> None:
+    data, what = case
+    path = tmp_path / "damaged.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    code = cli.main(["check", str(path)])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code in (0, 1, 2), (what, err)
+    assert "Traceback" not in err, what
+    if code == 2:
+        assert len(lines) == 1 and lines[0].startswith(f"error: {path}: "), (what, err)
+    else:
+        assert not lines, (what, err)
