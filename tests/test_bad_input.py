@@ -292,3 +292,15 @@ def test_damage_to_the_newer_fields_gives_an_exit_code_and_at_most_one_line(
         assert len(lines) == 1 and lines[0].startswith(f"error: {path}: "), (what, err)
     else:
         assert not lines, (what, err)
+
+
+def test_a_task_cut_off_by_a_link_event_is_not_reported_as_re_decomposed(tmp_path: Path, capsys: Any) -> None:
+    # Dropping [2, 3] at t = 2 leaves agent 3 alone: task far cannot be served. Before, the
+    # summary said "t = 2: re-decomposed far in ... ms, verified" above "UNSERVED: task far".
+    path = _scenario(tmp_path, communication={"edges": E, "events": [{"at": 2, "drop": [[2, 3]]}]})
+    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 1  # a relied-on task was left unserved
+    line = next(line for line in out.splitlines() if line.startswith("t = 2: "))
+    assert line.startswith("t = 2: re-decomposed nothing in ") and line.endswith("; not served: far")
+    assert "UNSERVED: task far from t = 2: DisconnectedError" in out

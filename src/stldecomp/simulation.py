@@ -210,9 +210,13 @@ class SimulationMetrics:
         if not self.clean:
             lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
         for r in self.redecompositions:
-            lines.append(f"t = {r['time']:g}: re-decomposed {', '.join(r['tasks']) or 'nothing'} in "
+            # The tasks it could not serve are not "re-decomposed" (UNSERVED below says why).
+            failed = {f["task"] for f in r.get("failed", ())}
+            done = [t for t in r["tasks"] if t not in failed]
+            lines.append(f"t = {r['time']:g}: re-decomposed {', '.join(done) or 'nothing'} in "
                          f"{r['solve_ms']:.1f} ms, {'verified' if r['verified'] else 'NOT verified'}"
-                         + (f" ({r['trigger']})" if r.get("trigger") else ""))
+                         + (f" ({r['trigger']})" if r.get("trigger") else "")
+                         + (f"; not served: {', '.join(sorted(failed))}" if failed else ""))
         if self.link_ratios:
             name, worst = max(self.link_ratios.items(), key=lambda kv: kv[1])
             beyond = [k for k, v in self.link_ratios.items() if v > 1.0]
