@@ -18,7 +18,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stldecomp import cli
+from stldecomp import Always, Ball, Scenario, Task, cli
+from stldecomp.errors import ScenarioError
 
 #: A valid three-agent line: the task on [1, 3] needs decomposition along 1-2-3.
 LINE: dict[str, Any] = {
@@ -304,3 +305,33 @@ def test_a_task_cut_off_by_a_link_event_is_not_reported_as_re_decomposed(tmp_pat
     line = next(line for line in out.splitlines() if line.startswith("t = 2: "))
     assert line.startswith("t = 2: re-decomposed nothing in ") and line.endswith("; not served: far")
     assert "UNSERVED: task far from t = 2: DisconnectedError" in out
+
+
+# ------------------------------------------------------------------------ the same in code
+
+_A = {1: (0.0, 0.0), 2: (1.0, 0.0)}
+_T = (Task(Always(1, 2), Ball((1.0, 0.0), 0.5), edge=(1, 2), id="t"),)
+
+#: Values of the wrong type given in code: before, ValueError, TypeError or AttributeError
+#: ("'str' object has no attribute 'model'") without the field.
+API_CASES = [
+    ({"safety_radius": "x"}, "safety_radius", "expected a number, got 'x'"),
+    ({"sensing_radius": [1]}, "sensing_radius", "expected a number"),
+    ({"max_speed": True}, "max_speed", "expected a number, got True"),
+    ({"dynamics": "unicycle"}, "dynamics", "expected a DynamicsSpec or a mapping"),
+    ({"dynamics": {"max_speed": 1}}, "dynamics", "expected a DynamicsSpec or a mapping"),
+    ({"agent_dynamics": {2: "unicycle"}}, "agents.2.dynamics", "expected a DynamicsSpec"),
+    ({"dynamics": {"model": "double-integrator"}, "initial_velocities": {1: "fast"}},
+     "agents.1.velocity", "expected a sequence of numbers"),
+    ({"dynamics": {"model": "double-integrator"}, "initial_velocities": {1: (0.1, "y")}},
+     "agents.1.velocity", "expected a number, got 'y'"),
+    ({"dynamics": {"model": "unicycle"}, "initial_headings": {1: "north"}},
+     "agents.1.heading", "expected a number, got 'north'"),
+]
+
+
+@pytest.mark.parametrize("fields, where, what", API_CASES, ids=[c[1] + ":" + c[2][:20] for c in API_CASES])
+def test_values_of_the_wrong_type_in_code_are_scenario_errors(fields: dict[str, Any], where: str, what: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        Scenario("s", 2, _A, ((1, 2),), _T, **fields)
+    assert info.value.where == where and what in info.value.message

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -61,16 +62,33 @@ class DynamicsSpec:
         return cls(model, tuple(sorted((k, float(v)) for k, v in parameters.items())))
 
     @classmethod
-    def parse(cls, value: Any) -> Any:
+    def parse(cls, value: Any, where: str = "dynamics") -> Any:
         """A spec from ``{model: ..., <parameter>: <number>}`` (as a file writes it); a spec or
         None is returned as it is."""
-        if isinstance(value, Mapping):
+        if value is None or isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping) and "model" in value:
             rest = {k: v for k, v in value.items() if k != "model"}
             return cls.of(value["model"], **rest)
-        return value
+        # A bare model name is the CLI's --dynamics, not this field (Scenario.with_dynamics).
+        raise ScenarioError(f"expected a DynamicsSpec or a mapping {{model: ..., <parameter>: "
+                            f"<number>}}, got {quote(value)}", where)
 
     def to_dict(self) -> dict[str, Any]:
         return {"model": self.model, **dict(self.parameters)}
+
+
+def _real(value: Any, where: str) -> float:
+    """``value`` as a float, if it is a real number (not a bool); else a ScenarioError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"expected a number, got {quote(value)}", where)
+    return float(value)
+
+
+def _items(value: Any, where: str) -> Iterable[Any]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
+        raise ScenarioError(f"expected a sequence of numbers, got {quote(value)}", where)
+    return value
 
 
 def edge_key(i: AgentId, j: AgentId) -> frozenset[AgentId]:
@@ -161,7 +179,7 @@ class Scenario:
         for name in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
             value = getattr(self, name)
             if value is not None:
-                value = float(value)
+                value = _real(value, name)
                 if not (math.isfinite(value) and value > 0):
                     raise ScenarioError(f"expected a finite number > 0, got {value}", name)
                 object.__setattr__(self, name, value)
@@ -245,11 +263,13 @@ class Scenario:
         """Every agent's model builds; initial velocities and headings fit the models."""
         object.__setattr__(self, "dynamics", DynamicsSpec.parse(self.dynamics))
         object.__setattr__(self, "agent_dynamics",
-                           {a: DynamicsSpec.parse(v) for a, v in self.agent_dynamics.items()})
+                           {a: DynamicsSpec.parse(v, f"agents.{a}.dynamics")
+                            for a, v in self.agent_dynamics.items()})
         object.__setattr__(self, "initial_velocities",
-                           {a: tuple(float(c) for c in v) for a, v in self.initial_velocities.items()})
+                           {a: tuple(_real(c, f"agents.{a}.velocity") for c in _items(v, f"agents.{a}.velocity"))
+                            for a, v in self.initial_velocities.items()})
         object.__setattr__(self, "initial_headings",
-                           {a: float(v) for a, v in self.initial_headings.items()})
+                           {a: _real(v, f"agents.{a}.heading") for a, v in self.initial_headings.items()})
         if (self.dynamics is None and not self.agent_dynamics and not self.initial_velocities
                 and not self.initial_headings):
             return
