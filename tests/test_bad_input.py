@@ -20,20 +20,11 @@ from hypothesis import strategies as st
 
 from stldecomp import Always, Ball, Scenario, Task, cli
 from stldecomp.errors import ScenarioError
+from test_error_boundary import VALID
 
-#: A valid three-agent line: the task on [1, 3] needs decomposition along 1-2-3.
-LINE: dict[str, Any] = {
-    "name": "line",
-    "dim": 2,
-    "agents": {1: [0, 0], 2: [1, 0], 3: [2, 0]},
-    "communication": [[1, 2], [2, 3]],
-    "max_speed": 2.0,
-    "tasks": [
-        {"id": "far", "edge": [1, 3], "always": [3, 5], "ball": {"center": [2, 0], "radius": 1}},
-        {"id": "near", "edge": [2, 3], "eventually": [1, 4], "at": 2,
-         "box": {"center": [1, 0], "size": [1, 1]}},
-    ],
-}
+#: A valid three-agent line (the task on [1, 3] needs decomposition along 1-2-3), as the
+#: command line's error boundary tests have it.
+LINE: dict[str, Any] = VALID
 
 
 def _scenario(tmp_path: Path, **changes: Any) -> Path:
