@@ -326,3 +326,27 @@ def test_values_of_the_wrong_type_in_code_are_scenario_errors(fields: dict[str, 
     with pytest.raises(ScenarioError) as info:
         Scenario("s", 2, _A, ((1, 2),), _T, **fields)
     assert info.value.where == where and what in info.value.message
+
+
+@pytest.mark.parametrize("agents, communication, where, what", [
+    ({"1": [0, 0], 2: [1, 0], 3: [2, 0]}, [[1, 2], [2, 3]], "communication[0]",
+     "unknown agent 1 (there is an agent '1': a number and a string are different ids)"),
+    ({1: [0, 0], 2: [1, 0], 3: [2, 0]}, {"edges": [["1", 2], [2, 3]]}, "communication.edges[0]",
+     "unknown agent '1' (there is an agent 1:"),
+    ({1: [0, 0], 2: [1, 0], 3: [2, 0]}, [[1, 2], [2, 3]], "tasks[0] (id far).edge", None),
+])
+def test_an_id_of_the_other_type_gets_a_hint(tmp_path: Path, capsys: Any, agents: Any, communication: Any,
+                                             where: str, what: str | None) -> None:
+    # Before: "unknown agent 1" with an agent '1' in the file, no word on why.
+    tasks = copy.deepcopy(LINE["tasks"])
+    if what is None:  # the task names agent "3" in quotes
+        tasks[0]["edge"] = [1, "3"]
+        what = "unknown agent '3' (there is an agent 3: a number and a string are different ids)"
+    path = _scenario(tmp_path, agents=agents, communication=communication, tasks=tasks)
+    _refused(capsys, ["check", str(path)], path, where, what)
+
+
+def test_an_unknown_agent_without_a_near_miss_gets_no_hint(tmp_path: Path, capsys: Any) -> None:
+    path = _scenario(tmp_path, communication=[[1, 9], [2, 3]])
+    assert cli.main(["check", str(path)]) == 2
+    assert capsys.readouterr().err == f"error: {path}: communication[0]: unknown agent 9\n"

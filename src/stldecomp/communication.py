@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import ScenarioError, unknown_agent
 from .tasks import AgentId
 
 __all__ = [
@@ -241,7 +241,7 @@ def _checked_pair(pair: Sequence[AgentId], known: set[AgentId], where: str) -> f
         raise ScenarioError(f"expected a pair [i, j] of agent ids, got {list(pair)}", where)
     for agent in pair:
         if agent not in known:
-            raise ScenarioError(f"unknown agent {agent!r}", where)
+            raise ScenarioError(unknown_agent(agent, known), where)
     if pair[0] == pair[1]:
         raise ScenarioError(f"self-loop {list(pair)}: every agent talks to itself already", where)
     return pair_key(*pair)

@@ -20,6 +20,7 @@ __all__ = [
     "StldecompError",
     "UnboundedError",
     "quote",
+    "unknown_agent",
 ]
 
 
@@ -88,6 +89,20 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
     except RecursionError:  # a self-referencing list
         out.append("...")
     return "".join(out)
+
+
+def unknown_agent(agent: Any, known: Any) -> str:
+    """The message for an agent id that is not in ``known``, with a hint when the same id of
+    the other type is (``1`` and ``'1'`` are different agents, docs/scenario.md)."""
+    text = f"unknown agent {quote(agent)}"
+    other: Any = None
+    if isinstance(agent, int) and not isinstance(agent, bool):
+        other = str(agent)
+    elif isinstance(agent, str) and agent.strip().lstrip("+-").isdigit() and len(agent) <= 20:
+        other = int(agent)
+    if other is not None and other in known:
+        text += f" (there is an agent {quote(other)}: a number and a string are different ids)"
+    return text
 
 
 class StldecompError(Exception):

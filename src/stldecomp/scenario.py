@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from .communication import Communication, pair_key
-from .errors import QUOTE_LIMIT, ScenarioError, quote
+from .errors import QUOTE_LIMIT, ScenarioError, quote, unknown_agent
 from .tasks import AgentId, Task
 
 __all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario",
@@ -378,7 +378,7 @@ class Scenario:
                 raise ScenarioError(f"an edge joins two agents, got {quote(list(edge))}", where)
             for agent in edge:
                 if agent not in agents:
-                    raise ScenarioError(f"unknown agent {quote(agent)}", where)
+                    raise ScenarioError(unknown_agent(agent, agents), where)
             if edge[0] == edge[1]:
                 raise ScenarioError(
                     f"self-loop [{quote(edge[0])}, {quote(edge[1])}]: every agent talks to itself already", where
@@ -423,7 +423,7 @@ class Scenario:
             for agent in task.agents:
                 if agent not in agents:
                     field_name = "edge" if task.is_collaborative else "agent"
-                    raise ScenarioError(f"unknown agent {quote(agent)}",
+                    raise ScenarioError(unknown_agent(agent, agents),
                                         f"{_task_where(position, task)}.{field_name}")
             if task.predicate.dim != self.dim:
                 raise ScenarioError(
