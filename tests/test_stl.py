@@ -460,7 +460,19 @@ def test_vectorised_semantics_matches_the_definition_on_irregular_grids(phi, gap
     memo: dict = {}
     expected = [_reference(phi, traj, float(tk), memo) for tk in times]
     np.testing.assert_allclose(phi.robustness_trace(traj), expected, atol=1e-12)
-    np.testing.assert_allclose(phi.robustness(traj, t), _reference(phi, traj, t, memo), atol=1e-12)
+    # Formula.robustness takes a time within the tolerance of a sample to be that sample.
+    k = int(np.argmin(np.abs(times - t)))
+    t_ref = float(times[k]) if abs(times[k] - t) <= time_tolerance(times, t) else t
+    np.testing.assert_allclose(phi.robustness(traj, t), _reference(phi, traj, t_ref, memo), atol=1e-12)
+
+
+def test_a_time_within_the_tolerance_of_a_sample_is_that_sample_for_until():
+    """Found by the test above: t = 1e-9 is sample 0 (|t - 0| <= TIME_TOL), so the window of U
+    starts at 0 + a and includes sample 0 (a = 9.4e-12 < TIME_TOL), where φ1 = 0 and φ2 = True."""
+    traj = scalar_trajectory([0.0, 1.0], x=[0.0, 0.25])
+    phi = U(Atom(Polytope([[1.0]], [0.0]), ("x",)), TrueFormula(), 9.367463660550794e-12, 1.0)
+    assert phi.robustness(traj, 1e-9) == phi.robustness(traj, 0.0) == 0.0
+    assert phi.robustness(traj, 1e-9 + 2 * TIME_TOL) == -0.25  # not a sample: sample 0 is before t
 
 
 # --------------------------------------------------------------------------- task bridges
