@@ -321,6 +321,17 @@ API_CASES = [
 ]
 
 
+def test_a_communication_model_of_the_wrong_type_in_code_is_a_scenario_error() -> None:
+    from stldecomp.communication import Communication, LinkEvent
+
+    with pytest.raises(ScenarioError, match="expected a number, got 'far'") as info:
+        Communication(range="far")
+    assert info.value.where == "communication.range"
+    with pytest.raises(ScenarioError, match="expected a number, got None") as info:
+        LinkEvent(None, drop=((1, 2),))  # type: ignore[arg-type]
+    assert info.value.where == "communication.events[].at"
+
+
 @pytest.mark.parametrize("fields, where, what", API_CASES, ids=[c[1] + ":" + c[2][:20] for c in API_CASES])
 def test_values_of_the_wrong_type_in_code_are_scenario_errors(fields: dict[str, Any], where: str, what: str) -> None:
     with pytest.raises(ScenarioError) as info:

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ScenarioError, unknown_agent
+from .errors import ScenarioError, real_number, unknown_agent
 from .tasks import AgentId
 
 __all__ = [
@@ -72,7 +72,7 @@ class LinkEvent:
     add: tuple[Pair, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "at", float(self.at))
+        object.__setattr__(self, "at", real_number(self.at, "communication.events[].at"))
         object.__setattr__(self, "drop", tuple(tuple(p) for p in self.drop))
         object.__setattr__(self, "add", tuple(tuple(p) for p in self.add))
 
@@ -106,7 +106,7 @@ class Communication:
         object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.at)))
         object.__setattr__(self, "off", tuple(tuple(p) for p in self.off))
         if self.range is not None:
-            object.__setattr__(self, "range", float(self.range))
+            object.__setattr__(self, "range", real_number(self.range, "communication.range"))
 
     @property
     def all_pairs(self) -> bool:

@@ -7,6 +7,7 @@ valid scenario that cannot be decomposed (:class:`DecompositionError` and its su
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "StldecompError",
     "UnboundedError",
     "quote",
+    "real_number",
     "unknown_agent",
 ]
 
@@ -89,6 +91,14 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
     except RecursionError:  # a self-referencing list
         out.append("...")
     return "".join(out)
+
+
+def real_number(value: Any, where: str) -> float:
+    """``value`` as a float, if it is a real number (not a bool); else a :class:`ScenarioError`
+    at ``where`` (for values given in code: a file's are checked by the schema)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"expected a number, got {quote(value)}", where)
+    return float(value)
 
 
 def unknown_agent(agent: Any, known: Any) -> str:

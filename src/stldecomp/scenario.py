@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import itertools
 import math
-import numbers
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from .communication import Communication, pair_key
-from .errors import QUOTE_LIMIT, ScenarioError, quote, unknown_agent
+from .errors import QUOTE_LIMIT, ScenarioError, quote, real_number, unknown_agent
 from .tasks import AgentId, Task
 
 __all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario",
@@ -76,13 +75,6 @@ class DynamicsSpec:
 
     def to_dict(self) -> dict[str, Any]:
         return {"model": self.model, **dict(self.parameters)}
-
-
-def _real(value: Any, where: str) -> float:
-    """``value`` as a float, if it is a real number (not a bool); else a ScenarioError."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ScenarioError(f"expected a number, got {quote(value)}", where)
-    return float(value)
 
 
 def _items(value: Any, where: str) -> Iterable[Any]:
@@ -179,7 +171,7 @@ class Scenario:
         for name in ("max_distance", "max_speed", "safety_radius", "sensing_radius"):
             value = getattr(self, name)
             if value is not None:
-                value = _real(value, name)
+                value = real_number(value, name)
                 if not (math.isfinite(value) and value > 0):
                     raise ScenarioError(f"expected a finite number > 0, got {value}", name)
                 object.__setattr__(self, name, value)
@@ -266,10 +258,10 @@ class Scenario:
                            {a: DynamicsSpec.parse(v, f"agents.{a}.dynamics")
                             for a, v in self.agent_dynamics.items()})
         object.__setattr__(self, "initial_velocities",
-                           {a: tuple(_real(c, f"agents.{a}.velocity") for c in _items(v, f"agents.{a}.velocity"))
+                           {a: tuple(real_number(c, f"agents.{a}.velocity") for c in _items(v, f"agents.{a}.velocity"))
                             for a, v in self.initial_velocities.items()})
         object.__setattr__(self, "initial_headings",
-                           {a: _real(v, f"agents.{a}.heading") for a, v in self.initial_headings.items()})
+                           {a: real_number(v, f"agents.{a}.heading") for a, v in self.initial_headings.items()})
         if (self.dynamics is None and not self.agent_dynamics and not self.initial_velocities
                 and not self.initial_headings):
             return
