@@ -361,3 +361,38 @@ def test_an_unknown_agent_without_a_near_miss_gets_no_hint(tmp_path: Path, capsy
     path = _scenario(tmp_path, communication=[[1, 9], [2, 3]])
     assert cli.main(["check", str(path)]) == 2
     assert capsys.readouterr().err == f"error: {path}: communication[0]: unknown agent 9\n"
+
+
+def test_a_re_decomposition_keeps_going_when_the_tasks_left_end_before_the_next_event(
+        tmp_path: Path, capsys: Any) -> None:
+    # At t = 1 the drop of [1, 2] cuts task far (path 1-2-3) off; what is left of ψ (tasks
+    # near and right, until t = 4) ends before the add at t = 4.5. Before: the valid file gave
+    # exit 2, "communication.events[0].at: expected a time within the horizon of ψ (2), got 3.5".
+    path = _scenario(tmp_path, communication={"edges": E, "events": [{"at": 1, "drop": [[1, 2]]},
+                                                                      {"at": 4.5, "add": [[1, 2]]}]})
+    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--quiet"])
+    captured = capsys.readouterr()
+    assert "error" not in captured.err, captured.err
+    assert code == 0, captured.out  # far is served again once [1, 2] is back
+    assert "t = 1: re-decomposed nothing in" in captured.out and "not served: far" in captured.out
+    assert "t = 4.5: re-decomposed far in" in captured.out
+
+
+def test_the_graph_figure_of_many_events_has_a_bounded_number_of_panels() -> None:
+    import numpy as np
+
+    from stldecomp.communication import Communication, LinkEvent
+    from stldecomp.link_plots import MAX_GRAPH_PANELS, graph_over_time_figure
+    from stldecomp.stl import Trajectory
+
+    # Before: one panel per event (a script of 1,000 events drew for minutes).
+    events = tuple(LinkEvent(0.01 * k, drop=((1, 2),)) if k % 2 else LinkEvent(0.01 * k, add=((1, 2),))
+                   for k in range(1, 200))
+    s = Scenario("toggle", 2, {1: (0.0, 0.0), 2: (1.0, 0.0)}, Communication(((1, 2),), events=events),
+                 (Task(Always(0, 2), Ball((1.0, 0.0), 0.5), edge=(1, 2)),))
+    traj = Trajectory(np.array([0.0, 2.0]), np.array([[[0, 0], [1, 0]], [[0, 0], [1, 0]]], dtype=float), (1, 2))
+    fig = graph_over_time_figure(s, traj)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert len(titles) == MAX_GRAPH_PANELS
+    assert titles[0].endswith("(start)") and "t=0.01:" in titles[1] and "t=1.99:" in titles[-1]
+    assert fig.texts[0].get_text().startswith(f"{199 - (MAX_GRAPH_PANELS - 1)} more events not drawn")

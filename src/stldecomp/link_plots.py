@@ -30,25 +30,34 @@ __all__ = ["graph_over_time_figure", "link_ratio_figure", "plot_graph_over_time"
 
 Span = tuple[AgentId, AgentId, float, float]
 
+#: Most panels of :func:`graph_over_time_figure` (the start and events spread over the run, the
+#: first and the last event among them): a script of a thousand events drew a thousand panels
+#: for minutes (metrics.json lists every event).
+MAX_GRAPH_PANELS: int = 8
 
-def _moments(scenario: Scenario, trajectory: Trajectory) -> list[tuple[str, float]]:
+
+def _moments(scenario: Scenario, trajectory: Trajectory) -> tuple[list[tuple[str, float]], int]:
+    """The moments drawn (the start, then events) and how many events were left out."""
     model = scenario.network
+    events = [e for e in model.events if e.at <= trajectory.times[-1]] if model is not None else []
+    shown = events
+    if len(events) > MAX_GRAPH_PANELS - 1:
+        picks = np.unique(np.round(np.linspace(0, len(events) - 1, MAX_GRAPH_PANELS - 1)).astype(int))
+        shown = [events[int(k)] for k in picks]
     out = [("start", float(trajectory.times[0]))]
-    if model is not None:
-        for event in model.events:
-            if event.at <= trajectory.times[-1]:
-                out.append((f"after {event.describe()}", event.at))
-    return out
+    out += [(f"after {event.describe()}", event.at) for event in shown]
+    return out, len(events) - len(shown)
 
 
 def graph_over_time_figure(scenario: Scenario, trajectory: Trajectory,
                            relied: Sequence[Span] = ()):  # type: ignore[no-untyped-def]
-    """One panel per moment (the start, then each event): agents at their positions, G_c then.
+    """One panel per moment (the start, then each event; at most :data:`MAX_GRAPH_PANELS`):
+    agents at their positions, G_c then.
 
     Links that ψ̄ relies on at that moment are drawn thick; links lost since the previous
-    moment dashed red. For n >= 3 the panels show the first two coordinates.
+    panel dashed red. For n >= 3 the panels show the first two coordinates.
     """
-    moments = _moments(scenario, trajectory)
+    moments, left_out = _moments(scenario, trajectory)
     planar = _planar(trajectory.states)
     colors = _agent_colors(trajectory.agents)
     fig = _new_figure(4.2 * len(moments), 4.2)
@@ -77,6 +86,8 @@ def graph_over_time_figure(scenario: Scenario, trajectory: Trajectory,
         ax.set_title(f"G_c at t = {t:g} ({label})", fontsize=9)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, lw=0.4, alpha=0.4)
+    if left_out:
+        fig.suptitle(f"{left_out} more events not drawn (metrics.json lists every event)", fontsize=9)
     return fig
 
 

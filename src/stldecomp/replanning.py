@@ -332,7 +332,7 @@ def redecompose(
                 and (t.parent or t.id) not in {f for f, _ in failed}]
         plain = [replace(t, parent=None, path=None) for t in keep]
         todo = [t for t in psi_rest.tasks if t.id in affected and t.id not in {f for f, _ in failed}]
-        problem = psi_rest.with_tasks([*plain, *todo])
+        problem = psi_rest.with_tasks([*plain, *todo], **_network_for(psi_rest, [*plain, *todo]))
         try:
             d = decompose(problem)
         except StldecompError as exc:
@@ -352,8 +352,8 @@ def redecompose(
         parents = {t.id: t for t in keep}
         restored = [parents.get(t.id, t) for t in d.scenario.tasks]
         new_bar = d.scenario.with_tasks(restored)
-        target = psi_rest if not failed else psi_rest.with_tasks(
-            [t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}])
+        served = [t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}]
+        target = psi_rest if not failed else psi_rest.with_tasks(served, **_network_for(psi_rest, served))
         verdict = verify(target, new_bar, witness=dict(d.witness) if d.witness is not None else None)
         ms = 1000.0 * (time.perf_counter() - started)
         return Redecomposition(t0, tuple(affected), ms, verdict.ok, new_bar if verdict.ok else None,
@@ -731,7 +731,7 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
     # The unchanged tasks are ψ̄_old's (``bar``), clipped: not checked again (Scenario.derive).
     new_bar = psi_rest.derive(tasks=tasks, name=f"{psi_rest.name}-decomposed", decomposition=None,
-                              known=() if bar is None else (bar,))
+                              known=() if bar is None else (bar,), **_network_for(psi_rest, tasks))
     parents = [psi_rest.task(a) for a in affected if a not in lost]
     # The changed tasks on the agents they involve (their paths): verify sees the same agents,
     # states, links and range there, and the plan of those agents.
@@ -748,6 +748,23 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
                 f"those required at t0 hold at x(t0) exactly; the "
                 f"running plan from x(t0) certifies every instant after t0 (swap_on_plan)")]
     return new_bar, Verdict(not reasons, tuple(reasons), tuple(checked), sub.notes)
+
+
+def _network_for(scenario: Scenario, tasks: Sequence[Task]) -> dict[str, Any]:
+    """``{"network": ...}``: ``scenario``'s model without the events after the horizon of
+    ``tasks``, when it has such events; else ``{}``. For a ψ of fewer tasks (those left out
+    cannot be served, or are done): no task relies on a link after its horizon, and a
+    scenario refuses events beyond it, as :func:`network_at` leaves them out."""
+    model = scenario.network
+    if model is None or not model.events:
+        return {}
+    horizon = max((t.interval[1] for t in tasks), default=0.0)
+    if model.events[-1].at <= horizon:
+        return {}
+    clipped = replace(model, events=tuple(e for e in model.events if e.at <= horizon))
+    # The events left are the first ones of a checked model: checked for the same agents.
+    clipped.__dict__["_passed"] = set(model.__dict__.get("_passed", ()))
+    return {"network": clipped}
 
 
 def _restricted(scenario: Scenario, agents: Sequence[AgentId], tasks: Sequence[Task]) -> Scenario:
