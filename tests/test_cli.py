@@ -94,6 +94,25 @@ def test_usage_errors_exit_2(capsys):
     assert code == 2 and "check" in err
 
 
+def test_a_usage_error_is_one_line_naming_the_command_and_the_option(capsys):
+    code, out, err = run(capsys, "simulate", "examples/swap.yaml", "--out", "x", "--controller", "foo")
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "usage:" not in err
+    assert err.startswith("error: stldecomp simulate: argument --controller: invalid choice: 'foo'")
+    assert err.rstrip().endswith("see 'stldecomp simulate --help'")
+    code, _, err = run(capsys, "check")
+    assert code == 2 and err.startswith("error: stldecomp check: the following arguments are required")
+
+
+def test_simulate_without_tasks_asks_for_t_end_naming_the_file(capsys, tmp_path):
+    path = tmp_path / "idle.yaml"
+    path.write_text("dim: 2\nagents: {1: [0, 0], 2: [1, 0]}\ncommunication: [[1, 2]]\ntasks: []\n")
+    code, out, err = run(capsys, "simulate", str(path), "--out", str(tmp_path / "run"))
+    assert code == 2 and out == ""
+    assert err == f"error: {path}: tasks: no task, so the horizon of ψ is 0: pass --t-end\n"
+    assert not (tmp_path / "run").exists()
+
+
 def test_help_lists_the_commands(capsys):
     code, out, _ = run(capsys, "--help")
     assert code == 0

@@ -20,7 +20,7 @@ import json
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from . import __version__
 from .errors import ScenarioError, StldecompError
@@ -215,6 +215,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
     prepare_run_directory(args.out, ())  # refuse a directory it may not write, before the work
     scenario = _load(args)
     dt = DEFAULT_DT if args.dt is None else args.dt
+    if args.t_end is None and scenario.horizon <= 0:
+        print(f"error: {args.scenario}: tasks: no task, so the horizon of ψ is 0: pass --t-end",
+              file=sys.stderr)
+        return 2
     try:
         with _naming_input(args.scenario):
             result = simulate(scenario, t_end=args.t_end, dt=dt, quiet=args.quiet,
@@ -222,7 +226,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     except ValueError as exc:
         if isinstance(exc, StldecompError):
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
         return 2
     if result.decomposition is not None:
         print(f"decomposed: {result.decomposition.summary()}")
@@ -402,6 +406,16 @@ COMMANDS: tuple[Command, ...] = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, as every other error of the command
+    line: ``error: stldecomp simulate: argument --controller: invalid choice: ...; see
+    'stldecomp simulate --help'`` and exit code 2 (argparse prints its usage block instead).
+    Its subparsers are of the same class (``add_subparsers`` uses the parser's own type)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {self.prog}: {' '.join(message.split())}; see '{self.prog} --help'\n")
+
+
 def build_parser(commands: Sequence[Command] = COMMANDS, only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser with one subparser per command.
 
@@ -410,7 +424,7 @@ def build_parser(commands: Sequence[Command] = COMMANDS, only: str | None = None
     ``decompose`` imports the backend registry, and with it the decomposition package, which
     neither ``stldecomp check`` nor the list of commands needs at start-up.
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="stldecomp",
         description="Communication-constrained STL task decomposition through convex optimization.",
     )
