@@ -87,6 +87,22 @@ def test_extract_shrinks_boxes_that_miss_the_exact_check_until_they_pass() -> No
     assert extracted.notes and "shrunk" in extracted.notes[0]
 
 
+def test_extract_gives_the_boxes_that_box_checks_would_give(paper: Scenario) -> None:
+    built = build(paper, plan(paper, "none"), "none")
+    x = solve(built.problem).x.copy()
+    first = built.problem.subtasks[0]
+    x[first.nu[0]] = -1.0  # a negative size: clipped to the least positive float
+    boxes = extract(built.problem, SolverResult(SolverStatus.SOLVED, "Solved", x, 0.0, 0.0, 1, 0.0)).boxes
+    for st in built.problem.subtasks:
+        expected = Box(x[st.p], np.maximum(x[st.nu], np.finfo(float).tiny))
+        assert boxes[st.id] == expected and boxes[st.id].volume == expected.volume
+        assert all(type(v) is float for v in (*boxes[st.id].center, *boxes[st.id].size))
+    assert boxes[first.id].size[0] == np.finfo(float).tiny
+    x[first.p[0]] = np.nan  # Box's own check names what is wrong
+    with pytest.raises(ValueError, match="box center must be finite"):
+        extract(built.problem, SolverResult(SolverStatus.SOLVED, "Solved", x, 0.0, 0.0, 1, 0.0))
+
+
 def test_failure_names_the_tasks_of_an_infeasible_program_by_status() -> None:
     s = Scenario("tri", 2, {i: (0.0, 0.0) for i in range(1, 4)}, ((1, 2), (2, 3)), (
         Task(Always(0, 10), Ball((10, 0), 1), edge=(1, 2), id="A"),

@@ -268,16 +268,31 @@ def certify(original: Scenario, psi_bar: Scenario, conflicts: ConflictMode,
 
 
 def _boxes(problem: Problem, x: np.ndarray) -> dict[str, Box]:
-    boxes = {}
-    for st in problem.subtasks:
-        p = x[st.p]
-        nu = np.maximum(x[st.nu], 0.0)
-        boxes[st.id] = _safe_box(p, nu)
-    return boxes
+    """The boxes H(p, ν) of the solution, ν clipped to (0, ∞) (:func:`_safe_box`)."""
+    if not problem.subtasks:
+        return {}
+    if not np.all(np.isfinite(x)):
+        # Box's own checks say which number is wrong
+        return {st.id: _safe_box(x[st.p], np.maximum(x[st.nu], 0.0)) for st in problem.subtasks}
+    # All boxes at once: one gather and one tolist instead of numpy calls per box (issue 15).
+    centers = x[np.stack([st.p for st in problem.subtasks])].tolist()
+    sizes = np.maximum(x[problem.nu_indices], _TINY).tolist()
+    return {st.id: _trusted_box(tuple(c), tuple(s)) for st, c, s in zip(problem.subtasks, centers, sizes)}
+
+
+_TINY: float = float(np.finfo(float).tiny)
 
 
 def _safe_box(p: np.ndarray, nu: np.ndarray) -> Box:
-    return Box(p, np.maximum(nu, np.finfo(float).tiny))
+    return Box(p, np.maximum(nu, _TINY))
+
+
+def _trusted_box(center: tuple[float, ...], size: tuple[float, ...]) -> Box:
+    """``Box(center, size)`` for finite floats with size > 0 of one length, as Box's checks
+    would accept them, without running them again (the solver's boxes, many per call)."""
+    box = object.__new__(Box)
+    box.__dict__.update(center=center, size=size)
+    return box
 
 
 def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
