@@ -67,6 +67,21 @@ def test_the_plan_holds_every_task_with_its_depth_over_the_whole_interval(paper_
             assert unit_h(task.predicate, z) >= plan.depth - ROUND_TOL, (task.id, t)
 
 
+def test_check_plan_reads_a_plan_out_of_time_order_in_its_order_and_refuses_it(paper_decomposition) -> None:
+    bar, plan = paper_decomposition.scenario, paper_decomposition.plan
+    order = np.arange(len(plan.times))
+    order[1], order[-1] = order[-1], order[1]  # the last instant second: not sorted
+    shuffled = Plan(plan.times[order], plan.agents, plan.positions[order], plan.speed,
+                    plan.speed_margin, plan.depth)
+    assert check_plan(bar, plan, speed=False).ok
+    # a task's first and last instants are read in the plan's order, as for a sorted plan: the
+    # tasks running through the second instant now have the last one inside their span
+    shuffled_check = check_plan(bar, shuffled, speed=False)
+    assert not shuffled_check.ok and shuffled_check.depth == -np.inf
+    assert all("has no point at the ends of" in r for r in shuffled_check.reasons)
+    assert not check_plan(bar, shuffled).ok
+
+
 def test_the_plan_starts_at_the_initial_states_and_moves_at_most_at_the_margin_speed(
         paper_decomposition) -> None:
     plan = paper_decomposition.plan

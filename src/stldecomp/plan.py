@@ -55,6 +55,7 @@ impossible.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -651,9 +652,21 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     depth = np.inf
     index = {a: k for k, a in enumerate(plan.agents)}
     exact: list[tuple[Predicate, Array, Array | None]] = []  # checked in one batch
+    # Sorted times (every plan made here; a plan file need not be): a task's instants are
+    # one run of them, found by bisection and read as slices (issue 15: per-task overhead).
+    ordered = bool(np.all(times[1:] >= times[:-1]))
+    listed = times.tolist()
     for task, lo, hi in _active_spans(scenario, plan.t0):
-        ks = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
-        if ks.size == 0 or abs(times[ks[0]] - lo) > TIME_EPS or abs(times[ks[-1]] - hi) > TIME_EPS:
+        ks: slice | NDArray[np.intp]
+        if ordered:
+            k0, k1 = bisect.bisect_left(listed, lo - TIME_EPS), bisect.bisect_right(listed, hi + TIME_EPS)
+            ks = slice(k0, k1)
+            found = k1 > k0 and abs(listed[k0] - lo) <= TIME_EPS and abs(listed[k1 - 1] - hi) <= TIME_EPS
+        else:
+            run = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
+            ks = run
+            found = bool(run.size) and abs(times[run[0]] - lo) <= TIME_EPS and abs(times[run[-1]] - hi) <= TIME_EPS
+        if not found:
             reasons.append(f"task {task.id}: the plan has no point at the ends of [{lo:g}, {hi:g}]")
             depth = -np.inf
             continue
@@ -664,7 +677,7 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         values = unit_h(task.predicate, z)
         worst = int(np.argmin(values))
         if values[worst] < 0.0:
-            reasons.append(f"task {task.id} fails at the plan at t = {times[ks[worst]]:g} "
+            reasons.append(f"task {task.id} fails at the plan at t = {times[ks][worst]:g} "
                            f"(h = {values[worst]:.3g})")
         else:
             exact.append((task.predicate, plan.positions[ks, index[task.agents[-1]], :],
