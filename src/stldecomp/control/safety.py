@@ -358,22 +358,19 @@ class SafetyModel:
                 if k.size == 0:
                     continue
                 ik, jk = i[k], j[k]
+                pl: Array | None = None
                 if c == 0:
                     rj, ri, pl = self._first_order(ik, jk, h[k], unit[k], r_e[k], plan_y, plan_v,
                                                    period)
-                    if pl is not None:
-                        plain = np.zeros(2 * K) if plain is None else plain
-                        plain[k], plain[K + k] = pl[: k.size], pl[k.size:]
-                        filled[k] = filled[K + k] = True
                 elif c == 2:
                     rj, ri = self._second_order(h[k], dist[k], unit[k], ydot[jk] - ydot[ik])
                 else:
                     rj, ri, pl = self._mixed_pairs(ik, jk, h[k], dist[k], unit[k], ydot, r_e[k],
                                                    plan_y, plan_v, period)
-                    if pl is not None:
-                        plain = np.zeros(2 * K) if plain is None else plain
-                        plain[k], plain[K + k] = pl[: k.size], pl[k.size:]
-                        filled[k] = filled[K + k] = True
+                if pl is not None:  # this class got tubes: its plain rows, j's then i's
+                    plain = np.zeros(2 * K) if plain is None else plain
+                    plain[k], plain[K + k] = pl[: k.size], pl[k.size:]
+                    filled[k] = filled[K + k] = True
                 rhs_j[k], rhs_i[k] = rj, ri
             if plain is not None:  # the plain rows of the pairs without tubes are their rows
                 plain = np.where(filled, plain, np.concatenate([rhs_j, rhs_i]))
