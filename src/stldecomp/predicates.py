@@ -422,6 +422,16 @@ class Box(Predicate):
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "size", s)
 
+    @classmethod
+    def from_checked(cls, center: tuple[float, ...], size: tuple[float, ...]) -> Box:
+        """``Box(center, size)`` for tuples of finite floats of one length with every size
+        > 0, as :meth:`__init__` would accept them, without running its checks again (the
+        solver's boxes, thousands per decomposition; the caller vouches for the numbers)."""
+        box = object.__new__(cls)
+        object.__setattr__(box, "center", center)
+        object.__setattr__(box, "size", size)
+        return box
+
     @property
     def dim(self) -> int:
         return len(self.center)

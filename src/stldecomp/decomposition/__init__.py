@@ -277,7 +277,7 @@ def _boxes(problem: Problem, x: np.ndarray) -> dict[str, Box]:
     # All boxes at once: one gather and one tolist instead of numpy calls per box (issue 15).
     centers = x[np.stack([st.p for st in problem.subtasks])].tolist()
     sizes = np.maximum(x[problem.nu_indices], _TINY).tolist()
-    return {st.id: _trusted_box(tuple(c), tuple(s)) for st, c, s in zip(problem.subtasks, centers, sizes)}
+    return {st.id: Box.from_checked(tuple(c), tuple(s)) for st, c, s in zip(problem.subtasks, centers, sizes)}
 
 
 _TINY: float = float(np.finfo(float).tiny)
@@ -285,14 +285,6 @@ _TINY: float = float(np.finfo(float).tiny)
 
 def _safe_box(p: np.ndarray, nu: np.ndarray) -> Box:
     return Box(p, np.maximum(nu, _TINY))
-
-
-def _trusted_box(center: tuple[float, ...], size: tuple[float, ...]) -> Box:
-    """``Box(center, size)`` for finite floats with size > 0 of one length, as Box's checks
-    would accept them, without running them again (the solver's boxes, many per call)."""
-    box = object.__new__(Box)
-    box.__dict__.update(center=center, size=size)
-    return box
 
 
 def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
