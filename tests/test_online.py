@@ -117,6 +117,71 @@ def test_states_off_the_running_plan_fall_back_to_the_program():
     assert red.method == "program" and "agents" in red.note and red.verified
 
 
+def test_the_speed_check_of_a_swap_reads_only_the_new_first_step():
+    from stldecomp.replanning import _first_step_ok, plan_from
+
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    d = decompose(s)
+    x = _on_plan(d, 12.0)
+    assert _first_step_ok(plan_from(d.plan, 12.0, x)) == ""
+    # agent 3 a little off its plan: its first step, to the plan's next point, needs more than v
+    running = plan_from(d.plan, 12.0, x)
+    reach = running.speed * (running.times[1] - running.times[0])
+    off = dict(x)
+    off[3] = (x[3][0] - 1.5 * reach, x[3][1])
+    why = _first_step_ok(plan_from(d.plan, 12.0, off))
+    assert "agent 3 cannot reach the running plan" in why and "τ = 0" in why, why
+    # the steps after it are the running plan's own, checked when it was accepted: a later
+    # step is not read again (the plan's points after t0 are bit for bit the running plan's)
+    later = replace(running, positions=running.positions.copy())
+    later.positions[2:, 0] += 1e3
+    assert _first_step_ok(later) == ""
+
+
+def test_the_check_of_the_changed_part_rejects_what_the_whole_verifier_rejects():
+    from stldecomp.predicates import Box
+    from stldecomp.verification import verify_changed
+
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    d = decompose(s)
+    x = _on_plan(d, 12.0)
+    red = redecompose(s, d.scenario, 12.0, x, plan=d.plan)
+    rest = remaining_at(s, 12.0, x)
+    parent = rest.task("phi_43")
+    chain = [t for t in red.scenario.tasks if t.parent == "phi_43"]
+    assert verify_changed(rest, red.scenario, [parent], chain, red.plan).ok
+
+    def both(bar, changed, plan=red.plan):
+        part = verify_changed(rest, bar, [parent], changed, plan)
+        whole = verify(rest, bar, witness=plan)
+        assert not part.ok and not whole.ok
+        return " ".join(part.reasons)
+
+    # a box moved out: the Minkowski sum leaves the set (Lemma 1)
+    box = chain[1].predicate
+    moved = replace(chain[1], predicate=Box(np.add(box.center, 50.0), box.size))
+    bad = [moved if t is chain[1] else t for t in chain]
+    others = [t for t in red.scenario.tasks if t.parent != "phi_43"]
+    assert "phi_43" in both(red.scenario.with_tasks([*others, *bad]), bad)
+    # a sub-task left out: the chain no longer runs from 4 to 3
+    short = chain[:-1]
+    assert "path" in both(red.scenario.with_tasks([*others, *short]), short)
+    # the plan leaves a new box at an instant after t0: it is no certificate of ψ̄ (the whole
+    # plan check says so too; verify would then look for another plan, but the controllers
+    # track this one, so a swap needs this one to hold)
+    lo, hi = chain[0].interval
+    k = int(np.flatnonzero((red.plan.times > lo) & (red.plan.times <= hi))[0])
+    off = replace(red.plan, positions=red.plan.positions.copy())
+    off.positions[k:, list(red.plan.agents).index(6)] += 5.0
+    part = verify_changed(rest, red.scenario, [parent], chain, off)
+    assert not part.ok and "plan fails the changed tasks" in part.reasons[0]
+    assert not check_plan(red.scenario, off, speed=False).ok
+    # a plan that does not start at the states x(t0)
+    start = replace(red.plan, positions=red.plan.positions.copy())
+    start.positions[0, 0] += 0.5
+    assert "initial states" in " ".join(verify_changed(rest, red.scenario, [parent], chain, start).reasons)
+
+
 def test_a_loss_that_disconnects_a_task_names_it_and_exits_1(tmp_path, capsys):
     text = """\
 name: cut

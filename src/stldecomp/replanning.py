@@ -658,7 +658,9 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     at every plan instant of its span, exactly, and the speed bound between instants. Here:
 
     * the affected tasks' new chains, and the affected tasks kept on a link, go through
-      :func:`stldecomp.verify` itself (all of 1-3 for them; the speed of the whole plan);
+      :func:`stldecomp.verification.verify_changed`: 1 and 2 for them exactly as verify checks
+      them (Lemma 1 per chain), and 3 for them: the plan starts at x(t0) and holds each of
+      them at every plan instant of its span, exactly, with depth > 0;
     * every other chain and kept task is a task of ψ̄_old with its interval clipped at t0 the
       same way as its parent (:func:`remaining_task`): the boxes, edges and path are ψ̄_old's,
       which passed (1) against the same parent sets, and clipping parent and chain alike keeps
@@ -669,15 +671,21 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
       points are plan instants); the only new point is x(t0) at τ = 0, and every task
       required at τ = 0 is checked there exactly (:func:`_holds_at_start`); by convexity of
       each set of the plan's relative states (plan.py), the segment from x(t0) to the next
-      point then also holds. The speed from x(t0) to the next point is in (the speed check
-      of the whole plan). So (3) holds for the whole ψ̄ and the plan is a certificate of it:
-      ψ̄ is satisfiable from x(t0) at the speed bound and free of conflicts (Def. 2).
+      point then also holds. So (3) holds for every task of ψ̄.
+    * the speed: the plan's steps after its first one join the running plan's own points,
+      bit for bit, consecutive there too, over the same spans of time (renamed τ = t - t0);
+      the running plan passed check_plan's speed test, every agent at most v Δt per step,
+      when it was accepted (the caller vouches: decompose's plan, or the plan of an earlier
+      swap, which this argument covered). The only new step is the first, from x(t0) to the
+      next point, and it is checked exactly for every agent (:func:`_first_step_ok`). So the
+      plan is a certificate of the whole ψ̄: ψ̄ is satisfiable from x(t0) at the speed bound
+      and free of conflicts (Def. 2).
     * Under a range, every relied-on link is checked within R at every plan instant up to its
       last task (the plan the controllers track also keeps the links, not only the witness of
       a decomposition) and, since every kept task lies on a link of G_c at t0, within range
       at x(t0); the new boxes lie in the range ball (checked by verify).
     """
-    from .verification import Verdict, _same_task, verify
+    from .verification import Verdict, _same_task, verify_changed
 
     affected_set = set(affected)
     unchanged = [t for t in rest_of_bar if (t.parent or t.id) not in affected_set]
@@ -733,14 +741,11 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     new_bar = psi_rest.derive(tasks=tasks, name=f"{psi_rest.name}-decomposed", decomposition=None,
                               known=() if bar is None else (bar,), **_network_for(psi_rest, tasks))
     parents = [psi_rest.task(a) for a in affected if a not in lost]
-    # The changed tasks on the agents they involve (their paths): verify sees the same agents,
-    # states, links and range there, and the plan of those agents.
-    involved = list(dict.fromkeys(a for t in [*parents, *new] for a in (t.path or t.agents)))
-    sub = (verify(_restricted(psi_rest, involved, parents), _restricted(new_bar, involved, new),
-                  witness=_plan_of_agents(plan, involved)) if involved
+    # The changed tasks, exactly as verify checks them, with the plan as their certificate.
+    sub = (verify_changed(psi_rest, new_bar, parents, new, plan) if parents
            else Verdict(True, (), ("no task of ψ̄ changed",)))
     reasons = list(sub.reasons)
-    for why in (_speed_ok(plan), _links_in_range(new_bar, plan)):
+    for why in (_first_step_ok(plan), _links_in_range(new_bar, plan)):
         if why:
             reasons.append(why)
     checked = [*sub.checked,
@@ -767,38 +772,20 @@ def _network_for(scenario: Scenario, tasks: Sequence[Task]) -> dict[str, Any]:
     return {"network": clipped}
 
 
-def _restricted(scenario: Scenario, agents: Sequence[AgentId], tasks: Sequence[Task]) -> Scenario:
-    """``tasks`` on ``agents`` only: their states, the links of G_c among them, the same range
-    and speed bound (a small scenario for the verifier)."""
-    keep = set(agents)
-    edges = tuple(e for e in scenario.communication
-                  if e[0] in keep and e[1] in keep and scenario.communicates(*e))
-    model = scenario.network
-    comm: Any = edges
-    if model is not None and model.range is not None:
-        comm = Communication(edges, model.range)
-    return Scenario(name=scenario.name, dim=scenario.dim,
-                    agents={a: scenario.agents[a] for a in agents}, communication=comm,
-                    tasks=tuple(tasks), max_distance=scenario.max_distance,
-                    max_speed=scenario.max_speed)
+def _first_step_ok(plan: Plan) -> str:
+    """Every agent's first step, from x(t0) to the plan's next point, at most v Δτ (∞-norm), as
+    check_plan asks; '' if so.
 
-
-def _plan_of_agents(plan: Plan, agents: Sequence[AgentId]) -> Plan:
-    index = {a: k for k, a in enumerate(plan.agents)}
-    cols = [index[a] for a in agents]
-    return Plan(plan.times, tuple(agents), plan.positions[:, cols], plan.speed, plan.speed_margin,
-                plan.depth)
-
-
-def _speed_ok(plan: Plan) -> str:
-    """Every agent's consecutive plan points at most v Δt apart (∞-norm), as check_plan asks; '' if so."""
+    The later steps are the running plan's own: the same points, bit for bit, one after
+    the other over the same spans of time (only renamed τ = t - t0), which passed
+    check_plan's speed test when that plan was accepted (:func:`swap_on_plan`).
+    """
     if len(plan.times) < 2:
         return ""
-    step = np.max(np.abs(np.diff(plan.positions, axis=0)), axis=2)  # (K-1, N)
-    reach = plan.speed * np.diff(plan.times)[:, None]
-    bad = np.argwhere(step > reach)
+    step = np.max(np.abs(plan.positions[1] - plan.positions[0]), axis=1)  # (N,)
+    bad = np.flatnonzero(step > plan.speed * (plan.times[1] - plan.times[0]))
     if bad.size:
-        k, i = bad[0]
+        i = int(bad[0])
         return (f"agent {plan.agents[i]} cannot reach the running plan: faster than v = "
-                f"{plan.speed:g} between τ = {plan.times[k]:g} and τ = {plan.times[k + 1]:g}")
+                f"{plan.speed:g} between τ = {plan.times[0]:g} and τ = {plan.times[1]:g}")
     return ""

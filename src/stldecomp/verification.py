@@ -32,7 +32,7 @@ from .predicates import Box
 from .scenario import Scenario, edge_key
 from .tasks import AgentId, Always, Eventually, Task
 
-__all__ = ["Verdict", "chain_sum", "verify"]
+__all__ = ["Verdict", "chain_sum", "verify", "verify_changed"]
 
 
 @dataclass(frozen=True)
@@ -288,7 +288,6 @@ def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str],
     """
     from .communication import distance
     from .graphs import link_requirements, relied_links
-    from .predicates import Ball
     from .satisfiability import certify, joint_satisfiability
 
     assert decomposed.network is not None and decomposed.network.range is not None
@@ -300,13 +299,7 @@ def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str],
         if d > R:
             fails.append(f"link [{i}, {j}] (relied on until t={end:g}) starts out of range: "
                          f"distance {d:.6g} > R = {R:g}")
-    ball = Ball(np.zeros(decomposed.dim), R)
-    for task in decomposed.tasks:
-        if task.parent is not None and isinstance(task.predicate, Box):
-            worst = float(np.min(ball.h(task.predicate.vertices())))
-            if worst < 0.0:
-                fails.append(f"sub-task {task.id} allows link {list(task.edge or ())} beyond range "
-                             f"R = {R:g} (a box corner at distance {R - worst:.6g})")
+    fails += _boxes_beyond_range(decomposed.tasks, decomposed.dim, R)
     if fails:
         return fails, []
     starts = [t.active_interval[0] for t in decomposed.tasks]
@@ -326,6 +319,95 @@ def _link_checks(decomposed: Scenario, witness: dict | None) -> tuple[list[str],
     return [], [(f"{len(relied)} relied-on links stay within range R = {R:g}: sub-task boxes inside "
                 f"the range ball, and {how} every link within R from t_1 to its last task "
                 f"(straight lines between end points, exact check)")]
+
+
+def _boxes_beyond_range(tasks: Iterable[Task], dim: int, R: float) -> list[str]:
+    """The sub-task boxes among ``tasks`` not inside the ball ||e|| <= R (h >= 0 at their 2^n
+    vertices), each named."""
+    from .predicates import Ball
+
+    ball = Ball(np.zeros(dim), R)
+    fails = []
+    for task in tasks:
+        if task.parent is not None and isinstance(task.predicate, Box):
+            worst = float(np.min(ball.h(task.predicate.vertices())))
+            if worst < 0.0:
+                fails.append(f"sub-task {task.id} allows link {list(task.edge or ())} beyond range "
+                             f"R = {R:g} (a box corner at distance {R - worst:.6g})")
+    return fails
+
+
+def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[Task],
+                   changed: Sequence[Task], plan: Any) -> Verdict:
+    """Check exactly the part of ψ̄ that serves ``parents`` anew, with ``plan`` as certificate.
+
+    For a ψ̄ (``decomposed``) whose other tasks passed :func:`verify` before and are argued
+    separately (:func:`stldecomp.replanning.swap_on_plan`, a swap on the running plan).
+    ``parents`` are tasks of ``original``, ``changed`` the tasks of ψ̄ that serve them (each
+    one kept as it is, or its chain of sub-tasks). Checked, as :func:`verify` checks them:
+
+    * every changed task lies on one agent or a communication edge of ψ (check 2);
+    * every parent is kept unchanged or replaced by a chain that passes Lemma 1 (check 3:
+      path, eq. 10, boxes, Minkowski sum in its set exactly, ``max_distance``), and no
+      changed task serves another parent;
+    * the plan starts at ψ̄'s initial states, and every changed task holds at every plan
+      instant of its span, exactly and with depth > 0 (:func:`stldecomp.plan.check_plan`
+      on those tasks, which by convexity covers the span: the certificate check of verify
+      for them);
+    * under a range, every changed sub-task box lies in the range ball.
+
+    Not checked here (the caller's part): the unchanged tasks, the speed of the plan and
+    the relied-on links at the plan's instants.
+    """
+    from .plan import check_plan
+
+    reasons: list[str] = []
+    checked: list[str] = []
+    off = [t.id for t in changed if t.edge is not None and not original.communicates(*t.edge)]
+    if off:
+        reasons.append(f"tasks {off} of ψ̄ lie on edges that cannot communicate")
+    ids = {p.id for p in parents}
+    children: dict[str, list[Task]] = {}
+    kept: dict[str, Task] = {}
+    for t in changed:
+        if t.parent is None:
+            kept[t.id] = t
+        else:
+            children.setdefault(t.parent, []).append(t)
+    stray = sorted({*kept, *children} - ids)
+    if stray:
+        reasons.append(f"tasks of ψ̄ {stray} serve no task that changed")
+    for task in parents:
+        same = kept.get(task.id)
+        chain = children.get(task.id)
+        if same is not None and chain is None and _same_task(same, task):
+            checked.append(f"{task.id}: kept on its own link")
+            continue
+        if same is not None or not chain or task.edge is None:
+            reasons.append(f"original task {task.id} is neither kept nor decomposed in ψ̄")
+            continue
+        task_reasons = _check_chain(task, chain, decomposed)
+        reasons.extend(task_reasons)
+        if not task_reasons:
+            checked.append(f"{task.id}: path {'-'.join(str(a) for a in _path_of(task, chain))}, "
+                           f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
+    x0 = np.asarray([decomposed.agents[a] for a in decomposed.agent_ids], dtype=float)
+    if tuple(plan.agents) != decomposed.agent_ids or not np.array_equal(plan.positions[0], x0):
+        reasons.append("the plan does not start at the initial states of ψ̄")
+    elif changed:
+        result = check_plan(decomposed.derive(tasks=tuple(changed)), plan, speed=False)
+        if not result.ok or result.depth <= 0.0:
+            reasons.append("the plan fails the changed tasks: "
+                           + ("; ".join(result.reasons[:3]) or f"depth {result.depth:.3g}"))
+        else:
+            checked.append(f"the plan holds every changed task exactly at every instant of its "
+                           f"span (depth {result.depth:.3g})")
+    if decomposed.network is not None and decomposed.network.range is not None:
+        beyond = _boxes_beyond_range(changed, decomposed.dim, decomposed.network.range)
+        reasons.extend(beyond)
+        if not beyond:
+            checked.append("the changed sub-task boxes lie inside the range ball")
+    return Verdict(not reasons, tuple(reasons), tuple(checked))
 
 
 def _path_of(task: Task, chain: list[Task]) -> list[object]:
