@@ -101,7 +101,7 @@ def test_box_vertices_batched() -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(1, 3), m=st.integers(1, 9), seed=st.integers(0, 2**32 - 1),
+@given(n=st.integers(1, 4), m=st.integers(1, 9), seed=st.integers(0, 2**32 - 1),
        flat=st.booleans(), dup=st.booleans())
 def test_boundedness_from_the_hull_of_normals_agrees_with_the_lp(n, m, seed, flat, dup) -> None:
     """0 inside the hull of the unit facet normals iff no recession direction (Gordan)."""
@@ -112,6 +112,59 @@ def test_boundedness_from_the_hull_of_normals_agrees_with_the_lp(n, m, seed, fla
     if dup:
         A = np.vstack([A, 2.0 * A[:1]])  # a repeated facet direction
     assert _is_bounded(A) == _is_bounded_lp(A)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 4), extra=st.integers(1, 6), seed=st.integers(0, 2**32 - 1),
+       rounded=st.booleans())
+def test_enumerated_vertices_are_qhulls_and_boundedness_its_hulls(n, extra, seed, rounded) -> None:
+    """The enumeration of facet subsets (no qhull) finds the vertices and the recession rays
+    that qhull's halfspace intersection and hull of the normals find."""
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+    from stldecomp.predicates import _BOUNDED_TOL, _enumerated_vertices, _has_recession_ray
+
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n + extra, n))
+    if rounded:
+        A = np.round(A, 1) + np.where(np.round(A, 1) == 0.0, 0.5, 0.0)  # repeated normals, >n facets at a vertex
+    normals = A / np.linalg.norm(A, axis=1)[:, None]
+    b = rng.uniform(0.5, 2.0, size=A.shape[0])
+    try:
+        hull = ConvexHull(normals)
+    except Exception:  # noqa: BLE001 - a flat set of normals: the LP decides, tested above
+        return
+    bounded = bool(np.all(hull.equations[:, -1] < -_BOUNDED_TOL))
+    assert (not _has_recession_ray(normals)) == bounded
+    if bounded:
+        poly = Polytope(A, b)
+        hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), poly.interior_point)
+        qhull = np.unique(np.round(hs.intersections, 9), axis=0)
+        ours = _enumerated_vertices(A, b)
+        assert ours is not None
+        assert np.array_equal(np.unique(np.round(ours, 9), axis=0), qhull)
+
+
+def test_many_facets_go_to_qhull_and_give_the_same_vertices(monkeypatch) -> None:
+    from stldecomp import predicates
+
+    angles = np.linspace(0.0, 2.0 * np.pi, 40, endpoint=False)
+    A, b = np.column_stack([np.cos(angles), np.sin(angles)]), np.ones(40)
+    enumerated = Polytope(A, b).vertices()
+    monkeypatch.setattr(predicates, "ENUMERATION_LIMIT", 10)  # C(40, 2) = 780 > 10
+    assert predicates._enumerated_vertices(A, b) is None
+    fresh = Polytope(A, b)
+    assert fresh.is_bounded
+    assert np.allclose(fresh.vertices(), enumerated, atol=1e-9)
+
+
+def test_a_wedge_opening_by_1e_12_has_an_interior() -> None:
+    """A normal with a tiny component put the Chebyshev anchor at the far apex, where the LP
+    solver (dropping entries below 1e-9) saw no room: such sets were called empty."""
+    for rows in ([[0.0, 1.0], [0.0, 1.0], [1e-12, -1.0]], [[0.0, 1.0], [0.0, 2.0], [1e-12, -1.0]]):
+        for poly in (Polytope(rows, [1.0, 1.0, 1.0]), polytopes([(rows, [1.0, 1.0, 1.0])] * 2)[1]):
+            assert poly.h(poly.interior_point) > 0.1
+            assert not poly.is_bounded
 
 
 def test_boundedness_of_slabs_wedges_and_simplices() -> None:

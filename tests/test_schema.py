@@ -704,8 +704,10 @@ def test_a_scenario_is_written_from_events_as_yaml_dump_writes_it(monkeypatch) -
     for s in scenarios:
         data = scenario_to_dict(s)
         assert schema._dump_events(data) == schema._dump_yaml(data)
+        # the rule of _styled applied during the walk writes what yaml.dump writes for a copy
+        assert schema._dump_events(data, styled=True) == schema._dump_yaml(schema._styled(data))
 
-    def refuse(data):
+    def refuse(data, styled=False):
         raise schema._NotPlain
 
     monkeypatch.setattr(schema, "_dump_events", refuse)  # dump_scenario through yaml.dump
@@ -737,6 +739,36 @@ def test_any_data_is_written_from_events_as_yaml_dump_writes_it(data) -> None:
     except schema._NotPlain:
         return
     assert fast == schema._dump_yaml(data)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_yaml_data())
+def test_the_styled_walk_writes_what_yaml_dump_writes_for_the_styled_copy(data) -> None:
+    from stldecomp import schema
+
+    try:
+        fast = schema._dump_events(data, styled=True)
+    except schema._NotPlain:
+        return
+    assert fast == schema._dump_yaml(schema._styled(data))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True))
+def test_a_float_event_is_the_one_the_dumper_makes(value: float) -> None:
+    import io
+
+    import yaml
+
+    from stldecomp import schema
+
+    dumper = schema._Dumper(io.StringIO(), **schema._DUMP_OPTIONS)
+    node = dumper.represent_data(value)
+    fast = schema._scalar_event(dumper, value, float, {})
+    assert (fast.tag, fast.value, fast.style) == (node.tag, node.value, node.style)
+    assert fast.implicit == (node.tag == dumper.resolve(yaml.ScalarNode, node.value, (True, False)),
+                             node.tag == dumper.resolve(yaml.ScalarNode, node.value, (False, True)))
+    dumper.dispose()
 
 
 def test_a_list_held_twice_is_left_to_yaml_dump() -> None:

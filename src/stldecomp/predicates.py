@@ -39,6 +39,7 @@ True
 from __future__ import annotations
 
 import itertools
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -650,11 +651,14 @@ class Polytope(Predicate):
 
     @cached_property
     def _vertices(self) -> NDArray[np.float64]:
-        from scipy.spatial import HalfspaceIntersection
-
         if self.dim == 1:  # an interval; qhull needs n >= 2
             a, b = self._A[:, 0], self._b
             return np.array([[float(np.max(b[a < 0] / a[a < 0]))], [float(np.min(b[a > 0] / a[a > 0]))]])
+        enumerated = _enumerated_vertices(self._A, self._b)
+        if enumerated is not None:
+            return enumerated
+        from scipy.spatial import HalfspaceIntersection
+
         halfspaces = np.hstack([self._A, -self._b[:, None]])
         hs = HalfspaceIntersection(halfspaces, np.asarray(self._interior_point))
         pts = hs.intersections
@@ -876,6 +880,12 @@ _INTERIOR_TOL: float = 1e-9
 #: Radius cap for the Chebyshev-centre LP, so that unbounded polytopes give a finite answer.
 _CHEBYSHEV_CAP: float = 1.0
 
+#: Singular values of A below this fraction of the largest are left out of the anchor
+#: p = A⁺ b of :func:`_anchored`. A normal with a tiny component (1e-12) otherwise puts the
+#: anchor ~1e12 away, at the apex of a nearly flat wedge, where the LP solver (which drops
+#: matrix entries below 1e-9) saw no room and called a set with an interior empty.
+_ANCHOR_RCOND: float = 1e-9
+
 
 def _anchored(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[np.float64],
                                                                         NDArray[np.float64], float]:
@@ -884,9 +894,10 @@ def _anchored(A: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[n
 
     b - A p = (I - A A⁺) b does not change when the set is moved (b -> b + A c), so the
     interior test and the Chebyshev LP are translation-invariant: a box of half-width 5e-4
-    about (1e6, 1e6) is judged as the same box about the origin, not against |b| = 1e6.
+    about (1e6, 1e6) is judged as the same box about the origin, not against |b| = 1e6
+    (exactly so unless A has singular values below :data:`_ANCHOR_RCOND` of its largest).
     """
-    p, *_ = np.linalg.lstsq(A, b, rcond=None)
+    p, *_ = np.linalg.lstsq(A, b, rcond=_ANCHOR_RCOND)
     rest = b - A @ p
     return np.asarray(p, dtype=float), rest, max(1.0, float(np.max(np.abs(rest))))
 
@@ -1037,6 +1048,8 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
         return bool(np.any(normals[:, 0] > 0) and np.any(normals[:, 0] < 0))
     if np.linalg.matrix_rank(normals) < n:
         return False  # a direction orthogonal to every row recedes
+    if math.comb(m, n - 1) <= ENUMERATION_LIMIT:
+        return not _has_recession_ray(normals)
     from scipy.spatial import ConvexHull, QhullError
 
     try:
@@ -1045,6 +1058,71 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
         return _is_bounded_lp(A)
     # hull.equations: unit outward normal w and offset o with w·x + o <= 0 inside.
     return bool(np.all(hull.equations[:, -1] < -_BOUNDED_TOL))
+
+
+#: Vertex and recession-ray enumeration (:func:`_enumerated_vertices`,
+#: :func:`_has_recession_ray`) examine every n-subset (or (n-1)-subset) of the m facets; above
+#: this many subsets qhull does the work instead. The sets of scenario files (a handful of
+#: facets in 2-D or 3-D) stay far below it, so reading them needs neither qhull nor importing
+#: scipy.spatial (with scipy.linalg and scipy.special about 0.3 s of CPU time).
+ENUMERATION_LIMIT: int = 2000
+
+#: A candidate vertex (or ray) is kept when it violates no facet by more than this, relative
+#: to the row's norm and the point's size: a point where n facets meet and the others hold.
+_ENUMERATION_TOL: float = 1e-9
+
+#: Rounding (decimal places) that merges the copies of a vertex where more than n facets meet.
+_VERTEX_DECIMALS: int = 12
+
+
+def _enumerated_vertices(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The vertices of the bounded polytope {z | A z <= b}, or None above
+    :data:`ENUMERATION_LIMIT` subsets.
+
+    A vertex of a polytope in R^n is a point where n facets with linearly independent normals
+    meet and every other facet holds; each n-subset of rows with a non-singular matrix is
+    solved (all at once) and the feasible solutions are kept, rounded as qhull's are.
+    """
+    m, n = A.shape
+    if math.comb(m, n) > ENUMERATION_LIMIT:
+        return None
+    subsets = np.array(list(itertools.combinations(range(m), n)), dtype=np.intp)
+    norms = np.linalg.norm(A, axis=1)
+    M, rhs = A[subsets], b[subsets]
+    # scale-free singularity test: the determinant of the unit-normal rows
+    det = np.linalg.det(M / norms[subsets][:, :, None])
+    regular = np.abs(det) > _ENUMERATION_TOL
+    points = np.linalg.solve(M[regular], rhs[regular][:, :, None])[:, :, 0]
+    slack = (points @ A.T - b) / norms
+    size = 1.0 + np.max(np.abs(points), axis=1)
+    kept = points[np.all(slack <= _ENUMERATION_TOL * size[:, None], axis=1)]
+    return np.unique(np.round(kept, _VERTEX_DECIMALS), axis=0)
+
+
+def _has_recession_ray(normals: NDArray[np.float64]) -> bool:
+    """Whether the cone {d | U d <= 0} of the unit normals U (rank n) has a ray d != 0.
+
+    The cone is pointed (rank n), so it is {0} unless it has an extreme ray, and an extreme
+    ray is the null direction of n - 1 rows with linearly independent normals, along which
+    (in one of its two senses) every other row holds. A ray that recedes within
+    :data:`_BOUNDED_TOL` counts, as in :func:`_is_bounded`.
+    """
+    m, n = normals.shape
+    subsets = np.array(list(itertools.combinations(range(m), n - 1)), dtype=np.intp)
+    rows = normals[subsets]  # (k, n - 1, n)
+    if n == 2:
+        rays = np.stack([-rows[:, 0, 1], rows[:, 0, 0]], axis=1)
+    elif n == 3:
+        rays = np.cross(rows[:, 0], rows[:, 1])
+    else:
+        rays = np.linalg.svd(rows)[2][:, -1]  # the right singular vector of the zero value
+    # (a subset of dependent rows gives no ray, or some direction of its null space: a
+    # direction along which every row holds is a recession direction whichever it is)
+    length = np.linalg.norm(rays, axis=1)
+    rays = rays[length > _ENUMERATION_TOL] / length[length > _ENUMERATION_TOL, None]
+    reach = rays @ normals.T  # (k, m)
+    return bool(np.any(np.all(reach <= _BOUNDED_TOL, axis=1))
+                or np.any(np.all(-reach <= _BOUNDED_TOL, axis=1)))
 
 
 def _is_bounded_lp(A: NDArray[np.float64]) -> bool:

@@ -992,7 +992,10 @@ _FLOW_LIMIT = 8
 
 
 def _styled(value: Any) -> Any:
-    """Mark short lists of scalars (and small predicates) for flow style."""
+    """Mark short lists of scalars (and small predicates) for flow style; what is marked
+    already (:class:`_Flow`, :class:`_FlowMap`) stays as it is."""
+    if type(value) in (_Flow, _FlowMap):
+        return value
     if isinstance(value, dict):
         return {k: _styled(v) for k, v in value.items()}
     if isinstance(value, list):
@@ -1013,28 +1016,28 @@ def _count_numbers(value: Any) -> int:
 
 def dump_scenario(scenario: Scenario) -> str:
     """The scenario as YAML text in the file schema."""
+    # Marked here where the rule of _styled does not say it; styled by that rule as written.
     data = scenario_to_dict(scenario)
-    styled = _styled(data)
     # Communication edges are pairs: one flow pair per line reads best even for many edges.
     comm = data["communication"]
     if isinstance(comm, dict):
-        styled["communication"] = {**styled["communication"]}
+        data["communication"] = {**comm}
         if "edges" in comm:
-            styled["communication"]["edges"] = [_Flow(e) for e in comm["edges"]]
+            data["communication"]["edges"] = [_Flow(e) for e in comm["edges"]]
         if "events" in comm:
-            styled["communication"]["events"] = [
+            data["communication"]["events"] = [
                 _FlowMap({k: ([_Flow(p) for p in v] if isinstance(v, list) else v) for k, v in ev.items()})
                 for ev in comm["events"]]
     else:
-        styled["communication"] = [_Flow(e) for e in comm]
+        data["communication"] = [_Flow(e) for e in comm]
     if "dynamics" in data:
-        styled["dynamics"] = _FlowMap(data["dynamics"])
+        data["dynamics"] = _FlowMap(data["dynamics"])
     for agent, entry in data["agents"].items():
         if isinstance(entry, dict):  # {position: [..], heading: .., dynamics: {..}} on one line
-            styled["agents"][agent] = _FlowMap({
+            data["agents"][agent] = _FlowMap({
                 k: _Flow(v) if isinstance(v, list) else _FlowMap(v) if isinstance(v, dict) else v
                 for k, v in entry.items()})
-    for task in styled["tasks"]:
+    for task in data["tasks"]:
         for key in PREDICATE_KEYS:
             pred = task.get(key)
             if pred is not None and _count_numbers(pred) <= _FLOW_LIMIT:
@@ -1042,9 +1045,9 @@ def dump_scenario(scenario: Scenario) -> str:
                     {k: _Flow(_styled(v)) if isinstance(v, list) else v for k, v in pred.items()}
                 )
     try:
-        return _dump_events(styled)
+        return _dump_events(data, styled=True)
     except _NotPlain:
-        return _dump_yaml(styled)
+        return _dump_yaml(_styled(data))
 
 
 #: How :func:`dump_scenario` writes YAML (``yaml.dump``'s keyword arguments).
@@ -1056,15 +1059,18 @@ def _dump_yaml(data: Any) -> str:
     return yaml.dump(data, Dumper=_Dumper, **_DUMP_OPTIONS)  # type: ignore[no-any-return]
 
 
-def _dump_events(data: Any) -> str:
-    """What :func:`_dump_yaml` writes for ``data``, emitted from events made in one walk.
+def _dump_events(data: Any, styled: bool = False) -> str:
+    """What :func:`_dump_yaml` writes for ``data`` (with ``styled``, for ``_styled(data)``),
+    emitted from events made in one walk.
 
     ``yaml.dump`` first represents the data as a node tree and then walks it again (looking
     for shared nodes to write as aliases) to make the emitter's events; here the events are
     made as the data is walked, each distinct scalar represented once by the dumper's own
     representers and resolver, as the serializer does it. Data that is not plain dicts,
     lists (and their flow-style marks) and scalars, or that holds one list or dict twice
-    (``yaml.dump`` would write an alias), raises :class:`_NotPlain`.
+    (``yaml.dump`` would write an alias), raises :class:`_NotPlain`. ``styled`` applies the
+    rule of :func:`_styled` (short lists of scalars in flow style) as the walk meets each
+    list, without copying the data first.
     """
     import io
 
@@ -1072,7 +1078,7 @@ def _dump_events(data: Any) -> str:
     dumper = _Dumper(stream, **_DUMP_OPTIONS)
     try:
         events: list[Any] = [yaml.StreamStartEvent(), yaml.DocumentStartEvent()]
-        _data_events(dumper, data, events, {}, set())
+        _data_events(dumper, data, events, {}, set(), styled)
         events += [yaml.DocumentEndEvent(), yaml.StreamEndEvent()]
         for event in events:
             dumper.emit(event)
@@ -1087,7 +1093,7 @@ _COLLECTIONS: dict[type, tuple[str, bool]] = {
 
 
 def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[type, Any], Any],
-                 seen: set[int]) -> None:
+                 seen: set[int], styled: bool) -> None:
     kind = type(value)
     if kind in _SCALAR_KINDS:
         out.append(_scalar_event(dumper, value, kind, scalars))
@@ -1096,6 +1102,8 @@ def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[ty
         raise _NotPlain
     seen.add(id(value))
     tag, flow = _COLLECTIONS[kind]
+    if styled and kind is list and len(value) <= _FLOW_LIMIT:
+        flow = all(type(v) in _SCALAR_KINDS for v in value)
     # Scalars inside a collection are written here, not by a call per scalar (most of a
     # scenario's nodes are numbers in short lists); a mapping's keys and values alternate.
     if tag == _SEQ_TAG:
@@ -1111,7 +1119,7 @@ def _data_events(dumper: Any, value: Any, out: list[Any], scalars: dict[tuple[ty
             event = get((k, repr(item) if k is float else item))
             append(event if event is not None else _scalar_event(dumper, item, k, scalars))
         else:
-            _data_events(dumper, item, out, scalars, seen)
+            _data_events(dumper, item, out, scalars, seen, styled)
     append(end)
 
 
@@ -1123,11 +1131,35 @@ _MAP_START = {flow: yaml.MappingStartEvent(None, _MAP_TAG, True, flow_style=flow
 _SEQ_END, _MAP_END = yaml.SequenceEndEvent(), yaml.MappingEndEvent()
 
 
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+
+
+def _float_text(value: float) -> str:
+    """How SafeDumper writes a float (``SafeRepresenter.represent_float``): ``.nan``, ``.inf``,
+    ``-.inf``, else the shortest repr in lower case with a ``.0`` before a bare exponent
+    (``1e-05`` reads back as a string in YAML 1.1, ``1.0e-05`` as a float)."""
+    if value != value:
+        return ".nan"
+    if value in (math.inf, -math.inf):
+        return ".inf" if value > 0 else "-.inf"
+    text = repr(value).lower()
+    if "." not in text and "e" in text:
+        text = text.replace("e", ".0e", 1)
+    return text
+
+
 def _scalar_event(dumper: Any, value: Any, kind: type, scalars: dict[tuple[type, Any], Any]) -> Any:
     """The event of a scalar, represented once per distinct (type, value) by the dumper's own
-    representer and resolver (a float keyed by its repr: 0.0 == -0.0, but not in YAML)."""
+    representer and resolver (a float keyed by its repr: 0.0 == -0.0, but not in YAML).
+
+    A float, most of a scenario's scalars, is written by :func:`_float_text` without a node:
+    its text always resolves to the float tag as a plain scalar (implicit ``(True, False)``),
+    which a test checks against the dumper on arbitrary floats.
+    """
     key = (kind, repr(value) if kind is float else value)
     event = scalars.get(key)
+    if event is None and kind is float:
+        event = scalars[key] = yaml.ScalarEvent(None, _FLOAT_TAG, (True, False), _float_text(value))
     if event is None:
         node = dumper.represent_data(value)
         implicit = (node.tag == dumper.resolve(yaml.ScalarNode, node.value, (True, False)),
