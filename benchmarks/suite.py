@@ -96,6 +96,10 @@ TARGETS: dict[str, Target] = {
     # issue 15: the command line costs what the in-process call costs, verify at scale.
     "file_1000_2d": Target("`stldecomp decompose` of a 1,000-agent 2-D file / in-process decompose, "
                            "CPU time (imports, reading and writing included)", 1.5, "x"),
+    # issue 15 item 4 itself: the per-polytope facts of a file's sets cost what the in-memory
+    # scenario's cost, so decomposing the scenario read from the file costs the in-process call.
+    "file_scenario_1000_2d": Target("decompose of the 1,000-agent 2-D scenario read from its file / "
+                                    "in-process decompose of the generated one, CPU time", 1.1, "x"),
     # CPU time, as for `check`: on a shared machine the wall time is mostly waiting.
     "verify_10000_2d": Target("`stldecomp verify` of a 10,000-agent 2-D result, whole process, "
                               "CPU time", 30.0, "s"),
@@ -306,20 +310,37 @@ def _run_file_case(case: Case) -> dict[str, Any]:
         out["file_mib"] = {"scenario": os.path.getsize(scenario) / 2**20,
                            "decomposed": os.path.getsize(decomposed) / 2**20
                            if os.path.exists(decomposed) else None}
-    if case.kind == "verify":
-        out["ok"] = out["decompose"]["exit_code"] == 0 and out["verify"]["exit_code"] == 0
-        return out
-    in_process = Case(case.name, "decompose", agents=case.agents, dim=case.dim,
-                      repeats=case.repeats, warmup=case.warmup)
-    out["in_process"] = _run_worker(in_process, "clarabel", CASE_TIMEOUT)
+        if case.kind == "verify":
+            out["ok"] = out["decompose"]["exit_code"] == 0 and out["verify"]["exit_code"] == 0
+            return out
+        in_process = Case(case.name, "decompose", agents=case.agents, dim=case.dim,
+                          repeats=case.repeats, warmup=case.warmup)
+        out["in_process"] = _run_worker(in_process, "clarabel", CASE_TIMEOUT)
+        parts = Case(case.name, "file-parts", argv=(scenario, str(Path(tmp) / "parts.yaml")))
+        out["parts"] = _run_worker(parts, "clarabel", CASE_TIMEOUT)
     out["ok"] = (out["decompose"]["exit_code"] == 0 and out["verify"]["exit_code"] == 0
-                 and bool(out["in_process"].get("ok")))
+                 and bool(out["in_process"].get("ok")) and bool(out["parts"].get("ok")))
     if out["ok"]:
         # CPU time: on a shared machine it is what the two paths cost, wall time what they waited.
         inner = out["in_process"]["median"]
         out["cli_over_in_process"] = out["decompose"]["cpu"] / inner["cpu"]
         out["cli_over_in_process_wall"] = out["decompose"]["wall"] / inner["wall"]
+        # The decomposition of the file's scenario (warm, in the process that read it) over
+        # that of the generated one: what the file path costs beyond reading and writing.
+        out["file_scenario_over_in_process"] = (out["parts"]["cpu"]["decompose (warm)"]
+                                                / inner["cpu"])
     return out
+
+
+def _phases(file: dict[str, Any]) -> str:
+    """The file path's CPU time by phase (:func:`benchmarks.worker._measure_file_parts`)."""
+    parts = file["parts"]
+    if not parts.get("ok"):
+        return "phases: " + str(parts.get("error", "failed"))[:60]
+    cpu = parts["cpu"]
+    text = ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in cpu.items() if k != "read again")
+    ratio = file.get("file_scenario_over_in_process")
+    return text + (f"; warm / in-process {ratio:.2f}×" if ratio else "")
 
 
 def run_case(case: Case) -> dict[str, Any]:
@@ -480,6 +501,7 @@ def evaluate_targets(records: Sequence[dict[str, Any]], fit: dict[str, Any]) -> 
     rec = _find(records, "file-1000-2d")
     if rec is not None:
         measured["file_1000_2d"] = rec["file"].get("cli_over_in_process")
+        measured["file_scenario_1000_2d"] = rec["file"].get("file_scenario_over_in_process")
     for name, dim in (("file-10000-2d", 2), ("verify-10000-3d", 3)):
         rec = _find(records, name)
         if rec is not None:
@@ -553,6 +575,9 @@ def format_table(records: Sequence[dict[str, Any]]) -> str:
                          _ms(rec["file"]["in_process"].get("median", {}).get("wall")),
                          _ms(rec["file"]["in_process"].get("median", {}).get("cpu")), "-",
                          f"decompose/in-process {ratio:.2f}x CPU" if ratio else "failed", "-"))
+            if "parts" in rec["file"]:
+                rows.append((case["name"], "phases (CPU)", str(case["agents"]), "-", "-", "-", "-",
+                             "-", "-", "-", _phases(rec["file"]), "-"))
             continue
         for backend, res in rec["backends"].items():
             agents = str(case["agents"] or 8)
@@ -662,6 +687,9 @@ def markdown_report(report: dict[str, Any]) -> str:
                          f"{_md_ms(inner.get('median', {}).get('cpu'))} | "
                          f"{inner.get('peak_rss_mib', 0):.0f} | "
                          f"{f'file path / in-process {ratio:.2f}× (CPU)' if ratio else 'failed'} | |")
+            if "parts" in file:
+                lines.append(f"| {name} | phases (CPU, one process) | {case['agents']} | | | | | | | | "
+                             f"{_phases(file)} | |")
             continue
         for backend, res in rec["backends"].items():
             agents = case["agents"] or 8

@@ -150,6 +150,42 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
     }
 
 
+def _measure_file_parts(case: Case) -> dict[str, Any]:
+    """What ``stldecomp decompose FILE -o OUT`` spends its CPU time on, phase by phase, in a
+    fresh process as the command runs them: start-up (the interpreter and the worker itself),
+    importing the command's modules, reading the file, the decomposition (cold: it imports the
+    solver stack on its first call), writing ψ̄; then the same decomposition again (warm), which
+    is what the in-process case measures. ``case.argv`` is (scenario file, output file).
+
+    The warm decomposition runs on the file read again (new predicates: nothing the first
+    decomposition cached on them is reused), as the in-process case decomposes a scenario
+    in a process whose solver stack a first decomposition has imported."""
+    phases: dict[str, float] = {"start-up": time.process_time()}
+    last = time.process_time()
+
+    def lap(name: str) -> None:
+        nonlocal last
+        now = time.process_time()
+        phases[name] = now - last
+        last = now
+
+    import stldecomp.cli  # noqa: F401 - what the command imports before it reads
+    from stldecomp import decompose, load_scenario
+
+    lap("import")
+    scenario = load_scenario(case.argv[0])
+    lap("read")
+    result = decompose(scenario)
+    lap("decompose (cold)")
+    result.save(case.argv[1])
+    lap("write")
+    again = load_scenario(case.argv[0])
+    lap("read again")
+    decompose(again)
+    lap("decompose (warm)")
+    return {"cpu": phases, "verified": bool(result.verdict.ok)}
+
+
 def _plain(value: Any) -> Any:
     try:
         json.dumps(value)
@@ -165,6 +201,8 @@ def measure(case: Case, backend: str) -> dict[str, Any]:
             out = _measure_decompose(case, backend)
         elif case.kind == "simulate":
             out = _measure_simulate(case, backend)
+        elif case.kind == "file-parts":
+            out = _measure_file_parts(case)
         else:
             raise ValueError(f"case kind {case.kind!r} is not measured by a worker")
         out["ok"] = True

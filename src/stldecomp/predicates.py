@@ -1090,7 +1090,8 @@ def _enumerated_vertices(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDAr
     norms = np.linalg.norm(A, axis=1)
     M, rhs = A[subsets], b[subsets]
     # scale-free singularity test: the determinant of the unit-normal rows
-    det = np.linalg.det(M / norms[subsets][:, :, None])
+    with np.errstate(divide="ignore", invalid="ignore"):  # a singular subset: det 0, dropped
+        det = np.linalg.det(M / norms[subsets][:, :, None])
     regular = np.abs(det) > _ENUMERATION_TOL
     points = np.linalg.solve(M[regular], rhs[regular][:, :, None])[:, :, 0]
     slack = (points @ A.T - b) / norms

@@ -1138,7 +1138,7 @@ def _float_text(value: float) -> str:
     """How SafeDumper writes a float (``SafeRepresenter.represent_float``): ``.nan``, ``.inf``,
     ``-.inf``, else the shortest repr in lower case with a ``.0`` before a bare exponent
     (``1e-05`` reads back as a string in YAML 1.1, ``1.0e-05`` as a float)."""
-    if value != value:
+    if math.isnan(value):
         return ".nan"
     if value in (math.inf, -math.inf):
         return ".inf" if value > 0 else "-.inf"
