@@ -396,15 +396,3 @@ def test_the_graph_figure_of_many_events_has_a_bounded_number_of_panels() -> Non
     assert len(titles) == MAX_GRAPH_PANELS
     assert titles[0].endswith("(start)") and "t=0.01:" in titles[1] and "t=1.99:" in titles[-1]
     assert fig.texts[0].get_text().startswith(f"{199 - (MAX_GRAPH_PANELS - 1)} more events not drawn")
-
-
-def test_a_run_shorter_than_the_horizon_says_so(tmp_path: Path, capsys: Any) -> None:
-    # Before: "--t-end 0.01" on tasks in [0, 5] printed "rho(psi) = 0.5 (satisfied)" and
-    # exited 0 with no word that the run never reached the task intervals.
-    path = _scenario(tmp_path)
-    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--quiet", "--t-end", "0.01"])
-    out = capsys.readouterr().out
-    assert code in (0, 1)
-    assert "note: --t-end 0.01 ends before the horizon of ψ (5)" in out
-    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "full"), "--quiet"])
-    assert "ends before the horizon" not in capsys.readouterr().out

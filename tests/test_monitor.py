@@ -66,7 +66,10 @@ def test_a_one_sample_trajectory_is_monitored(tmp_path, capsys):
     path = tmp_path / "one.csv"
     path.write_text("t,1:0\n0,2.0\n")
     code, out, _ = _run(capsys, "G[0,5] x[1][0] >= 1 & F[1,2] x[1][0] <= 3", path)
-    assert out.strip().split("\n")[-1] == "rho = 1.0" and code == 0
+    lines = out.strip().split("\n")
+    # ρ from the one sample, but the formula looks until t = 5: not judged, exit 1
+    assert lines[-1] == "rho = 1.0" and code == 1
+    assert lines[-2].startswith("not judged: the trajectory ends at t=0 before the horizon T=5 of the formulas")
 
 
 def test_a_scenario_gives_rho_per_task_and_their_minimum(files, capsys):

@@ -231,10 +231,6 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if result.decomposition is not None:
         print(f"decomposed: {result.decomposition.summary()}")
     print(result.summary())
-    if args.t_end is not None and args.t_end < scenario.horizon:
-        print(f"note: --t-end {args.t_end:g} ends before the horizon of ψ ({scenario.horizon:g}): "
-              "rho holds the last state over the rest (docs/semantics.md), so it speaks for the "
-              "simulated span only")
     result.save(args.out, animate=args.animate)
     print(f"wrote {args.out}")
     return 0 if result.metrics.satisfied and result.metrics.communication_ok else 1

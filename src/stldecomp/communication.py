@@ -103,7 +103,13 @@ class Communication:
     def __post_init__(self) -> None:
         if self.edges is not None:
             object.__setattr__(self, "edges", tuple(tuple(e) for e in self.edges))
-        object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.at)))
+        # Kept in time order; an error about an event names its place in the order given
+        # (a model built in code may list events in any order; a file's are in order already).
+        given = tuple(self.events)
+        order = sorted(range(len(given)), key=lambda k: given[k].at)
+        object.__setattr__(self, "events", tuple(given[k] for k in order))
+        if order != list(range(len(given))):
+            self.__dict__["_given_index"] = tuple(order)
         object.__setattr__(self, "off", tuple(tuple(p) for p in self.off))
         if self.range is not None:
             object.__setattr__(self, "range", real_number(self.range, "communication.range"))
@@ -133,7 +139,7 @@ class Communication:
             for k, event in enumerate(self.events):
                 if event.at > horizon:
                     raise ScenarioError(f"expected a time within the horizon of ψ ({horizon:g}), got "
-                                        f"{event.at:g}", f"communication.events[{k}].at")
+                                        f"{event.at:g}", f"{self._event_where(k)}.at")
 
     def _validate(self, agents: Sequence[AgentId], start: float) -> None:
         known = set(agents)
@@ -162,7 +168,7 @@ class Communication:
         switched: dict[frozenset[AgentId], str] = {}
         switched_at: float | None = None
         for k, event in enumerate(self.events):
-            where = f"communication.events[{k}]"
+            where = self._event_where(k)
             if not math.isfinite(event.at):
                 raise ScenarioError(f"expected a finite time, got {event.at!r}", f"{where}.at")
             if event.at <= start:
@@ -192,6 +198,11 @@ class Communication:
                         (enabled.add if switched_on else enabled.discard)(key)
                     else:
                         (dropped.discard if switched_on else dropped.add)(key)
+
+    def _event_where(self, k: int) -> str:
+        """The place of the ``k``-th event in time order, as the user listed it."""
+        given = self.__dict__.get("_given_index")
+        return f"communication.events[{k if given is None else given[k]}]"
 
     def changes_at(self, t: float) -> tuple[LinkEvent, ...]:
         """The events with time exactly ``t``."""

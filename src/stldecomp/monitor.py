@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ScenarioError
-from .stl import Formula, Trajectory, formula_agents
+from .stl import Formula, Trajectory, formula_agents, not_judged
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -130,7 +130,9 @@ class MonitorReport:
     """ρ of every task at the first sample t_0, their minimum ρ, and optionally ρ over time.
 
     ``series`` maps a task id to ρ(x, t_k) at every sample ``times[k]`` (empty unless
-    asked for).
+    asked for). ``horizon`` is the latest time the values look at (t_0 plus the largest
+    formula horizon) and ``end`` the last sample: a trajectory that ends before the horizon
+    is :attr:`not_judged` (ρ holds its last state over the rest, :func:`stldecomp.stl.not_judged`).
     """
 
     rho: float
@@ -138,11 +140,18 @@ class MonitorReport:
     t0: float
     times: tuple[float, ...] = ()
     series: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    horizon: float = -math.inf
+    end: float = math.inf
+
+    @property
+    def not_judged(self) -> str | None:
+        """Why the values do not judge the formulas (the trajectory ends too early), or None."""
+        return not_judged(self.end, self.horizon, "the formulas", "trajectory")
 
     @property
     def satisfied(self) -> bool:
-        """ρ > 0: the trajectory satisfies every formula (Sec. II-A)."""
-        return self.rho > 0
+        """ρ > 0 on a trajectory that reaches the horizon: it satisfies every formula (Sec. II-A)."""
+        return self.rho > 0 and self.not_judged is None
 
     @property
     def exit_code(self) -> int:
@@ -151,10 +160,14 @@ class MonitorReport:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: ``{"rho": ..., "tasks": {id: value}}`` (+ ``t`` and ``series``).
 
-        ±inf (the robustness of ``true``) is written as null, which JSON can hold.
+        ±inf (the robustness of ``true``) is written as null, which JSON can hold. A report
+        that is :attr:`not_judged` adds ``"judged": false`` and ``"not_judged"`` (the reason).
         """
         out: dict[str, Any] = {"rho": _finite(self.rho),
                                "tasks": {k: _finite(v) for k, v in self.tasks.items()}}
+        if self.not_judged is not None:  # the trajectory ends before the horizon
+            out["judged"] = False
+            out["not_judged"] = self.not_judged
         if self.series:
             out["t"] = list(self.times)
             out["series"] = {k: [_finite(v) for v in vs] for k, vs in self.series.items()}
@@ -169,6 +182,9 @@ class MonitorReport:
             lines.append(",".join(["t", *ids]))
             for k, t in enumerate(self.times):
                 lines.append(",".join([repr(t), *(repr(self.series[i][k]) for i in ids)]))
+        if self.not_judged is not None:
+            lines.append(f"{self.not_judged} (rho holds the last sample over the rest, so it speaks "
+                         "for the sampled span only)")
         lines.append(f"rho = {self.rho!r}")
         return "\n".join(lines)
 
@@ -205,7 +221,8 @@ def monitor(formulas: Mapping[str, Formula], trajectory: Trajectory,
             raise ScenarioError(str(exc), f"task {name}") from None
     rho = min(values.values())
     times = tuple(float(t) for t in trajectory.times) if series else ()
-    return MonitorReport(rho, values, t0, times, traces)
+    horizon = t0 + max(phi.horizon for phi in formulas.values())
+    return MonitorReport(rho, values, t0, times, traces, horizon, float(trajectory.times[-1]))
 
 
 def _check_agents(name: str, phi: Formula, trajectory: Trajectory) -> None:

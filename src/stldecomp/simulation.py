@@ -43,7 +43,7 @@ from .control.safety import min_pairwise_distance
 from .control.tracking import Shares
 from .errors import ScenarioError
 from .scenario import Scenario
-from .stl import Trajectory, task_robustness
+from .stl import Trajectory, not_judged, task_robustness
 from .tasks import Task
 
 if TYPE_CHECKING:
@@ -121,11 +121,21 @@ class SimulationMetrics:
     #: tubes on the look-ahead points carry over to the real positions only for 2ℓ < δ
     #: (docs/dynamics.md), which :meth:`summary` points out when it fails.
     look_ahead: float = 0.0
+    #: The horizon T of ψ (its latest interval end). A run that ends before it (``t_end < T``)
+    #: is *not judged*: ρ holds the last state over the rest, so ρ > 0 would speak for the
+    #: simulated span only; such a run is not :attr:`satisfied` (docs/semantics.md).
+    horizon: float = 0.0
+
+    @property
+    def not_judged(self) -> str | None:
+        """Why the run does not judge ψ (it ends before the horizon T), or None."""
+        return not_judged(self.t_end, self.horizon)
 
     @property
     def satisfied(self) -> bool:
-        """Whether ρ^ψ(x, 0) > 0, which implies that the trajectory satisfies ψ."""
-        return self.rho_psi > 0.0
+        """Whether the run reaches the horizon of ψ and ρ^ψ(x, 0) > 0, which implies that the
+        trajectory satisfies ψ (False for a run that is :attr:`not_judged`)."""
+        return self.not_judged is None and self.rho_psi > 0.0
 
     @property
     def communication_ok(self) -> bool:
@@ -170,7 +180,11 @@ class SimulationMetrics:
         data["models"] = dict(self.models)
         data["link_ratios"] = dict(self.link_ratios)
         data["communication_ok"] = self.communication_ok
-        data["satisfied"] = self.satisfied
+        # A run that ends before the horizon says neither yes nor no: null, and why.
+        data["satisfied"] = self.satisfied if self.not_judged is None else None
+        data["judged"] = self.not_judged is None
+        if self.not_judged is not None:
+            data["not_judged"] = self.not_judged
         data["agent_steps_per_second"] = self.agent_steps_per_second
         data["qp_solves_per_second"] = self.qp_solves_per_second
         data["solved_qps_per_second"] = self.solved_qps_per_second
@@ -179,7 +193,10 @@ class SimulationMetrics:
 
     def summary(self) -> str:
         lines = [
-            f"rho(psi) = {self.rho_psi:.4g}  ({'satisfied' if self.satisfied else 'NOT satisfied'})",
+            f"rho(psi) = {self.rho_psi:.4g}  ("
+            + (f"{self.not_judged}: rho holds the last state over the rest, so it speaks for the "
+               f"simulated span only" if self.not_judged is not None
+               else 'satisfied' if self.satisfied else 'NOT satisfied') + ")",
             f"rho(psi_bar) = {self.rho_psi_bar:.4g}"
             + ("" if self.decomposed else "  (nothing to decompose: psi_bar = psi)"),
             (f"max slack = {self.max_slack:.3g} ({self.slack_steps} agent-steps used slack), "
@@ -426,13 +443,34 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None) -> Plan | None:
-    """The plan to track: the decomposition's, the one saved with ψ̄, or a new one, for the
+def _saved_plan(controlled: Scenario) -> Plan | None:
+    """The plan saved with ψ̄ in its file (``decomposition.plan``), or None.
+
+    Read whatever the run does with it (a ``safety_radius``, a range or link events, another
+    controller or model make the run plan anew): a malformed saved plan is an error of the
+    file (:class:`ScenarioError` at ``decomposition.plan``), never passed over in silence.
+    """
+    from .plan import Plan
+
+    saved = (controlled.decomposition or {}).get("plan")
+    if saved is None:
+        return None
+    try:
+        return Plan.from_dict(saved, controlled)
+    except ScenarioError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ScenarioError(f"malformed saved plan: {exc}", "decomposition.plan") from None
+
+
+def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None,
+             saved: Plan | None = None) -> Plan | None:
+    """The plan to track: the decomposition's, the one ``saved`` with ψ̄, or a new one, for the
     agents' models (a model given to :func:`simulate` apart from the scenario's ``dynamics``
     gets a plan of its own motion); with a ``safety_radius`` always a new one, kept apart by
     separation rows. None when the models are not valid (the controller says why)."""
     from .control.dynamics import as_team
-    from .plan import Plan, check_plan, make_plan, plan_motion, same_motion
+    from .plan import check_plan, make_plan, plan_motion, same_motion
 
     try:
         team = as_team(dynamics, controlled)
@@ -446,14 +484,8 @@ def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics
     candidates: list[Plan] = []
     if decomposition is not None and decomposition.plan is not None:
         candidates.append(decomposition.plan)
-    saved = (controlled.decomposition or {}).get("plan")
-    if saved is not None:
-        try:
-            plan = Plan.from_dict(saved, controlled)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ScenarioError(f"malformed saved plan: {exc}", "decomposition.plan") from None
-        if check_plan(controlled, plan, motion=motion).ok:
-            candidates.append(plan)
+    if saved is not None and check_plan(controlled, saved, motion=motion).ok:
+        candidates.append(saved)
     for plan in candidates:
         if same_motion(plan, motion, controlled):
             return plan
@@ -524,6 +556,15 @@ def simulate(
             raise ValueError(f"dynamics must be one of {', '.join(MODELS)} or a model object, "
                              f"got {dynamics!r}")
         scenario, dynamics = scenario.with_dynamics(DynamicsSpec(dynamics)), None
+    if dynamics is not None:  # a model given in code: the scenario's check of it (its reach)
+        from .control.dynamics import as_team, check_plan_reach
+
+        try:
+            given = as_team(dynamics, scenario)
+        except ValueError:
+            pass  # the controller names it
+        else:
+            check_plan_reach(scenario, [(f"dynamics={type(m).__name__}", m) for m, _ in given.groups])
     gains = gains or Gains()
     t_end = float(scenario.horizon if t_end is None else t_end)
     dt = float(dt)
@@ -537,6 +578,7 @@ def simulate(
     if gains.cbf_gain * step > 1.0:
         raise ValueError(f"the barrier gain κ = {gains.cbf_gain:g} needs κ·dt <= 1: use dt <= "
                          f"{1.0 / gains.cbf_gain:g}")
+    saved = _saved_plan(scenario)  # before any work: a malformed one is an error of the file
     if decomposition is None and scenario.tasks_to_decompose():
         from .decomposition import decompose
 
@@ -551,7 +593,8 @@ def simulate(
         plan = None  # the controllers run on ψ̄ plus link barriers: their own plan (below)
     requested = controller
     if online is None and controller == "witness" and plan is None:
-        plan = _plan_of(controlled, decomposition, dynamics)  # InfeasibleError names the tasks
+        plan = _plan_of(controlled, decomposition, dynamics,  # InfeasibleError names the tasks
+                        saved if controlled is scenario else None)
 
     def make_team(target: Scenario, plan_now: Plan | None) -> TeamController:
         """The team's controllers on ``target``; the witness controller needs a plan of it
@@ -670,6 +713,7 @@ def simulate(
         nominal_steps=int((status == QPStatus.NOMINAL).sum()),
         qp_time=float(qp_time + team.qp_time),
         look_ahead=max((md.look_ahead for md in model.models if isinstance(md, Unicycle)), default=0.0),
+        horizon=scenario.horizon,
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,

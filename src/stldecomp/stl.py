@@ -91,6 +91,7 @@ __all__ = [
     "as_task",
     "conjunction",
     "formula_agents",
+    "not_judged",
     "parse",
     "task_formula",
     "task_robustness",
@@ -122,6 +123,25 @@ def time_tolerance(times: ArrayLike, *values: float) -> float:
     t = np.asarray(times, dtype=float).reshape(-1)
     magnitude = max(abs(float(t[0])), abs(float(t[-1])), *(abs(float(v)) for v in values))
     return max(TIME_TOL, TIME_RTOL * magnitude)
+
+def not_judged(end: float, horizon: float, subject: str = "ψ", signal: str = "run") -> str | None:
+    """Why ρ of formulas with latest time ``horizon`` on a trajectory ending at ``end`` does
+    not judge them, or None when the trajectory reaches the horizon (within the time tolerance).
+
+    ρ holds the last sample over the rest of a window (docs/semantics.md), so a trajectory that
+    ends before the horizon gets a value, but that value speaks for the sampled span only: a
+    run of 0.01 s satisfied "G[0,5] ..." by holding its start. ``simulate`` and ``monitor``
+    report such a run "not judged" and exit 1 (it is not a pass), docs/semantics.md.
+
+    >>> not_judged(5.0, 5.0) is None
+    True
+    >>> not_judged(0.01, 5.0)
+    'not judged: the run ends at t=0.01 before the horizon T=5 of ψ'
+    """
+    if end >= horizon - time_tolerance([end], horizon):
+        return None
+    return f"not judged: the {signal} ends at t={end:g} before the horizon T={horizon:g} of {subject}"
+
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]

@@ -96,6 +96,7 @@ __all__ = [
     "DEFAULT_MAX_ACCELERATION",
     "DEFAULT_MAX_SPEED",
     "DEFAULT_MAX_TURN_RATE",
+    "MIN_PLAN_REACH",
     "MODELS",
     "SPEED_BARRIER_GAIN",
     "UNICYCLE_LAG_LOOK_AHEADS",
@@ -110,6 +111,7 @@ __all__ = [
     "Unicycle",
     "as_team",
     "build_model",
+    "check_plan_reach",
     "initial_team_state",
     "rk4_step",
     "team_dynamics",
@@ -241,6 +243,8 @@ class AgentDynamics(Protocol):
 
     def plan_reach(self, duration: float, speed_margin: float = PLAN_MARGIN) -> float: ...
 
+    def plan_limited_by(self, duration: float, speed_margin: float = PLAN_MARGIN) -> tuple[str, ...]: ...
+
     def max_step(self) -> float: ...
 
     def parameters(self) -> dict[str, float]: ...
@@ -290,8 +294,23 @@ class _Model:
         v, a, _ = self.plan_limits(speed_margin)  # type: ignore[attr-defined]
         if not math.isfinite(a):
             return (1.0 - speed_margin) * v * T
+        if not a > 0:  # an acceleration that underflows: the plan cannot start
+            return 0.0
         f = min(0.5, v / (a * T)) if T > 0 else 0.5
         return (1.0 - speed_margin) * min(v * (1.0 - f) * T, a * f * (1.0 - f) * T * T)
+
+    def plan_limited_by(self, duration: float, speed_margin: float = PLAN_MARGIN) -> tuple[str, ...]:
+        """The parameters that bound :meth:`plan_reach` over ``duration``: ``max_speed``, or,
+        when the plan's profile does not reach its cruise speed (v >= a T / 2), the ones that
+        set its acceleration (:meth:`accel_parameters`)."""
+        v, a, _ = self.plan_limits(speed_margin)  # type: ignore[attr-defined]
+        if math.isfinite(a) and not v < 0.5 * a * max(float(duration), 0.0):
+            return self.accel_parameters(speed_margin)
+        return ("max_speed",)
+
+    def accel_parameters(self, speed_margin: float = PLAN_MARGIN) -> tuple[str, ...]:
+        """The parameters that set the plan's acceleration (``plan_limits``)."""
+        return ("max_speed",)
 
     def parameters(self) -> dict[str, float]:
         """The model's parameters (everything but ``dim``), as written in a scenario file."""
@@ -491,6 +510,12 @@ class DoubleIntegrator(_Model):
         return (self.max_speed,
                 min(self.max_acceleration, SPEED_BARRIER_GAIN * speed_margin * self.max_speed), False)
 
+    def accel_parameters(self, speed_margin: float = PLAN_MARGIN) -> tuple[str, ...]:
+        """ā, or v̄ when κ_v μ v̄ is the smaller (:meth:`plan_limits`)."""
+        if self.max_acceleration <= SPEED_BARRIER_GAIN * speed_margin * self.max_speed:
+            return ("max_acceleration",)
+        return ("max_speed",)
+
     def max_step(self) -> float:
         """κ_v·dt <= 1 keeps the speed bound exactly (:data:`SPEED_BARRIER_GAIN`)."""
         return 1.0 / SPEED_BARRIER_GAIN
@@ -609,10 +634,19 @@ class Unicycle(_Model):
         :data:`UNICYCLE_LAG_LOOK_AHEADS` K, t_q = π/(2ω̄)), which gives the robot time to turn
         at the plan's corners: the plan point moves at most Kℓ ahead during a quarter turn
         (headings are not in the plan; the plan tubes guard the rest)."""
-        quarter = 0.5 * math.pi / self.max_turn_rate
-        accel = min(self.max_speed / UNICYCLE_PLAN_RISE,
-                    2.0 * UNICYCLE_LAG_LOOK_AHEADS * self.look_ahead / quarter**2)
-        return self.max_speed, accel, True
+        return self.max_speed, min(self.max_speed / UNICYCLE_PLAN_RISE, self._turn_accel()), True
+
+    def _turn_accel(self) -> float:
+        """2Kℓ/t_q² with t_q = π/(2ω̄), written as 2Kℓ (2ω̄/π)², a product (a tiny ω̄ underflows
+        to 0 and a huge one overflows to ∞ instead of raising OverflowError)."""
+        rate = 2.0 * self.max_turn_rate / math.pi
+        return 2.0 * UNICYCLE_LAG_LOOK_AHEADS * self.look_ahead * rate * rate
+
+    def accel_parameters(self, speed_margin: float = PLAN_MARGIN) -> tuple[str, ...]:
+        """ω̄ and ℓ (the quarter-turn term), or v̄ when v̄/τ is the smaller (:meth:`plan_limits`)."""
+        if self._turn_accel() <= self.max_speed / UNICYCLE_PLAN_RISE:
+            return ("max_turn_rate", "look_ahead")
+        return ("max_speed",)
 
     def max_step(self) -> float:
         return math.inf
@@ -822,6 +856,69 @@ class StateOutput(_PositionState):
 
     def parameters(self) -> dict[str, float]:
         return {}
+
+
+#: The least distance the plan of an agent's model must be able to move it over the horizon T
+#: of ψ (:meth:`plan_reach`), relative to the scenario's size (the largest magnitude of an
+#: initial coordinate, :func:`plan_reach_floor`). The plan's programs are solved to about 1e-8
+#: of the numbers involved and their answers are checked exactly against the reach: a model
+#: that can move less (a speed, acceleration, turn rate or look-ahead near zero) had every
+#: plan refused, which ``check`` and ``decompose`` reported far downstream as "satisfiable
+#: only with zero robustness: some sets merely touch (degenerate)" (a turn rate of 1e-300
+#: overflowed). 1e-6 leaves a factor of about 100 to the solver's precision; such a model is
+#: refused where it is read, naming the parameter (docs/dynamics.md).
+MIN_PLAN_REACH: float = 1e-6
+
+
+def plan_reach_floor(scenario: Scenario) -> float:
+    """:data:`MIN_PLAN_REACH` times the scenario's size (its largest initial coordinate, in
+    magnitude): 0 when every agent starts at the origin (nothing to compare with)."""
+    size = max((abs(c) for x in scenario.agents.values() for c in x), default=0.0)
+    return MIN_PLAN_REACH * size
+
+
+def check_plan_reach(scenario: Scenario, models: Sequence[tuple[str, AgentDynamics]] | None = None) -> None:
+    """Refuse a model whose plan cannot move its agents by :func:`plan_reach_floor` over the
+    horizon of ψ: a :class:`~stldecomp.errors.ScenarioError` naming the parameter that limits
+    it (``dynamics.max_turn_rate``, ``agents.<id>.dynamics.max_speed``; the top-level
+    ``max_speed`` when the model takes it from there).
+
+    ``models``: (where, model) pairs to check instead of the scenario's own (a model given to
+    :func:`stldecomp.simulate` in code), named as ``<where>.<parameter>``.
+    """
+    from ..errors import ScenarioError
+
+    horizon, floor = scenario.horizon, plan_reach_floor(scenario)
+    if not (horizon > 0 and floor > 0):
+        return
+    # (where, model, the parameters the spec sets itself)
+    checked: list[tuple[str, AgentDynamics, frozenset[str] | None]] = []
+    if models is None:
+        seen: set[DynamicsSpec | None] = set()
+        for where, spec in [("dynamics", scenario.dynamics)] + [
+                (f"agents.{a}.dynamics", s) for a, s in scenario.agent_dynamics.items()]:
+            if spec not in seen:
+                seen.add(spec)
+                own = frozenset(k for k, _ in spec.parameters) if spec is not None else frozenset()
+                checked.append((where, build_model(spec, scenario.dim, scenario.max_speed), own))
+    else:
+        checked = [(where, model, None) for where, model in models]
+    for where, model, given in checked:
+        reach = model.plan_reach(horizon)
+        if reach >= floor:
+            continue
+        names = model.plan_limited_by(horizon)
+        if given is None:
+            at = f"{where}.{names[0]}"
+        else:
+            field = next((n for n in names if n in given), names[0])
+            # a speed the spec does not set is the top-level max_speed (or its default)
+            at = "max_speed" if field == "max_speed" and field not in given else f"{where}.{field}"
+        raise ScenarioError(
+            f"a {model.model} with {', '.join(f'{n} = {getattr(model, n):g}' for n in names)} moves at most "
+            f"{reach:.3g} over the horizon T = {horizon:g} of ψ in a plan, less than {floor:.3g} "
+            f"({MIN_PLAN_REACH:g} of the scenario's size): too small to plan with (docs/dynamics.md)",
+            at)
 
 
 def team_dynamics(scenario: Scenario) -> TeamDynamics:

@@ -327,6 +327,7 @@ def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[flo
     ball or box size of each reach, made once."""
     n = idx.size
     radius, round_ = reach
+    round_ = round_ and radius > 0  # a 2-norm ball of radius 0 is the point: the box of size 0
     cur = Aff(idx[:, None], np.ones((n, 1)), np.zeros(n))
     shape = made.get(reach)
     if shape is None:
@@ -374,7 +375,9 @@ def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
         cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
         before = Aff.constant(x0[agent]) if prev is None else Aff(index[(prev, agent)][:, None], ones, zero)
         radius, round_ = reach_of(agent, dt)
-        if round_:
+        # A link of Δt = 0 (a task starting at t0) keeps the point: a 2-norm ball of radius 0
+        # is no Ball (radius > 0), and the box of size 0 is the same set.
+        if round_ and radius > 0:
             ball = balls.get(radius)
             if ball is None:
                 ball = balls[radius] = Ball(tuple(zero), radius)

@@ -1,0 +1,177 @@
+"""Bad input met by runs and their parts: events given in code, dynamics parameters near zero,
+runs and trajectories shorter than the horizon, and edited ψ̄ files whatever the options.
+
+Charter: "Bad input never yields a traceback, a hang or a silently wrong answer: it yields a
+clear error that names the file, the field and what is wrong, a non-zero exit code, and no
+partial output file." Every test names the fault it was written for (the behaviour before).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from stldecomp import Always, Ball, Scenario, Task, cli, simulate
+from stldecomp.communication import Communication, LinkEvent
+from stldecomp.errors import ScenarioError
+from test_bad_input import LINE, _refused, _scenario
+
+_AGENTS = {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}
+_FAR = (Task(Always(0, 5), Ball((2.0, 0.0), 1.0), edge=(1, 3), id="far"),)
+
+
+# ------------------------------------------------------------ 1. events given in code, out of order
+@pytest.mark.parametrize("events, where, what", [
+    # Before: "communication.events[0].drop[0]: unknown agent 9", the place in time order.
+    ((LinkEvent(3.0, drop=((1, 2),)), LinkEvent(1.0, drop=((1, 9),))),
+     "communication.events[1].drop[0]", "unknown agent 9"),
+    ((LinkEvent(3.0, drop=((1, 2),)), LinkEvent(1.0, drop=((2, 3),)), LinkEvent(2.0, add=((2, 3),)),
+      LinkEvent(2.5, add=((2, 3),))),
+     "communication.events[3].add[0]", "cannot add link [2, 3]: it exists already at t=2.5"),
+    ((LinkEvent(9.0, drop=((1, 2),)), LinkEvent(1.0, drop=((2, 3),))),
+     "communication.events[0].at", "expected a time within the horizon of ψ (5), got 9"),
+])
+def test_an_event_error_names_the_place_the_user_gave_it(events: Any, where: str, what: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        Scenario("s", 2, _AGENTS, Communication(((1, 2), (2, 3)), events=events), _FAR)
+    assert info.value.where == where and what in info.value.message
+
+
+def test_events_given_out_of_order_are_still_applied_in_time_order() -> None:
+    c = Communication(((1, 2), (2, 3)), events=(LinkEvent(3.0, add=((2, 3),)), LinkEvent(1.0, drop=((2, 3),))))
+    assert [e.at for e in c.events] == [1.0, 3.0]
+    assert c == Communication(((1, 2), (2, 3)), events=tuple(reversed(c.events)))
+    Scenario("s", 2, _AGENTS, c, _FAR)  # valid: dropped at 1, added again at 3
+
+
+# ------------------------------------------------------------ 2. dynamics parameters near zero
+#: (model parameters, the field named). Before: a turn rate of 1e-9 (and a speed,
+#: acceleration or look-ahead near zero) gave "satisfiable only with zero robustness: some sets
+#: merely touch (degenerate)" from check and decompose; 1e-300 an internal OverflowError (exit 3).
+NEAR_ZERO = [
+    ({"dynamics": {"model": "unicycle", "max_turn_rate": 1e-9}}, "dynamics.max_turn_rate"),
+    ({"dynamics": {"model": "unicycle", "max_turn_rate": 1e-300}}, "dynamics.max_turn_rate"),
+    ({"dynamics": {"model": "unicycle", "look_ahead": 1e-12}}, "dynamics.look_ahead"),
+    ({"dynamics": {"model": "unicycle", "max_speed": 1e-12}}, "dynamics.max_speed"),
+    ({"dynamics": {"model": "double-integrator", "max_acceleration": 1e-12}}, "dynamics.max_acceleration"),
+    ({"max_speed": 1e-12}, "max_speed"),
+    ({"max_speed": 1e-12, "dynamics": {"model": "double-integrator"}}, "max_speed"),
+    ({"agents": {1: {"position": [0, 0], "dynamics": {"model": "unicycle", "max_turn_rate": 1e-8}},
+                 2: [1, 0], 3: [2, 0]}}, "agents.1.dynamics.max_turn_rate"),
+]
+
+
+@pytest.mark.parametrize("changes, where", NEAR_ZERO, ids=[w + str(c)[:30] for c, w in NEAR_ZERO])
+def test_a_parameter_near_zero_is_named_where_the_dynamics_are_read(
+        tmp_path: Path, capsys: Any, changes: dict[str, Any], where: str) -> None:
+    path = _scenario(tmp_path, **changes)
+    _refused(capsys, ["check", str(path)], path, where, "too small to plan with")
+    out = tmp_path / "out.yaml"
+    _refused(capsys, ["decompose", str(path), "-o", str(out), "--quiet"], path, where, "moves at most", out)
+
+
+def test_a_small_but_workable_turn_rate_is_valid(tmp_path: Path, capsys: Any) -> None:
+    path = _scenario(tmp_path, dynamics={"model": "unicycle", "max_turn_rate": 1e-2})
+    out = tmp_path / "out.yaml"
+    assert cli.main(["decompose", str(path), "-o", str(out), "--quiet"]) == 0, capsys.readouterr().err
+
+
+def test_a_model_given_in_code_is_checked_as_a_files_model() -> None:
+    from stldecomp.control.dynamics import Unicycle
+
+    s = Scenario("line", 2, _AGENTS, ((1, 2), (2, 3)), _FAR, max_speed=2.0)
+    with pytest.raises(ScenarioError, match="too small to plan with") as info:
+        simulate(s, dynamics=Unicycle(max_turn_rate=1e-300))  # was an OverflowError
+    assert info.value.where == "dynamics=Unicycle.max_turn_rate"
+    assert simulate(s, dynamics=Unicycle(max_turn_rate=1e300), t_end=1.0).metrics.rho_psi > 0
+
+
+def test_unicycles_with_a_task_from_the_start_decompose(tmp_path: Path, capsys: Any) -> None:
+    # Before: every unicycle team with a task active at t = 0 failed with "internal error
+    # (ValueError): ball radius must be a finite number > 0, got 0.0" (the plan's link of
+    # Δt = 0 written as a 2-norm ball of radius 0).
+    path = _scenario(tmp_path, dynamics={"model": "unicycle"})
+    out = tmp_path / "out.yaml"
+    assert cli.main(["decompose", str(path), "-o", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    assert cli.main(["verify", str(path), str(out)]) == 0
+
+
+# ------------------------------------------------------------ 3, 4. runs shorter than the horizon
+def test_a_run_shorter_than_the_horizon_is_not_judged(tmp_path: Path, capsys: Any) -> None:
+    # Before: "--t-end 1" on tasks in [0, 5] exited 0 ("rho(psi) = 0.5 (satisfied)" and a note),
+    # and metrics.json said "satisfied": true.
+    path = _scenario(tmp_path)
+    run = tmp_path / "run"
+    code = cli.main(["simulate", str(path), "--out", str(run), "--quiet", "--t-end", "1"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "(not judged: the run ends at t=1 before the horizon T=5 of ψ" in out
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["satisfied"] is None and metrics["judged"] is False
+    assert metrics["not_judged"] == "not judged: the run ends at t=1 before the horizon T=5 of ψ"
+    assert metrics["rho_psi"] > 0  # ρ of the simulated span, as before
+    # 4. monitor: the same trajectory against the tasks (before: exit 0, no word)
+    code = cli.main(["monitor", str(path), str(run / "trajectory.csv")])
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 1
+    assert lines[-2].startswith("not judged: the trajectory ends at t=1 before the horizon T=5 of the formulas")
+    assert lines[-1].startswith("rho = ")
+    code = cli.main(["monitor", str(path), str(run / "trajectory.csv"), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 1 and report["judged"] is False and "T=5" in report["not_judged"]
+
+
+def test_a_run_to_the_horizon_is_judged(tmp_path: Path, capsys: Any) -> None:
+    path = _scenario(tmp_path)
+    run = tmp_path / "run"
+    assert cli.main(["simulate", str(path), "--out", str(run), "--quiet"]) == 0
+    assert "not judged" not in capsys.readouterr().out
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["satisfied"] is True and metrics["judged"] is True and "not_judged" not in metrics
+    assert cli.main(["monitor", str(path), str(run / "trajectory.csv")]) == 0
+    assert "not judged" not in capsys.readouterr().out
+    # a formula whose horizon is within the run is judged on it
+    assert cli.main(["monitor", "G[0,1] x[1][0] >= -1", str(run / "trajectory.csv")]) == 0
+
+
+def test_the_api_does_not_call_a_short_run_satisfied() -> None:
+    s = Scenario("line", 2, _AGENTS, ((1, 2), (2, 3)), _FAR, max_speed=2.0)
+    short = simulate(s, t_end=0.5).metrics
+    assert short.rho_psi > 0 and not short.satisfied and short.not_judged is not None
+    assert simulate(s, t_end=6.0).metrics.satisfied
+
+
+# ------------------------------------------------------------ 5. a malformed saved plan, any option
+@pytest.fixture(scope="module")
+def decomposed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    folder = tmp_path_factory.mktemp("dec")
+    original = folder / "line.yaml"
+    original.write_text(yaml.safe_dump(LINE, sort_keys=False))
+    out = folder / "line_dec.yaml"
+    assert cli.main(["decompose", str(original), "-o", str(out), "--quiet"]) == 0
+    return yaml.safe_load(out.read_text())  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("options, changes", [
+    # Before: with safety_radius the run made its own plan and exited 0 without a word.
+    ([], {"safety_radius": 0.5}),
+    (["--controller", "nominal"], {}),
+    (["--dynamics", "double-integrator"], {}),
+    ([], {"communication": {"edges": [[1, 2], [2, 3]], "range": 5.0}}),
+])
+def test_a_malformed_saved_plan_is_an_error_whatever_the_options(
+        tmp_path: Path, capsys: Any, decomposed: dict[str, Any], options: list[str],
+        changes: dict[str, Any]) -> None:
+    data = copy.deepcopy(decomposed)
+    data.update(changes)
+    data["decomposition"]["plan"]["depth"] = float("nan")
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", "--t-end", "0.5", *options],
+             path, "decomposition.plan", "depth: expected a finite number", run)
