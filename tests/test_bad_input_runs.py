@@ -73,6 +73,13 @@ def test_a_parameter_near_zero_is_named_where_the_dynamics_are_read(
     _refused(capsys, ["check", str(path)], path, where, "too small to plan with")
     out = tmp_path / "out.yaml"
     _refused(capsys, ["decompose", str(path), "-o", str(out), "--quiet"], path, where, "moves at most", out)
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", "--controller", "nominal"],
+             path, where, "too small to plan with", run)
+    # a valid description all the same: it loads and saves; only no plan of it can be made
+    from stldecomp import load_scenario
+
+    assert load_scenario(path).agents.keys() == {1, 2, 3}
 
 
 def test_a_small_but_workable_turn_rate_is_valid(tmp_path: Path, capsys: Any) -> None:

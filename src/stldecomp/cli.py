@@ -98,7 +98,9 @@ def _configure_check(parser: argparse.ArgumentParser) -> None:
 def _run_check(args: argparse.Namespace) -> int:
     from .check import check
 
-    report = check(_load(args))
+    scenario = _load(args)
+    with _naming_input(args.scenario):  # e.g. a model that cannot move (found when planning)
+        report = check(scenario)
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
@@ -184,8 +186,9 @@ def _run_verify(args: argparse.Namespace) -> int:
 
     original, decomposed = load_scenario(args.original), load_scenario(args.decomposed)
     _keep_inputs()
-    verdict = verify(original, decomposed,
-                     conflicts=not args.no_conflicts, max_cycle_length=args.max_cycle_length)
+    with _naming_input(args.decomposed):  # the plans made are ψ̄'s
+        verdict = verify(original, decomposed,
+                         conflicts=not args.no_conflicts, max_cycle_length=args.max_cycle_length)
     print(json.dumps(verdict.to_dict(), indent=2) if args.json else verdict.format())
     return verdict.exit_code
 

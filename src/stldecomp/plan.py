@@ -83,6 +83,7 @@ __all__ = [
     "Satisfiability",
     "certify",
     "check_plan",
+    "check_reach",
     "joint_satisfiability",
     "make_plan",
     "plan_instants",
@@ -322,12 +323,34 @@ def same_motion(plan: Plan, motion: PlanMotion | None, scenario: Scenario) -> bo
     return _motion_key(plan.motion) == _motion_key(motion)
 
 
+def check_reach(scenario: Scenario) -> None:
+    """Refuse agents' models whose plan cannot move them at all in floating point: a
+    :class:`~stldecomp.errors.ScenarioError` naming the parameter (a speed, acceleration, turn
+    rate or look-ahead near zero; :func:`stldecomp.control.dynamics.check_plan_reach`).
+
+    Called where a plan of the scenario's own models is made or written as relations
+    (:func:`joint_satisfiability` with the speed bound, :func:`link_reach`): such a scenario is
+    valid as a file (it loads and saves), but every plan of it was refused and reported as
+    "satisfiable only with zero robustness: some sets merely touch (degenerate)".
+    """
+    if scenario.dynamics is None and not scenario.agent_dynamics:
+        # single integrators: a plan moves them (1 - μ) v T, far above the floor unless v T is
+        # below the scenario's size (then the full check, which names max_speed)
+        size = max((abs(c) for x in scenario.agents.values() for c in x), default=0.0)
+        if scenario.speed_bound * scenario.horizon >= size:
+            return
+    from .control.dynamics import check_plan_reach
+
+    check_plan_reach(scenario)
+
+
 def link_reach(scenario: Scenario, speed_margin: float = PLAN_SPEED_MARGIN
                ) -> Callable[[AgentId, float], tuple[float, bool]]:
     """(agent, Δt) -> (how far the plan may move the agent over a link of Δt, whether in the
     2-norm): ((1 - μ) v Δt, False) for single integrators (per coordinate), (1 - μ) reach_i(Δt)
     of its model otherwise (:class:`PlanMotion`). Used where the plan's speed links are written
     as relations (stage 1 of the decomposition, inside eq. 12)."""
+    check_reach(scenario)
     v = plan_speed(scenario, speed_margin)
     motion = _own_motion(scenario, speed_margin, None)
     if motion is None:
@@ -1217,6 +1240,8 @@ def joint_satisfiability(
     is how the agents move (default :func:`plan_motion` of the scenario's models: the plan is
     per model, the same for ``check``, ``decompose``, ``verify`` and ``simulate``).
     """
+    if speed and motion is None:
+        check_reach(scenario)  # (a motion given is its caller's to check)
     x0 = dict(scenario.agents) if x0 is None else dict(x0)
     tasks = list(scenario.tasks)
     v = plan_speed(scenario, speed_margin) if speed else None

@@ -264,14 +264,8 @@ class Scenario:
                            {a: real_number(v, f"agents.{a}.heading") for a, v in self.initial_headings.items()})
         if (self.dynamics is None and not self.agent_dynamics and not self.initial_velocities
                 and not self.initial_headings):
-            # single integrators: a plan moves them (1 - μ) v T, far above the floor unless v
-            # is absurdly small (then the full check, which names max_speed)
-            if self.speed_bound * self.horizon < max((abs(c) for x in agents.values() for c in x), default=0.0):
-                from .control.dynamics import check_plan_reach
-
-                check_plan_reach(self)
             return
-        from .control.dynamics import build_model, check_plan_reach
+        from .control.dynamics import build_model
 
         built: dict[DynamicsSpec | None, Any] = {}
         for where, spec in [("dynamics", self.dynamics)] + [
@@ -307,7 +301,6 @@ class Scenario:
                 raise ScenarioError(f"a {model.model} has no heading (only unicycles do)", where)
             if not math.isfinite(heading):
                 raise ScenarioError("expected a finite number [rad]", where)
-        check_plan_reach(self)  # a parameter near zero: named here, not as "degenerate sets" later
 
     def _links_at_start(self, agents: Mapping[AgentId, tuple[float, ...]]) -> tuple[tuple[AgentId, AgentId], ...]:
         """E_c at the initial states: enabled pairs within range, listed order (else agent order)."""

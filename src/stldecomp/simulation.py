@@ -556,7 +556,13 @@ def simulate(
             raise ValueError(f"dynamics must be one of {', '.join(MODELS)} or a model object, "
                              f"got {dynamics!r}")
         scenario, dynamics = scenario.with_dynamics(DynamicsSpec(dynamics)), None
-    if dynamics is not None:  # a model given in code: the scenario's check of it (its reach)
+    # Models whose plan cannot move the agents (a parameter near zero) are named here, whatever
+    # the controller (plan.check_reach); a model given in code is checked the same way.
+    if dynamics is None:
+        from .plan import check_reach
+
+        check_reach(scenario)
+    else:
         from .control.dynamics import as_team, check_plan_reach
 
         try:
