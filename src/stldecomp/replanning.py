@@ -105,8 +105,8 @@ class _Remaining:
         if out is not task:
             return out
         out = None
-        if not _is_over(task, self.t0, met):
-            op = task.operator
+        op = task.operator
+        if not (op.b < self.t0 - TIME_EPS or (met and not isinstance(op, Always))):  # _is_over
             clipped = self._operators.get(id(op))
             if clipped is None:
                 clipped = self._operators[id(op)] = _remaining_operator(op, self.t0)
@@ -192,7 +192,7 @@ def _remaining_at(scenario: Scenario, t0: float, states: Mapping[AgentId, Sequen
             tasks.append(_copied(rest, path=None) if rest.parent is not None else rest)
     changes: dict[str, Any] = {}
     if scenario.network is not None:
-        horizon = max((t.operator.b for t in tasks), default=0.0)
+        horizon = max((t.operator.b for t in tasks), default=0.0) if scenario.network.events else None
         changes["network"] = network_at(scenario.network, x, t0, horizon)
     # Derived from a validated scenario: only the states, the model and the clipped tasks'
     # paths against E_c at t0 are checked again (Scenario.derive).
@@ -233,35 +233,39 @@ class Redecomposition:
                 **({"note": self.note} if self.note else {})}
 
 
-def _chains(bar: Scenario) -> dict[str, list[Task]]:
-    out: dict[str, list[Task]] = {}
-    for t in bar.tasks:
-        if t.parent is not None:
-            out.setdefault(t.parent, []).append(t)
-    return out
-
-
 def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str]) -> list[str]:
     """Ids of the remaining tasks of ψ whose form in ψ̄ (absolute time) no longer runs at t0.
 
     A decomposed task is affected when a link of its chain is not a communication edge at
     t0 (``psi_rest`` holds G_c at t0), or when part of its chain is over while the task is not
     (an F sub-task whose instant has passed); a kept collaborative task when its own link is
-    lost.
+    lost. One pass over ψ̄ (the chains that broke) and one over the remaining ψ.
     """
-    chains = _chains(bar)
-    kept = {t.id for t in bar.tasks if t.parent is None}
     comm = psi_rest._comm_keys  # E_c at t0, as psi_rest.communicates reads it (edges only)
+    chained: set[str] = set()
+    broken: set[str] = set()
+    kept: set[str] = set()
+    late = t0 - TIME_EPS
+    for t in bar.tasks:
+        parent = t.parent
+        if parent is None:
+            kept.add(t.id)
+            continue
+        chained.add(parent)
+        if parent in broken:
+            continue
+        op = t.operator
+        if (frozenset(t.edge) not in comm  # type: ignore[arg-type]
+                or op.b < late or (not isinstance(op, Always) and t.id in met)):  # _is_over
+            broken.add(parent)
     out = []
     for task in psi_rest.tasks:
-        chain = chains.get(task.id)
-        if chain is not None:
-            lost = any(frozenset(s.edge) not in comm for s in chain)  # type: ignore[arg-type]
-            over = any(_is_over(s, t0, s.id in met) for s in chain)
-            if lost or over:
-                out.append(task.id)
-        elif task.id not in kept or (task.edge is not None and frozenset(task.edge) not in comm):
-            out.append(task.id)
+        tid = task.id
+        if tid in chained:
+            if tid in broken:
+                out.append(tid)
+        elif tid not in kept or (task.edge is not None and frozenset(task.edge) not in comm):
+            out.append(tid)
     return out
 
 
@@ -301,7 +305,7 @@ def redecompose(
     with gc_paused():  # a control step waits for this part (docs/communication.md)
         clip = _Remaining(t0)
         psi_rest = _remaining_at(original, t0, states, met, clip)
-        remaining = {t.id for t in psi_rest.tasks}
+        remaining = psi_rest._index()  # the ids of the remaining tasks (kept for psi_rest.task)
         local = t0 - bar_start  # t0 in the frame of bar
         affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
                                        *(t for t in extra_affected if t in remaining)]))
@@ -511,34 +515,40 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
     model = psi_rest.network
     R = None if model is None or model.range is None else model.range
     rooms: dict[str, float] = {}
+    bounds: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for task in todo:
-        room = _room(task, paths[task.id], spans[task.id], plan, index, R)
+        route = paths[task.id]
+        at = plan.positions[spans[task.id]]
+        # the plan's relative states on each path edge (r, s) at the span's instants
+        e = at[:, [index[a] for a in route[1:]]] - at[:, [index[a] for a in route[:-1]]]  # (K, L, n)
+        high, low = e.max(axis=0), e.min(axis=0)
+        room = _room(task, high, low, R)
         if room is None:
             return f"the running plan fits no boxes on the new path of {task.id}"
         rooms[task.id] = room
+        bounds[task.id] = (high, low)
     problem = build_problem(work, paths)
     if R is not None:
         range_box_relations(problem, R / unit)
-    n = psi_rest.dim  # the parts of Aff.constant(m), Aff.var(p), Aff.var(ν) + Aff.constant(c)
-    none, empty, ones, zeros = np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.ones((n, 1)), np.zeros(n)
+    # Every plan point in a box with room f: |e - p| <= (1 - f) ν/2 at each of them is,
+    # component-wise, |m - p| + w/2 <= (1 - f) ν/2 for their bounding box (centre m, sides w):
+    # |m - p| <= (1 - f)(ν - w/(1 - f))/2 per box, written as one relation per room over all
+    # the boxes with that room (the same rows, in the same order, as one relation per box).
+    by_room: dict[float, list[str]] = {}
     for parent in paths:
-        chain = problem.chain(parent)
-        r = [index[st.edge[0]] for st in chain]
-        s_ = [index[st.edge[1]] for st in chain]
-        at = plan.positions[spans[parent]]
-        e = (at[:, s_] - at[:, r]) / unit  # (instants, boxes, n)
-        # Every plan point in the box with room f: |e - p| <= (1 - f) ν/2 at each of them is,
-        # component-wise, |m - p| + w/2 <= (1 - f) ν/2 for their bounding box (centre m,
-        # sides w): one relation per box, |m - p| <= (1 - f)(ν - w/(1 - f))/2.
-        room = rooms[parent]
-        high, low = e.max(axis=0), e.min(axis=0)
-        mids, shrink = (high + low) / 2.0, -(high - low) / (1.0 - room)
-        for st, mid, less in zip(chain, mids, shrink, strict=True):
-            p = np.asarray(st.p, dtype=np.int64).reshape(-1, 1)
-            nu = np.asarray(st.nu, dtype=np.int64).reshape(-1, 1)
-            problem.relations.append(PointInBox(Aff(none, empty, mid), Aff(p, ones, zeros),
-                                                Aff(nu, ones, less),  # ν - w/(1 - f)
-                                                room, f"plan in {st.id}", (parent,)))
+        by_room.setdefault(rooms[parent], []).append(parent)
+    for room, parents in by_room.items():
+        chain = [st for parent in parents for st in problem.chain(parent)]
+        highs = np.concatenate([bounds[parent][0] for parent in parents]) / unit  # (boxes, n)
+        lows = np.concatenate([bounds[parent][1] for parent in parents]) / unit
+        mids, shrink = ((highs + lows) / 2.0).reshape(-1), (-(highs - lows) / (1.0 - room)).reshape(-1)
+        dim = mids.size
+        p = np.concatenate([st.p for st in chain]).astype(np.int64).reshape(-1, 1)
+        nu = np.concatenate([st.nu for st in chain]).astype(np.int64).reshape(-1, 1)
+        ones, zeros = np.ones((dim, 1)), np.zeros(dim)
+        problem.relations.append(PointInBox(Aff(np.zeros((dim, 0), np.int64), np.zeros((dim, 0)), mids),
+                                            Aff(p, ones, zeros), Aff(nu, ones, shrink),  # ν - w/(1 - f)
+                                            room, "plan in the new boxes", tuple(parents)))
     result = solve(problem)
     if not result.solved:
         return f"the boxes that hold the running plan were not found ({result.raw_status})"
@@ -557,27 +567,26 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
 ROOM_SLACK: float = 1e-6
 
 
-def _room(task: Task, path: Sequence[AgentId], ks: np.ndarray, plan: Plan,
-          index: Mapping[AgentId, int], R: float | None) -> float | None:
-    """The first room of :data:`PLAN_BOX_ROOMS` with which boxes on ``path`` can hold the plan.
+def _room(task: Task, high: np.ndarray, low: np.ndarray, R: float | None) -> float | None:
+    """The first room of :data:`PLAN_BOX_ROOMS` with which boxes on the task's new path can
+    hold the plan, whose relative states on path edge k (at the instants of the task's span)
+    lie between ``low[k]`` and ``high[k]``.
 
-    The plan's relative states on path edge k at the instants ``ks`` span a box with centre
-    m_k and sides s_k; a box that holds them with room f (|e - p| <= (1 - f) ν/2) contains the
-    box H(m_k, s_k / (1 - f)), so their Minkowski sum contains H(Σ m_k, Σ s_k / (1 - f)). Those
-    smallest boxes fit (in the task's set, under a range each in the range ball) exactly when
-    some boxes do: an exact test per room, and no infeasible program is ever solved.
+    Those states span a box with centre m_k and sides s_k; a box that holds them with room f
+    (|e - p| <= (1 - f) ν/2) contains the box H(m_k, s_k / (1 - f)), so their Minkowski sum
+    contains H(Σ m_k, Σ s_k / (1 - f)). Those smallest boxes fit (in the task's set, under a
+    range each in the range ball) exactly when some boxes do: an exact test per room, and no
+    infeasible program is ever solved.
     """
     from .communication import RANGE_MARGIN
     from .decomposition.problem import set_scale
     from .exact import box_sum_in_set
     from .predicates import Ball
 
-    e = np.stack([plan.positions[ks, index[s]] - plan.positions[ks, index[r]]
-                  for r, s in itertools.pairwise(path)])  # (L, instants, n)
-    mid = (e.max(axis=1) + e.min(axis=1)) / 2.0
-    span = e.max(axis=1) - e.min(axis=1)
+    mid = (high + low) / 2.0
+    span = high - low
     slack = ROOM_SLACK * set_scale(task.predicate)
-    ball = None if R is None else Ball(np.zeros(e.shape[2]), (1.0 - RANGE_MARGIN) * R)
+    ball = None if R is None else Ball(np.zeros(mid.shape[1]), (1.0 - RANGE_MARGIN) * R)
     for room in PLAN_BOX_ROOMS:
         sizes = span / (1.0 - room) + slack
         if not box_sum_in_set(task.predicate, mid, sizes):
@@ -688,7 +697,23 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     from .verification import Verdict, _same_task, verify_changed
 
     affected_set = set(affected)
-    unchanged = [t for t in rest_of_bar if (t.parent or t.id) not in affected_set]
+    # One pass over what remains of ψ̄_old: the unchanged tasks by the task they serve, and
+    # where (in their order) the block of each affected task goes.
+    unchanged: list[Task] = []
+    by_parent: dict[str, list[Task]] = {}
+    slots: list[tuple[int, str]] = []
+    for t in rest_of_bar:
+        owner = t.parent or t.id
+        if owner in affected_set:
+            if not slots or slots[-1][1] != owner:
+                slots.append((len(unchanged), owner))
+            continue
+        unchanged.append(t)
+        mine = by_parent.get(owner)
+        if mine is None:
+            by_parent[owner] = [t]
+        else:
+            mine.append(t)
     kept_ok, start_depth = _holds_at_start(unchanged, plan)  # the least ĥ if not
     if not kept_ok:
         return f"a task required at t0 does not hold at the states x(t0) (ĥ = {start_depth:.3g})"
@@ -698,17 +723,15 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
         return new
     lost = {f for f, _ in failed}
     comm = psi_rest._comm_keys  # E_c at t0, as psi_rest.communicates reads it
-    by_parent: dict[str, list[Task]] = {}
-    for t in unchanged:
-        by_parent.setdefault(t.parent or t.id, []).append(t)
     for task in psi_rest.tasks:
         if task.id in affected_set:
             continue
         mine = by_parent.get(task.id)
         if not mine:
             return f"{task.id} is not served by the running ψ̄"
-        if any(t.edge is not None and frozenset(t.edge) not in comm for t in mine):
-            return f"{task.id} relies on a link lost at t0"
+        for t in mine:
+            if t.edge is not None and frozenset(t.edge) not in comm:
+                return f"{task.id} relies on a link lost at t0"
         if len(mine) == 1 and mine[0].parent is None:
             # (the same object when ψ̄ kept ψ's task: both clipped once, by _Remaining)
             if mine[0] is not task and not _same_task(mine[0], task):
@@ -723,19 +746,22 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
                        else lo == hi and a - TIME_EPS <= lo <= b + TIME_EPS)
             if t.parent != task.id or not follows:
                 return f"the chain of {task.id} does not follow its clipped interval"
-    placed: set[str] = set()
-    tasks: list[Task] = []
     fresh: dict[str, list[Task]] = {}
     for t in new:
         fresh.setdefault(t.parent or t.id, []).append(t)
-    for t in rest_of_bar:
-        owner = t.parent or t.id
-        if owner in affected_set:
-            if owner not in placed and owner in fresh:
-                tasks.extend(fresh[owner])
-                placed.add(owner)
+    # ψ̄_old's order, each affected task's new block where its old one was (first place),
+    # those that had none (newly served) at the end.
+    tasks: list[Task] = []
+    placed: set[str] = set()
+    start = 0
+    for at, owner in slots:
+        if owner in placed:
             continue
-        tasks.append(t)
+        tasks += unchanged[start:at]
+        start = at
+        tasks += fresh.get(owner, ())
+        placed.add(owner)
+    tasks += unchanged[start:]
     tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
     # The unchanged tasks are ψ̄_old's (``bar``), clipped: not checked again (Scenario.derive).
     new_bar = psi_rest.derive(tasks=tasks, name=f"{psi_rest.name}-decomposed", decomposition=None,

@@ -187,7 +187,8 @@ class Scenario:
         ψ, and the stretched links (:meth:`stretched_links`), which are no edges for paths."""
         if self.network is None:
             return
-        self.network.validate(tuple(self.agents), 0.0, self.horizon)
+        # (the horizon, a pass over the tasks, matters only to events)
+        self.network.validate(tuple(self.agents), 0.0, self.horizon if self.network.events else None)
         stretched = frozenset(edge_key(*e) for e in self.stretched_links())
         if stretched:
             object.__setattr__(self, "_comm_key_set", self._comm_keys - stretched)
