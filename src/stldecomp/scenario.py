@@ -403,7 +403,7 @@ class Scenario:
         linked: dict[tuple[AgentId, ...], bool] = {}  # path -> every step in E_c
         for position, task in enumerate(self.tasks):
             source = None if known is None or not task.id else known.get(task.id)
-            if source is not None and _same_up_to_interval(source, task):
+            if source is not None and (source is task or _same_up_to_interval(source, task)):
                 path = task.path
                 if path is not None:
                     ok = linked.get(path)
