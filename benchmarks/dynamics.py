@@ -23,7 +23,7 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -138,32 +138,52 @@ def run_mixed(sizes: Sequence[int] = MIXED_SIZES, seeds: Sequence[int] = MIXED_S
             "every other agent a double integrator", "runs": rows}
 
 
-def mixed_table(report: dict[str, Any]) -> str:
-    lines = [("| agents | seed | others | radius | ρ(ψ) | slack steps (max) | safety slack "
-              "| min distance | radius - allowance | agent-steps/s | load (1 min) |"),
-             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in report["runs"]:
-        load = r["load_average_before"][0] if r["load_average_before"] else ""
-        lines.append(
-            f"| {r['agents']} | {r['seed']} | {r['other']} | {r['safety_radius']:.3g} "
-            f"| {r['rho_psi']:.3f} | {r['slack_steps']} ({r['max_slack']:.2g}) "
-            f"| {r['max_safety_slack']:.2g} | {r['min_distance']:.3f} "
-            f"| {r['safety_radius'] - r['allowance']:.3f} | {r['agent_steps_per_s']:,.0f} | {load} |")
-    return "\n".join(lines) + "\n"
+#: A table's column: its header, its Markdown alignment and the cell of a run.
+Column = tuple[str, str, Callable[[dict[str, Any]], str]]
 
 
-def table(report: dict[str, Any]) -> str:
-    lines = [("| model | seed | safety radius | controller | agent-steps/s | QPs solved | QPs/s "
-              "| slack steps | ρ(ψ) | ε | δ | min distance | load (1 min) |"),
-             "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in report["runs"]:
-        load = r["load_average_before"][0] if r["load_average_before"] else ""
-        qps = f"{r['qp_solves_per_s']:,.0f}" if r["qp_solves_per_s"] is not None else ""
-        lines.append(
-            f"| {r['model']} | {r['seed']} | {r['safety_radius'] or '-'} | {r['controller']} "
-            f"| {r['agent_steps_per_s']:,.0f} | {r['qp_solves']} | {qps} | {r['slack_steps']} "
-            f"| {r['rho_psi']:.3f} | {r['tracking_error']:.3g} | {r['plan_depth']:.3g} "
-            f"| {r['min_distance']:.3f} | {load} |")
+def _load_cell(r: dict[str, Any]) -> str:
+    return str(r["load_average_before"][0]) if r["load_average_before"] else ""
+
+
+#: The columns of :func:`run`'s table (per model, seed and radius).
+COLUMNS: tuple[Column, ...] = (
+    ("model", "---", lambda r: r["model"]),
+    ("seed", "---:", lambda r: str(r["seed"])),
+    ("safety radius", "---:", lambda r: str(r["safety_radius"] or "-")),
+    ("controller", "---", lambda r: r["controller"]),
+    ("agent-steps/s", "---:", lambda r: f"{r['agent_steps_per_s']:,.0f}"),
+    ("QPs solved", "---:", lambda r: str(r["qp_solves"])),
+    ("QPs/s", "---:", lambda r: f"{r['qp_solves_per_s']:,.0f}" if r["qp_solves_per_s"] is not None else ""),
+    ("slack steps", "---:", lambda r: str(r["slack_steps"])),
+    ("ρ(ψ)", "---:", lambda r: f"{r['rho_psi']:.3f}"),
+    ("ε", "---:", lambda r: f"{r['tracking_error']:.3g}"),
+    ("δ", "---:", lambda r: f"{r['plan_depth']:.3g}"),
+    ("min distance", "---:", lambda r: f"{r['min_distance']:.3f}"),
+    ("load (1 min)", "---:", _load_cell),
+)
+
+#: The columns of :func:`run_mixed`'s table (per size, seed and the other model).
+MIXED_COLUMNS: tuple[Column, ...] = (
+    ("agents", "---:", lambda r: str(r["agents"])),
+    ("seed", "---:", lambda r: str(r["seed"])),
+    ("others", "---", lambda r: r["other"]),
+    ("radius", "---:", lambda r: f"{r['safety_radius']:.3g}"),
+    ("ρ(ψ)", "---:", lambda r: f"{r['rho_psi']:.3f}"),
+    ("slack steps (max)", "---:", lambda r: f"{r['slack_steps']} ({r['max_slack']:.2g})"),
+    ("safety slack", "---:", lambda r: f"{r['max_safety_slack']:.2g}"),
+    ("min distance", "---:", lambda r: f"{r['min_distance']:.3f}"),
+    ("radius - allowance", "---:", lambda r: f"{r['safety_radius'] - r['allowance']:.3f}"),
+    ("agent-steps/s", "---:", lambda r: f"{r['agent_steps_per_s']:,.0f}"),
+    ("load (1 min)", "---:", _load_cell),
+)
+
+
+def table(report: dict[str, Any], columns: Sequence[Column] = COLUMNS) -> str:
+    """The Markdown table of a report's runs, one row per run (the one writer of both tables)."""
+    lines = ["| " + " | ".join(c[0] for c in columns) + " |",
+             "|" + "|".join(c[1] for c in columns) + "|"]
+    lines += ["| " + " | ".join(c[2](r) for c in columns) + " |" for r in report["runs"]]
     return "\n".join(lines) + "\n"
 
 
@@ -181,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else RESULTS_DIR / f"{prefix}{default_output(machine).name}"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2) + "\n")
-    print((mixed_table if args.mixed else table)(report), end="")
+    print(table(report, MIXED_COLUMNS if args.mixed else COLUMNS), end="")
     print(f"wrote {out}")
     return 0
 

@@ -68,3 +68,20 @@ def test_the_fitted_exponent_recovers_a_power_law() -> None:
     assert fit["exponent"] == pytest.approx(1.5)
     assert fit["coefficient"] == pytest.approx(2.0)
     assert fit_exponent([(10.0, 1.0)])["exponent"] is None
+
+
+def test_the_dynamics_tables_have_one_writer_and_a_cell_per_column() -> None:
+    from benchmarks.dynamics import COLUMNS, MIXED_COLUMNS, table
+
+    run = {"model": "unicycle", "seed": 1, "safety_radius": None, "controller": "witness",
+           "agent_steps_per_s": 12345.6, "qp_solves": 10, "qp_solves_per_s": None, "slack_steps": 0,
+           "rho_psi": 0.5, "tracking_error": 0.01, "plan_depth": 1.0, "min_distance": 0.7,
+           "load_average_before": [1.5, 1.0, 1.0]}
+    mixed = {"agents": 10, "seed": 41, "other": "unicycle", "safety_radius": 0.5, "allowance": 0.01,
+             "min_distance": 0.5, "rho_psi": 0.3, "slack_steps": 2, "max_slack": 0.123,
+             "max_safety_slack": 0.0, "agent_steps_per_s": 5000.4, "load_average_before": []}
+    for columns, row, cells in ((COLUMNS, run, ["unicycle", "1", "-", "witness", "12,346", "10", ""]),
+                                (MIXED_COLUMNS, mixed, ["10", "41", "unicycle", "0.5", "0.300", "2 (0.12)"])):
+        head, rule, line = table({"runs": [row]}, columns).splitlines()
+        assert head.count("|") == rule.count("|") == line.count("|") == len(columns) + 1
+        assert [c.strip() for c in line.split("|")[1:-1]][:len(cells)] == cells

@@ -314,10 +314,35 @@ class _Memory:
         self.tail_rate = np.ones(count)
 
 
+@dataclass(frozen=True)
+class _Conditions:
+    """The ramp barriers' conditions at one instant (:func:`_conditions`), with the values they
+    were made from, so that a caller writing some rows in another form (a mixed team's,
+    :meth:`TeamController._mixed_ramp`) reads them instead of evaluating them again.
+
+    ``G`` rows σ∇h̃ (R, n), ``rhs`` their right-hand sides (-inf on inactive rows), ``push``
+    the nominal terms (R, n); ``h``, ``grad`` the rows' h̃ and ∇h̃, ``ell``, ``ell_dot`` the
+    ramp ℓ and dℓ/dt, ``active`` the active rows.
+    """
+
+    G: Array
+    rhs: Array
+    push: Array
+    h: Array
+    grad: Array
+    ell: Array
+    ell_dot: Array
+    active: NDArray[np.bool_]
+
+    @property
+    def barrier(self) -> Array:
+        """The barrier values b = h̃ - ℓ of the active rows (NaN elsewhere), for inspection."""
+        return np.where(self.active, self.h - self.ell, np.nan)
+
+
 def _conditions(
-    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains, values: bool = False,
-    ydot: Array | None = None,
-) -> tuple[Array, ...]:
+    rows: Rows, memory: _Memory, y: Array, t: float, gains: Gains, ydot: Array | None = None,
+) -> _Conditions:
     """Rows σ∇h̃ (R, n), right-hand sides s(dℓ/dt - κ b) (R,) and nominal terms (R, n).
 
     Inactive rows get the right-hand side -inf and a zero nominal term. The nominal term of a
@@ -353,9 +378,7 @@ def _conditions(
     rhs = np.where(active, rhs, -np.inf)
     G = rows.sign[:, None] * grad
     push = np.where(active, gains.nominal_gain * np.maximum(rows.aim - h, 0.0), 0.0)
-    if values:  # the barrier values b = h̃ - ℓ, for inspection
-        return G, rhs, push[:, None] * G, np.where(active, h - ell, np.nan)
-    return G, rhs, push[:, None] * G
+    return _Conditions(G, rhs, push[:, None] * G, h, grad, ell, ell_dot, active)
 
 
 #: ℓ̇ below this fraction of the ramp's slope ρ means the ramp is in its exponential tail.
@@ -548,8 +571,8 @@ class AgentController:
                                   view.time, self.gains, self.shares)
             b = np.where(np.isfinite(rhs), b, np.nan)
         else:
-            G, rhs, push, b = _conditions(plan.rows, self._memory, y, view.time, self.gains, True,
-                                          ydot=ydot)
+            cond = _conditions(plan.rows, self._memory, y, view.time, self.gains, ydot=ydot)
+            G, rhs, push, b = cond.G, cond.rhs, cond.push, cond.barrier
             if ref is None:
                 v_nom = push.sum(axis=0)[None]
         a, B = model.output_derivative(X[:1])
@@ -751,8 +774,8 @@ class TeamController:
                     self.rows, ref, y_rows, e_dot, yp, yp_dot, yp_ddot, w_ddot[self._owner],
                     float(t), self.gains, self.shares)
             else:
-                G, rhs, push = _conditions(self.rows, self._memory, y_rows, float(t), self.gains,
-                                           ydot=e_dot)
+                cond = _conditions(self.rows, self._memory, y_rows, float(t), self.gains, ydot=e_dot)
+                G, rhs, push = cond.G, cond.rhs, cond.push
             G, rhs = self._to_inputs(G, rhs, self._owner, a, B)  # type: ignore[arg-type]
         else:
             G, rhs = np.zeros((0, m)), np.zeros(0)
@@ -919,19 +942,16 @@ class TeamController:
         if not self.rows.count:
             return np.zeros((0, self._m)), np.zeros(0), self._mixed_nominal(u_nom_v, ydot, a, B)
         y_rows, e_dot, first_rows, second_rows, cross = self._mixed_rows(y, ydot)
-        G, rhs2, push = _conditions(self.rows, self._memory, y_rows, t, self.gains, ydot=e_dot)
-        rows, memory, gains = self.rows, self._memory, self.gains
-        h, grad = rows.values(y_rows)
-        ell, ell_dot = ramp(memory.ell0, rows.margin, rows.aim, memory.slope, memory.tail_rate,
-                            memory.t_init, memory.duration, t)
-        whole = ell_dot - gains.cbf_gain * (h - ell)
-        active = np.isfinite(rhs2)
+        cond = _conditions(self.rows, self._memory, y_rows, t, self.gains, ydot=e_dot)
+        rows = self.rows
+        # the first-order condition from the values _conditions read (second-order rows: its rhs)
+        whole = cond.ell_dot - self.gains.cbf_gain * (cond.h - cond.ell)
         rhs = np.where(first_rows, rows.share * whole,
-                       np.where(second_rows, rhs2,
-                                np.where(cross, whole - np.einsum("rn,rn->r", grad, e_dot), -np.inf)))
-        rhs = np.where(active, rhs, -np.inf)
-        u_nom_v[self._with_rows] = np.add.reduceat(push, self._row_start, axis=0)
-        G, rhs = self._to_inputs(G, rhs, self._owner, a, B)
+                       np.where(second_rows, cond.rhs,
+                                np.where(cross, whole - np.einsum("rn,rn->r", cond.grad, e_dot), -np.inf)))
+        rhs = np.where(cond.active, rhs, -np.inf)
+        u_nom_v[self._with_rows] = np.add.reduceat(cond.push, self._row_start, axis=0)
+        G, rhs = self._to_inputs(cond.G, rhs, self._owner, a, B)
         return G, rhs, self._mixed_nominal(u_nom_v, ydot, a, B)
 
     def _mixed_nominal(self, v_nom: Array, ydot: Array, a: Array, B: Array) -> Array:
