@@ -182,3 +182,41 @@ def test_a_malformed_saved_plan_is_an_error_whatever_the_options(
     run = tmp_path / "run"
     _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", "--t-end", "0.5", *options],
              path, "decomposition.plan", "depth: expected a finite number", run)
+
+
+@pytest.mark.parametrize("section, edit, what", [
+    ("plan", lambda d: d["plan"].__setitem__("depth", float("nan")), "depth: expected a finite number"),
+    ("witness", lambda d: d["witness"]["instants"].__setitem__(0, "x"), "instants[0]: expected 't'"),
+])
+def test_check_names_a_malformed_saved_plan_or_witness(
+        tmp_path: Path, capsys: Any, decomposed: dict[str, Any], section: str, edit: Any, what: str) -> None:
+    # Before: check said "ready: yes, a distributed controller can run the scenario as it is"
+    # (exit 0), and simulate ignored a malformed witness.
+    data = copy.deepcopy(decomposed)
+    edit(data["decomposition"])
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    _refused(capsys, ["check", str(path)], path, f"decomposition.{section}", what)
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", "--t-end", "0.5"], path,
+             f"decomposition.{section}", what, run)
+
+
+def test_a_decomposed_file_decomposes_again_to_itself(tmp_path: Path, capsys: Any,
+                                                      decomposed: dict[str, Any]) -> None:
+    # Before: decompose of a ψ̄ file that decompose wrote exited 1 with "the decomposition failed
+    # independent verification: original task far/1-2 is neither kept nor decomposed in ψ̄;
+    # ... sub-tasks name parents that ψ does not have: ['far']".
+    path = tmp_path / "dec.yaml"
+    path.write_text(yaml.safe_dump(decomposed, sort_keys=False))
+    out = tmp_path / "again.yaml"
+    assert cli.main(["decompose", str(path), "-o", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    again = yaml.safe_load(out.read_text())
+    assert again["tasks"] == decomposed["tasks"]
+    assert cli.main(["verify", str(path), str(out)]) == 0
+    # a sub-task changed on the way is still caught
+    edited = copy.deepcopy(again)
+    edited["tasks"][0]["box"]["size"] = [s * 3 for s in edited["tasks"][0]["box"]["size"]]
+    out.write_text(yaml.safe_dump(edited, sort_keys=False))
+    capsys.readouterr()
+    assert cli.main(["verify", str(path), str(out)]) == 1

@@ -205,7 +205,9 @@ def check(scenario: Scenario) -> CheckReport:
     """
     from .graphs import components as connected_components
     from .graphs import neighbours
+    from .plan import saved_plan
 
+    saved_plan(scenario)  # a ψ̄ file's saved plan and witness: malformed ones are errors
     graph = neighbours(scenario)
     components = connected_components(graph, scenario.agent_ids)
     report = CheckReport(

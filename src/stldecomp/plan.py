@@ -65,7 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .conic import ConicProgram
-from .errors import InfeasibleError
+from .errors import InfeasibleError, ScenarioError
 from .exact import points_in_sets
 from .geometry import Aff, add_point_in
 from .predicates import Ball, Box, Polytope, Predicate
@@ -91,6 +91,7 @@ __all__ = [
     "plan_speed",
     "profile",
     "same_motion",
+    "saved_plan",
     "separation_distance",
     "separations_around",
     "unit_h",
@@ -321,6 +322,35 @@ def same_motion(plan: Plan, motion: PlanMotion | None, scenario: Scenario) -> bo
     if motion is not None and _is_single_integrator_motion(motion, scenario.speed_bound):
         motion = None
     return _motion_key(plan.motion) == _motion_key(motion)
+
+
+def saved_plan(scenario: Scenario) -> Plan | None:
+    """The plan saved with ψ̄ in its file (``decomposition.plan``), or None; the saved witness
+    (``decomposition.witness``) is read too.
+
+    For the commands that validate or run a ψ̄ file (``check``, ``simulate``): a malformed
+    saved plan or witness is an error of the file (:class:`ScenarioError` at the section),
+    whatever the run does with it (a ``safety_radius``, a range or link events, another
+    controller or model make the run plan anew), never passed over in silence. ``verify``
+    reads them itself and fails (exit 1) naming them.
+    """
+    from .certificate import WITNESS_KEY, witness_from_data
+
+    section = scenario.decomposition or {}
+    if section.get(WITNESS_KEY) is not None:
+        try:
+            witness_from_data(section[WITNESS_KEY], scenario.dim)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ScenarioError(f"malformed saved witness: {exc}", f"decomposition.{WITNESS_KEY}") from None
+    data = section.get("plan")
+    if data is None:
+        return None
+    try:
+        return Plan.from_dict(data, scenario)
+    except ScenarioError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ScenarioError(f"malformed saved plan: {exc}", "decomposition.plan") from None
 
 
 def check_reach(scenario: Scenario) -> None:

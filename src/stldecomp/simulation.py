@@ -41,7 +41,6 @@ from .control import ControlAffine, ControllerKind, Gains, QPStatus, TeamControl
 from .control.dynamics import TeamDynamics, Unicycle, initial_team_state
 from .control.safety import min_pairwise_distance
 from .control.tracking import Shares
-from .errors import ScenarioError
 from .scenario import Scenario
 from .stl import Trajectory, not_judged, task_robustness
 from .tasks import Task
@@ -443,26 +442,6 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def _saved_plan(controlled: Scenario) -> Plan | None:
-    """The plan saved with ψ̄ in its file (``decomposition.plan``), or None.
-
-    Read whatever the run does with it (a ``safety_radius``, a range or link events, another
-    controller or model make the run plan anew): a malformed saved plan is an error of the
-    file (:class:`ScenarioError` at ``decomposition.plan``), never passed over in silence.
-    """
-    from .plan import Plan
-
-    saved = (controlled.decomposition or {}).get("plan")
-    if saved is None:
-        return None
-    try:
-        return Plan.from_dict(saved, controlled)
-    except ScenarioError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise ScenarioError(f"malformed saved plan: {exc}", "decomposition.plan") from None
-
-
 def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None,
              saved: Plan | None = None) -> Plan | None:
     """The plan to track: the decomposition's, the one ``saved`` with ψ̄, or a new one, for the
@@ -556,11 +535,11 @@ def simulate(
             raise ValueError(f"dynamics must be one of {', '.join(MODELS)} or a model object, "
                              f"got {dynamics!r}")
         scenario, dynamics = scenario.with_dynamics(DynamicsSpec(dynamics)), None
+    from .plan import check_reach, saved_plan
+
     # Models whose plan cannot move the agents (a parameter near zero) are named here, whatever
     # the controller (plan.check_reach); a model given in code is checked the same way.
     if dynamics is None:
-        from .plan import check_reach
-
         check_reach(scenario)
     else:
         from .control.dynamics import as_team, check_plan_reach
@@ -584,7 +563,7 @@ def simulate(
     if gains.cbf_gain * step > 1.0:
         raise ValueError(f"the barrier gain κ = {gains.cbf_gain:g} needs κ·dt <= 1: use dt <= "
                          f"{1.0 / gains.cbf_gain:g}")
-    saved = _saved_plan(scenario)  # before any work: a malformed one is an error of the file
+    saved = saved_plan(scenario)  # before any work: a malformed one is an error of the file
     if decomposition is None and scenario.tasks_to_decompose():
         from .decomposition import decompose
 

@@ -229,15 +229,17 @@ def verify(
         checked.append("every task of ψ̄ lies on one agent or a communication edge")
 
     by_id = {t.id: t for t in decomposed.tasks}
+    # A task of ψ that ψ̄ has unchanged (its parent too: ψ may itself be a decomposition, e.g.
+    # a ψ̄ file decomposed again) is kept; the other tasks of ψ̄ with a parent are sub-tasks.
+    accounted = {task.id for task in original.tasks
+                 if (kept := by_id.get(task.id)) is not None and kept.parent == task.parent
+                 and _same_task(kept, task)}
     children: dict[str, list[Task]] = {}
     for t in decomposed.tasks:
-        if t.parent is not None:
+        if t.parent is not None and t.id not in accounted:
             children.setdefault(t.parent, []).append(t)
-    accounted: set[str] = set()
     for task in original.tasks:
-        kept = by_id.get(task.id)
-        if kept is not None and kept.parent is None and _same_task(kept, task):
-            accounted.add(task.id)
+        if task.id in accounted:
             continue
         chain = children.get(task.id)
         if not chain:
