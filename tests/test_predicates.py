@@ -142,7 +142,12 @@ def test_enumerated_vertices_are_qhulls_and_boundedness_its_hulls(n, extra, seed
         qhull = np.unique(np.round(hs.intersections, 9), axis=0)
         ours = _enumerated_vertices(A, b)
         assert ours is not None
-        assert np.array_equal(np.unique(np.round(ours, 9), axis=0), qhull)
+        ours = np.unique(np.round(ours, 9), axis=0)
+        # the same set of vertices to within 1e-8, each way (rounding both to 9 digits and
+        # comparing exactly split a vertex on a rounding boundary: ...67 against ...68 for
+        # seed 245, n 4, extra 6, rounded)
+        gap = np.linalg.norm(ours[:, None, :] - qhull[None, :, :], axis=2)
+        assert gap.min(axis=0).max() < 1e-8 and gap.min(axis=1).max() < 1e-8
 
 
 def test_many_facets_go_to_qhull_and_give_the_same_vertices(monkeypatch) -> None:
