@@ -94,6 +94,20 @@ def test_a_loss_is_answered_on_the_running_plan_and_the_whole_verifier_agrees():
     assert check_plan(red.scenario.with_tasks(chain), red.plan).depth > 0.1
 
 
+def test_a_swap_whose_new_tasks_end_before_a_later_event_verifies():
+    # A later scripted event (τ = 8) after the end of the changed task φ_43 (τ = 3): the
+    # check of the changed part and the program of the new boxes are scenarios of fewer
+    # tasks, which leave that event out (a scenario refuses events beyond its horizon).
+    s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
+    s = replace(s, network=replace(s.network, events=(*s.network.events, LinkEvent(20.0, drop=((6, 7),)))))
+    d = decompose(s)
+    x = _on_plan(d, 12.0)
+    red = redecompose(s, d.scenario, 12.0, x, plan=d.plan)
+    assert red.method == "running plan" and red.verified, (red.note, red.reason)
+    assert [e.at for e in red.scenario.network.events] == [8.0]  # the new ψ̄ keeps it
+    assert verify(remaining_at(s, 12.0, x), red.scenario, witness=red.plan).ok
+
+
 def test_states_off_the_running_plan_fall_back_to_the_program():
     s = load_scenario(EXAMPLES / "paper_link_loss.yaml")
     d = decompose(s)

@@ -292,7 +292,17 @@ def path_chooser(scenario: Scenario, graph: Neighbours) -> Callable[[Task], list
     rank = {a: k for k, a in enumerate(scenario.agent_ids)}
     model = scenario.network
     if model is None or model.range is None:
-        return lambda task: shortest_path(graph, task.edge[0], task.edge[1], rank)  # type: ignore[index]
+        # The path depends only on (i, j): worked out once per edge (tasks often share one).
+        found: dict[tuple[AgentId, AgentId], list[AgentId] | None] = {}
+
+        def plain(task: Task) -> list[AgentId] | None:
+            edge: tuple[AgentId, AgentId] = task.edge  # type: ignore[assignment]
+            if edge not in found:
+                found[edge] = shortest_path(graph, edge[0], edge[1], rank)
+            path = found[edge]
+            return None if path is None else list(path)
+
+        return plain
     from .communication import distance
 
     R = model.range

@@ -46,7 +46,7 @@ from .communication import Communication, LinkEvent, pair_key
 from .errors import StldecompError
 from .files import gc_paused
 from .plan import Plan
-from .scenario import Scenario, edge_key
+from .scenario import Scenario, edge_key, network_within
 from .tasks import TIME_EPS, AgentId, Always, Eventually, Task
 
 if TYPE_CHECKING:
@@ -336,7 +336,7 @@ def redecompose(
                 and (t.parent or t.id) not in {f for f, _ in failed}]
         plain = [replace(t, parent=None, path=None) for t in keep]
         todo = [t for t in psi_rest.tasks if t.id in affected and t.id not in {f for f, _ in failed}]
-        problem = psi_rest.with_tasks([*plain, *todo], **_network_for(psi_rest, [*plain, *todo]))
+        problem = psi_rest.with_tasks([*plain, *todo], **network_within(psi_rest, [*plain, *todo]))
         try:
             d = decompose(problem)
         except StldecompError as exc:
@@ -357,7 +357,7 @@ def redecompose(
         restored = [parents.get(t.id, t) for t in d.scenario.tasks]
         new_bar = d.scenario.with_tasks(restored)
         served = [t for t in psi_rest.tasks if t.id not in {f for f, _ in failed}]
-        target = psi_rest if not failed else psi_rest.with_tasks(served, **_network_for(psi_rest, served))
+        target = psi_rest if not failed else psi_rest.with_tasks(served, **network_within(psi_rest, served))
         verdict = verify(target, new_bar, witness=dict(d.witness) if d.witness is not None else None)
         ms = 1000.0 * (time.perf_counter() - started)
         return Redecomposition(t0, tuple(affected), ms, verdict.ok, new_bar if verdict.ok else None,
@@ -505,12 +505,16 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
         todo.append(_copied(task, path=tuple(path)))
     if not todo:
         return out
-    agents = list(dict.fromkeys(a for p in paths.values() for a in p))
-    edges = list(dict.fromkeys(edge_key(r, s) for p in paths.values() for r, s in itertools.pairwise(p)))
-    sub = Scenario(name="swap", dim=psi_rest.dim, agents={a: psi_rest.agents[a] for a in agents},
-                   communication=tuple(tuple(e) for e in edges),  # type: ignore[misc]
-                   tasks=tuple(todo), max_distance=psi_rest.max_distance)
+    # The tasks to decompose on G_c at t0 (their own edges are no links there; the paths' links
+    # are), for the unit of eq. 12 and the program (which read the tasks, dim and max_distance).
+    sub = psi_rest.derive(tasks=tuple(todo), name="swap", decomposition=None, **network_within(psi_rest, todo))
     unit = unit_of(sub)
+    if unit != 1.0:  # rescaled: only the agents and links of the paths, not the whole team
+        agents = list(dict.fromkeys(a for p in paths.values() for a in p))
+        edges = list(dict.fromkeys(edge_key(r, s) for p in paths.values() for r, s in itertools.pairwise(p)))
+        sub = Scenario(name="swap", dim=psi_rest.dim, agents={a: psi_rest.agents[a] for a in agents},
+                       communication=tuple(tuple(e) for e in edges),  # type: ignore[misc]
+                       tasks=tuple(todo), max_distance=psi_rest.max_distance)
     work = sub if unit == 1.0 else scale_scenario(sub, 1.0 / unit)
     model = psi_rest.network
     R = None if model is None or model.range is None else model.range
@@ -609,7 +613,8 @@ def _holds_at_start(tasks: Sequence[Task], plan: Plan) -> tuple[bool, float]:
     items = []
     for task in tasks:
         op = task.operator
-        if (op.target if isinstance(op, Eventually) else op.a) > TIME_EPS:
+        # required at 0: G from a = 0, F aiming at t̄ = 0 (a <= t̄, so a > 0 rules out both)
+        if op.a > TIME_EPS or (isinstance(op, Eventually) and op.target > TIME_EPS):
             continue
         head = x0[index[task.agents[-1]]][None, :]
         tail = x0[index[task.agents[0]]][None, :] if task.edge is not None else None
@@ -765,7 +770,7 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
     tasks += [t for owner, ts in fresh.items() if owner not in placed for t in ts]
     # The unchanged tasks are ψ̄_old's (``bar``), clipped: not checked again (Scenario.derive).
     new_bar = psi_rest.derive(tasks=tasks, name=f"{psi_rest.name}-decomposed", decomposition=None,
-                              known=() if bar is None else (bar,), **_network_for(psi_rest, tasks))
+                              known=() if bar is None else (bar,), **network_within(psi_rest, tasks))
     parents = [psi_rest.task(a) for a in affected if a not in lost]
     # The changed tasks, exactly as verify checks them, with the plan as their certificate.
     sub = (verify_changed(psi_rest, new_bar, parents, new, plan) if parents
@@ -779,23 +784,6 @@ def swap_on_plan(psi_rest: Scenario, rest_of_bar: Sequence[Task], affected: Sequ
                 f"those required at t0 hold at x(t0) exactly; the "
                 f"running plan from x(t0) certifies every instant after t0 (swap_on_plan)")]
     return new_bar, Verdict(not reasons, tuple(reasons), tuple(checked), sub.notes)
-
-
-def _network_for(scenario: Scenario, tasks: Sequence[Task]) -> dict[str, Any]:
-    """``{"network": ...}``: ``scenario``'s model without the events after the horizon of
-    ``tasks``, when it has such events; else ``{}``. For a ψ of fewer tasks (those left out
-    cannot be served, or are done): no task relies on a link after its horizon, and a
-    scenario refuses events beyond it, as :func:`network_at` leaves them out."""
-    model = scenario.network
-    if model is None or not model.events:
-        return {}
-    horizon = max((t.interval[1] for t in tasks), default=0.0)
-    if model.events[-1].at <= horizon:
-        return {}
-    clipped = replace(model, events=tuple(e for e in model.events if e.at <= horizon))
-    # The events left are the first ones of a checked model: checked for the same agents.
-    clipped.__dict__["_passed"] = set(model.__dict__.get("_passed", ()))
-    return {"network": clipped}
 
 
 def _first_step_ok(plan: Plan) -> str:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -33,7 +33,7 @@ from .communication import Communication, pair_key
 from .errors import QUOTE_LIMIT, ScenarioError, quote, real_number, unknown_agent
 from .tasks import AgentId, Task
 
-__all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario",
+__all__ = ["DEFAULT_MAX_SPEED", "DynamicsSpec", "Scenario", "edge_key", "load_scenario", "network_within",
            "parse_scenario"]
 
 #: The input bound ||u_i||_inf <= DEFAULT_MAX_SPEED of every agent when a scenario sets no
@@ -643,3 +643,22 @@ def _check_start_separation(scenario: Scenario) -> Scenario:
                             f"{radius:g} (every pair keeps its distance >= safety_radius from t = 0)",
                             f"agents.{b}")
     return scenario
+
+
+def network_within(scenario: Scenario, tasks: Sequence[Task]) -> dict[str, Any]:
+    """``{"network": ...}`` for a scenario of ``tasks`` derived from ``scenario`` (``derive``,
+    ``with_tasks``): its model without the events after the horizon of ``tasks``, when it has
+    such events; else ``{}``. For a ψ of fewer tasks (those left out cannot be served, or are
+    done, or only the changed part of a ψ̄ is checked): no task relies on a link after its
+    horizon, and a scenario refuses events beyond it, as
+    :func:`stldecomp.replanning.network_at` leaves them out."""
+    model = scenario.network
+    if model is None or not model.events:
+        return {}
+    horizon = max((t.interval[1] for t in tasks), default=0.0)
+    if model.events[-1].at <= horizon:
+        return {}
+    clipped = replace(model, events=tuple(e for e in model.events if e.at <= horizon))
+    # The events left are the first ones of a checked model: checked for the same agents.
+    clipped.__dict__["_passed"] = set(model.__dict__.get("_passed", ()))
+    return {"network": clipped}

@@ -29,7 +29,7 @@ import numpy as np
 from .errors import quote
 from .exact import box_sum_in_set
 from .predicates import Box
-from .scenario import Scenario, edge_key
+from .scenario import Scenario, edge_key, network_within
 from .tasks import AgentId, Always, Eventually, Task
 
 __all__ = ["Verdict", "chain_sum", "verify", "verify_changed"]
@@ -399,7 +399,8 @@ def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[T
     if tuple(plan.agents) != decomposed.agent_ids or not np.array_equal(plan.positions[0], x0):
         reasons.append("the plan does not start at the initial states of ψ̄")
     elif changed:
-        result = check_plan(decomposed.derive(tasks=tuple(changed)), plan, speed=False)
+        part = decomposed.derive(tasks=tuple(changed), **network_within(decomposed, changed))
+        result = check_plan(part, plan, speed=False)
         if not result.ok or result.depth <= 0.0:
             reasons.append("the plan fails the changed tasks: "
                            + ("; ".join(result.reasons[:3]) or f"depth {result.depth:.3g}"))
