@@ -233,31 +233,41 @@ class Redecomposition:
                 **({"note": self.note} if self.note else {})}
 
 
-def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str]) -> list[str]:
-    """Ids of the remaining tasks of ψ whose form in ψ̄ (absolute time) no longer runs at t0.
+def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str],
+                   clip: _Remaining | None = None) -> tuple[list[str], list[Task]]:
+    """Ids of the remaining tasks of ψ whose form in ψ̄ (absolute time) no longer runs at t0,
+    and (with ``clip``) what remains of ψ̄ for the remaining tasks, clipped at t0.
 
     A decomposed task is affected when a link of its chain is not a communication edge at
     t0 (``psi_rest`` holds G_c at t0), or when part of its chain is over while the task is not
     (an F sub-task whose instant has passed); a kept collaborative task when its own link is
-    lost. One pass over ψ̄ (the chains that broke) and one over the remaining ψ.
+    lost. One pass over ψ̄ (the chains that broke, and the clipping) and one over the
+    remaining ψ.
     """
     comm = psi_rest._comm_keys  # E_c at t0, as psi_rest.communicates reads it (edges only)
+    remaining = psi_rest._index()
     chained: set[str] = set()
     broken: set[str] = set()
     kept: set[str] = set()
+    rest: list[Task] = []
     late = t0 - TIME_EPS
     for t in bar.tasks:
         parent = t.parent
         if parent is None:
             kept.add(t.id)
-            continue
-        chained.add(parent)
-        if parent in broken:
-            continue
-        op = t.operator
-        if (frozenset(t.edge) not in comm  # type: ignore[arg-type]
-                or op.b < late or (not isinstance(op, Always) and t.id in met)):  # _is_over
-            broken.add(parent)
+            owner = t.id
+        else:
+            owner = parent
+            chained.add(parent)
+            if parent not in broken:
+                op = t.operator
+                if (frozenset(t.edge) not in comm  # type: ignore[arg-type]
+                        or op.b < late or (not isinstance(op, Always) and t.id in met)):  # _is_over
+                    broken.add(parent)
+        if clip is not None and owner in remaining:
+            left = clip(t, t.id in met)
+            if left is not None:
+                rest.append(left)
     out = []
     for task in psi_rest.tasks:
         tid = task.id
@@ -266,7 +276,7 @@ def affected_tasks(psi_rest: Scenario, bar: Scenario, t0: float, met: set[str]) 
                 out.append(tid)
         elif tid not in kept or (task.edge is not None and frozenset(task.edge) not in comm):
             out.append(tid)
-    return out
+    return out, rest
 
 
 def redecompose(
@@ -307,11 +317,9 @@ def redecompose(
         psi_rest = _remaining_at(original, t0, states, met, clip)
         remaining = psi_rest._index()  # the ids of the remaining tasks (kept for psi_rest.task)
         local = t0 - bar_start  # t0 in the frame of bar
-        affected = list(dict.fromkeys([*affected_tasks(psi_rest, bar, local, met),
-                                       *(t for t in extra_affected if t in remaining)]))
         clip_bar = clip if local == t0 else _Remaining(local)
-        rest_of_bar = [rest for t in bar.tasks if (t.parent or t.id) in remaining
-                       and (rest := clip_bar(t, t.id in met)) is not None]
+        broken, rest_of_bar = affected_tasks(psi_rest, bar, local, met, clip_bar)
+        affected = list(dict.fromkeys([*broken, *(t for t in extra_affected if t in remaining)]))
         note = ""
         if plan is not None and plan.motion is not None:
             # A rest-to-rest profile (double integrators) fixes the motion between an agent's
