@@ -220,3 +220,23 @@ def test_a_decomposed_file_decomposes_again_to_itself(tmp_path: Path, capsys: An
     out.write_text(yaml.safe_dump(edited, sort_keys=False))
     capsys.readouterr()
     assert cli.main(["verify", str(path), str(out)]) == 1
+
+
+def test_a_reader_that_goes_away_is_no_internal_error(tmp_path: Path) -> None:
+    # Before: "stldecomp simulate ... | head -2" printed "error: internal error
+    # (BrokenPipeError): [Errno 32] Broken pipe; please report it", exit 3, and wrote no run.
+    import os
+    import subprocess
+    import sys
+
+    path = _scenario(tmp_path)
+    run = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    child = subprocess.Popen([sys.executable, "-m", "stldecomp.cli", "simulate", str(path), "--out", str(run),
+                              "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    assert child.stdout is not None and child.stderr is not None
+    child.stdout.close()  # the reader is gone before the child prints anything (it is still importing)
+    err = child.stderr.read().decode()
+    assert child.wait(timeout=300) == 0, err
+    assert "error" not in err and "Broken pipe" not in err
+    assert (run / "metrics.json").is_file()

@@ -437,6 +437,42 @@ def build_parser(commands: Sequence[Command] = COMMANDS, only: str | None = None
     return parser
 
 
+class _ReaderGone:
+    """stdout that drops what it cannot write once its reader has gone (``stldecomp ... |
+    head``): the command still does its work and writes its files, and keeps its exit code
+    (a closed pipe was an internal error, exit 3, before any file was written)."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self._gone = False
+
+    def write(self, text: str) -> int:
+        if not self._gone:
+            try:
+                return int(self._stream.write(text))
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def _drop(self) -> None:
+        import os
+
+        self._gone = True
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            # what the real stream still buffers goes to /dev/null at exit, not to a closed pipe
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     args_in = list(sys.argv[1:] if argv is None else argv)
@@ -457,6 +493,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:
             reconfigure(errors="backslashreplace")
+    stdout, sys.stdout = sys.stdout, _ReaderGone(sys.stdout)  # type: ignore[assignment]
     try:
         return int(run(args))
     except StldecompError as exc:
@@ -475,6 +512,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: internal error ({type(exc).__name__}): {message}; please report it",
               file=sys.stderr)
         return INTERNAL_ERROR_EXIT
+    finally:
+        sys.stdout.flush()
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":  # pragma: no cover
