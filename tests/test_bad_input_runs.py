@@ -22,6 +22,7 @@ from stldecomp.errors import ScenarioError
 from test_bad_input import LINE, _refused, _scenario
 
 _AGENTS = {1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)}
+E_LINE = [[1, 2], [2, 3]]
 _FAR = (Task(Always(0, 5), Ball((2.0, 0.0), 1.0), edge=(1, 3), id="far"),)
 
 
@@ -240,3 +241,24 @@ def test_a_reader_that_goes_away_is_no_internal_error(tmp_path: Path) -> None:
     assert child.wait(timeout=300) == 0, err
     assert "error" not in err and "Broken pipe" not in err
     assert (run / "metrics.json").is_file()
+
+
+# ------------------------------------------------------------ communication ranges far above the sets
+@pytest.mark.parametrize("communication", [
+    # Before: "error: set intersection test: the solver stopped with status Unbounded" (exit 1,
+    # no file) while loading: the stretched-link test's program was scaled by the range.
+    {"range": 1e11},
+    # Before: "the decomposition program is infeasible ...; tasks that force it: right" (exit
+    # 1; feasible without a range): the link requirement's ball set the witness room of the
+    # half-plane task x_1 >= -1 to 0.05 R.
+    {"edges": E_LINE, "range": 100.0},
+    {"edges": E_LINE, "range": 1e11},
+])
+def test_a_range_far_above_the_sets_is_no_range_at_all(tmp_path: Path, capsys: Any,
+                                                       communication: dict[str, Any]) -> None:
+    path = _scenario(tmp_path, communication=communication)
+    out = tmp_path / "out.yaml"
+    assert cli.main(["check", str(path)]) in (0, 1)
+    assert cli.main(["decompose", str(path), "-o", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    assert cli.main(["verify", str(path), str(out)]) == 0
+    assert "error" not in capsys.readouterr().err

@@ -53,6 +53,7 @@ __all__ = [
     "add_point_in",
     "add_points_in",
     "add_points_in_boxes",
+    "distance_from",
     "inner_box",
     "intersection_depth",
     "intersects",
@@ -474,6 +475,28 @@ def set_depth(pred: Predicate, cap: float) -> float:
         return cap
     depth, _ = intersection_depth([pred], cap=cap)
     return min(depth, cap)
+
+
+def distance_from(pred: Predicate, point: Sequence[float]) -> float:
+    """min ||z - point||_2 over the set {h >= 0} (0 for a point inside), by a program scaled
+    by the set and the distance only.
+
+    ``intersects(pred, Ball(point, r))`` asks the same question for a given r, but its program
+    is scaled by r as well: for r many orders of magnitude above the set (a communication
+    range of 1e11 against sets of size 1) the solver stopped with status Unbounded.
+    """
+    n = pred.dim
+    prog = ConicProgram()
+    z = prog.variables(n)
+    s = int(prog.variables(1)[0])
+    add_point_in(prog, pred, Aff.var(z))
+    prog.add_soc(np.arange(n + 1), np.r_[s, z], np.ones(n + 1),
+                 np.r_[0.0, -np.asarray(point, dtype=float)], n + 1)  # ||z - point|| <= s
+    prog.minimise([s], [1.0])
+    sol = prog.solve()
+    if not sol.solved:
+        raise ComputationError(f"distance to a set: the solver stopped with status {sol.status.value}")
+    return float(sol.x[s])
 
 
 def intersects(p: Predicate, q: Predicate, tol: float = GEOMETRY_TOL) -> bool:

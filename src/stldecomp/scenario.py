@@ -345,18 +345,25 @@ class Scenario:
         if cached is not None:
             return cached  # type: ignore[no-any-return]
         from .communication import RANGE_MARGIN
-        from .geometry import intersects
+        from .geometry import GEOMETRY_TOL, distance_from
         from .predicates import Ball
 
-        reach = Ball([0.0] * self.dim, (1.0 - RANGE_MARGIN) * self.network.range)
+        radius = (1.0 - RANGE_MARGIN) * self.network.range
+        reach = Ball([0.0] * self.dim, radius)
         linked = {edge_key(*e): e for e in self.communication}
         out: dict[frozenset[AgentId], tuple[AgentId, AgentId]] = {}
         for task in self.tasks:
             if task.edge is None or task.parent is not None:
                 continue
             key = edge_key(*task.edge)
-            if key in linked and key not in out and not intersects(task.predicate, reach):
-                out[key] = linked[key]
+            if key in linked and key not in out:
+                gap = task.predicate.gap_to(reach)
+                # the distance of the set from e = 0, not intersects(set, reach): a range far
+                # above the sets' size made that program fail (range 1e11: "Unbounded")
+                if gap is None:
+                    gap = distance_from(task.predicate, [0.0] * self.dim) - radius
+                if gap > GEOMETRY_TOL:
+                    out[key] = linked[key]
         result = tuple(out.values())
         object.__setattr__(self, "_stretched", result)
         return result

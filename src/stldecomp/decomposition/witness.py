@@ -142,7 +142,7 @@ def add_witness_constraints(
     ends = [(obj.agents if isinstance(obj, Task) else obj.edge) for obj in items]
     instants = plan_instants([_active_interval(obj) for obj in items], ends, t0)
     times = list(instants.times)
-    depths = _kept_depths(kept)
+    depths = _kept_depths(kept, len(kept) - len(extra))
     boxes = {st.id: (Aff.var(st.p), Aff.var(st.nu)) for st in problem.subtasks}
     index: dict[tuple[int, AgentId], np.ndarray] = {}
     ones, pair = np.ones((n, 1)), np.hstack([np.ones((n, 1)), -np.ones((n, 1))])
@@ -339,9 +339,16 @@ def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[flo
         problem.relations.append(PointInBox(cur, before, shape, 0.0, tag, ()))
 
 
-def _kept_depths(kept: list[Task]) -> dict[int, float]:
+def _kept_depths(kept: list[Task], own: int | None = None) -> dict[int, float]:
     """set_depth of every kept set (keyed by id of the predicate), the unbounded ones at the
-    largest depth among the bounded sets (or 1)."""
+    largest depth among the bounded sets of the first ``own`` tasks (those of ψ̄; default all),
+    or 1.
+
+    The requirements after them (the link requirements ||e_ij|| <= R of :mod:`.links`) do not
+    set that reference: a range R far above the tasks' sets asked a half-plane task for a room
+    of WITNESS_MARGIN R (a range of 100 on the line of agents 1 apart made x_1 >= -1 a
+    requirement x_1 >= 4: "infeasible; tasks that force it: right", feasible without a range).
+    """
     bounded = [t.predicate for t in kept if t.predicate.is_bounded]
     polytopes: dict[int, Predicate] = {}
     for pred in bounded:
@@ -356,7 +363,7 @@ def _kept_depths(kept: list[Task]) -> dict[int, float]:
             return cap
         return min(uncapped[id(pred)], cap)
 
-    reference = max((depth(p, 1e6) for p in bounded), default=1.0)
+    reference = max((depth(t.predicate, 1e6) for t in kept[:own] if t.predicate.is_bounded), default=1.0)
     return {id(t.predicate): depth(t.predicate, reference) for t in kept}
 
 
