@@ -349,7 +349,9 @@ def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
         for st in chains[task.id]:
             tasks.append(Task(st.operator, boxes[st.id], edge=st.edge, id=st.id, parent=st.parent,
                               path=st.path))
-    return scenario.with_tasks(tasks, name=f"{scenario.name}-decomposed", decomposition=info.to_dict())
+    # derive: the kept tasks are ψ's own, validated with it; only the sub-tasks are checked
+    return scenario.derive(tasks=tuple(tasks), name=f"{scenario.name}-decomposed",
+                           decomposition=info.to_dict())
 
 
 def decompose(
