@@ -29,6 +29,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .communication import Communication, pair_key
 from .errors import QUOTE_LIMIT, ScenarioError, quote, real_number, unknown_agent
 from .tasks import AgentId, Task
@@ -561,8 +563,15 @@ _DERIVABLE = frozenset({"name", "decomposition", "tasks", "agents", "network", "
 
 def _checked_agents(agents: Mapping[AgentId, Any], dim: int) -> dict[AgentId, tuple[float, ...]]:
     """agent -> initial state as floats; every state has ``dim`` finite numbers."""
+    states = dict(agents)
+    try:  # all at once (the states of a team at each re-decomposition); else one by one
+        table = np.asarray(list(states.values()), dtype=float)
+    except (TypeError, ValueError):
+        table = None
+    if table is not None and table.shape == (len(states), dim) and bool(np.isfinite(table).all()):
+        return dict(zip(states, map(tuple, table.tolist()), strict=True))
     out: dict[AgentId, tuple[float, ...]] = {}
-    for agent, state in dict(agents).items():
+    for agent, state in states.items():
         values = tuple(float(v) for v in state)
         if len(values) != dim:
             raise ScenarioError(f"expected {dim} numbers (dim), got {len(values)}", f"agents.{agent}")
