@@ -262,3 +262,67 @@ def test_a_range_far_above_the_sets_is_no_range_at_all(tmp_path: Path, capsys: A
     assert cli.main(["decompose", str(path), "-o", str(out), "--quiet"]) == 0, capsys.readouterr().err
     assert cli.main(["verify", str(path), str(out)]) == 0
     assert "error" not in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ a saved plan's numbers
+@pytest.mark.parametrize("key, value, what", [
+    # Before: all accepted; t0 and speed_margin were never read, verify said "the plan saved
+    # with ψ̄ holds exactly" for the first two, and "moves faster than v = -1" for the third.
+    ("t0", 100.0, "t0: expected the time of the first instant (0), got 100.0"),
+    ("speed_margin", 5.0, "speed_margin: expected a number in (0, 1), got 5.0"),
+    ("speed", -1.0, "speed: expected a number > 0, got -1.0"),
+    ("depth", -0.5, "depth: expected a number >= 0, got -0.5"),
+])
+def test_a_saved_plan_number_out_of_its_range_is_malformed(
+        tmp_path: Path, capsys: Any, decomposed: dict[str, Any], key: str, value: float, what: str) -> None:
+    data = copy.deepcopy(decomposed)
+    data["decomposition"]["plan"][key] = value
+    data["decomposition"].pop("witness")
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet"], path, "decomposition.plan", what, run)
+    original = tmp_path / "line.yaml"
+    original.write_text(yaml.safe_dump(LINE, sort_keys=False))
+    assert cli.main(["verify", str(original), str(path)]) == 1
+    assert f"FAIL: the plan saved with ψ̄ is malformed: {what}" in capsys.readouterr().out
+
+
+def test_a_saved_plan_faster_than_the_scenario_is_not_a_certificate(
+        tmp_path: Path, capsys: Any, decomposed: dict[str, Any]) -> None:
+    # Before: a plan whose 'speed' was edited to 100 and whose points moved 3 units/s (max_speed
+    # 2) passed verify ("the plan saved with ψ̄ holds exactly ... speed <= 0.0331 v", "reachable
+    # from the initial states at the speed bound 2"), and simulate tracked it with slack 3.3.
+    data = copy.deepcopy(decomposed)
+    plan = data["decomposition"]["plan"]
+    plan["speed"] = 100.0
+    for instant in plan["points"]["instants"][1:]:
+        numbers = instant["positions"].split()
+        for k in range(0, len(numbers), 3):
+            numbers[k + 1] = repr(float(numbers[k + 1]) + 6.0)
+        instant["positions"] = " ".join(numbers)
+    data["decomposition"].pop("witness")
+    path = tmp_path / "fast.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    original = tmp_path / "line.yaml"
+    original.write_text(yaml.safe_dump(LINE, sort_keys=False))
+    assert cli.main(["verify", str(original), str(path)]) == 1
+    assert "the plan's speed v = 100 is not the scenario's speed bound 2" in capsys.readouterr().out
+    code = cli.main(["simulate", str(path), "--out", str(tmp_path / "run"), "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0 and "max slack = 0 " in out
+    assert "note: the plan saved with ψ̄ is not tracked, a new one is: it fails its exact check" in out
+
+
+def test_a_double_integrators_plan_without_a_speed_margin_is_malformed(tmp_path: Path, capsys: Any) -> None:
+    # Before: verify of a double integrators' ψ̄ with speed_margin 0 in its plan: "internal
+    # error (ValueError): a double integrator's plan needs a speed margin μ > 0" (exit 3).
+    original = _scenario(tmp_path, dynamics={"model": "double-integrator"})
+    out = tmp_path / "dec.yaml"
+    assert cli.main(["decompose", str(original), "-o", str(out), "--quiet"]) == 0
+    data = yaml.safe_load(out.read_text())
+    data["decomposition"]["plan"]["speed_margin"] = 0.0
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    capsys.readouterr()
+    assert cli.main(["verify", str(original), str(out)]) == 1
+    assert "speed_margin: expected a number in (0, 1), got 0.0" in capsys.readouterr().out

@@ -601,6 +601,13 @@ class Plan:
             value = data[key]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"{key}: expected a finite number, got {value!r}")
+        # The ranges a plan's numbers have (μ < 1 leaves the plan a speed; a double
+        # integrator's plan needs μ > 0, and verify of μ = 0 was an internal error).
+        for key, ok, expected in (("speed", data["speed"] > 0, "> 0"),
+                                  ("speed_margin", 0 < data["speed_margin"] < 1, "in (0, 1)"),
+                                  ("depth", data["depth"] >= 0, ">= 0")):
+            if not ok:
+                raise ValueError(f"{key}: expected a number {expected}, got {data[key]!r}")
         points = witness_from_data(data["points"], scenario.dim)
         tracks: dict[AgentId, list[tuple[float, tuple[float, ...]]]] = {}
         for t in sorted(points):
@@ -611,6 +618,10 @@ class Plan:
         if missing:
             raise ValueError(f"the plan has no path for agents {missing[:5]}")
         times = np.asarray(sorted(points), dtype=float)
+        t0 = data.get("t0")
+        if t0 is not None and not (isinstance(t0, (int, float)) and not isinstance(t0, bool)
+                                   and abs(t0 - times[0]) <= TIME_EPS):
+            raise ValueError(f"t0: expected the time of the first instant ({times[0]:g}), got {t0!r}")
         positions = np.empty((len(times), len(agents), scenario.dim))
         knots = np.zeros((len(times), len(agents)), dtype=bool)
         for k, a in enumerate(agents):
@@ -740,7 +751,13 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         # h >= 0 in floating point, but not in exact (rational) arithmetic: not trusted.
         reasons.append("some task holds at the plan only up to rounding")
     used = 0.0
-    if speed and _motion_key(plan.motion) != _motion_key(_own_motion(scenario, plan.speed_margin, motion)):
+    own = _own_motion(scenario, plan.speed_margin, motion) if speed else None
+    if speed and plan.motion is None and own is None and plan.speed != scenario.speed_bound:
+        # the speed the moves are checked against is the scenario's, not the one the plan
+        # says (an edited plan of speed 100 passed verify: "reachable at the speed bound 2")
+        reasons.append(f"the plan's speed v = {plan.speed:g} is not the scenario's speed bound "
+                       f"{scenario.speed_bound:g}")
+    if speed and _motion_key(plan.motion) != _motion_key(own):
         reasons.append("the plan's motion (speeds, accelerations, profile) is not that of the "
                        "agents' models")
     if speed and len(times) > 1:

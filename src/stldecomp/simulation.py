@@ -124,6 +124,9 @@ class SimulationMetrics:
     #: is *not judged*: ρ holds the last state over the rest, so ρ > 0 would speak for the
     #: simulated span only; such a run is not :attr:`satisfied` (docs/semantics.md).
     horizon: float = 0.0
+    #: What the run did otherwise than asked, in words (a saved plan not tracked), each printed
+    #: as a ``note:`` line by :meth:`summary`.
+    notes: tuple[str, ...] = ()
 
     @property
     def not_judged(self) -> str | None:
@@ -223,6 +226,7 @@ class SimulationMetrics:
             lines.append(f"note: the unicycles' look-ahead 2 l = {2 * self.look_ahead:.3g} >= plan depth "
                          f"delta = {self.plan_depth:.3g}: the tasks on the real positions are not "
                          f"guaranteed by the tubes (choose look_ahead < delta / 2; docs/dynamics.md)")
+        lines += [f"note: {note}" for note in self.notes]
         if not self.clean:
             lines.append("warning: the controller needed slack or a QP failed; see metrics.json")
         for r in self.redecompositions:
@@ -443,11 +447,13 @@ def _json_safe(value: Any) -> Any:
 
 
 def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics: Any = None,
-             saved: Plan | None = None) -> Plan | None:
+             saved: Plan | None = None, notes: list[str] | None = None) -> Plan | None:
     """The plan to track: the decomposition's, the one ``saved`` with ψ̄, or a new one, for the
     agents' models (a model given to :func:`simulate` apart from the scenario's ``dynamics``
     gets a plan of its own motion); with a ``safety_radius`` always a new one, kept apart by
-    separation rows. None when the models are not valid (the controller says why)."""
+    separation rows. None when the models are not valid (the controller says why). A saved
+    plan that fails its exact check is not tracked, and ``notes`` says why (it was replaced in
+    silence: an edited plan of speed 100 in a file of max_speed 2)."""
     from .control.dynamics import as_team
     from .plan import check_plan, make_plan, plan_motion, same_motion
 
@@ -463,8 +469,13 @@ def _plan_of(controlled: Scenario, decomposition: Decomposition | None, dynamics
     candidates: list[Plan] = []
     if decomposition is not None and decomposition.plan is not None:
         candidates.append(decomposition.plan)
-    if saved is not None and check_plan(controlled, saved, motion=motion).ok:
-        candidates.append(saved)
+    if saved is not None:
+        checked = check_plan(controlled, saved, motion=motion)
+        if checked.ok:
+            candidates.append(saved)
+        elif notes is not None:
+            notes.append(f"the plan saved with ψ̄ is not tracked, a new one is: it fails its exact "
+                         f"check ({'; '.join(checked.reasons[:2])})")
     for plan in candidates:
         if same_motion(plan, motion, controlled):
             return plan
@@ -564,6 +575,7 @@ def simulate(
         raise ValueError(f"the barrier gain κ = {gains.cbf_gain:g} needs κ·dt <= 1: use dt <= "
                          f"{1.0 / gains.cbf_gain:g}")
     saved = saved_plan(scenario)  # before any work: a malformed one is an error of the file
+    notes: list[str] = []
     if decomposition is None and scenario.tasks_to_decompose():
         from .decomposition import decompose
 
@@ -579,7 +591,7 @@ def simulate(
     requested = controller
     if online is None and controller == "witness" and plan is None:
         plan = _plan_of(controlled, decomposition, dynamics,  # InfeasibleError names the tasks
-                        saved if controlled is scenario else None)
+                        saved if controlled is scenario else None, notes)
 
     def make_team(target: Scenario, plan_now: Plan | None) -> TeamController:
         """The team's controllers on ``target``; the witness controller needs a plan of it
@@ -699,6 +711,7 @@ def simulate(
         qp_time=float(qp_time + team.qp_time),
         look_ahead=max((md.look_ahead for md in model.models if isinstance(md, Unicycle)), default=0.0),
         horizon=scenario.horizon,
+        notes=tuple(notes),
     )
     return SimulationResult(
         original=scenario, scenario=controlled, decomposition=decomposition,
