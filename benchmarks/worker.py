@@ -150,16 +150,23 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
     }
 
 
-def _measure_file_parts(case: Case) -> dict[str, Any]:
-    """What ``stldecomp decompose FILE -o OUT`` spends its CPU time on, phase by phase, in a
-    fresh process as the command runs them: start-up (the interpreter and the worker itself),
-    importing the command's modules, reading the file, the decomposition (cold: it imports the
-    solver stack on its first call), writing ψ̄; then the same decomposition again (warm), which
-    is what the in-process case measures. ``case.argv`` is (scenario file, output file).
+#: Rounds of the interleaved comparison in :func:`_measure_file_parts`.
+FILE_ROUNDS: int = 3
 
-    The warm decomposition runs on the file read again (new predicates: nothing the first
-    decomposition cached on them is reused), as the in-process case decomposes a scenario
-    in a process whose solver stack a first decomposition has imported."""
+
+def _measure_file_parts(case: Case) -> dict[str, Any]:
+    """What ``stldecomp decompose FILE -o OUT`` spends its CPU time on, and whether a scenario
+    read from the file costs more to decompose than the same scenario made in memory.
+
+    First the command's phases in a fresh process, as the command runs them: start-up (the
+    interpreter and the worker itself), importing the command's modules, reading the file,
+    the decomposition (cold: it imports the solver stack on its first call), writing ψ̄.
+    Then :data:`FILE_ROUNDS` rounds, each decomposing a freshly generated scenario (seed
+    BENCH_SEED, what the in-process case measures) and the file read afresh, in turns in this
+    one process: both first decompositions of new predicate objects, so that what a file's
+    sets cost beyond the generator's (which carry facts over from their shapes) shows, under
+    the same load. ``case.argv`` is (scenario file, output file).
+    """
     phases: dict[str, float] = {"start-up": time.process_time()}
     last = time.process_time()
 
@@ -179,11 +186,16 @@ def _measure_file_parts(case: Case) -> dict[str, Any]:
     lap("decompose (cold)")
     result.save(case.argv[1])
     lap("write")
-    again = load_scenario(case.argv[0])
-    lap("read again")
-    decompose(again)
-    lap("decompose (warm)")
-    return {"cpu": phases, "verified": bool(result.verdict.ok)}
+    generated, read = [], []
+    for _ in range(FILE_ROUNDS):
+        for source, samples in ((build_scenario, generated), (lambda _: load_scenario(case.argv[0]), read)):
+            fresh = source(case)
+            c0 = time.process_time()
+            decompose(fresh)
+            samples.append(time.process_time() - c0)
+    return {"cpu": phases, "verified": bool(result.verdict.ok),
+            "decompose_generated": generated, "decompose_read": read,
+            "read_over_generated": statistics.median(read) / statistics.median(generated)}
 
 
 def _plain(value: Any) -> Any:
