@@ -326,3 +326,24 @@ def test_a_double_integrators_plan_without_a_speed_margin_is_malformed(tmp_path:
     capsys.readouterr()
     assert cli.main(["verify", str(original), str(out)]) == 1
     assert "speed_margin: expected a number in (0, 1), got 0.0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("options", [
+    # Before: ran for days (2e8 steps); "error: ...: Maximum allowed size exceeded"; an
+    # internal OverflowError (exit 3).
+    ["--t-end", "1e7"], ["--t-end", "1e300"], ["--t-end", "1e300", "--dt", "1e-300"], ["--dt", "1e-300"],
+])
+def test_a_run_too_long_to_hold_is_refused_up_front(tmp_path: Path, capsys: Any, options: list[str]) -> None:
+    from stldecomp.simulation import MAX_AGENT_STEPS
+
+    path = _scenario(tmp_path)
+    run = tmp_path / "run"
+    _refused(capsys, ["simulate", str(path), "--out", str(run), "--quiet", *options], path,
+             "t_end / dt", f"more than the {MAX_AGENT_STEPS:.3g} agent-steps a run may take", run)
+
+
+def test_a_negative_seed_is_named(tmp_path: Path, capsys: Any) -> None:
+    out = tmp_path / "g.yaml"
+    assert cli.main(["generate", "--agents", "3", "--seed", "-5", "-o", str(out)]) == 2
+    assert capsys.readouterr().err == "error: seed must be >= 0, got -5\n"  # was "expected non-negative integer"
+    assert not out.exists()

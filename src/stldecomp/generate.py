@@ -556,6 +556,8 @@ def generate_scenario(
     if total < 0:
         raise ValueError(f"tasks must be >= 0, got {tasks}")
     check_fits_in_memory(agents, total)
+    if seed < 0:  # numpy said only "expected non-negative integer"
+        raise ValueError(f"seed must be >= 0, got {seed}")
     rng = np.random.default_rng(seed)
     team = _team(rng, agents, dim, feasible)
     shapes = _Shapes(rng, dim)

@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_DT",
+    "MAX_AGENT_STEPS",
     "SimulationMetrics",
     "SimulationResult",
     "read_trajectory_csv",
@@ -65,6 +66,15 @@ DEFAULT_DT: float = 0.05
 #: A run with more agent-steps than this (about a second or more) shows a progress bar, when
 #: not quiet and on a terminal.
 PROGRESS_MIN_AGENT_STEPS: int = 100_000
+
+#: The most agent-steps (steps × agents) one run may take. A run keeps every step's states,
+#: inputs, bounds and slacks in memory, about 200 bytes per agent-step: 2e7 is some 4 GB and,
+#: at the measured 10^4-10^5 agent-steps/s, minutes to half an hour. Beyond it ``simulate``
+#: refuses the ``t_end``/``dt`` up front (``--t-end 1e300`` said "Maximum allowed size
+#: exceeded", ``--t-end 1e7`` ran for days, ``--t-end 1e300 --dt 1e-300`` was an internal
+#: OverflowError). The largest runs measured here (1,000 agents, about 600 steps) are 30 times
+#: below it.
+MAX_AGENT_STEPS: int = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -569,7 +579,13 @@ def simulate(
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be a finite number > 0, got {t_end} (a scenario without "
                          f"tasks has horizon 0: pass t_end)")
-    steps = max(1, math.ceil(t_end / dt - 1e-9))
+    ratio = t_end / dt
+    agents = len(scenario.agents)
+    if not ratio * agents <= MAX_AGENT_STEPS:
+        raise ValueError(f"t_end / dt: {t_end:g} / {dt:g} is {ratio:.3g} steps of {agents} agents, "
+                         f"more than the {MAX_AGENT_STEPS:.3g} agent-steps a run may take "
+                         f"(MAX_AGENT_STEPS: every step is kept in memory): use a larger dt or a smaller t_end")
+    steps = max(1, math.ceil(ratio - 1e-9))
     step = t_end / steps
     if gains.cbf_gain * step > 1.0:
         raise ValueError(f"the barrier gain κ = {gains.cbf_gain:g} needs κ·dt <= 1: use dt <= "
