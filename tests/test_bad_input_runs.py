@@ -347,3 +347,11 @@ def test_a_negative_seed_is_named(tmp_path: Path, capsys: Any) -> None:
     assert cli.main(["generate", "--agents", "3", "--seed", "-5", "-o", str(out)]) == 2
     assert capsys.readouterr().err == "error: seed must be >= 0, got -5\n"  # was "expected non-negative integer"
     assert not out.exists()
+
+
+def test_monitor_names_the_trajectory_that_lacks_an_agent(tmp_path: Path, capsys: Any) -> None:
+    # Before: "error: task far: agent 3 is not in the trajectory (it has [1])", no file.
+    path = _scenario(tmp_path)
+    csv = tmp_path / "one.csv"
+    csv.write_text("t,1:0,1:1\n0,0,0\n6,1,0\n")
+    _refused(capsys, ["monitor", str(path), str(csv)], csv, "task far", "agent 3 is not in the trajectory")

@@ -340,7 +340,9 @@ def _run_monitor(args: argparse.Namespace) -> int:
     from .simulation import read_trajectory_csv
 
     trajectory = read_trajectory_csv(args.trajectory)
-    report = monitor(load_formulas(args.spec, trajectory.dim), trajectory, series=args.series)
+    formulas = load_formulas(args.spec, trajectory.dim)
+    with _naming_input(args.trajectory):  # a formula's agent the trajectory lacks, and the like
+        report = monitor(formulas, trajectory, series=args.series)
     print(json.dumps(report.to_dict(), indent=2) if args.json else report.format())
     return report.exit_code
 
