@@ -355,3 +355,14 @@ def test_monitor_names_the_trajectory_that_lacks_an_agent(tmp_path: Path, capsys
     csv = tmp_path / "one.csv"
     csv.write_text("t,1:0,1:1\n0,0,0\n6,1,0\n")
     _refused(capsys, ["monitor", str(path), str(csv)], csv, "task far", "agent 3 is not in the trajectory")
+
+
+def test_an_output_in_a_missing_folder_is_refused_before_the_work(tmp_path: Path, capsys: Any) -> None:
+    # Before: decompose solved, printed its status line, then "cannot write: No such file or
+    # directory".
+    path = _scenario(tmp_path)
+    out = tmp_path / "missing" / "out.yaml"
+    code = cli.main(["decompose", str(path), "-o", str(out), "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert captured.err == f"error: {out}: cannot write: the folder {out.parent} does not exist\n"

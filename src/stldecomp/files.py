@@ -198,7 +198,8 @@ def _same_file(a: Path, b: Path) -> bool:
 
 def check_outputs(outputs: Iterable[str | os.PathLike[str]],
                   inputs: Iterable[str | os.PathLike[str]], force: bool = False) -> None:
-    """Refuse empty output names and outputs that are an input file (unless ``force``).
+    """Refuse empty output names, outputs in a folder that does not exist, and outputs that
+    are an input file (unless ``force``), before any work.
 
     Two names are the same file when they resolve to the same path or the same inode (hard
     links, symbolic links).
@@ -208,9 +209,12 @@ def check_outputs(outputs: Iterable[str | os.PathLike[str]],
         name = os.fspath(out)
         if not name.strip():
             raise ScenarioError("empty output path: name a file to write")
+        target = Path(name)
+        if not target.parent.is_dir():  # said only after the work: "cannot write: No such file"
+            raise ScenarioError(f"cannot write: the folder {os.fspath(target.parent)} does not exist",
+                                file=name)
         if force:
             continue
-        target = Path(name)
         for source in inputs:
             if _same_file(target, Path(source)) or target.resolve() == Path(source).resolve():
                 raise ScenarioError(f"the output would overwrite the input {os.fspath(source)}; "
