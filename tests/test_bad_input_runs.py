@@ -366,3 +366,26 @@ def test_an_output_in_a_missing_folder_is_refused_before_the_work(tmp_path: Path
     captured = capsys.readouterr()
     assert code == 2 and captured.out == ""
     assert captured.err == f"error: {out}: cannot write: the folder {out.parent} does not exist\n"
+
+
+@pytest.mark.parametrize("build, where, what", [
+    # Before: TypeError ('int' object is not iterable, 'NoneType' ...), a string read as the
+    # pair of its characters, and "could not convert string to float: 'fast'" without a field.
+    (lambda: Communication(((1, 2),), events=(LinkEvent(1.0, drop=5),)),  # type: ignore[arg-type]
+     "communication.events[].drop", "expected a list of pairs [i, j], got 5"),
+    (lambda: Communication(((1, 2),), events=(LinkEvent(1.0, drop=("12",)),)),  # type: ignore[arg-type]
+     "communication.events[].drop[0]", "expected a pair [i, j] of agent ids, got '12'"),
+    (lambda: Communication((None,)),  # type: ignore[arg-type]
+     "communication.edges[0]", "expected a pair [i, j] of agent ids, got None"),
+    (lambda: Scenario("s", 2, _AGENTS, ((1, 2), (2, 3)), _FAR,
+                      dynamics={"model": "unicycle", "max_turn_rate": "fast"}),
+     "dynamics.max_turn_rate", "expected a number, got 'fast'"),
+    (lambda: Scenario("s", 2, _AGENTS, ((1, 2), (2, 3)), _FAR,
+                      agent_dynamics={2: {"model": "unicycle", "look_ahead": None}}),
+     "agents.2.dynamics.look_ahead", "expected a number, got None"),
+])
+def test_communication_and_dynamics_in_code_of_the_wrong_shape_name_the_field(
+        build: Any, where: str, what: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        build()
+    assert info.value.where == where and what in info.value.message

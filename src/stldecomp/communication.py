@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ScenarioError, real_number, unknown_agent
+from .errors import ScenarioError, quote, real_number, unknown_agent
 from .tasks import AgentId
 
 __all__ = [
@@ -73,8 +73,8 @@ class LinkEvent:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "at", real_number(self.at, "communication.events[].at"))
-        object.__setattr__(self, "drop", tuple(tuple(p) for p in self.drop))
-        object.__setattr__(self, "add", tuple(tuple(p) for p in self.add))
+        object.__setattr__(self, "drop", _pairs(self.drop, "communication.events[].drop"))
+        object.__setattr__(self, "add", _pairs(self.add, "communication.events[].add"))
 
     def describe(self) -> str:
         parts = [f"drop {[list(p) for p in self.drop]}" if self.drop else "",
@@ -102,7 +102,7 @@ class Communication:
 
     def __post_init__(self) -> None:
         if self.edges is not None:
-            object.__setattr__(self, "edges", tuple(tuple(e) for e in self.edges))
+            object.__setattr__(self, "edges", _pairs(self.edges, "communication.edges"))
         # Kept in time order; an error about an event names its place in the order given
         # (a model built in code may list events in any order; a file's are in order already).
         given = tuple(self.events)
@@ -110,7 +110,7 @@ class Communication:
         object.__setattr__(self, "events", tuple(given[k] for k in order))
         if order != list(range(len(given))):
             self.__dict__["_given_index"] = tuple(order)
-        object.__setattr__(self, "off", tuple(tuple(p) for p in self.off))
+        object.__setattr__(self, "off", _pairs(self.off, "communication.off"))
         if self.range is not None:
             object.__setattr__(self, "range", real_number(self.range, "communication.range"))
 
@@ -245,6 +245,20 @@ class Communication:
             return set(cache[applied])
         added, dropped = self._switches(t)
         return (in_range(states, self.range) | added) - dropped  # type: ignore[arg-type]
+
+
+def _pairs(pairs: Iterable[Sequence[AgentId]], where: str) -> tuple[Pair, ...]:
+    """``pairs`` as tuples, for a model built in code: a list of pairs, each a list or tuple
+    (a string or number is no pair: ``drop=5`` raised TypeError, ``drop=("12",)`` read the
+    pair ('1', '2')); the ids and the length are :func:`_checked_pair`'s."""
+    if isinstance(pairs, (str, bytes)) or not isinstance(pairs, Iterable):
+        raise ScenarioError(f"expected a list of pairs [i, j], got {quote(pairs)}", where)
+    out = []
+    for k, pair in enumerate(pairs):
+        if isinstance(pair, (str, bytes)) or not isinstance(pair, Iterable):
+            raise ScenarioError(f"expected a pair [i, j] of agent ids, got {quote(pair)}", f"{where}[{k}]")
+        out.append(tuple(pair))
+    return tuple(out)  # type: ignore[arg-type]
 
 
 def _checked_pair(pair: Sequence[AgentId], known: set[AgentId], where: str) -> frozenset[AgentId]:

@@ -69,7 +69,8 @@ class DynamicsSpec:
         if value is None or isinstance(value, cls):
             return value
         if isinstance(value, Mapping) and "model" in value:
-            rest = {k: v for k, v in value.items() if k != "model"}
+            # each parameter a number (in code, 'fast' was "could not convert string to float")
+            rest = {k: real_number(v, f"{where}.{k}") for k, v in value.items() if k != "model"}
             return cls.of(value["model"], **rest)
         # A bare model name is the CLI's --dynamics, not this field (Scenario.with_dynamics).
         raise ScenarioError(f"expected a DynamicsSpec or a mapping {{model: ..., <parameter>: "
