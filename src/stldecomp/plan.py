@@ -363,15 +363,23 @@ def check_reach(scenario: Scenario) -> None:
     valid as a file (it loads and saves), but every plan of it was refused and reported as
     "satisfiable only with zero robustness: some sets merely touch (degenerate)".
     """
+    if scenario.__dict__.get("_reach_checked"):  # the scenario is immutable: once is enough
+        return
     if scenario.dynamics is None and not scenario.agent_dynamics:
         # single integrators: a plan moves them (1 - μ) v T, far above the floor unless v T is
         # below the scenario's size (then the full check, which names max_speed)
         size = max((abs(c) for x in scenario.agents.values() for c in x), default=0.0)
-        if scenario.speed_bound * scenario.horizon >= size:
-            return
-    from .control.dynamics import check_plan_reach
+        v = scenario.speed_bound
+        # any task's end is at most the horizon T: the first one decides most teams cheaply
+        if not (scenario.tasks and v * scenario.tasks[0].interval[1] >= size) and v * scenario.horizon < size:
+            from .control.dynamics import check_plan_reach
 
-    check_plan_reach(scenario)
+            check_plan_reach(scenario)
+    else:
+        from .control.dynamics import check_plan_reach
+
+        check_plan_reach(scenario)
+    object.__setattr__(scenario, "_reach_checked", True)
 
 
 def link_reach(scenario: Scenario, speed_margin: float = PLAN_SPEED_MARGIN
