@@ -389,3 +389,16 @@ def test_communication_and_dynamics_in_code_of_the_wrong_shape_name_the_field(
     with pytest.raises(ScenarioError) as info:
         build()
     assert info.value.where == where and what in info.value.message
+
+
+@pytest.mark.parametrize("at", [4.9, 4.97, 5.0])
+def test_a_link_dropped_in_the_last_step_is_seen(tmp_path: Path, capsys: Any, at: float) -> None:
+    # Before: the drop at 4.9 of the link far relies on until 5 left far unserved (exit 1);
+    # the same drop at 4.97 or 5 (after the last control step at 4.95) was never seen:
+    # "events": [] in metrics.json and exit 0.
+    path = _scenario(tmp_path, communication={"edges": E_LINE, "events": [{"at": at, "drop": [[1, 2]]}]})
+    run = tmp_path / "run"
+    assert cli.main(["simulate", str(path), "--out", str(run), "--quiet"]) == 1
+    assert "UNSERVED: task far" in capsys.readouterr().out
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert [e["time"] for e in metrics["events"]] == [at]

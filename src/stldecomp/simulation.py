@@ -668,6 +668,13 @@ def simulate(
                 safety_slack[k] = result.safety_slack
             states[k + 1] = model.step(states[k], result.u, step)
             bar.update()
+    if online is not None and seen is not None and np.all(np.isfinite(states[steps])):
+        # The last sample t_end: G_c there too (an event in (t_{K-1}, t_K], or a link out of
+        # range at the end, was never seen: a drop at 4.97 of a link relied on until 5 was
+        # not reported, while the same drop at 4.9 left its task unserved, exit 1). No input
+        # follows, so a new ψ̄ it may bring is not run.
+        seen[steps] = model.position(states[steps])
+        online.update(steps, times, seen, plan=team.plan)
     control_time = time.perf_counter() - started
     if not np.all(np.isfinite(states)):
         raise FloatingPointError("the simulated states became non-finite")
