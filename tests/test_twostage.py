@@ -199,3 +199,22 @@ def test_every_two_stage_result_verifies_and_is_as_good_as_the_coupled_one(scena
     else:  # nothing to decompose, the fall-back, or boxes shrunk beyond the tolerance
         assert (staged.info.method in ("coupled", "two-stage fall-back, coupled")
                 or any("shrunk boxes" in note for note in staged.info.notes))
+
+
+def test_a_stalled_coupled_program_below_the_threshold_is_solved_by_the_two_stage_path() -> None:
+    """Clarabel stalls on this scenario's coupled witness program (9 tasks, below the
+    two-stage threshold); decompose tries the two-stage path before giving up, says so, and
+    the answer is verified and certified like any two-stage one."""
+    from pathlib import Path
+
+    from stldecomp import DecompositionError, load_scenario
+
+    scenario = load_scenario(Path(__file__).parent / "data" / "coupled_stall_3d.yaml")
+    with pytest.raises(DecompositionError, match="InsufficientProgress"):
+        decompose(scenario, method="coupled")  # the stall itself, as the user's choice keeps it
+    d = decompose(scenario)
+    assert d.verdict.ok
+    assert d.info.method.startswith("two-stage")
+    assert any("stalled" in note for note in d.info.notes)
+    assert d.info.certified
+    assert verify(scenario, d.scenario).ok

@@ -428,6 +428,18 @@ def decompose(
         built = build(work, paths, conflicts, max_cycle_length, witness_margin)
         t_build = time.perf_counter() - (staged.solve if staged is not None else 0.0)
         result = solve(built.problem, backend)
+        if not result.solved and result.status.stalled and staged is None and method == "auto" \
+                and _two_stage_applies(work, paths, conflicts, backend, "two-stage"):
+            # The coupled witness program stalled (a small program below the two-stage
+            # threshold): the two-stage path solves other, smaller programs, and its answer
+            # is certified and verified the same way, so it is tried before giving up.
+            retry = solve_two_stage(work, paths, witness_margin)
+            if retry.accepted:
+                assert retry.problem is not None and retry.result is not None
+                retry.problem.notes.append(
+                    f"the coupled witness program stalled ({result.raw_status or result.status.value}); "
+                    f"solved by the two-stage path instead")
+                staged, built, result = retry, Built(retry.problem, retry.layout), retry.result
         t_solve = time.perf_counter()
     problem = built.problem
     if not result.solved:
