@@ -111,8 +111,10 @@ def test_a_solver_panic_becomes_a_decomposition_error_naming_the_task(monkeypatc
     from stldecomp import decomposition
 
     monkeypatch.setattr(decomposition, "get_backend", lambda name: Exploding())
+    # method="coupled": with "auto", a failed coupled solve is tried on the two-stage path
+    # (which calls Clarabel itself, not the backend), tests/test_twostage.py
     with pytest.raises(DecompositionError, match="PanicException") as caught:
-        decompose(line(Ball((2.0, 0.0), 1.0)))
+        decompose(line(Ball((2.0, 0.0), 1.0)), method="coupled")
     assert caught.value.tasks == ("far",)
 
 
