@@ -167,3 +167,26 @@ def test_verify_rejects_a_box_beyond_max_distance() -> None:
                                       for t in d.scenario.tasks])
     v = verify(s, tampered)
     assert not v.ok and any("max_distance" in r for r in v.reasons)
+
+
+def test_a_decomposed_scenario_decomposed_again_makes_no_sub_tasks(paper) -> None:
+    """ψ̄ given as ψ: its sub-tasks are on communication edges, so nothing is decomposed, and
+    the summary does not count ψ̄'s own sub-tasks as made ("12 sub-tasks for 0 tasks")."""
+    first = decompose(paper)
+    again = decompose(first.scenario)
+    assert again.paths == {} and again.subtasks == ()
+    assert "0 sub-tasks for 0 tasks" in again.summary()
+    assert [t.id for t in again.scenario.tasks] == [t.id for t in first.scenario.tasks]
+
+
+def test_an_infeasible_program_under_max_distance_names_max_distance() -> None:
+    """x_3 - x_1 >= 3 through boxes bounded by max_distance 1e-9: infeasible, and the error
+    names the bound, not only the task."""
+    from stldecomp import Always, InfeasibleError, Scenario, Task
+    from stldecomp.predicates import Polytope
+
+    s = Scenario(name="tiny", dim=2, agents={1: (0.0, 0.0), 2: (1.0, 0.0), 3: (2.0, 0.0)},
+                 communication=[(1, 2), (2, 3)], max_distance=1e-9,
+                 tasks=[Task(Always(5, 10), Polytope([[-1.0, 0.0]], [-3.0]), edge=(1, 3), id="far")])
+    with pytest.raises(InfeasibleError, match=r"far \(the scenario's max_distance = 1e-09"):
+        decompose(s)

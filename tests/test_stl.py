@@ -80,6 +80,10 @@ class TestTrajectory:
             ([0.0, 1.0], np.zeros((2, 2, 1)), (1,), "2 agents but 1 ids"),
             ([0.0, 1.0], np.zeros((2, 2, 1)), (1, 1), "unique"),
             ([0.0, 1.0], np.full((2, 1, 1), np.nan), (1,), "states must be finite"),
+            # the first non-finite number is named: its agent, coordinate and sample
+            ([0.0, 1.0], np.array([[[0.0, 0.0], [1.0, 2.0]], [[0.0, 0.0], [1.0, math.inf]]]), (3, 7),
+             r"got inf for agent 7, coordinate 1 at t\[1\] = 1"),
+            ([0.0, math.nan], np.zeros((2, 1, 1)), (1,), r"got t\[1\] = nan"),
             ([0.0, 1.0], np.zeros((2, 1, 0)), (1,), "n >= 1"),
         ],
     )

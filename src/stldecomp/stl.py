@@ -183,7 +183,8 @@ class Trajectory:
         if times.ndim != 1 or times.size == 0:
             raise ValueError(f"times must be a non-empty 1-D array, got shape {times.shape}")
         if not np.all(np.isfinite(times)):
-            raise ValueError("times must be finite")
+            k = int(np.argmax(~np.isfinite(times)))
+            raise ValueError(f"times must be finite, got t[{k}] = {times[k]}")
         if times.size > 1 and not np.all(np.diff(times) > 0):
             k = int(np.argmax(np.diff(times) <= 0))
             raise ValueError(
@@ -199,9 +200,12 @@ class Trajectory:
             raise ValueError(f"states have {states.shape[0]} samples but times has {times.size}")
         if states.shape[2] == 0:
             raise ValueError("states must have a state dimension n >= 1")
-        if not np.all(np.isfinite(states)):
-            raise ValueError("states must be finite")
         agents = tuple(self.agents)
+        if not np.all(np.isfinite(states)):
+            k, i, d = (int(v) for v in np.argwhere(~np.isfinite(states))[0])
+            who = f"agent {agents[i]}" if len(agents) == states.shape[1] else f"agent column {i}"
+            raise ValueError(f"states must be finite, got {states[k, i, d]} for {who}, coordinate "
+                             f"{d} at t[{k}] = {times[k]:g}")
         if len(agents) != states.shape[1]:
             raise ValueError(f"states hold {states.shape[1]} agents but {len(agents)} ids are given")
         if len(set(agents)) != len(agents):

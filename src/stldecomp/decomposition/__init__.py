@@ -204,9 +204,12 @@ def failure(scenario: Scenario, problem: Problem, result: SolverResult, conflict
             from .diagnose import diagnose_infeasibility
 
             names = diagnose_infeasibility(problem) or names
+        bound = ("" if scenario.max_distance is None else
+                 f" (the scenario's max_distance = {scenario.max_distance:g} also bounds every "
+                 f"sub-task box: a value too small for these tasks' sets makes it infeasible)")
         return InfeasibleError(f"the decomposition program is infeasible ({status}) with the "
                                f"{conflicts} conflict constraints; tasks that force it: "
-                               f"{', '.join(names)}", names)
+                               f"{', '.join(names)}{bound}", names)
     if result.status.stalled:
         return DecompositionError(f"the solver stopped without an answer or a certificate "
                                   f"({status}), so nothing is claimed about feasibility; tasks "

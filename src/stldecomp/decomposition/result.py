@@ -191,7 +191,9 @@ class Decomposition:
 
     @property
     def subtasks(self) -> tuple:
-        return tuple(t for t in self.scenario.tasks if t.parent is not None)
+        """The sub-tasks this decomposition made (of the tasks in :attr:`paths`); a ψ̄ given
+        as ψ keeps its own sub-tasks as they are, and they are not counted here."""
+        return tuple(t for t in self.scenario.tasks if t.parent is not None and t.parent in self.paths)
 
     def save(self, path: str | Path) -> None:
         """Write ψ̄ as a scenario file with its ``decomposition:`` section.
