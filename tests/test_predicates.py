@@ -203,3 +203,13 @@ def test_many_polytopes_with_an_empty_one_raise_like_one() -> None:
     empty = ([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]], [0.0, -1.0, 1.0])
     with pytest.raises(ValueError, match="is empty"):
         polytopes([square, empty, square])
+
+
+def test_an_enumeration_that_keeps_too_few_vertices_leaves_them_to_qhull(monkeypatch) -> None:
+    from stldecomp import predicates
+
+    A, b = np.vstack([np.eye(2), -np.eye(2)]), np.ones(4)
+    monkeypatch.setattr(predicates, "_ENUMERATION_TOL", -1.0)  # every candidate rejected
+    assert predicates._enumerated_vertices(A, b) is None
+    assert np.allclose(np.sort(Polytope(A, b).vertices(), axis=0),
+                       np.sort(box_vertices([0.0, 0.0], [2.0, 2.0]), axis=0))

@@ -1067,9 +1067,13 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
 #: scipy.spatial (with scipy.linalg and scipy.special about 0.3 s of CPU time).
 ENUMERATION_LIMIT: int = 2000
 
-#: A candidate vertex (or ray) is kept when it violates no facet by more than this, relative
+#: A candidate vertex is kept when it violates no facet by more than this, relative
 #: to the row's norm and the point's size: a point where n facets meet and the others hold.
 _ENUMERATION_TOL: float = 1e-9
+
+#: n facets whose unit normals span a parallelotope of smaller volume than this are taken as
+#: dependent (they meet in no single point).
+_SINGULAR_TOL: float = 1e-9
 
 #: Rounding (decimal places) that merges the copies of a vertex where more than n facets meet.
 _VERTEX_DECIMALS: int = 12
@@ -1092,12 +1096,15 @@ def _enumerated_vertices(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDAr
     # scale-free singularity test: the determinant of the unit-normal rows
     with np.errstate(divide="ignore", invalid="ignore"):  # a singular subset: det 0, dropped
         det = np.linalg.det(M / norms[subsets][:, :, None])
-    regular = np.abs(det) > _ENUMERATION_TOL
+    regular = np.abs(det) > _SINGULAR_TOL
     points = np.linalg.solve(M[regular], rhs[regular][:, :, None])[:, :, 0]
     slack = (points @ A.T - b) / norms
     size = 1.0 + np.max(np.abs(points), axis=1)
-    kept = points[np.all(slack <= _ENUMERATION_TOL * size[:, None], axis=1)]
-    return np.unique(np.round(kept, _VERTEX_DECIMALS), axis=0)
+    kept = np.unique(np.round(points[np.all(slack <= _ENUMERATION_TOL * size[:, None], axis=1)],
+                              _VERTEX_DECIMALS), axis=0).astype(float)
+    # a bounded polytope with an interior has at least n + 1 vertices; fewer is a numerical
+    # failure of the enumeration, left to qhull
+    return kept if kept.shape[0] > n else None
 
 
 def _has_recession_ray(normals: NDArray[np.float64]) -> bool:
@@ -1120,7 +1127,7 @@ def _has_recession_ray(normals: NDArray[np.float64]) -> bool:
     # (a subset of dependent rows gives no ray, or some direction of its null space: a
     # direction along which every row holds is a recession direction whichever it is)
     length = np.linalg.norm(rays, axis=1)
-    rays = rays[length > _ENUMERATION_TOL] / length[length > _ENUMERATION_TOL, None]
+    rays = rays[length > _SINGULAR_TOL] / length[length > _SINGULAR_TOL, None]
     reach = rays @ normals.T  # (k, m)
     return bool(np.any(np.all(reach <= _BOUNDED_TOL, axis=1))
                 or np.any(np.all(-reach <= _BOUNDED_TOL, axis=1)))
