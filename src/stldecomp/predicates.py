@@ -1035,9 +1035,11 @@ def _is_bounded(A: NDArray[np.float64]) -> bool:
 
     Equivalently (Gordan's alternative) the unit facet normals a_i / ||a_i|| positively span
     R^n, that is 0 lies in the interior of their convex hull; if 0 is at distance δ inside,
-    then max_i a_i·d / ||a_i|| >= δ ||d|| for every d, so no direction recedes. One convex hull
-    of m points (qhull, ~50 µs) replaces the 2n LPs of :func:`_is_bounded_lp`, which remain
-    for hulls qhull cannot build robustly (nearly flat sets of normals).
+    then max_i a_i·d / ||a_i|| >= δ ||d|| for every d, so no direction recedes. With few
+    facets (up to :data:`ENUMERATION_LIMIT` subsets of n - 1 rows) the cone's candidate
+    extreme rays are enumerated (:func:`_has_recession_ray`, no qhull); otherwise one convex
+    hull of the m normals (qhull, ~50 µs) decides, and the 2n LPs of :func:`_is_bounded_lp`
+    remain for hulls qhull cannot build robustly (nearly flat sets of normals).
     A bounded polytope needs at least n + 1 facets, so fewer rows answer at once.
     """
     m, n = A.shape
