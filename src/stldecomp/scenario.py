@@ -640,8 +640,6 @@ def _check_start_separation(scenario: Scenario) -> Scenario:
     radius = scenario.safety_radius
     if radius is None or len(scenario.agents) < 2:
         return scenario
-    import numpy as np
-
     ids = scenario.agent_ids
     points = np.asarray([scenario.agents[a] for a in ids], dtype=float)
     if len(ids) <= SEPARATION_TREE_AGENTS:

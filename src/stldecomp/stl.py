@@ -124,6 +124,7 @@ def time_tolerance(times: ArrayLike, *values: float) -> float:
     magnitude = max(abs(float(t[0])), abs(float(t[-1])), *(abs(float(v)) for v in values))
     return max(TIME_TOL, TIME_RTOL * magnitude)
 
+
 def not_judged(end: float, horizon: float, subject: str = "ψ", signal: str = "run") -> str | None:
     """Why ρ of formulas with latest time ``horizon`` on a trajectory ending at ``end`` does
     not judge them, or None when the trajectory reaches the horizon (within the time tolerance).
