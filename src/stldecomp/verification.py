@@ -390,10 +390,8 @@ def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[T
             continue
         task_reasons = _check_chain(task, chain, decomposed)
         reasons.extend(task_reasons)
-        if not task_reasons:  # (the chain runs along its sub-tasks' path, which _check_chain read)
-            path = chain[0].path or ()
-            path = path if path[0] == task.edge[0] else path[::-1]
-            checked.append(f"{task.id}: path {'-'.join(str(a) for a in path)}, "
+        if not task_reasons:
+            checked.append(f"{task.id}: path {'-'.join(str(a) for a in _path_of(task, chain))}, "
                            f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
     x0 = np.asarray([decomposed.agents[a] for a in decomposed.agent_ids], dtype=float)
     if tuple(plan.agents) != decomposed.agent_ids or not np.array_equal(plan.positions[0], x0):
