@@ -180,6 +180,30 @@ class AffBatch:
         return AffBatch(cols, vals, const)
 
     @staticmethod
+    def concat(parts: Sequence[AffBatch]) -> AffBatch:
+        """The batches one after the other, padded to the widest (padding terms have value 0,
+        at the end of each row's terms, as :meth:`of` pads)."""
+        if len(parts) == 1:
+            return parts[0]
+        width = max(p.cols.shape[2] for p in parts)
+
+        def padded(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
+            if a.shape[2] == width:
+                return a
+            out = np.zeros(a.shape[:2] + (width,), dtype)
+            out[:, :, : a.shape[2]] = a
+            return out
+
+        return AffBatch(np.concatenate([padded(p.cols, np.int64) for p in parts]),
+                        np.concatenate([padded(p.vals, float) for p in parts]),
+                        np.concatenate([p.const for p in parts]))
+
+    def row(self, r: int) -> Aff:
+        """The r-th affine vector, without padding terms."""
+        terms = np.any(self.vals[r] != 0.0, axis=0)
+        return Aff(np.array(self.cols[r][:, terms]), np.array(self.vals[r][:, terms]), np.array(self.const[r]))
+
+    @staticmethod
     def var(idx: NDArray[np.int64]) -> AffBatch:
         """The vectors of variables ``idx`` (shape (R, n))."""
         return AffBatch(idx[:, :, None], np.ones(idx.shape + (1,)), np.zeros(idx.shape))

@@ -21,11 +21,13 @@ with power cones, g_k <= (Π_i ν_k[i])^(1/n) and τ_k^(1/(n+1)) g_k^(n/(n+1)) >
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from ..conic import ConicProgram
-from ..geometry import add_boxes_in, add_points_in, add_points_in_boxes
+from ..geometry import AffBatch, add_boxes_in, add_points_in, add_points_in_boxes
+from ..predicates import Predicate
 from ..solvers import SolverResult
 from .backends import SolverBackend
 from .blocks import BlockSolution
@@ -33,8 +35,11 @@ from .problem import (
     BoxInSet,
     PointInBox,
     PointInSet,
+    PointsInBoxes,
+    PointsInSets,
     Problem,
     Relation,
+    RelationBatch,
     objective_scale,
     subtask_scales,
 )
@@ -187,26 +192,66 @@ BACKEND = SolverBackend("clarabel", "the conic program assembled directly for Cl
 
 
 # ---------------------------------------------------------------------------- relations
-def add_relations(prog: ConicProgram, relations: Sequence[Relation]) -> None:
+def add_relations(prog: ConicProgram, relations: Sequence[Relation | RelationBatch]) -> None:
     """Write the relations as exact cone rows, one batch per relation kind and dimension, in
-    the order point in box, point in set, box in set (:mod:`stldecomp.geometry` writers)."""
-    groups: dict[tuple[type, int], list[Relation]] = {}
+    the order point in box, point in set, box in set (:mod:`stldecomp.geometry` writers).
+
+    A :data:`~.problem.RelationBatch` joins its kind's batch as the relations it holds, in its
+    place: the rows are those of its relations given one by one."""
+    groups: dict[tuple[type, int], list[Relation | RelationBatch]] = {}
     for rel in relations:
+        kind: type = (PointInBox if isinstance(rel, PointsInBoxes) else
+                      PointInSet if isinstance(rel, PointsInSets) else type(rel))
         dim = rel.center.dim if isinstance(rel, BoxInSet) else rel.z.dim
-        groups.setdefault((type(rel), dim), []).append(rel)
+        groups.setdefault((kind, dim), []).append(rel)
     for (kind, _), rels in sorted(groups.items(), key=lambda item: _ORDER[item[0][0]]):
         if kind is PointInBox:
-            pib: list[PointInBox] = rels  # type: ignore[assignment]
-            add_points_in_boxes(prog, [r.z for r in pib], [r.center for r in pib], [r.size for r in pib],
-                                [r.fraction for r in pib], tag="point in box")
+            z, center, size, fraction = _joined(rels, ("z", "center", "size"), "fraction")
+            add_points_in_boxes(prog, z, center, size, fraction, tag="point in box")
         elif kind is PointInSet:
-            pis: list[PointInSet] = rels  # type: ignore[assignment]
-            add_points_in(prog, [r.pred for r in pis], [r.z for r in pis], [r.margin for r in pis],
-                          tag="point in set")
+            (z,), preds, margin = _joined(rels, ("z",), "margin", with_preds=True)
+            add_points_in(prog, preds, z, margin, tag="point in set")
         else:
             bis: list[BoxInSet] = rels  # type: ignore[assignment]
             add_boxes_in(prog, [r.pred for r in bis], [r.center for r in bis], [r.size for r in bis],
                          [r.margin for r in bis], tag="box in set")
+
+
+def _joined(rels: Sequence[Relation | RelationBatch], fields: tuple[str, ...], number: str,
+            with_preds: bool = False) -> Any:
+    """The affine ``fields`` of a group's relations as one AffBatch each, its ``number`` field
+    (fraction or margin) as one array, and with ``with_preds`` its predicates: runs of single
+    relations batched (:meth:`AffBatch.of`), batches as they are, in order."""
+    parts: list[list[AffBatch]] = [[] for _ in fields]
+    numbers: list[np.ndarray] = []
+    preds: list[Predicate] = []
+    run: list[Any] = []
+
+    def flush() -> None:
+        if run:
+            for part, name in zip(parts, fields):
+                part.append(AffBatch.of([getattr(r, name) for r in run]))
+            numbers.append(np.asarray([getattr(r, number) for r in run], dtype=float))
+            if with_preds:
+                preds.extend(r.pred for r in run)
+            run.clear()
+
+    for rel in rels:
+        if isinstance(rel, (PointsInBoxes, PointsInSets)):
+            flush()
+            for part, name in zip(parts, fields):
+                part.append(getattr(rel, name))
+            numbers.append(np.asarray(getattr(rel, number), dtype=float))
+            if with_preds:
+                preds.extend(rel.preds)  # type: ignore[union-attr]
+        else:
+            run.append(rel)
+    flush()
+    joined = tuple(AffBatch.concat(part) for part in parts)
+    value = numbers[0] if len(numbers) == 1 else np.concatenate(numbers)
+    if with_preds:
+        return joined, preds, value
+    return (*joined, value)
 
 
 #: The order in which relation kinds are written (stable within a kind and dimension).

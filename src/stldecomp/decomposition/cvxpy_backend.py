@@ -79,7 +79,7 @@ def _constraints(problem: Problem, x) -> list:
     import cvxpy as cp
 
     cons = []
-    for rel in problem.relations:
+    for rel in problem.each_relation():
         if isinstance(rel, BoxInSet):
             V = _vertices(_expr(rel.center, x), _expr(rel.size, x), rel.center.dim)
             cons += _points_in(rel.pred, V, rel.margin)

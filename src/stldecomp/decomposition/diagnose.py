@@ -87,7 +87,7 @@ def diagnose_infeasibility(
         lb = np.fromiter(problem.lower_bounds.values(), float)
         prog.add_le(np.arange(idx.size), idx, -1.0, -lb, tag="lower bounds")  # -x <= -lb
     slacks: list[tuple[int, Relation]] = []
-    for rel in problem.relations:
+    for rel in problem.each_relation():
         slack = None
         if relax(rel):
             slack = int(prog.variables(1)[0])

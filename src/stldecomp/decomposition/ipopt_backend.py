@@ -173,7 +173,7 @@ def _constraints(problem: Problem, x) -> list:
     import casadi as ca
 
     rows = []
-    for rel in problem.relations:
+    for rel in problem.each_relation():
         if isinstance(rel, BoxInSet):
             P, S = _expr(rel.center, x), _expr(rel.size, x)
             form = rel.pred.conic_form()

@@ -12,6 +12,10 @@ x; each constraint is a :class:`Relation` between affine expressions (:class:`~s
 geometry.Aff`) of x and a predicate set. A backend (Clarabel, cvxpy, CasADi/IPOPT) turns the
 relations into its own constraints; :mod:`stldecomp.decomposition.conflicts` and
 :mod:`stldecomp.decomposition.witness` add more relations for conflict-free results (Sec. V).
+The witness adds its many relations of one kind as a :data:`RelationBatch` (R relations as
+arrays, :class:`PointsInBoxes`, :class:`PointsInSets`): the same relations, in the same order,
+without an object per relation; :meth:`Problem.each_relation` gives them one by one to the
+backends that write one relation at a time.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ..geometry import Aff
+from ..geometry import Aff, AffBatch
 from ..predicates import Box, Predicate
 from ..scenario import Scenario
 from ..tasks import AgentId, Always, Eventually, Task, TemporalOperator
@@ -35,8 +39,11 @@ __all__ = [
     "BoxInSet",
     "PointInBox",
     "PointInSet",
+    "PointsInBoxes",
+    "PointsInSets",
     "Problem",
     "Relation",
+    "RelationBatch",
     "SubTask",
     "build_problem",
     "objective_scale",
@@ -101,6 +108,45 @@ class PointInBox:
 Relation = BoxInSet | PointInSet | PointInBox
 
 
+@dataclass(frozen=True)
+class PointsInBoxes:
+    """R relations :class:`PointInBox` as arrays: |z_r - center_r| <= (1 - fraction_r) size_r / 2.
+
+    ``z``, ``center`` and ``size`` hold R affine vectors each; ``fraction`` (R,), ``tags`` and
+    ``tasks`` one entry per relation. :meth:`relations` gives the relations one by one.
+    """
+
+    z: AffBatch
+    center: AffBatch
+    size: AffBatch
+    fraction: NDArray[np.float64]
+    tags: tuple[str, ...]
+    tasks: tuple[tuple[str, ...], ...]
+
+    def relations(self) -> list[PointInBox]:
+        return [PointInBox(self.z.row(r), self.center.row(r), self.size.row(r), float(self.fraction[r]),
+                           self.tags[r], self.tasks[r]) for r in range(len(self.tags))]
+
+
+@dataclass(frozen=True)
+class PointsInSets:
+    """R relations :class:`PointInSet` as arrays: h_pred_r(z_r) >= margin_r."""
+
+    preds: tuple[Predicate, ...]
+    z: AffBatch
+    margin: NDArray[np.float64]
+    tags: tuple[str, ...]
+    tasks: tuple[tuple[str, ...], ...]
+
+    def relations(self) -> list[PointInSet]:
+        return [PointInSet(self.preds[r], self.z.row(r), float(self.margin[r]), self.tags[r], self.tasks[r])
+                for r in range(len(self.tags))]
+
+
+#: Many relations of one kind at once (what the witness adds); the same as its ``relations()``.
+RelationBatch = PointsInBoxes | PointsInSets
+
+
 @dataclass
 class Problem:
     """Eq. 12 (plus any conflict relations) over one variable vector of length ``num_vars``."""
@@ -108,10 +154,20 @@ class Problem:
     scenario: Scenario
     paths: dict[str, tuple[AgentId, ...]]
     subtasks: list[SubTask]
-    relations: list[Relation] = field(default_factory=list)
+    relations: list[Relation | RelationBatch] = field(default_factory=list)
     num_vars: int = 0
     lower_bounds: dict[int, float] = field(default_factory=dict)  # ν >= 0
     notes: list[str] = field(default_factory=list)
+
+    def each_relation(self) -> list[Relation]:
+        """Every relation one by one, in order (a batch as its relations)."""
+        out: list[Relation] = []
+        for rel in self.relations:
+            if isinstance(rel, (PointsInBoxes, PointsInSets)):
+                out.extend(rel.relations())
+            else:
+                out.append(rel)
+        return out
 
     def new_vars(self, *shape: int) -> NDArray[np.int64]:
         count = math.prod(shape)
@@ -177,7 +233,15 @@ def subtask_id(parent: str, r: AgentId, s: AgentId, taken: Collection[str] = ())
     that a user gave to another task can be equal; then ``~2``, ``~3``, ... is appended
     until the id is not in ``taken``.
     """
-    base = f"{parent}/{agent_label(r)}-{agent_label(s)}"
+    return _unique(_id_base(parent, agent_label(r), agent_label(s)), taken)
+
+
+def _id_base(parent: str, r_label: str, s_label: str) -> str:
+    return f"{parent}/{r_label}-{s_label}"
+
+
+def _unique(base: str, taken: Collection[str]) -> str:
+    """``base``, or ``base~2``, ``base~3``, ... : the first not in ``taken`` (:func:`subtask_id`)."""
     candidate, k = base, 2
     while candidate in taken:
         candidate = f"{base}~{k}"
@@ -199,23 +263,28 @@ def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> 
     n = scenario.dim
     problem = Problem(scenario=scenario, paths=paths, subtasks=[])
     taken = {t.id for t in scenario.tasks}  # a user's id equal to a generated one keeps its own
+    labels: dict[AgentId, str] = {}
     for task in scenario.tasks:
         path = paths.get(task.id)
         if path is None:
             continue
         op = subtask_operator(task)
+        # p_rs then ν_rs of each edge of the path, in path order: L x 2 x n new variables
+        L = len(path) - 1
+        idx = problem.new_vars(L, 2, n)
+        problem.lower_bounds.update(dict.fromkeys(idx[:, 1].ravel().tolist(), 0.0))
+        for a in path:
+            if a not in labels:
+                labels[a] = agent_label(a)
         chain = []
-        for r, s in itertools.pairwise(path):
-            p = problem.new_vars(n)
-            nu = problem.new_vars(n)
-            for k in nu:
-                problem.lower_bounds[int(k)] = 0.0
-            sub_id = subtask_id(task.id, r, s, taken)
+        for m, (r, s) in enumerate(itertools.pairwise(path)):
+            # subtask_id, with each agent's label made once
+            sub_id = _unique(_id_base(task.id, labels[r], labels[s]), taken)
             taken.add(sub_id)
-            chain.append(SubTask(sub_id, task.id, (r, s), path, op, p, nu))
+            chain.append(SubTask(sub_id, task.id, (r, s), path, op, idx[m, 0], idx[m, 1]))
         problem.subtasks.extend(chain)
-        center = Aff.sum_of(np.stack([st.p for st in chain]))
-        size = Aff.sum_of(np.stack([st.nu for st in chain]))
+        center = Aff.sum_of(idx[:, 0])
+        size = Aff.sum_of(idx[:, 1])
         problem.relations.append(
             BoxInSet(task.predicate, center, size, SOUNDNESS_MARGIN * set_scale(task.predicate),
                      f"inclusion {task.id}", (task.id,))

@@ -27,17 +27,18 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..conic import ConicProgram
-from ..geometry import Aff, add_point_in, set_depth
+from ..geometry import Aff, AffBatch, add_point_in, set_depth
 from ..plan import PLAN_SPEED_MARGIN, PlanInstants, link_reach, plan_instants, speed_links
 from ..predicates import Ball, Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task
-from .problem import PointInBox, PointInSet, Problem, SubTask
+from .problem import PointInBox, PointInSet, PointsInBoxes, PointsInSets, Problem, SubTask
 
 __all__ = ["LINK_TOL", "WITNESS_MARGIN", "BlockLink", "WitnessLayout", "add_block_links", "add_witness_constraints",
            "block_links", "set_depth", "slow_links", "witness_blocks"]
@@ -143,11 +144,7 @@ def add_witness_constraints(
     instants = plan_instants([_active_interval(obj) for obj in items], ends, t0)
     times = list(instants.times)
     depths = _kept_depths(kept, len(kept) - len(extra))
-    boxes = {st.id: (Aff.var(st.p), Aff.var(st.nu)) for st in problem.subtasks}
     index: dict[tuple[int, AgentId], np.ndarray] = {}
-    ones, pair = np.ones((n, 1)), np.hstack([np.ones((n, 1)), -np.ones((n, 1))])
-    zero = np.zeros(n)
-    relations = problem.relations
 
     def w(k: int, agent: AgentId) -> np.ndarray:
         idx = index.get((k, agent))
@@ -157,7 +154,6 @@ def add_witness_constraints(
             index[(k, agent)] = idx
         return idx
 
-    pinned_start = scenario.max_speed is not None and bool(times) and abs(times[0]) <= TIME_EPS
     # At t0 the speed link (Δt = 0) pins the points to x0: the tasks already required then
     # (G tasks in progress when re-decomposing) need h(x0) >= 0, no room beyond it.
     pinned_start = bool(times) and abs(times[0] - t0) <= TIME_EPS
@@ -172,23 +168,8 @@ def add_witness_constraints(
                 for k in ks:
                     index[(k, agent)] = idx
 
-    def relation(item: int, k: int, room: float, at: str) -> None:
-        obj = items[item]
-        agents = ends[item]
-        first = w(k, agents[0])
-        if len(agents) == 2:
-            # z = w_k[j] - w_k[i], as Aff.var(w_j) + (-Aff.var(w_i))
-            z = Aff(np.array((w(k, agents[1]), first)).T, pair, zero)
-        else:
-            z = Aff(first[:, None], ones, zero)
-        if isinstance(obj, Task):
-            relations.append(PointInSet(obj.predicate, z, room * margin * depths[id(obj.predicate)],
-                                        f"witness {obj.id} {at}", (obj.id,)))
-        else:
-            center, size = boxes[obj.id]
-            relations.append(PointInBox(z, center, size, room * margin,
-                                        f"witness {obj.id} {at}", (obj.parent,)))
-
+    # Every relation as (item, instant, room, label), in the order they are written.
+    wanted: list[tuple[int, int, float, str]] = []
     if held:
         # One relation per item: its points are the same at all of its instants.
         first_k: dict[int, int] = {}
@@ -200,13 +181,13 @@ def add_witness_constraints(
         for item, k in first_k.items():
             lo, hi = times[k], times[last_k[item]]
             pinned_only = pinned_start and last_k[item] == 0
-            relation(item, k, 0.0 if pinned_only else 1.0, f"on [{lo:g}, {hi:g}]")
+            wanted.append((item, k, 0.0 if pinned_only else 1.0, f"on [{lo:g}, {hi:g}]"))
     else:
         for k, t in enumerate(times):
             at = f"at t={t:g}"
             room = 0.0 if (k == 0 and pinned_start) else 1.0
-            for item in instants.active[k].tolist():
-                relation(item, k, room, at)
+            wanted += [(item, k, room, at) for item in instants.active[k].tolist()]
+    _add_task_relations(problem, items, ends, wanted, w, margin, depths)
     start = dict(scenario.agents) if x0 is None else dict(x0)
     reach_of = link_reach(scenario, speed_margin)
     if held:
@@ -222,6 +203,75 @@ def add_witness_constraints(
                    if held else key[0] == 0)}
               if pinned_start else {})
     return WitnessLayout(tuple(times), index, pinned, held_blocks, reach_of if held else None)
+
+
+def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends: Sequence[tuple[AgentId, ...]],
+                        wanted: Sequence[tuple[int, int, float, str]],
+                        w: Callable[[int, AgentId], np.ndarray], margin: float,
+                        depths: Mapping[int, float]) -> None:
+    """The relations of the tasks of ψ̄ at their witness points, for each (item, instant k,
+    room, label) of ``wanted`` in that order:
+
+    * a kept task on x_i or e_ij: h(z) >= room · margin · δ_B at z = w_k[i] or w_k[j] - w_k[i]
+      (δ_B the depth of its set, ``depths``);
+    * a sub-task on e_rs: z = w_k[s] - w_k[r] in H(p_rs, ν_rs) with room · margin · ν_rs / 2.
+
+    Written as arrays: each run of consecutive relations of one kind is one
+    :class:`~.problem.PointsInSets` or :class:`~.problem.PointsInBoxes`, so the relations keep
+    their order. The points are allocated by ``w`` on first use, the first agent before the
+    second.
+    """
+    n = problem.scenario.dim
+    # The points first, in the order of the relations (the variables' numbering).
+    first: list[np.ndarray] = []
+    second: list[np.ndarray] = []
+    for item, k, _room, _at in wanted:
+        agents = ends[item]
+        first.append(w(k, agents[0]))
+        second.append(w(k, agents[1]) if len(agents) == 2 else first[-1])
+    kept = len(items) - len(problem.subtasks)  # items: the kept tasks, then the sub-tasks
+    R = len(wanted)
+    if not R:
+        return
+    item_of = np.fromiter((entry[0] for entry in wanted), np.int64, R)
+    two = np.fromiter((len(ends[entry[0]]) == 2 for entry in wanted), bool, R)
+    # z = w_k[j] - w_k[i] (terms w_j, w_i), or w_k[i] (one term, padded with a zero term)
+    cols = np.stack([np.array(second), np.array(first)], axis=2)
+    if two.all():
+        vals: np.ndarray = np.broadcast_to(np.array([1.0, -1.0]), (R, n, 2))
+    else:
+        cols[~two, :, 1] = 0
+        vals = np.zeros((R, n, 2))
+        vals[:, :, 0] = 1.0
+        vals[two, :, 1] = -1.0
+    zeros = np.broadcast_to(0.0, (R, n))
+    ones = np.broadcast_to(1.0, (R, n, 1))
+    room = np.fromiter((entry[2] for entry in wanted), float, R) * margin
+    at_sub = np.maximum(item_of - kept, 0)
+    if problem.subtasks:
+        P = np.stack([st.p for st in problem.subtasks])[at_sub][:, :, None]
+        NU = np.stack([st.nu for st in problem.subtasks])[at_sub][:, :, None]
+    is_task = item_of < kept
+    # runs of one kind: [start, stop) where is_task changes
+    cuts = [0, *(np.flatnonzero(is_task[1:] != is_task[:-1]) + 1).tolist(), R]
+    for start, stop in itertools.pairwise(cuts):
+        run = wanted[start:stop]
+        part = slice(start, stop)
+        z = AffBatch(cols[part], vals[part], zeros[part])
+        if is_task[start]:
+            tasks: list[Task] = [items[item] for item, *_ in run]  # type: ignore[misc]
+            problem.relations.append(PointsInSets(
+                tuple(t.predicate for t in tasks), z,
+                room[part] * np.asarray([depths[id(t.predicate)] for t in tasks]),
+                tuple(f"witness {t.id} {at}" for t, (*_, at) in zip(tasks, run)),
+                tuple((t.id,) for t in tasks)))
+        else:
+            subs: list[SubTask] = [items[item] for item, *_ in run]  # type: ignore[misc]
+            problem.relations.append(PointsInBoxes(
+                z, AffBatch(P[part], ones[part], zeros[part]), AffBatch(NU[part], ones[part], zeros[part]),
+                room[part],
+                tuple(f"witness {st.id} {at}" for st, (*_, at) in zip(subs, run)),
+                tuple((st.parent,) for st in subs)))
 
 
 def witness_blocks(instants: PlanInstants, ends: Sequence[tuple[AgentId, ...]],
@@ -372,27 +422,53 @@ def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
                      reach_of: Callable[[AgentId, float], tuple[float, bool]]) -> None:
     """||w_{k+1} - w_k||_inf <= reach(Δt) from x0 at t0 (v Δt for single integrators; the
     agent's model's reach, :func:`stldecomp.plan.link_reach`): a box of that half-size around
-    the last point; ||w_{k+1} - w_k||_2 <= reach(Δt) (a ball) where the model's bound is round."""
+    the last point; ||w_{k+1} - w_k||_2 <= reach(Δt) (a ball) where the model's bound is round.
+
+    Written as arrays, one :class:`~.problem.PointsInBoxes` or :class:`~.problem.PointsInSets`
+    per run of consecutive links of one kind (the links keep their order)."""
     n = problem.scenario.dim
-    ones, zero, no_cols, no_vals = np.ones((n, 1)), np.zeros(n), np.zeros((n, 0), np.int64), np.zeros((n, 0))
     labels = [f"up to t={t:g}" for t in instants.times]
-    reaches: dict[float, Aff] = {}  # the box size for each Δt, made once: Aff.constant(2 v Δt)
     balls: dict[float, Ball] = {}
+    # (agent, point, point before or None, radius, whether a ball) of every link
+    links: list[tuple[AgentId, np.ndarray, np.ndarray | None, float, bool, int]] = []
     for agent, prev, k, dt in speed_links(instants):
-        cur = Aff(index[(k, agent)][:, None], ones, zero)  # Aff.var
-        before = Aff.constant(x0[agent]) if prev is None else Aff(index[(prev, agent)][:, None], ones, zero)
         radius, round_ = reach_of(agent, dt)
         # A link of Δt = 0 (a task starting at t0) keeps the point: a 2-norm ball of radius 0
         # is no Ball (radius > 0), and the box of size 0 is the same set.
-        if round_ and radius > 0:
-            ball = balls.get(radius)
-            if ball is None:
-                ball = balls[radius] = Ball(tuple(zero), radius)
-            problem.relations.append(PointInSet(ball, cur + (-before), 0.0,
-                                                f"speed of {agent} {labels[k]}", ()))
-            continue
-        reach = 2.0 * radius
-        size = reaches.get(reach)
-        if size is None:
-            size = reaches[reach] = Aff(no_cols, no_vals, np.full(n, reach))
-        problem.relations.append(PointInBox(cur, before, size, 0.0, f"speed of {agent} {labels[k]}", ()))
+        links.append((agent, index[(k, agent)], None if prev is None else index[(prev, agent)],
+                      radius, bool(round_ and radius > 0), k))
+    runs: list[list[tuple[AgentId, np.ndarray, np.ndarray | None, float, bool, int]]] = []
+    for link in links:
+        if runs and runs[-1][0][4] == link[4]:
+            runs[-1].append(link)
+        else:
+            runs.append([link])
+    zero_n, zero_idx = np.zeros(n), np.zeros(n, np.int64)
+    for run in runs:
+        R = len(run)
+        cur = np.array([link[1] for link in run])
+        before = np.array([zero_idx if link[2] is None else link[2] for link in run])
+        has_before = np.asarray([link[2] is not None for link in run])
+        start = np.array([np.asarray(x0[link[0]], dtype=float) if link[2] is None else zero_n for link in run])
+        tags = tuple(f"speed of {agent} {labels[k]}" for agent, *_, k in run)
+        tasks: tuple[tuple[str, ...], ...] = ((),) * R
+        radii = np.asarray([link[3] for link in run])
+        sign = np.where(has_before, 1.0, 0.0)[:, None]
+        if run[0][4]:  # z = w - (w_before or x0) in the ball of radius reach around 0
+            cols = np.stack([cur, before], axis=2)
+            vals = np.stack([np.ones((R, n)), np.broadcast_to(-sign, (R, n))], axis=2)
+            if not has_before.any():
+                cols, vals = cols[:, :, :1], vals[:, :, :1]
+            preds = []
+            for radius in radii.tolist():
+                ball = balls.get(radius)
+                if ball is None:
+                    ball = balls[radius] = Ball(tuple(zero_n), radius)
+                preds.append(ball)
+            problem.relations.append(PointsInSets(tuple(preds), AffBatch(cols, vals, 0.0 - start), np.zeros(R),
+                                                  tags, tasks))
+        else:  # w in the box of half-size reach around w_before or x0
+            center = AffBatch(before[:, :, None], np.broadcast_to(sign[:, :, None], (R, n, 1)), start)
+            size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)),
+                            np.broadcast_to(2.0 * radii[:, None], (R, n)))
+            problem.relations.append(PointsInBoxes(AffBatch.var(cur), center, size, np.zeros(R), tags, tasks))
