@@ -227,3 +227,47 @@ def test_an_eventually_task_of_the_plan_is_met_at_its_instant() -> None:
     plan = make_plan(s)
     assert 5.0 in plan.times
     assert unit_h(s.tasks[0].predicate, plan.position(5.0)[0]) >= plan.depth - ROUND_TOL
+
+
+def test_the_witness_plan_joins_each_agents_points_as_np_interp_does(paper_decomposition) -> None:
+    # certify builds the plan of all agents at once; each agent's path is its own witness
+    # points joined by straight lines from x0, held after the last, bit for bit as np.interp
+    from stldecomp.plan import certify
+
+    d = paper_decomposition
+    plan = certify(d.scenario, d.witness).plan
+    times = plan.times
+    for k, a in enumerate(plan.agents):
+        ts = [0.0] + [t for t in sorted(d.witness) if a in d.witness[t]]
+        ps = np.array([d.scenario.agents[a]] + [d.witness[t][a] for t in ts[1:]], dtype=float)
+        for i in range(d.scenario.dim):
+            assert np.array_equal(plan.positions[:, k, i], np.interp(times, ts, ps[:, i]))
+
+
+def test_a_plan_or_witness_with_a_nan_position_certifies_nothing(paper_decomposition) -> None:
+    # A NaN compares false with every bound: every check passed it (the witness of the paper
+    # example with one NaN coordinate verified, common depth 0.981).
+    from stldecomp.plan import certify
+
+    d = paper_decomposition
+    last = max(d.witness)
+    agent = next(iter(d.witness[last]))
+    bad = {t: dict(pos) for t, pos in d.witness.items()}
+    bad[last][agent] = (float("nan"), *bad[last][agent][1:])
+    assert certify(d.scenario, bad) is None
+    verdict = verify(d.original, d.scenario, witness=bad)
+    assert "witness certificate" not in verdict.format()
+    plan = d.plan
+    positions = plan.positions.copy()
+    positions[-1, 0, 0] = np.inf
+    wrong = Plan(plan.times, plan.agents, positions, plan.speed, plan.speed_margin, 0.0, plan.motion)
+    checked = check_plan(d.scenario, wrong)
+    assert not checked.ok and "not finite" in checked.reasons[-1]
+
+
+def test_with_depth_is_the_same_plan_with_another_depth(paper_decomposition) -> None:
+    plan = paper_decomposition.plan
+    other = plan.with_depth(0.25)
+    assert other.depth == 0.25 and plan.depth != 0.25
+    assert other.positions is plan.positions and other.times is plan.times
+    assert np.array_equal(other.position(12.5), plan.position(12.5))

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -29,7 +30,16 @@ from numpy.typing import NDArray
 
 from .predicates import Ball, Box, Polytope, Predicate
 
-__all__ = ["ERROR_FACTOR", "EXACT_KINDS", "box_sum_in_set", "points_in_set", "points_in_sets"]
+__all__ = [
+    "ERROR_FACTOR",
+    "EXACT_KINDS",
+    "SetDepths",
+    "box_sum_in_set",
+    "points_in_set",
+    "points_in_sets",
+    "unit_depths",
+    "unit_h_each",
+]
 
 #: Safety factor on the rounding-error bound of the float evaluation (the analysis gives 1).
 ERROR_FACTOR: float = 8.0
@@ -37,6 +47,7 @@ ERROR_FACTOR: float = 8.0
 EXACT_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces")
 
 _U = float(np.finfo(float).eps)
+_BOX: float = ERROR_FACTOR * 4 * _U  # the box's bound per unit of magnitude
 
 
 def _fr(values: Sequence[float] | NDArray[np.float64]) -> list[Fraction]:
@@ -109,11 +120,18 @@ def box_sum_in_set(pred: Predicate, centers: NDArray[np.float64], sizes: NDArray
 
 
 def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np.float64] | None) -> bool:
-    """Whether every z_k = heads[k] - tails[k] (or heads[k] without tails) lies in B, exactly."""
+    """Whether every z_k = heads[k] - tails[k] (or heads[k] without tails) lies in B, exactly.
+
+    A non-finite coordinate is in no set (a NaN compares false with every bound, and the
+    float test alone would pass it); a value whose float test is not conclusive (within its
+    error bound, or NaN from an overflow) is decided in rational arithmetic.
+    """
     heads = np.atleast_2d(np.asarray(heads, dtype=float))
     tails_arr = None if tails is None else np.atleast_2d(np.asarray(tails, dtype=float))
     z = heads if tails_arr is None else heads - tails_arr
     mag = np.abs(heads) + (0.0 if tails_arr is None else np.abs(tails_arr))
+    if not np.all(np.isfinite(mag)):
+        return False
     n = z.shape[1]
 
     def exact_points(rows: NDArray[np.intp]) -> list[list[Fraction]]:
@@ -127,7 +145,7 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         bound = ERROR_FACTOR * 4 * _U * (mag + np.abs(c) + s)
         if np.any(value < -bound):
             return False
-        unsure = np.flatnonzero(np.any(value <= bound, axis=1))
+        unsure = np.flatnonzero(np.any(~(value > bound), axis=1))
         ce, he = _fr(c), [v / 2 for v in _fr(s)]
         return all(abs(zz - cc) <= hh for point in exact_points(unsure)
                    for zz, cc, hh in zip(point, ce, he, strict=True))
@@ -137,7 +155,7 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         bound = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + mag @ np.abs(A).T)
         if np.any(value < -bound):
             return False
-        unsure = np.flatnonzero(np.any(value <= bound, axis=1))
+        unsure = np.flatnonzero(np.any(~(value > bound), axis=1))
         if len(unsure) == 0:
             return True
         rows = [_fr(a) for a in A]
@@ -150,7 +168,7 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         bound = ERROR_FACTOR * (2 * n + 4) * _U * (r + np.linalg.norm(mag + np.abs(c), axis=1))
         if np.any(value < -bound):
             return False
-        unsure = np.flatnonzero(value <= bound)
+        unsure = np.flatnonzero(~(value > bound))
         ce, r2 = _fr(c), Fraction(r) ** 2
         return all(sum(((zz - cc) ** 2 for zz, cc in zip(point, ce, strict=True)), Fraction(0)) <= r2
                    for point in exact_points(unsure))
@@ -166,54 +184,156 @@ def _rows(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def points_in_sets(items: Sequence[tuple[Predicate, NDArray[np.float64], NDArray[np.float64] | None]]) -> bool:
-    """:func:`points_in_set` for many (set, heads, tails) at once: True iff all hold, exactly.
+    """:func:`points_in_set` for many (set, heads, tails) at once: True iff all hold, exactly
+    (:func:`unit_depths` on the items' points stacked)."""
+    if not items:
+        return True
+    heads = [_rows(h) for _, h, _ in items]
+    if len({h.shape[1] for h in heads}) > 1:
+        return all(points_in_set(*item) for item in items)
+    tails = [np.zeros_like(h) if t is None else _rows(t) for h, (_, _, t) in zip(heads, items, strict=True)]
+    owner = np.repeat(np.arange(len(items)), [len(h) for h in heads])
+    found = unit_depths([p for p, _, _ in items], owner, np.concatenate(heads), np.concatenate(tails))
+    return bool(np.all(found.exact))
 
-    Balls, boxes and polytopes with the same number of rows are stacked and checked with one
-    vectorised float evaluation and its error bound; only the items that this leaves
-    inconclusive (or other kinds) go through :func:`points_in_set` one by one.
-    """
+
+@dataclass(frozen=True)
+class SetDepths:
+    """What :func:`unit_depths` finds: ĥ at every point, its least per set, and per set
+    whether all of its points lie in it exactly."""
+
+    values: NDArray[np.float64]
+    least: NDArray[np.float64]
+    exact: NDArray[np.bool_]
+
+
+def _groups(preds: Sequence[Predicate]) -> dict[tuple[str, int], list[int]]:
+    """The sets by kind (and number of rows, for polytopes): one vectorised evaluation each."""
     groups: dict[tuple[str, int], list[int]] = {}
-    for k, (pred, _, _) in enumerate(items):
-        rows = pred.halfspaces()[0].shape[0] if isinstance(pred, Polytope) else 0
-        kind = pred.kind if isinstance(pred, (Ball, Box, Polytope)) else "other"
-        groups.setdefault((kind, rows), []).append(k)
-    for (kind, _), members in groups.items():
-        if kind == "other":
-            if not all(points_in_set(*items[k]) for k in members):
-                return False
-            continue
-        counts: list[int] = []
-        z_parts, mags = [], []
-        for k in members:
-            _, heads, tails = items[k]
-            h = _rows(heads)
-            t = None if tails is None else _rows(tails)
-            z_parts.append(h if t is None else h - t)
-            mags.append(np.abs(h) if t is None else np.abs(h) + np.abs(t))
-            counts.append(len(h))
-        z, mag = np.concatenate(z_parts), np.concatenate(mags)
-        who = np.repeat(np.asarray(members), counts)
-        n = z.shape[1]
-
-        def per_point(values: list[object], counts: list[int] = counts) -> NDArray[np.float64]:
-            """One value per member (its set's centre, size, ...) repeated for its points."""
-            return np.repeat(np.array(values, dtype=float), counts, axis=0)
-
-        if kind == "box":
-            c = per_point([items[k][0].center for k in members])  # type: ignore[attr-defined]
-            s = per_point([items[k][0].size for k in members])  # type: ignore[attr-defined]
-            value = np.min(s / 2.0 - np.abs(z - c) - ERROR_FACTOR * 4 * _U * (mag + np.abs(c) + s), axis=1)
-        elif kind == "ball":
-            c = per_point([items[k][0].center for k in members])  # type: ignore[attr-defined]
-            r = per_point([items[k][0].radius for k in members])  # type: ignore[attr-defined]
-            bound = ERROR_FACTOR * (2 * n + 4) * _U * (r + np.linalg.norm(mag + np.abs(c), axis=1))
-            value = r - np.linalg.norm(z - c, axis=1) - bound
+    for k, pred in enumerate(preds):
+        if isinstance(pred, Box):
+            key = ("box", 0)
+        elif isinstance(pred, Polytope):
+            key = ("halfspaces", pred.halfspaces()[0].shape[0])
+        elif isinstance(pred, Ball):
+            key = ("ball", 0)
         else:
-            A = per_point([items[k][0].halfspaces()[0] for k in members])  # type: ignore[attr-defined]
-            b = per_point([items[k][0].halfspaces()[1] for k in members])  # type: ignore[attr-defined]
-            bound = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.einsum("pn,pmn->pm", mag, np.abs(A)))
-            value = np.min(b - np.einsum("pmn,pn->pm", A, z) - bound, axis=1)
-        unsure = sorted({int(k) for k in who[value <= 0.0]})
-        if not all(points_in_set(*items[k]) for k in unsure):
-            return False
-    return True
+            key = ("other", 0)
+        groups.setdefault(key, []).append(k)
+    return groups
+
+
+def _evaluate(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np.float64],
+              scale: NDArray[np.float64] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """ĥ at every point and, with ``scale`` (per set, the largest |heads| + |tails| of its
+    points), the threshold τ per set above which ĥ decides membership exactly (inf: never)."""
+    T = len(preds)
+    values = np.empty(len(z))
+    tau = np.full(T, np.inf)
+    if len(z) == 0:
+        return values, tau
+    n = z.shape[1]
+    groups = _groups(preds)
+    slot = np.empty(T, dtype=np.intp)
+    group_of = np.empty(T, dtype=np.intp)
+    for g, members in enumerate(groups.values()):
+        slot[members] = np.arange(len(members))
+        group_of[members] = g
+    point_group = group_of[owner] if len(groups) > 1 else None
+    for g, ((kind, _), members) in enumerate(groups.items()):
+        if kind == "other":
+            for k in members:
+                own = owner == k
+                values[own] = preds[k].h(z[own])
+            continue
+        mine = slice(None) if point_group is None else point_group == g
+        at = slot[owner[mine]]
+        zg = z[mine]
+        if kind == "box":
+            c = np.array([preds[k].center for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            s = np.array([preds[k].size for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            # Box.h's operations: min over the coordinates of ν/2 - |z - p|
+            values[mine] = np.min((s / 2.0)[at] - np.abs(zg - c[at]), axis=1)
+            if scale is not None:
+                tau[members] = _BOX * (scale[members] + np.max(np.abs(c) + s, axis=1))
+        elif kind == "ball":
+            c = np.array([preds[k].center for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            r = np.array([preds[k].radius for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            # Ball.h's operations: r - ||z - c||
+            values[mine] = r[at] - np.linalg.norm(zg - c[at], axis=1)
+            if scale is not None:
+                tau[members] = ERROR_FACTOR * (2 * n + 4) * _U * (
+                    r + math.sqrt(n) * (scale[members] + np.max(np.abs(c), axis=1)))
+        else:
+            A = np.array([preds[k].halfspaces()[0] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            b = np.array([preds[k].halfspaces()[1] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
+            norms = np.linalg.norm(A, axis=2)
+            values[mine] = np.min((b[at] - np.einsum("pmn,pn->pm", A[at], zg)) / norms[at], axis=1)
+            if scale is not None:
+                rows = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.abs(A).sum(axis=2) * scale[members, None])
+                tau[members] = (1.0 + _U) * np.max(rows / norms, axis=1)
+    return values, tau
+
+
+def unit_h_each(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """ĥ of every point z_p (rows of ``z``, (P, n)) against its own set ``preds[owner[p]]``: h
+    scaled to be 1-Lipschitz (:func:`stldecomp.plan.unit_h`), in floating point.
+
+    One vectorised evaluation per kind (and number of rows, for polytopes) over all the points
+    of the sets of that kind: for balls and boxes the operations of their own ``h``
+    (:mod:`stldecomp.predicates`) on stacked centres, radii and sizes, so the values are
+    those of ``h`` bit for bit; polytopes divide b - A z by the row norms ||a_k||; another kind
+    is evaluated by its own ``h``, set by set.
+    """
+    return _evaluate(preds, np.asarray(owner, dtype=np.intp), _rows(z), None)[0]
+
+
+def unit_depths(preds: Sequence[Predicate], owner: NDArray[np.intp], heads: NDArray[np.float64],
+                tails: NDArray[np.float64] | None) -> SetDepths:
+    """ĥ at every z_p = heads[p] - tails[p] against its set ``preds[owner[p]]`` (:func:`unit_h_each`),
+    its least per set, and per set whether all of its points lie in it, exactly.
+
+    ``owner`` is non-decreasing (each set's points are one run; a set without points holds,
+    with least ĥ = inf); ``tails`` None means z_p = heads[p], and a row of zeros in ``tails``
+    is the same (z = heads - 0 and its magnitude are exact).
+
+    Exactness from the float values, per set k with M_k = the largest |heads| + |tails| over
+    the coordinates of its points: ĥ > τ_k at all of its points decides, where τ_k is at
+    least every error bound of :func:`points_in_set` for those points --
+    box: ĥ is the least of the per-coordinate values ν/2 - |z - p| that :func:`points_in_set`
+    evaluates (the same operations), each within 8·4u (mag + |p| + ν) <= 8·4u (M_k +
+    max(|p| + ν)) = τ_k of its exact value; ball: r - ||z - c|| within 8(2n + 4)u (r + ||mag +
+    |c|||) <= 8(2n + 4)u (r + √n (M_k + max |c|)) = τ_k; polytope: ĥ = min_i fl(N_i / ν_i) with
+    N_i = b_i - a_i z within β_i = 8(n + 3)u (|b_i| + |a_i|·mag) <= 8(n + 3)u (|b_i| +
+    ||a_i||_1 M_k) of its exact value, and fl(N_i/ν_i) > τ_k gives N_i > τ_k ν_i / (1 + u) >= β_i
+    for τ_k = (1 + u) max_i β_i / ν_i. The sets left inconclusive (a point at or below τ_k, a
+    NaN, another kind) go through :func:`points_in_set` on their own points (its bound per
+    point, then rational arithmetic); a non-finite coordinate is in no set.
+    """
+    owner = np.asarray(owner, dtype=np.intp)
+    T = len(preds)
+    h = _rows(heads)
+    t = None if tails is None else _rows(tails)
+    z = h if t is None else h - t
+    counts = np.bincount(owner, minlength=T) if len(owner) else np.zeros(T, dtype=np.intp)
+    present = np.flatnonzero(counts)
+    starts = (np.cumsum(counts) - counts)[present]
+    mag = np.max(np.abs(h) if t is None else np.abs(h) + np.abs(t), axis=1) if len(h) else np.empty(0)
+    scale = np.zeros(T)
+    least = np.full(T, np.inf)
+    if present.size:
+        scale[present] = np.maximum.reduceat(mag, starts)
+    values, tau = _evaluate(preds, owner, z, scale)
+    if present.size:
+        least[present] = np.minimum.reduceat(values, starts)
+    exact = least > tau
+    for k in np.flatnonzero(~exact).tolist():
+        if counts[k] == 0:
+            exact[k] = True
+            continue
+        a = int(np.searchsorted(owner, k))
+        mine = slice(a, a + int(counts[k]))
+        # a NaN scale (a non-finite coordinate) also lands here: points_in_set refuses it
+        exact[k] = points_in_set(preds[k], h[mine], None if t is None else t[mine])
+    return SetDepths(values, least, exact)
+

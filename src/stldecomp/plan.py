@@ -56,9 +56,11 @@ impossible.
 from __future__ import annotations
 
 import bisect
+import copy
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -66,9 +68,9 @@ from numpy.typing import NDArray
 
 from .conic import ConicProgram
 from .errors import InfeasibleError, ScenarioError
-from .exact import points_in_sets
+from .exact import unit_depths, unit_h_each
 from .geometry import Aff, add_point_in
-from .predicates import Ball, Box, Polytope, Predicate
+from .predicates import Box, Polytope, Predicate
 from .scenario import Scenario
 from .tasks import TIME_EPS, AgentId, Task
 
@@ -182,14 +184,11 @@ def unit_h(pred: Predicate, z: Array) -> Array:
     """ĥ(z): the predicate function scaled to be 1-Lipschitz (Euclidean), same zero set.
 
     Ball: r - ||z - c||; box: the least distance to a face; polytope: min_k (b_k - a_k z)/||a_k||.
+    ``z`` has shape (..., n); :func:`stldecomp.exact.unit_h_each` on its points.
     """
-    if isinstance(pred, (Ball, Box)):
-        return pred.h(z)
-    if isinstance(pred, Polytope):
-        A, b = pred.halfspaces()
-        norms = np.linalg.norm(A, axis=1)
-        return np.min((b - np.asarray(z, dtype=float) @ A.T) / norms, axis=-1)
-    return pred.h(z)
+    z = np.asarray(z, dtype=float)
+    flat = z.reshape(-1, z.shape[-1])
+    return unit_h_each((pred,), np.zeros(len(flat), dtype=np.intp), flat).reshape(z.shape[:-1])
 
 
 # ------------------------------------------------------------------------ motion
@@ -438,18 +437,11 @@ class Plan:
         if K:
             knots[0] = True
             knots[-1] = True
-        idx = np.where(knots, np.arange(K)[:, None], -1)
-        start = np.maximum.accumulate(idx, axis=0)  # the last knot at or before k
-        rev = np.where(knots, np.arange(K)[:, None], K)[::-1]
-        end = np.minimum.accumulate(rev, axis=0)[::-1]  # the first knot at or after k
-        # segment k (t_k, t_k+1) lies on the link from start[k] to end[k + 1]
-        seg_end = np.vstack([end[1:], end[-1:]]) if K else end
         object.__setattr__(self, "knots", knots)
-        object.__setattr__(self, "_link_start", start)
-        object.__setattr__(self, "_link_end", seg_end)
         object.__setattr__(self, "_all", np.arange(N))
         if not self.profiled or K < 2:
             return
+        start, seg_end = self._link_start, self._link_end
         # Per segment and agent, the link's start time, duration and profile fraction, once.
         ta = self.times[start]
         T = self.times[seg_end] - ta
@@ -467,6 +459,31 @@ class Plan:
             if off.any():
                 P[k, off] = self._at(k, float(self.times[k]), cols[off])[0]
         object.__setattr__(self, "positions", P)
+
+    @cached_property
+    def _link_start(self) -> NDArray[np.intp]:
+        """(K, N): the last knot of each agent at or before instant k (made when first asked
+        for: a constant-speed plan, as the verifier makes it, never needs it)."""
+        K = len(self.times)
+        assert self.knots is not None  # made in __post_init__
+        idx = np.where(self.knots, np.arange(K)[:, None], -1)
+        return np.maximum.accumulate(idx, axis=0)
+
+    @cached_property
+    def _link_end(self) -> NDArray[np.intp]:
+        """(K, N): segment k (t_k, t_k+1) lies on the link from ``_link_start[k]`` to this."""
+        K = len(self.times)
+        assert self.knots is not None
+        rev = np.where(self.knots, np.arange(K)[:, None], K)[::-1]
+        end = np.minimum.accumulate(rev, axis=0)[::-1]  # the first knot at or after k
+        return np.vstack([end[1:], end[-1:]]) if K else end
+
+    def with_depth(self, depth: float) -> Plan:
+        """The same plan with its certified depth δ (a copy that shares the arrays: nothing of
+        the plan depends on δ, so nothing is made again)."""
+        made = copy.copy(self)
+        object.__setattr__(made, "depth", float(depth))
+        return made
 
     @property
     def profiled(self) -> bool:
@@ -488,8 +505,8 @@ class Plan:
         profiles."""
         if cols is None and hasattr(self, "_f"):
             # all agents, from the per-link data of __post_init__ (the step loop's case)
-            start: NDArray[np.intp] = self._link_start[k]  # type: ignore[attr-defined]
-            end: NDArray[np.intp] = self._link_end[k]  # type: ignore[attr-defined]
+            start: NDArray[np.intp] = self._link_start[k]
+            end: NDArray[np.intp] = self._link_end[k]
             T_k: Array = self._T[k]  # type: ignore[attr-defined]
             s, ds, dds = profile((t - self._ta[k]) / T_k, self._f[k])  # type: ignore[attr-defined]
             a = self.positions[start, self._all]  # type: ignore[attr-defined]
@@ -498,12 +515,12 @@ class Plan:
             return (a + s[:, None] * d, np.where(moving, (ds / T_k)[:, None] * d, 0.0),
                     np.where(moving, (dds / (T_k * T_k))[:, None] * d, 0.0))
         if cols is None:
-            start = self._link_start[k]  # type: ignore[attr-defined]
-            end = self._link_end[k]  # type: ignore[attr-defined]
+            start = self._link_start[k]
+            end = self._link_end[k]
             cols = self._all  # type: ignore[attr-defined]
         else:
-            start = self._link_start[k, cols]  # type: ignore[attr-defined]
-            end = self._link_end[k, cols]  # type: ignore[attr-defined]
+            start = self._link_start[k, cols]
+            end = self._link_end[k, cols]
         ta, tb = self.times[start], self.times[end]
         T = tb - ta
         safe = np.where(T > 0, T, 1.0)
@@ -656,27 +673,61 @@ def _dense(instants: PlanInstants, scenario: Scenario, x0: Mapping[AgentId, Sequ
     Not ``anchored`` (no speed bound: Def. 2's question), an own point at t0 is kept instead.
     """
     t0 = instants.t0
-    times = np.asarray([t0, *[t for t in instants.times if t > t0 + TIME_EPS]])
-    N, n = len(scenario.agents), scenario.dim
+    later = [t > t0 + TIME_EPS for t in instants.times]
+    times = np.asarray([t0, *[t for t, keep in zip(instants.times, later) if keep]])
+    slot = np.cumsum(later)  # instant k after t0 is times[slot[k]]
+    ids = scenario.agent_ids
+    N, n = len(ids), scenario.dim
     positions = np.empty((len(times), N, n))
+    positions[0] = np.asarray([x0[a] for a in ids], dtype=float).reshape(N, n)
     knots = np.zeros((len(times), N), dtype=bool)
+    rows: list[int] = []
+    cols: list[int] = []
+    parts: list[Array] = []
+    for i, a in enumerate(ids):
+        ks = instants.points.get(a, ())
+        if not ks:
+            continue
+        after = [later[k] for k in ks]
+        if not anchored and not after[0]:
+            positions[0, i] = own[a][0]  # its own point at t0 (the first of its points)
+        if all(after):
+            rows.extend(slot[k] for k in ks)
+            parts.append(own[a])
+        elif any(after):
+            m = np.flatnonzero(after)
+            rows.extend(slot[ks[j]] for j in m)
+            parts.append(own[a][m])
+        else:
+            continue
+        cols.extend([i] * (len(rows) - len(cols)))
+    if parts:
+        positions[rows, cols] = np.concatenate(parts)
+        knots[rows, cols] = True
     knots[0] = True
-    for i, a in enumerate(scenario.agent_ids):
-        start = np.asarray(x0[a], dtype=float)
-        pairs = [(instants.times[k], own[a][m]) for m, k in enumerate(instants.points.get(a, ()))
-                 if instants.times[k] > t0 + TIME_EPS]
-        knots[np.searchsorted(times, [t for t, _ in pairs]), i] = True
-        if not anchored:
-            at_t0 = [own[a][m] for m, k in enumerate(instants.points.get(a, ()))
-                     if instants.times[k] <= t0 + TIME_EPS]
-            if at_t0:
-                start = np.asarray(at_t0[0], dtype=float)
-        ts = np.asarray([t0, *[t for t, _ in pairs]])
-        ps = np.vstack([start[None, :], *[p[None, :] for _, p in pairs]])
-        for d in range(n):
-            positions[:, i, d] = np.interp(times, ts, ps[:, d])
-        positions[0, i] = start
+    _join(times, positions, knots)
     return times, positions, knots
+
+
+def _join(times: Array, positions: Array, knots: NDArray[np.bool_]) -> None:
+    """Fill in ``positions`` (K, N, n) between each agent's knots (``knots`` (K, N), all True
+    at k = 0) on straight lines, holding the last knot after it: what ``np.interp`` gives on
+    each agent's knots, with its formula (slope (p_b - p_a)/(t_b - t_a), then slope (t - t_a)
+    + p_a), for all agents at once."""
+    K = len(times)
+    if K < 2 or knots.all():
+        return
+    k = np.arange(K)[:, None]
+    before = np.maximum.accumulate(np.where(knots, k, 0), axis=0)
+    after = np.minimum.accumulate(np.where(knots, k, K)[::-1], axis=0)[::-1]
+    kk, ii = np.nonzero(~knots & (after < K))
+    if kk.size:
+        ka, kb = before[kk, ii], after[kk, ii]
+        pa = positions[ka, ii]
+        slope = (positions[kb, ii] - pa) / (times[kb] - times[ka])[:, None]
+        positions[kk, ii] = slope * (times[kk] - times[ka])[:, None] + pa
+    kk, ii = np.nonzero(~knots & (after == K))
+    positions[kk, ii] = positions[before[kk, ii], ii]
 
 
 # ------------------------------------------------------------------------ checks
@@ -707,7 +758,8 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     Every task active after the plan's t0 must have its end points among the plan's instants
     (then it is checked at every instant of its span, which by convexity covers the span);
     ĥ >= 0 is required everywhere, also in exact arithmetic where floating point is not
-    conclusive (:func:`stldecomp.exact.points_in_sets`; the certified depth is the least ĥ), and with ``speed``
+    conclusive (:func:`stldecomp.exact.unit_depths`; the certified depth is the least ĥ),
+    and with ``speed``
     every agent's consecutive positions are at most v Δt apart (∞-norm), or, for other models,
     within the reach of the plan's motion, which must be that of the agents' models (``motion``,
     default: the scenario's, :func:`plan_motion`). No solver is involved.
@@ -721,43 +773,57 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         x0 = np.asarray([scenario.agents[a] for a in scenario.agent_ids], dtype=float)
         if not np.array_equal(plan.positions[0], x0):
             reasons.append("the plan does not start at the initial states")
+    if not (np.all(np.isfinite(times)) and np.all(np.isfinite(plan.positions))):
+        # a NaN compares false with every bound: no check below could fail on it
+        return PlanCheck(False, -np.inf, (*reasons, "the plan has times or positions that are not finite"))
     depth = np.inf
     index = {a: k for k, a in enumerate(plan.agents)}
-    exact: list[tuple[Predicate, Array, Array | None]] = []  # checked in one batch
+    spans = _active_spans(scenario, plan.t0)
+    why: list[str | None] = [None] * len(spans)  # per task, in task order
     # Sorted times (every plan made here; a plan file need not be): a task's instants are
-    # one run of them, found by bisection and read as slices (issue 15: per-task overhead).
+    # one run of them, found by bisection (issue 15: per-task overhead).
     ordered = bool(np.all(times[1:] >= times[:-1]))
     listed = times.tolist()
-    for task, lo, hi in _active_spans(scenario, plan.t0):
-        ks: slice | NDArray[np.intp]
+    held: list[int] = []  # the tasks with points at both ends of their span
+    runs: list[NDArray[np.intp]] = []
+    for m, (task, lo, hi) in enumerate(spans):
         if ordered:
             k0, k1 = bisect.bisect_left(listed, lo - TIME_EPS), bisect.bisect_right(listed, hi + TIME_EPS)
-            ks = slice(k0, k1)
             found = k1 > k0 and abs(listed[k0] - lo) <= TIME_EPS and abs(listed[k1 - 1] - hi) <= TIME_EPS
+            run = np.arange(k0, k1)
         else:
             run = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
-            ks = run
             found = bool(run.size) and abs(times[run[0]] - lo) <= TIME_EPS and abs(times[run[-1]] - hi) <= TIME_EPS
         if not found:
-            reasons.append(f"task {task.id}: the plan has no point at the ends of [{lo:g}, {hi:g}]")
+            why[m] = f"task {task.id}: the plan has no point at the ends of [{lo:g}, {hi:g}]"
             depth = -np.inf
             continue
-        first = index[task.agents[0]]
-        z = plan.positions[ks, first, :]
-        if task.edge is not None:
-            z = plan.positions[ks, index[task.edge[1]], :] - z
-        values = unit_h(task.predicate, z)
-        worst = int(np.argmin(values))
-        if values[worst] < 0.0:
-            reasons.append(f"task {task.id} fails at the plan at t = {times[ks][worst]:g} "
-                           f"(h = {values[worst]:.3g})")
-        else:
-            exact.append((task.predicate, plan.positions[ks, index[task.agents[-1]], :],
-                          plan.positions[ks, first, :] if task.edge is not None else None))
-        depth = min(depth, float(values[worst]))
-    if exact and not points_in_sets(exact):
-        # h >= 0 in floating point, but not in exact (rational) arithmetic: not trusted.
-        reasons.append("some task holds at the plan only up to rounding")
+        held.append(m)
+        runs.append(run)
+    if held:
+        # Every (task, instant) at once: z = w_j - w_i (w_i alone, less 0, for one agent),
+        # ĥ per point with one evaluation per kind, the least per task.
+        tasks = [spans[m][0] for m in held]
+        counts = [len(r) for r in runs]
+        owner = np.repeat(np.arange(len(held)), counts)
+        rows = np.concatenate(runs)
+        head = np.asarray([index[t.agents[-1]] for t in tasks])[owner]
+        tail = np.asarray([index[t.agents[0]] if t.edge is not None else -1 for t in tasks])[owner]
+        heads = plan.positions[rows, head]
+        tails = np.where((tail >= 0)[:, None], plan.positions[rows, tail], 0.0)
+        depths = unit_depths([t.predicate for t in tasks], owner, heads, tails)
+        holds = depths.least >= 0.0
+        starts = np.cumsum([0, *counts[:-1]])
+        for j in np.flatnonzero(~holds).tolist():
+            values = depths.values[starts[j]:starts[j] + counts[j]]
+            worst = int(np.argmin(values))
+            why[held[j]] = (f"task {tasks[j].id} fails at the plan at t = {times[runs[j][worst]]:g} "
+                            f"(h = {values[worst]:.3g})")
+        depth = min(depth, float(np.min(depths.least)))
+        # ĥ >= 0 in floating point, and in exact (rational) arithmetic, or it is not trusted.
+        if not np.all(depths.exact[holds]):
+            why.append("some task holds at the plan only up to rounding")
+    reasons.extend(r for r in why if r is not None)
     used = 0.0
     own = _own_motion(scenario, plan.speed_margin, motion) if speed else None
     if speed and plan.motion is None and own is None and plan.speed != scenario.speed_bound:
@@ -769,8 +835,8 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         reasons.append("the plan's motion (speeds, accelerations, profile) is not that of the "
                        "agents' models")
     if speed and len(times) > 1:
-        used, why = _check_motion(plan, times)
-        reasons.extend(why)
+        used, moves = _check_motion(plan, times)
+        reasons.extend(moves)
         if plan.profiled:
             reasons.extend(_check_links(scenario, plan))
     depth = float(depth) if np.isfinite(depth) else (DEPTH_CAP if depth > 0 else depth)
@@ -838,8 +904,8 @@ def _check_links(scenario: Scenario, plan: Plan) -> list[str]:
     still over its link (then the relative plan state runs along a segment)."""
     times = plan.times
     index = {a: k for k, a in enumerate(plan.agents)}
-    start: NDArray[np.intp] = plan._link_start  # type: ignore[attr-defined]
-    end: NDArray[np.intp] = plan._link_end  # type: ignore[attr-defined]
+    start: NDArray[np.intp] = plan._link_start
+    end: NDArray[np.intp] = plan._link_end
     why = []
     for task, lo, hi in _active_spans(scenario, plan.t0):
         ks = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))[:-1]
@@ -1323,8 +1389,7 @@ def joint_satisfiability(
         plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, speed_margin, 0.0,
                     motion, kept)
         checked = check_plan(scenario, plan, speed=speed, motion=requested)
-        plan = Plan(times, scenario.agent_ids, plan.positions, scenario.speed_bound, speed_margin,
-                    checked.depth, motion, kept)
+        plan = plan.with_depth(checked.depth)
         if checked.ok and checked.depth > SATISFIABILITY_TOL:
             return Satisfiability(True, checked.depth, message=f"satisfiable: a plan with common "
                                   f"depth {checked.depth:.3g} at every end point",
@@ -1424,15 +1489,7 @@ def certify(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequenc
         if any(not np.allclose(p, scenario.agents[a], rtol=0.0, atol=SATISFIABILITY_TOL)
                for a, p in start.items()):
             return None  # a plan starts at the initial states
-        instants = sorted({0.0, *(float(t) for t in witness if t > TIME_EPS)})
-        own: dict[AgentId, Array] = {}
-        points: dict[AgentId, list[int]] = {}
-        for a in scenario.agent_ids:
-            ks = [k for k, t in enumerate(instants) if t > TIME_EPS and a in witness.get(t, {})]
-            points[a] = ks
-            own[a] = np.asarray([witness[instants[k]][a] for k in ks], dtype=float).reshape(len(ks), scenario.dim)
-        layout = PlanInstants(0.0, tuple(instants), (), {a: tuple(ks) for a, ks in points.items()})
-        times, positions, knots = _dense(layout, scenario, scenario.agents, own)
+        times, positions, knots = _witness_dense(scenario, witness)
         motion = _own_motion(scenario, PLAN_SPEED_MARGIN, None)
         plan = Plan(times, scenario.agent_ids, positions, scenario.speed_bound, PLAN_SPEED_MARGIN, 0.0,
                     motion, knots if motion is not None and not motion.is_linear else None)
@@ -1442,3 +1499,42 @@ def certify(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequenc
     return Satisfiability(True, checked.depth, message=f"satisfiable: the plan certificate holds "
                           f"exactly (common depth {checked.depth:.3g})",
                           plan=plan)
+
+
+def _witness_dense(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, Sequence[float]]]
+                   ) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """:func:`_dense` of witness positions per instant: times 0 and the instants after it,
+    every agent's positions there (x0 at 0, its witness points at theirs, straight lines
+    between them, held after its last), and which are its own points; read from the witness
+    in one pass, not agent by agent. Points of agents the scenario does not have are left out."""
+    instants = sorted({0.0, *(float(t) for t in witness if t > TIME_EPS)})
+    ids = scenario.agent_ids
+    N, n = len(ids), scenario.dim
+    slot = {t: k for k, t in enumerate(instants)}
+    col = {a: i for i, a in enumerate(ids)}
+    rows: list[int] = []
+    cols: list[int] = []
+    points: list[Sequence[float]] = []
+    for t, pos in witness.items():
+        if t > TIME_EPS:
+            k = slot[float(t)]
+            for a, p in pos.items():
+                i = col.get(a)
+                if i is not None:
+                    rows.append(k)
+                    cols.append(i)
+                    points.append(p)
+    times = np.asarray(instants)
+    positions = np.empty((len(times), N, n))
+    positions[0] = np.asarray([scenario.agents[a] for a in ids], dtype=float).reshape(N, n)
+    knots = np.zeros((len(times), N), dtype=bool)
+    knots[0] = True
+    if points:
+        values = np.asarray(points, dtype=float)
+        if values.shape != (len(points), n):
+            raise ValueError(f"witness positions must have {n} coordinates (dim), got shape "
+                             f"{values.shape[1:]}")
+        positions[rows, cols] = values
+        knots[rows, cols] = True
+    _join(times, positions, knots)
+    return times, positions, knots

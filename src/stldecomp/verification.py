@@ -21,7 +21,7 @@ Further checks (conflicts of Sec. V, joint satisfiability) add their findings th
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -476,7 +476,7 @@ def _conflict_checks(
                       f"(common depth {certified.depth:.3g}, reachable from the initial states "
                       f"at the speed bound {decomposed.speed_bound:g}), so no conjunction of ψ̄ "
                       f"conflicts (Def. 2), in particular none of types 1-4")
-        shown = None if certified.plan is None else replace(certified.plan, depth=certified.depth)
+        shown = None if certified.plan is None else certified.plan.with_depth(certified.depth)
         return fails, passes, shown
     planned = joint_satisfiability(decomposed)  # a plan at the speed bound from x(0)
     if planned.satisfiable and not planned.degenerate and planned.depth > 0.0:
