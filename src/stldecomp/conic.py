@@ -252,7 +252,10 @@ class ConicProgram:
     ) -> int:
         r = np.asarray(rows, dtype=np.int64).reshape(-1)
         c = np.asarray(cols, dtype=np.int64).reshape(-1)
-        v = np.broadcast_to(np.asarray(vals, dtype=float), r.shape).reshape(-1) * sign
+        v = np.asarray(vals, dtype=float)
+        if v.shape != r.shape:  # a scalar (or a broadcastable array) for every entry
+            v = np.broadcast_to(v, r.shape)
+        v = v.reshape(-1) * sign
         b = np.asarray(rhs, dtype=float).reshape(-1)
         if not (r.shape == c.shape == v.shape):
             raise ValueError("rows, cols and vals must have one shape")
