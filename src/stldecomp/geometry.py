@@ -84,7 +84,8 @@ class Aff:
     @staticmethod
     def sum_of(idx: ArrayLike, scale: float = 1.0) -> Aff:
         """``scale`` times the sum of variable vectors; ``idx`` has shape (K, n)."""
-        i = np.asarray(idx, dtype=np.int64).reshape(-1, np.shape(idx)[-1]).T  # (n, K)
+        i = np.asarray(idx, dtype=np.int64)
+        i = i.reshape(-1, i.shape[-1]).T  # (n, K)
         return Aff(i, np.full(i.shape, float(scale)), np.zeros(i.shape[0]))
 
     @staticmethod

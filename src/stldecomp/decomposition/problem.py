@@ -255,7 +255,7 @@ def set_scale(pred: Predicate) -> float:
     if bb is None:
         return 1.0
     lo, hi = bb
-    return max(float(np.max(hi - lo)), 1e-12)
+    return max(float((np.asarray(hi) - lo).max()), 1e-12)
 
 
 def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> Problem:
