@@ -35,6 +35,7 @@ __all__ = [
     "EXACT_KINDS",
     "SetDepths",
     "box_sum_in_set",
+    "box_sums_in_sets",
     "points_in_set",
     "points_in_sets",
     "unit_depths",
@@ -54,9 +55,59 @@ def _fr(values: Sequence[float] | NDArray[np.float64]) -> list[Fraction]:
     return [Fraction(float(v)) for v in values]
 
 
-def _exact_sum(rows: NDArray[np.float64]) -> list[Fraction]:
+def _exact_sum(rows: Sequence[Sequence[float]]) -> list[Fraction]:
     """Σ_k rows[k] per column, exactly."""
-    return [sum((Fraction(float(v)) for v in col), Fraction(0)) for col in rows.T]
+    return [sum((Fraction(float(v)) for v in col), Fraction(0)) for col in zip(*rows, strict=True)]
+
+
+def _box_rows(values: NDArray[np.float64] | Sequence[Sequence[float]]) -> list[list[float]]:
+    """Centres or sizes as rows of n Python floats (a list of rows of floats is taken as it is)."""
+    if isinstance(values, list) and all(type(v) is float for row in values for v in row):
+        return values
+    if isinstance(values, np.ndarray) and values.ndim == 2:
+        return values.astype(float, copy=False).tolist()  # type: ignore[no-any-return]
+    return np.atleast_2d(np.asarray(values, dtype=float)).tolist()  # type: ignore[no-any-return]
+
+
+def _box_sum_margins(pred: Predicate, C: list[list[float]], Z: list[list[float]],
+                     ) -> tuple[list[float], list[float]] | None:
+    """The float evaluation of Prop. 3 for the chain with centre rows C and size rows Z:
+    (value, bound) per condition of B (a coordinate of a box, a row of a polytope, the one
+    condition of a ball), where the chain's sum lies in B iff every exact value is >= 0 and a
+    float value is within its bound of the exact one; None for a kind without such a rule.
+
+    In Python floats: a chain is a few boxes, and a few numbers are cheaper without numpy's
+    call overhead (issue 15). The sums are taken in row order; the bound holds for any order.
+    """
+    m, n = len(C), len(C[0])
+    columns = list(zip(*C, strict=True))
+    P = [sum(col) for col in columns]
+    S = [sum(col) for col in zip(*Z, strict=True)]
+    mag = [sum(map(abs, col)) + s / 2.0 for col, s in zip(columns, S, strict=True)]
+    ops = m + n + 4
+    if isinstance(pred, Box):
+        values = [half / 2.0 - (abs(p - c) + ss / 2.0)
+                  for p, ss, c, half in zip(P, S, pred.center, pred.size, strict=True)]
+        bounds = [ERROR_FACTOR * ops * _U * (g + abs(c) + half)
+                  for g, c, half in zip(mag, pred.center, pred.size, strict=True)]
+        return values, bounds
+    if isinstance(pred, Polytope):
+        half_S = [ss / 2.0 for ss in S]
+        values = [b - sum(a * p for a, p in zip(row, P, strict=True))
+                  - sum(abs(a) * hs for a, hs in zip(row, half_S, strict=True))
+                  for row, b in zip(pred.A, pred.b, strict=True)]
+        bounds = [ERROR_FACTOR * ops * _U * (abs(b) + sum(abs(a) * g for a, g in zip(row, mag, strict=True)))
+                  for row, b in zip(pred.A, pred.b, strict=True)]
+        return values, bounds
+    if isinstance(pred, Ball):
+        r = float(pred.radius)
+        far = [abs(p - c) + ss / 2.0 for p, ss, c in zip(P, S, pred.center, strict=True)]
+        reach = [g + abs(c) for g, c in zip(mag, pred.center, strict=True)]
+        # math.hypot: the 2-norm within an ulp and without overflow (the bound allows n + ops)
+        value = r - math.hypot(*far)
+        bound = ERROR_FACTOR * (ops + n) * _U * (r + math.hypot(*reach))
+        return [value], [bound]
+    return None
 
 
 def box_sum_in_set(pred: Predicate, centers: NDArray[np.float64], sizes: NDArray[np.float64]) -> bool:
@@ -66,57 +117,59 @@ def box_sum_in_set(pred: Predicate, centers: NDArray[np.float64], sizes: NDArray
     |a_i|·S/2 <= b_i for every row (the largest value over the box's vertices); ball:
     ‖|P - c| + S/2‖² <= r² (the farthest vertex).
     """
-    centers = np.atleast_2d(np.asarray(centers, dtype=float))
-    sizes = np.atleast_2d(np.asarray(sizes, dtype=float))
-    m, n = centers.shape
-    P, S = centers.sum(axis=0), sizes.sum(axis=0)
-    mag = np.abs(centers).sum(axis=0) + sizes.sum(axis=0) / 2.0
-    ops = m + n + 4
+    return _box_sum_in_set(pred, _box_rows(centers), _box_rows(sizes))
+
+
+def _box_sum_in_set(pred: Predicate, C: list[list[float]], Z: list[list[float]]) -> bool:
+    """:func:`box_sum_in_set` on rows of Python floats."""
+    if not C:
+        raise ValueError("a chain has at least one box")
+    margins = _box_sum_margins(pred, C, Z)
+    if margins is None:
+        # Another kind: its own vertex test on exactly rounded sums.
+        P = np.array([math.fsum(col) for col in zip(*C, strict=True)])
+        S = np.array([math.fsum(col) for col in zip(*Z, strict=True)])
+        return bool(pred.contains_box(Box(P, np.maximum(S, np.finfo(float).tiny)), tol=0.0))
+    values, bounds = margins
+    if all(v > b for v, b in zip(values, bounds, strict=True)):
+        return True
+    if any(v < -b for v, b in zip(values, bounds, strict=True)):
+        return False
+    # Not conclusive in floating point: decided in rational arithmetic.
+    Pe, Se = _exact_sum(C), _exact_sum(Z)
     if isinstance(pred, Box):
-        c, s = np.asarray(pred.center, dtype=float), np.asarray(pred.size, dtype=float)
-        value = s / 2.0 - (np.abs(P - c) + S / 2.0)
-        bound = ERROR_FACTOR * ops * _U * (mag + np.abs(c) + s)
-        if np.all(value > bound):
-            return True
-        if np.any(value < -bound):
-            return False
-        Pe, Se = _exact_sum(centers), _exact_sum(sizes)
         return all(abs(p - cc) + ss / 2 <= half / 2
-                   for p, ss, cc, half in zip(Pe, Se, _fr(c), _fr(s), strict=True))
+                   for p, ss, cc, half in zip(Pe, Se, _fr(pred.center), _fr(pred.size), strict=True))
     if isinstance(pred, Polytope):
-        A, b = pred.halfspaces()
-        absA = np.abs(A)
-        value = b - A @ P - absA @ S / 2.0
-        bound = ERROR_FACTOR * ops * _U * (np.abs(b) + absA @ mag)
-        if np.all(value > bound):
-            return True
-        if np.any(value < -bound):
-            return False
-        Pe, Se = _exact_sum(centers), _exact_sum(sizes)
-        for k in np.flatnonzero(value <= bound):
-            row = _fr(A[k])
-            total = sum((a * p + abs(a) * ss / 2 for a, p, ss in zip(row, Pe, Se, strict=True)),
+        for row, b, v, bound in zip(pred.A, pred.b, values, bounds, strict=True):
+            if v > bound:  # this row holds already
+                continue
+            total = sum((a * p + abs(a) * ss / 2 for a, p, ss in zip(_fr(row), Pe, Se, strict=True)),
                         Fraction(0))
-            if total > Fraction(float(b[k])):
+            if total > Fraction(float(b)):
                 return False
         return True
-    if isinstance(pred, Ball):
-        c, r = np.asarray(pred.center, dtype=float), float(pred.radius)
-        far = np.abs(P - c) + S / 2.0
-        value = r - float(np.linalg.norm(far))
-        bound = ERROR_FACTOR * (ops + n) * _U * (r + float(np.linalg.norm(mag + np.abs(c))))
-        if value > bound:
-            return True
-        if value < -bound:
-            return False
-        Pe, Se = _exact_sum(centers), _exact_sum(sizes)
-        squared = sum(((abs(p - cc) + ss / 2) ** 2 for p, ss, cc in zip(Pe, Se, _fr(c), strict=True)),
-                      Fraction(0))
-        return squared <= Fraction(r) ** 2
-    # Another kind: its own vertex test on exactly rounded sums.
-    P = np.array([math.fsum(col) for col in centers.T])
-    S = np.array([math.fsum(col) for col in sizes.T])
-    return bool(pred.contains_box(Box(P, np.maximum(S, np.finfo(float).tiny)), tol=0.0))
+    assert isinstance(pred, Ball)
+    squared = sum(((abs(p - cc) + ss / 2) ** 2 for p, ss, cc in zip(Pe, Se, _fr(pred.center), strict=True)),
+                  Fraction(0))
+    return squared <= Fraction(float(pred.radius)) ** 2
+
+
+def box_sums_in_sets(preds: Sequence[Predicate], owner: NDArray[np.intp] | Sequence[int],
+                     centers: NDArray[np.float64] | Sequence[Sequence[float]],
+                     sizes: NDArray[np.float64] | Sequence[Sequence[float]]) -> NDArray[np.bool_]:
+    """Per set k: whether H(Σ p_r, Σ ν_r) ⊆ ``preds[k]`` over the boxes r with ``owner[r] ==
+    k``, in their order (:func:`box_sum_in_set` for many chains, with one conversion of the
+    (R, n) arrays, or rows of floats, for all of them); every set owns at least one box."""
+    C, Z = _box_rows(centers), _box_rows(sizes)
+    chains: list[tuple[list[list[float]], list[list[float]]]] = [([], []) for _ in preds]
+    for c, z, k in zip(C, Z, owner.tolist() if isinstance(owner, np.ndarray) else owner, strict=True):
+        rows = chains[k]
+        rows[0].append(c)
+        rows[1].append(z)
+    if not all(rows[0] for rows in chains):
+        raise ValueError("every set needs at least one box")
+    return np.array([_box_sum_in_set(pred, *rows) for pred, rows in zip(preds, chains, strict=True)], dtype=bool)
 
 
 def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np.float64] | None) -> bool:

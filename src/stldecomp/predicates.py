@@ -429,8 +429,10 @@ class Box(Predicate):
         > 0, as :meth:`__init__` would accept them, without running its checks again (the
         solver's boxes, thousands per decomposition; the caller vouches for the numbers)."""
         box = object.__new__(cls)
-        object.__setattr__(box, "center", center)
-        object.__setattr__(box, "size", size)
+        fields = box.__dict__
+        fields["center"], fields["size"] = center, size
+        # the volume at once (what the cached property gives): every solver box is asked for it
+        fields["volume"] = float(math.prod(size))
         return box
 
     @property
@@ -443,7 +445,9 @@ class Box(Predicate):
 
     @cached_property
     def volume(self) -> float:
-        return float(np.prod(self.size))
+        """Π_k ν_k, multiplied left to right in floats as ``np.prod`` does (the same bits),
+        without numpy's call overhead on a few numbers (issue 15: one per sub-task box)."""
+        return float(math.prod(self.size))
 
     @cached_property
     def _p(self) -> NDArray[np.float64]:

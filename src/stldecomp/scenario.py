@@ -228,8 +228,7 @@ class Scenario:
                     and (network is None or isinstance(changes["communication"], Communication)))):
             return replace(self, **changes)
         out = object.__new__(Scenario)
-        for f in fields(Scenario):
-            out.__dict__[f.name] = changes.get(f.name, getattr(self, f.name))
+        out.__dict__.update({name: self.__dict__[name] for name in _FIELD_NAMES}, **changes)
         if "agents" in changes:
             out.__dict__["agents"] = _checked_agents(agents, self.dim)
         if network is not None and ("agents" in changes or "network" in changes):
@@ -398,7 +397,9 @@ class Scenario:
         """The tasks with default ids, or the first fault of the first faulty task.
 
         ``known``: validated tasks by id (:meth:`derive`); a task equal to one of them up to
-        its interval gets only its path's links checked.
+        its interval gets only its path's links checked. What a path is checked for by
+        itself (:meth:`_path_fault`) is worked out once per distinct path: the sub-tasks of
+        one chain share their parent's path.
         """
         comm = self._comm_keys
         given = [t.id for t in self.tasks if t.id]
@@ -411,6 +412,8 @@ class Scenario:
                 taken.add(task.id)
         result = []
         linked: dict[tuple[AgentId, ...], bool] = {}  # path -> every step in E_c
+        faults: dict[tuple[AgentId, ...], str | None] = {}  # path -> _path_fault
+        dim = self.dim
         for position, task in enumerate(self.tasks):
             source = None if known is None or not task.id else known.get(task.id)
             if source is not None and (source is task or _same_up_to_interval(source, task)):
@@ -428,13 +431,20 @@ class Scenario:
                     field_name = "edge" if task.is_collaborative else "agent"
                     raise ScenarioError(unknown_agent(agent, agents),
                                         f"{_task_where(position, task)}.{field_name}")
-            if task.predicate.dim != self.dim:
+            if task.predicate.dim != dim:
                 raise ScenarioError(
-                    f"predicate has dimension {task.predicate.dim}, expected {self.dim} (dim)",
+                    f"predicate has dimension {task.predicate.dim}, expected {dim} (dim)",
                     f"{_task_where(position, task)}.{task.predicate.kind}",
                 )
             if task.path is not None:
-                self._check_path(task, comm, agents, f"{_task_where(position, task)}.path")
+                fault = self._task_path_fault(task)
+                if fault is None:
+                    path = task.path
+                    if path not in faults:
+                        faults[path] = self._path_fault(path, comm, agents)
+                    fault = faults[path]
+                if fault is not None:
+                    raise ScenarioError(fault, f"{_task_where(position, task)}.path")
             if not task.id:
                 task = replace(task, id=_default_id(task, ids))
                 ids.add(task.id)
@@ -445,32 +455,42 @@ class Scenario:
     def _check_path(
         task: Task, comm: frozenset[frozenset[AgentId]], agents: Mapping[AgentId, Any], where: str
     ) -> None:
+        fault = Scenario._task_path_fault(task) or Scenario._path_fault(task.path or (), comm, agents)
+        if fault is not None:
+            raise ScenarioError(fault, where)
+
+    @staticmethod
+    def _task_path_fault(task: Task) -> str | None:
+        """What is wrong with a task's path as the path of this task, or None: only a
+        collaborative task has one; a task to decompose runs it from i to j, a sub-task's
+        edge (r, s) is one of its steps."""
         path = task.path or ()
         if task.edge is None:
-            raise ScenarioError("only collaborative tasks (edge) have a path", where)
+            return "only collaborative tasks (edge) have a path"
         if task.parent is None:
             # A user-fixed path π_i^j for the task to decompose.
             if len(path) < 2 or path[0] != task.edge[0] or path[-1] != task.edge[1]:
-                raise ScenarioError(
-                    f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, "
-                    f"got {quote(list(path))}",
-                    where,
-                )
-        elif not any(step == task.edge for step in itertools.pairwise(path)):
+                return (f"a path must run from agent {task.edge[0]} to agent {task.edge[1]}, "
+                        f"got {quote(list(path))}")
+        elif task.edge not in itertools.pairwise(path):
             # A sub-task: its edge (r, s) is one step of its parent's path.
-            raise ScenarioError(
-                f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path {quote(list(path))}",
-                where,
-            )
+            return (f"sub-task edge [{task.edge[0]}, {task.edge[1]}] is not a step of its path "
+                    f"{quote(list(path))}")
+        return None
+
+    @staticmethod
+    def _path_fault(path: tuple[AgentId, ...], comm: frozenset[frozenset[AgentId]],
+                    agents: Mapping[AgentId, Any]) -> str | None:
+        """What is wrong with a path by itself, or None: repeated agents, unknown agents, a
+        step that is not a communication edge (the first of these)."""
         if len(set(path)) != len(path):
-            raise ScenarioError(f"a path must not repeat agents, got {quote(list(path))}", where)
+            return f"a path must not repeat agents, got {quote(list(path))}"
         for r, s in itertools.pairwise(path):
             if r not in agents or s not in agents:
-                raise ScenarioError(f"unknown agent in path {quote(list(path))}", where)
+                return f"unknown agent in path {quote(list(path))}"
             if edge_key(r, s) not in comm:
-                raise ScenarioError(
-                    f"path step [{r}, {s}] is not a communication edge", where
-                )
+                return f"path step [{r}, {s}] is not a communication edge"
+        return None
 
     # ------------------------------------------------------------------ queries
     @property
@@ -559,6 +579,8 @@ class Scenario:
 
 
 #: The changes :meth:`Scenario.derive` re-checks itself (others go through ``replace``).
+#: The names of Scenario's fields (what :meth:`Scenario.derive` copies).
+_FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Scenario))
 _DERIVABLE = frozenset({"name", "decomposition", "tasks", "agents", "network", "communication"})
 
 

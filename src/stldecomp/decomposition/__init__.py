@@ -33,7 +33,7 @@ from typing import Literal
 import numpy as np
 
 from ..errors import ConflictError, DecompositionError, InfeasibleError, UnboundedError
-from ..exact import box_sum_in_set
+from ..exact import box_sum_in_set, box_sums_in_sets
 from ..graphs import neighbours, task_paths
 from ..plan import Plan
 from ..predicates import Box, Predicate
@@ -228,8 +228,8 @@ class Extracted:
 def extract(problem: Problem, result: SolverResult) -> Extracted:
     """Stage 4: the sub-task boxes H(p, ν) of the solution, each path's boxes shrunk until
     their Minkowski sum passes the exact check of Prop. 3."""
-    boxes = _boxes(problem, result.x)
-    notes = _shrink_into_sets(problem, boxes)
+    boxes, centers, sizes = _boxes(problem, result.x)
+    notes = _shrink_into_sets(problem, boxes, centers, sizes)
     return Extracted(boxes, tuple(notes))
 
 
@@ -270,17 +270,23 @@ def certify(original: Scenario, psi_bar: Scenario, conflicts: ConflictMode,
     return verdict
 
 
-def _boxes(problem: Problem, x: np.ndarray) -> dict[str, Box]:
-    """The boxes H(p, ν) of the solution, ν clipped to (0, ∞) (:func:`_safe_box`)."""
-    if not problem.subtasks:
-        return {}
-    if not np.all(np.isfinite(x)):
-        # Box's own checks say which number is wrong
-        return {st.id: _safe_box(x[st.p], np.maximum(x[st.nu], 0.0)) for st in problem.subtasks}
+def _boxes(problem: Problem, x: np.ndarray) -> tuple[dict[str, Box], list[list[float]], list[list[float]]]:
+    """The boxes H(p, ν) of the solution, ν clipped to (0, ∞) (:func:`_safe_box`), by id,
+    and their centres and sizes as rows of floats in the order of ``problem.subtasks``."""
+    subtasks = problem.subtasks
+    if not subtasks:
+        return {}, [], []
     # All boxes at once: one gather and one tolist instead of numpy calls per box (issue 15).
-    centers = x[np.stack([st.p for st in problem.subtasks])].tolist()
-    sizes = np.maximum(x[problem.nu_indices], _TINY).tolist()
-    return {st.id: Box.from_checked(tuple(c), tuple(s)) for st, c, s in zip(problem.subtasks, centers, sizes)}
+    values = x[np.concatenate([v for st in subtasks for v in (st.p, st.nu)])]
+    if not np.isfinite(values).all():
+        # Box's own checks say which number is wrong
+        boxes = {st.id: _safe_box(x[st.p], np.maximum(x[st.nu], 0.0)) for st in subtasks}
+        return boxes, [list(b.center) for b in boxes.values()], [list(b.size) for b in boxes.values()]
+    pairs = values.reshape(len(subtasks), 2, -1)
+    pairs[:, 1] = np.maximum(pairs[:, 1], _TINY)
+    rows = pairs.tolist()
+    boxes = {st.id: Box.from_checked(tuple(c), tuple(s)) for st, (c, s) in zip(subtasks, rows)}
+    return boxes, [c for c, _ in rows], [s for _, s in rows]
 
 
 _TINY: float = float(np.finfo(float).tiny)
@@ -290,32 +296,43 @@ def _safe_box(p: np.ndarray, nu: np.ndarray) -> Box:
     return Box(p, np.maximum(nu, _TINY))
 
 
-def _shrink_into_sets(problem: Problem, boxes: dict[str, Box]) -> list[str]:
-    """Shrink each path's boxes until their Minkowski sum passes the exact check (Prop. 3)."""
-    notes = []
+def _shrink_into_sets(problem: Problem, boxes: dict[str, Box], centers: list[list[float]],
+                      sizes: list[list[float]]) -> list[str]:
+    """Shrink each path's boxes until their Minkowski sum passes the exact check (Prop. 3).
+
+    ``centers`` and ``sizes`` are the boxes' numbers as rows in the order of
+    ``problem.subtasks`` (:func:`_boxes`): a chain's rows are what its boxes hold, bit for
+    bit. The verifier's exact test (:mod:`stldecomp.exact`), so that what passes here
+    verifies: first on the solver's boxes of all paths at once
+    (:func:`~stldecomp.exact.box_sums_in_sets`), then, for a path that fails, on its boxes
+    shrunk by SHRINK_STEP, doubled on every try.
+    """
+    notes: list[str] = []
+    if not problem.paths:
+        return notes
     scenario = problem.scenario
-    for parent in problem.paths:
-        task = scenario.task(parent)
-        chain = problem.chain(parent)
-        factor = 0.0
-        for attempt in range(SHRINK_TRIES + 1):
-            # Unshrunk boxes are the solver's boxes themselves (no copies on the common path).
-            sized = ({st.id: boxes[st.id] for st in chain} if factor == 0.0 else
-                     {st.id: Box(boxes[st.id].center, np.asarray(boxes[st.id].size) * (1.0 - factor))
-                      for st in chain})
-            # the verifier's exact test (stldecomp.exact), so that what passes here verifies
-            centers = np.array([sized[st.id].center for st in chain], dtype=float)
-            sizes = np.array([sized[st.id].size for st in chain], dtype=float)
-            if box_sum_in_set(task.predicate, centers, sizes):
-                boxes.update(sized)
-                if factor:
-                    notes.append(f"{parent}: boxes shrunk by a factor {factor:.1e} to pass the exact check")
-                break
+    parents = list(problem.paths)
+    slot = {parent: j for j, parent in enumerate(parents)}
+    owner = [slot[st.parent] for st in problem.subtasks]
+    preds = [scenario.task(parent).predicate for parent in parents]
+    inside = box_sums_in_sets(preds, owner, centers, sizes)
+    for j in np.flatnonzero(~inside).tolist():
+        parent, pred = parents[j], preds[j]
+        at = [k for k, o in enumerate(owner) if o == j]
+        chain_centers = np.array([centers[k] for k in at])
+        chain_sizes = np.array([sizes[k] for k in at])
+        for attempt in range(SHRINK_TRIES):
             factor = SHRINK_STEP * 2.0**attempt
+            shrunk = chain_sizes * (1.0 - factor)
+            if box_sum_in_set(pred, chain_centers, shrunk):
+                boxes.update({st.id: Box(boxes[st.id].center, size)
+                              for st, size in zip(problem.chain(parent), shrunk, strict=True)})
+                notes.append(f"{parent}: boxes shrunk by a factor {factor:.1e} to pass the exact check")
+                break
         else:
             raise DecompositionError(
                 f"the solver's boxes for task {parent} leave its set and shrinking did not help"
-                + _thinness(task.predicate), (parent,),
+                + _thinness(pred), (parent,),
             )
     return notes
 

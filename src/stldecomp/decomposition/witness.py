@@ -66,10 +66,18 @@ class WitnessLayout:
     reach: Callable[[AgentId, float], tuple[float, bool]] | None = None
 
     def positions(self, x: np.ndarray) -> dict[float, dict[AgentId, tuple[float, ...]]]:
+        """The witness w_k[i] of the solution ``x``: instant -> agent -> position."""
         out: dict[float, dict[AgentId, tuple[float, ...]]] = {t: {} for t in self.times}
+        if not self.index:
+            return out
+        # One gather and one tolist for all points, instead of numpy calls per point (issue 15).
+        values = x[np.concatenate(list(self.index.values()))].tolist()
+        start = 0
         for (k, agent), idx in self.index.items():
+            stop = start + len(idx)
             fixed = self.pinned.get((k, agent))
-            out[self.times[k]][agent] = fixed if fixed is not None else tuple(float(v) for v in x[idx])
+            out[self.times[k]][agent] = fixed if fixed is not None else tuple(values[start:stop])
+            start = stop
         return out
 
 
