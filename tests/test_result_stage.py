@@ -104,7 +104,7 @@ def test_the_batched_box_sum_test_is_exact_on_cancelling_and_touching_chains() -
                         [-1e17, 0.0], [2.0**60, 0.0], [10.25, 0.0], [-(2.0**60), 0.0]])
     sizes = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0], *[[1e-3, 1e-3]] * 6])
     owner = np.array([0, 0, 1, 1, 2, 2, 2, 3, 3, 3])
-    assert box_sums_in_sets(preds, owner, centers, sizes).tolist() == [True, False, False, True]
+    assert box_sums_in_sets(preds, owner, centers, sizes) == [True, False, False, True]
     with pytest.raises(ValueError, match="at least one box"):
         box_sums_in_sets([square, ball], np.array([0]), centers[:1], sizes[:1])
     with pytest.raises(ValueError, match="at least one box"):
@@ -153,3 +153,18 @@ def test_the_decomposed_paper_example_is_the_same_in_its_parts(paper: Scenario) 
     assert d.info.objective == sum(1.0 / b.volume for b in (t.predicate for t in d.subtasks))
     assert d.witness is not None
     assert all(type(v) is float for pos in d.witness.values() for x in pos.values() for v in x)
+
+
+def test_proven_tasks_of_a_derivation_still_have_their_links_and_ids_checked() -> None:
+    line = {"name": "line", "dim": 2, "agents": {1: (0, 0), 2: (1, 0), 3: (2, 0)}, "communication": ((1, 2), (2, 3))}
+    s = Scenario(**line, tasks=(Task(Always(1, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3), id="far"),))
+    box = Box((2.0, 0.0), (0.5, 0.5))
+    subs = tuple(Task(Always(1, 5), box, edge=e, id=f"far/{e[0]}-{e[1]}", parent="far", path=(1, 2, 3))
+                 for e in ((1, 2), (2, 3)))
+    assert s.derive(tasks=subs, proven=subs) == s.derive(tasks=subs)
+    off_graph = (Task(Always(1, 5), box, edge=(1, 3), id="far/1-3", parent="far", path=(1, 3)),)
+    with pytest.raises(ScenarioError, match=r"path step \[1, 3\] is not a communication edge"):
+        s.derive(tasks=off_graph, proven=off_graph)
+    twice = (subs[0], subs[0])
+    with pytest.raises(ScenarioError, match="duplicate task id"):
+        s.derive(tasks=twice, proven=twice)

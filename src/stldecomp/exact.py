@@ -61,8 +61,8 @@ def _exact_sum(rows: Sequence[Sequence[float]]) -> list[Fraction]:
 
 
 def _box_rows(values: NDArray[np.float64] | Sequence[Sequence[float]]) -> list[list[float]]:
-    """Centres or sizes as rows of n Python floats (a list of rows of floats is taken as it is)."""
-    if isinstance(values, list) and all(type(v) is float for row in values for v in row):
+    """Centres or sizes as rows of n numbers (a list of equally long rows is taken as it is)."""
+    if isinstance(values, list) and values and all(len(row) == len(values[0]) for row in values):
         return values
     if isinstance(values, np.ndarray) and values.ndim == 2:
         return values.astype(float, copy=False).tolist()  # type: ignore[no-any-return]
@@ -76,36 +76,54 @@ def _box_sum_margins(pred: Predicate, C: list[list[float]], Z: list[list[float]]
     condition of a ball), where the chain's sum lies in B iff every exact value is >= 0 and a
     float value is within its bound of the exact one; None for a kind without such a rule.
 
-    In Python floats: a chain is a few boxes, and a few numbers are cheaper without numpy's
-    call overhead (issue 15). The sums are taken in row order; the bound holds for any order.
+    In Python floats, with plain loops: a chain is a few boxes, and a few numbers are cheaper
+    without numpy's call overhead (issue 15). The sums are taken in row order; the bound
+    holds for any order.
     """
     m, n = len(C), len(C[0])
-    columns = list(zip(*C, strict=True))
-    P = [sum(col) for col in columns]
-    S = [sum(col) for col in zip(*Z, strict=True)]
-    mag = [sum(map(abs, col)) + s / 2.0 for col, s in zip(columns, S, strict=True)]
+    if len(Z) != m or pred.dim != n:
+        raise ValueError(f"a chain of {m} centres in R^{n} needs {m} sizes and a set in R^{n}, "
+                         f"got {len(Z)} sizes and a set in R^{pred.dim}")
+    # per coordinate: P = Σ p, S = Σ ν, mag = Σ |p| + S / 2 (the magnitude of the box's corners)
+    P, S, mag = [], [], []
+    for d in range(n):
+        p = a = s = 0.0
+        for row in C:
+            v = row[d]
+            p += v
+            a += abs(v)
+        for row in Z:
+            s += row[d]
+        P.append(p)
+        S.append(s)
+        mag.append(a + s / 2.0)
     ops = m + n + 4
     if isinstance(pred, Box):
-        values = [half / 2.0 - (abs(p - c) + ss / 2.0)
-                  for p, ss, c, half in zip(P, S, pred.center, pred.size, strict=True)]
-        bounds = [ERROR_FACTOR * ops * _U * (g + abs(c) + half)
-                  for g, c, half in zip(mag, pred.center, pred.size, strict=True)]
+        values, bounds = [], []
+        for p, s, g, c, side in zip(P, S, mag, pred.center, pred.size):
+            values.append(side / 2.0 - (abs(p - c) + s / 2.0))
+            bounds.append(ERROR_FACTOR * ops * _U * (g + abs(c) + side))
         return values, bounds
     if isinstance(pred, Polytope):
-        half_S = [ss / 2.0 for ss in S]
-        values = [b - sum(a * p for a, p in zip(row, P, strict=True))
-                  - sum(abs(a) * hs for a, hs in zip(row, half_S, strict=True))
-                  for row, b in zip(pred.A, pred.b, strict=True)]
-        bounds = [ERROR_FACTOR * ops * _U * (abs(b) + sum(abs(a) * g for a, g in zip(row, mag, strict=True)))
-                  for row, b in zip(pred.A, pred.b, strict=True)]
+        values, bounds = [], []
+        for normal, offset in zip(pred.A, pred.b):
+            value, size = offset, abs(offset)
+            for a, p, s, g in zip(normal, P, S, mag):
+                value -= a * p + abs(a) * s / 2.0
+                size += abs(a) * g
+            values.append(value)
+            bounds.append(ERROR_FACTOR * ops * _U * size)
         return values, bounds
     if isinstance(pred, Ball):
         r = float(pred.radius)
-        far = [abs(p - c) + ss / 2.0 for p, ss, c in zip(P, S, pred.center, strict=True)]
-        reach = [g + abs(c) for g, c in zip(mag, pred.center, strict=True)]
-        # math.hypot: the 2-norm within an ulp and without overflow (the bound allows n + ops)
+        far: list[float] = []
+        extent: list[float] = []
+        for p, s, g, c in zip(P, S, mag, pred.center):
+            far.append(abs(p - c) + s / 2.0)
+            extent.append(g + abs(c))
+        # math.hypot: the 2-norm within an ulp and without overflow (the bound allows ops + n)
         value = r - math.hypot(*far)
-        bound = ERROR_FACTOR * (ops + n) * _U * (r + math.hypot(*reach))
+        bound = ERROR_FACTOR * (ops + n) * _U * (r + math.hypot(*extent))
         return [value], [bound]
     return None
 
@@ -157,7 +175,7 @@ def _box_sum_in_set(pred: Predicate, C: list[list[float]], Z: list[list[float]])
 
 def box_sums_in_sets(preds: Sequence[Predicate], owner: NDArray[np.intp] | Sequence[int],
                      centers: NDArray[np.float64] | Sequence[Sequence[float]],
-                     sizes: NDArray[np.float64] | Sequence[Sequence[float]]) -> NDArray[np.bool_]:
+                     sizes: NDArray[np.float64] | Sequence[Sequence[float]]) -> list[bool]:
     """Per set k: whether H(Σ p_r, Σ ν_r) ⊆ ``preds[k]`` over the boxes r with ``owner[r] ==
     k``, in their order (:func:`box_sum_in_set` for many chains, with one conversion of the
     (R, n) arrays, or rows of floats, for all of them); every set owns at least one box."""
@@ -169,7 +187,7 @@ def box_sums_in_sets(preds: Sequence[Predicate], owner: NDArray[np.intp] | Seque
         rows[1].append(z)
     if not all(rows[0] for rows in chains):
         raise ValueError("every set needs at least one box")
-    return np.array([_box_sum_in_set(pred, *rows) for pred, rows in zip(preds, chains, strict=True)], dtype=bool)
+    return [_box_sum_in_set(pred, *rows) for pred, rows in zip(preds, chains, strict=True)]
 
 
 def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np.float64] | None) -> bool:

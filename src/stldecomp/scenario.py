@@ -196,7 +196,7 @@ class Scenario:
         if stretched:
             object.__setattr__(self, "_comm_key_set", self._comm_keys - stretched)
 
-    def derive(self, *, known: Iterable[Scenario] = (), **changes: Any) -> Scenario:
+    def derive(self, *, known: Iterable[Scenario] = (), proven: Iterable[Task] = (), **changes: Any) -> Scenario:
         """``dataclasses.replace(self, **changes)`` for a scenario derived from this validated
         one, re-checking only what changed (online re-decomposition builds a few per event).
 
@@ -217,6 +217,11 @@ class Scenario:
         was validated; its path's steps are checked against the new E_c. Ids (unique, the
         defaults of tasks without one), the events against the new horizon and the stretched
         links are always worked out anew.
+
+        ``proven``: tasks of the new ``tasks`` that the caller has proven valid for this
+        scenario (their agents, the dimension of their sets and the shape of their paths),
+        taken as a task of ``known`` is: only their paths' steps are checked against E_c (the
+        sub-tasks of a decomposition, :func:`stldecomp.decomposition.assemble` says why).
         """
         if not changes.keys() <= _DERIVABLE:
             return replace(self, **changes)
@@ -244,13 +249,11 @@ class Scenario:
         if "tasks" in changes:
             out.__dict__["tasks"] = tuple(changes["tasks"])
             sources = [self, *known]
+            index: dict[str, Task] = {t.id: t for t in proven if t.id}
             if all(s.dim == self.dim and s.agents.keys() == self.agents.keys() for s in sources):
-                index: dict[str, Task] = {}
                 for s in reversed(sources):  # this scenario's own tasks win
                     index.update(s._index())
-                out.__dict__["tasks"] = out._checked_tasks(out.agents, index)
-            else:
-                out.__dict__["tasks"] = out._checked_tasks(out.agents)
+            out.__dict__["tasks"] = out._checked_tasks(out.agents, index or None)
         out._check_network_over_tasks()
         return out
 

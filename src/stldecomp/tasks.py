@@ -149,6 +149,19 @@ class Task:
         if self.path is not None:
             object.__setattr__(self, "path", tuple(self.path))
 
+    @classmethod
+    def from_checked(cls, operator: TemporalOperator, predicate: Predicate, *, edge: tuple[AgentId, AgentId],
+                     id: str, parent: str | None = None, path: tuple[AgentId, ...] | None = None) -> Task:
+        """``Task(operator, predicate, edge=edge, id=id, parent=parent, path=path)`` for an
+        edge that is a tuple of two different agents and a path that is a tuple or None, as
+        :meth:`__post_init__` would make them, without running its checks again (the
+        sub-tasks of a decomposition, whose edges are steps of a path without repeats; the
+        caller vouches for them)."""
+        task = object.__new__(cls)
+        task.__dict__.update(operator=operator, predicate=predicate, agent=None, edge=edge, id=id,
+                             parent=parent, path=path)
+        return task
+
     @property
     def is_collaborative(self) -> bool:
         return self.edge is not None

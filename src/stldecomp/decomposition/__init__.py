@@ -276,17 +276,26 @@ def _boxes(problem: Problem, x: np.ndarray) -> tuple[dict[str, Box], list[list[f
     subtasks = problem.subtasks
     if not subtasks:
         return {}, [], []
-    # All boxes at once: one gather and one tolist instead of numpy calls per box (issue 15).
-    values = x[np.concatenate([v for st in subtasks for v in (st.p, st.nu)])]
-    if not np.isfinite(values).all():
+    # All boxes at once: one gather and one tolist, then plain floats, instead of numpy calls
+    # per box or on a few numbers (issue 15).
+    values = x[np.concatenate([v for st in subtasks for v in (st.p, st.nu)])].tolist()
+    if not all(map(math.isfinite, values)):
         # Box's own checks say which number is wrong
         boxes = {st.id: _safe_box(x[st.p], np.maximum(x[st.nu], 0.0)) for st in subtasks}
         return boxes, [list(b.center) for b in boxes.values()], [list(b.size) for b in boxes.values()]
-    pairs = values.reshape(len(subtasks), 2, -1)
-    pairs[:, 1] = np.maximum(pairs[:, 1], _TINY)
-    rows = pairs.tolist()
-    boxes = {st.id: Box.from_checked(tuple(c), tuple(s)) for st, (c, s) in zip(subtasks, rows)}
-    return boxes, [c for c, _ in rows], [s for _, s in rows]
+    boxes = {}
+    centers, sizes = [], []
+    start = 0
+    for st in subtasks:
+        middle = start + len(st.p)
+        stop = middle + len(st.nu)
+        c = values[start:middle]
+        s = [max(_TINY, v) for v in values[middle:stop]]  # np.maximum(ν, _TINY) on finite ν
+        boxes[st.id] = Box.from_checked(tuple(c), tuple(s))
+        centers.append(c)
+        sizes.append(s)
+        start = stop
+    return boxes, centers, sizes
 
 
 _TINY: float = float(np.finfo(float).tiny)
@@ -316,7 +325,7 @@ def _shrink_into_sets(problem: Problem, boxes: dict[str, Box], centers: list[lis
     owner = [slot[st.parent] for st in problem.subtasks]
     preds = [scenario.task(parent).predicate for parent in parents]
     inside = box_sums_in_sets(preds, owner, centers, sizes)
-    for j in np.flatnonzero(~inside).tolist():
+    for j in [j for j, ok in enumerate(inside) if not ok]:
         parent, pred = parents[j], preds[j]
         at = [k for k, o in enumerate(owner) if o == j]
         chain_centers = np.array([centers[k] for k in at])
@@ -357,20 +366,34 @@ def _thinness(pred: Predicate) -> str:
 
 def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
              info: DecompositionInfo) -> Scenario:
-    """ψ̄ of eq. 6: kept tasks as they are, each decomposed task replaced by its chain."""
+    """ψ̄ of eq. 6: kept tasks as they are, each decomposed task replaced by its chain.
+
+    The kept tasks are ψ's own, validated with it. The sub-tasks are valid by construction,
+    so Scenario.derive takes them as proven (only their paths' steps are checked against
+    E_c again): the path π_i^j of a sub-task is a shortest path of G_c (stage 1,
+    :func:`~stldecomp.graphs.task_paths`) or the task's own path, which Scenario validated
+    with ψ, so its agents are agents of ψ and it repeats none; the sub-task's edge (r, s) is
+    one of its steps (:func:`~.problem.build_problem`), so r and s differ; its box has the
+    dimension of the solution's p and ν, that of ψ; its id is unique (``subtask_id`` avoids
+    every id taken, and derive checks ids in any case). The independent verifier checks
+    each of these again on ψ̄ (every task on an agent or an edge of G_c, every chain a path
+    of G_c without repeats, every sub-task's path field).
+    """
     chains: dict[str, list[SubTask]] = {}
     for st in problem.subtasks:
         chains.setdefault(st.parent, []).append(st)
     tasks: list[Task] = []
+    made: list[Task] = []
     for task in scenario.tasks:
         if task.id not in chains:
             tasks.append(task)
             continue
         for st in chains[task.id]:
-            tasks.append(Task(st.operator, boxes[st.id], edge=st.edge, id=st.id, parent=st.parent,
-                              path=st.path))
-    # derive: the kept tasks are ψ's own, validated with it; only the sub-tasks are checked
-    return scenario.derive(tasks=tuple(tasks), name=f"{scenario.name}-decomposed",
+            sub = Task.from_checked(st.operator, boxes[st.id], edge=(st.edge[0], st.edge[1]), id=st.id,
+                                    parent=st.parent, path=tuple(st.path))
+            made.append(sub)
+            tasks.append(sub)
+    return scenario.derive(tasks=tuple(tasks), proven=made, name=f"{scenario.name}-decomposed",
                            decomposition=info.to_dict())
 
 

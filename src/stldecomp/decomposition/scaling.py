@@ -52,7 +52,9 @@ def _size(pred: Predicate) -> float | None:
     if bounds is None:
         return None
     lo, hi = bounds
-    return float(np.max(np.asarray(hi) - np.asarray(lo)))
+    # max(hi - lo) in Python floats: the same differences and maximum as numpy's, without
+    # its calls on n numbers (issue 15)
+    return max(h - l for l, h in zip(np.asarray(lo).tolist(), np.asarray(hi).tolist(), strict=True))
 
 
 def unit_of(scenario: Scenario) -> float:
