@@ -90,3 +90,4 @@ def test_the_stacked_check_decides_every_set_as_the_one_set_check(points, nudge)
         assert found.exact[k] == (not mine.any() or points_in_set(pred, heads[mine], tails[mine]))
     items = [(sets[k], heads[owner == k], tails[owner == k]) for k in sorted(set(owner.tolist()))]
     assert points_in_sets(items) == bool(np.all(found.exact))
+

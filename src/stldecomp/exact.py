@@ -36,6 +36,7 @@ __all__ = [
     "SetDepths",
     "box_sum_in_set",
     "box_sums_in_sets",
+    "grouped",
     "points_in_set",
     "points_in_sets",
     "unit_depths",
@@ -282,22 +283,31 @@ def _groups(preds: Sequence[Predicate]) -> dict[tuple[str, int], list[int]]:
     """The sets by kind (and number of rows, for polytopes): one vectorised evaluation each."""
     groups: dict[tuple[str, int], list[int]] = {}
     for k, pred in enumerate(preds):
-        if isinstance(pred, Box):
-            key = ("box", 0)
-        elif isinstance(pred, Polytope):
-            key = ("halfspaces", pred.halfspaces()[0].shape[0])
-        elif isinstance(pred, Ball):
-            key = ("ball", 0)
-        else:
-            key = ("other", 0)
-        groups.setdefault(key, []).append(k)
+        kind = _KINDS.get(type(pred))  # the exact class (isinstance on the ABC is slow)
+        if kind is None:
+            kind = "box" if isinstance(pred, Box) else "halfspaces" if isinstance(pred, Polytope) \
+                else "ball" if isinstance(pred, Ball) else "other"
+        rows = pred.halfspaces()[0].shape[0] if kind == "halfspaces" else 0  # type: ignore[attr-defined]
+        groups.setdefault((kind, rows), []).append(k)
     return groups
 
 
+_KINDS: dict[type, str] = {Box: "box", Polytope: "halfspaces", Ball: "ball"}
+
+
+def grouped(preds: Sequence[Predicate]) -> list[int]:
+    """An order of the sets in which each kind's sets are consecutive: given to
+    :func:`unit_depths` in that order, each kind's points are one slice."""
+    return [k for members in _groups(preds).values() for k in members]
+
+
 def _evaluate(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np.float64],
-              scale: NDArray[np.float64] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+              scale: NDArray[np.float64] | None, starts: NDArray[np.intp] | None = None,
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """ĥ at every point and, with ``scale`` (per set, the largest |heads| + |tails| of its
-    points), the threshold τ per set above which ĥ decides membership exactly (inf: never)."""
+    points), the threshold τ per set above which ĥ decides membership exactly (inf: never).
+    ``starts`` (T + 1,): where each set's points begin when ``owner`` is non-decreasing; a
+    group of consecutive sets is then one slice of the points (:func:`grouped`)."""
     T = len(preds)
     values = np.empty(len(z))
     tau = np.full(T, np.inf)
@@ -305,44 +315,57 @@ def _evaluate(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np
         return values, tau
     n = z.shape[1]
     groups = _groups(preds)
-    slot = np.empty(T, dtype=np.intp)
-    group_of = np.empty(T, dtype=np.intp)
-    for g, members in enumerate(groups.values()):
-        slot[members] = np.arange(len(members))
-        group_of[members] = g
-    point_group = group_of[owner] if len(groups) > 1 else None
+    point_group: NDArray[np.intp] | None = None
     for g, ((kind, _), members) in enumerate(groups.items()):
         if kind == "other":
             for k in members:
                 own = owner == k
                 values[own] = preds[k].h(z[own])
             continue
-        mine = slice(None) if point_group is None else point_group == g
-        at = slot[owner[mine]]
+        mine: slice | NDArray[np.bool_]
+        sets: slice | list[int]
+        first, last = members[0], members[-1]
+        if starts is not None and last - first == len(members) - 1:
+            # consecutive sets, so their points are consecutive too (owner non-decreasing)
+            mine = slice(int(starts[first]), int(starts[last + 1]))
+            sets = slice(first, last + 1)
+            at = owner[mine] - first
+        else:
+            if point_group is None:
+                group_of = np.empty(T, dtype=np.intp)
+                for h, grouped_sets in enumerate(groups.values()):
+                    group_of[grouped_sets] = h
+                point_group = group_of[owner]
+            mine, sets = point_group == g, members
+            slot = np.zeros(T, dtype=np.intp)
+            slot[members] = np.arange(len(members))
+            at = slot[owner[mine]]
         zg = z[mine]
         if kind == "box":
             c = np.array([preds[k].center for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             s = np.array([preds[k].size for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             # Box.h's operations: min over the coordinates of ν/2 - |z - p|
-            values[mine] = np.min((s / 2.0)[at] - np.abs(zg - c[at]), axis=1)
+            d = zg - c[at]
+            values[mine] = ((s / 2.0)[at] - np.abs(d, out=d)).min(axis=1)
             if scale is not None:
-                tau[members] = _BOX * (scale[members] + np.max(np.abs(c) + s, axis=1))
+                tau[sets] = _BOX * (scale[sets] + (np.abs(c) + s).max(axis=1))
         elif kind == "ball":
             c = np.array([preds[k].center for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             r = np.array([preds[k].radius for k in members], dtype=np.float64)  # type: ignore[attr-defined]
-            # Ball.h's operations: r - ||z - c||
-            values[mine] = r[at] - np.linalg.norm(zg - c[at], axis=1)
+            # Ball.h's operations: r - ||z - c|| (np.linalg.norm's: the root of Σ d_i d_i)
+            d = zg - c[at]
+            values[mine] = r[at] - np.sqrt((d * d).sum(axis=1))
             if scale is not None:
-                tau[members] = ERROR_FACTOR * (2 * n + 4) * _U * (
-                    r + math.sqrt(n) * (scale[members] + np.max(np.abs(c), axis=1)))
+                tau[sets] = ERROR_FACTOR * (2 * n + 4) * _U * (
+                    r + math.sqrt(n) * (scale[sets] + np.abs(c).max(axis=1)))
         else:
             A = np.array([preds[k].halfspaces()[0] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             b = np.array([preds[k].halfspaces()[1] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
-            norms = np.linalg.norm(A, axis=2)
-            values[mine] = np.min((b[at] - np.einsum("pmn,pn->pm", A[at], zg)) / norms[at], axis=1)
+            norms = np.sqrt((A * A).sum(axis=2))
+            values[mine] = ((b[at] - np.einsum("pmn,pn->pm", A[at], zg)) / norms[at]).min(axis=1)
             if scale is not None:
-                rows = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.abs(A).sum(axis=2) * scale[members, None])
-                tau[members] = (1.0 + _U) * np.max(rows / norms, axis=1)
+                rows = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.abs(A).sum(axis=2) * scale[sets, None])
+                tau[sets] = (1.0 + _U) * (rows / norms).max(axis=1)
     return values, tau
 
 
@@ -387,23 +410,29 @@ def unit_depths(preds: Sequence[Predicate], owner: NDArray[np.intp], heads: NDAr
     t = None if tails is None else _rows(tails)
     z = h if t is None else h - t
     counts = np.bincount(owner, minlength=T) if len(owner) else np.zeros(T, dtype=np.intp)
-    present = np.flatnonzero(counts)
-    starts = (np.cumsum(counts) - counts)[present]
-    mag = np.max(np.abs(h) if t is None else np.abs(h) + np.abs(t), axis=1) if len(h) else np.empty(0)
+    begin = np.zeros(T + 1, dtype=np.intp)
+    np.cumsum(counts, out=begin[1:])
     scale = np.zeros(T)
     least = np.full(T, np.inf)
-    if present.size:
-        scale[present] = np.maximum.reduceat(mag, starts)
-    values, tau = _evaluate(preds, owner, z, scale)
-    if present.size:
-        least[present] = np.minimum.reduceat(values, starts)
+    if len(h):
+        mag = (np.abs(h) if t is None else np.abs(h) + np.abs(t)).max(axis=1)
+        if counts.all():
+            scale[:] = np.maximum.reduceat(mag, begin[:-1])
+        else:
+            present = np.flatnonzero(counts)
+            scale[present] = np.maximum.reduceat(mag, begin[present])
+    values, tau = _evaluate(preds, owner, z, scale, begin)
+    if len(h):
+        if counts.all():
+            least[:] = np.minimum.reduceat(values, begin[:-1])
+        else:
+            least[present] = np.minimum.reduceat(values, begin[present])
     exact = least > tau
     for k in np.flatnonzero(~exact).tolist():
         if counts[k] == 0:
             exact[k] = True
             continue
-        a = int(np.searchsorted(owner, k))
-        mine = slice(a, a + int(counts[k]))
+        mine = slice(int(begin[k]), int(begin[k + 1]))
         # a NaN scale (a non-finite coordinate) also lands here: points_in_set refuses it
         exact[k] = points_in_set(preds[k], h[mine], None if t is None else t[mine])
     return SetDepths(values, least, exact)

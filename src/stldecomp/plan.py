@@ -55,7 +55,6 @@ impossible.
 
 from __future__ import annotations
 
-import bisect
 import copy
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -68,7 +67,7 @@ from numpy.typing import NDArray
 
 from .conic import ConicProgram
 from .errors import InfeasibleError, ScenarioError
-from .exact import unit_depths, unit_h_each
+from .exact import grouped, unit_depths, unit_h_each
 from .geometry import Aff, add_point_in
 from .predicates import Box, Polytope, Predicate
 from .scenario import Scenario
@@ -771,57 +770,66 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     times = plan.times
     if speed and abs(plan.t0) <= TIME_EPS:
         x0 = np.asarray([scenario.agents[a] for a in scenario.agent_ids], dtype=float)
-        if not np.array_equal(plan.positions[0], x0):
+        if not (plan.positions[0] == x0).all():  # shapes: checked above
             reasons.append("the plan does not start at the initial states")
-    if not (np.all(np.isfinite(times)) and np.all(np.isfinite(plan.positions))):
+    if not (np.isfinite(times).all() and np.isfinite(plan.positions).all()):
         # a NaN compares false with every bound: no check below could fail on it
         return PlanCheck(False, -np.inf, (*reasons, "the plan has times or positions that are not finite"))
     depth = np.inf
     index = {a: k for k, a in enumerate(plan.agents)}
     spans = _active_spans(scenario, plan.t0)
     why: list[str | None] = [None] * len(spans)  # per task, in task order
-    # Sorted times (every plan made here; a plan file need not be): a task's instants are
-    # one run of them, found by bisection (issue 15: per-task overhead).
-    ordered = bool(np.all(times[1:] >= times[:-1]))
-    listed = times.tolist()
-    held: list[int] = []  # the tasks with points at both ends of their span
-    runs: list[NDArray[np.intp]] = []
-    for m, (task, lo, hi) in enumerate(spans):
-        if ordered:
-            k0, k1 = bisect.bisect_left(listed, lo - TIME_EPS), bisect.bisect_right(listed, hi + TIME_EPS)
-            found = k1 > k0 and abs(listed[k0] - lo) <= TIME_EPS and abs(listed[k1 - 1] - hi) <= TIME_EPS
-            run = np.arange(k0, k1)
-        else:
-            run = np.flatnonzero((times >= lo - TIME_EPS) & (times <= hi + TIME_EPS))
-            found = bool(run.size) and abs(times[run[0]] - lo) <= TIME_EPS and abs(times[run[-1]] - hi) <= TIME_EPS
-        if not found:
-            why[m] = f"task {task.id}: the plan has no point at the ends of [{lo:g}, {hi:g}]"
+    lo = np.asarray([s[1] for s in spans], dtype=float)
+    hi = np.asarray([s[2] for s in spans], dtype=float)
+    K = len(times)
+    runs: list[NDArray[np.intp]] | None = None
+    if K and bool((times[1:] >= times[:-1]).all()):
+        # Sorted times (every plan made here; a plan file need not be): a task's instants are
+        # one run of them, found by bisection for all tasks at once (issue 15).
+        k0 = np.searchsorted(times, lo - TIME_EPS, side="left")
+        k1 = np.searchsorted(times, hi + TIME_EPS, side="right")
+        found = (k1 > k0) & (np.abs(times[np.minimum(k0, K - 1)] - lo) <= TIME_EPS) \
+            & (np.abs(times[np.maximum(k1 - 1, 0)] - hi) <= TIME_EPS)
+        counts = k1 - k0
+    else:
+        runs = [np.flatnonzero((times >= a - TIME_EPS) & (times <= b + TIME_EPS)) for a, b in zip(lo, hi)]
+        found = np.array([bool(r.size) and abs(times[r[0]] - a) <= TIME_EPS and abs(times[r[-1]] - b) <= TIME_EPS
+                          for r, a, b in zip(runs, lo, hi)], dtype=bool)
+        counts = np.array([len(r) for r in runs], dtype=np.intp)
+    if not found.all():
+        for m in np.flatnonzero(~found).tolist():
+            task, a, b = spans[m]
+            why[m] = f"task {task.id}: the plan has no point at the ends of [{a:g}, {b:g}]"
             depth = -np.inf
-            continue
-        held.append(m)
-        runs.append(run)
-    if held:
-        # Every (task, instant) at once: z = w_j - w_i (w_i alone, less 0, for one agent),
-        # ĥ per point with one evaluation per kind, the least per task.
-        tasks = [spans[m][0] for m in held]
-        counts = [len(r) for r in runs]
+    held = np.flatnonzero(found)
+    if held.size:
+        # Every (task, instant) at once, the tasks of one kind together: z = w_j - w_i (w_i
+        # alone, less 0, for one agent), ĥ per point with one evaluation per kind, the least
+        # per task.
+        held = held[grouped([spans[m][0].predicate for m in held.tolist()])]
+        tasks = [spans[m][0] for m in held.tolist()]
+        counts = counts[held]
+        if runs is None:
+            rows = np.repeat(k0[held] - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+        else:
+            rows = np.concatenate([runs[m] for m in held.tolist()])
         owner = np.repeat(np.arange(len(held)), counts)
-        rows = np.concatenate(runs)
         head = np.asarray([index[t.agents[-1]] for t in tasks])[owner]
         tail = np.asarray([index[t.agents[0]] if t.edge is not None else -1 for t in tasks])[owner]
         heads = plan.positions[rows, head]
-        tails = np.where((tail >= 0)[:, None], plan.positions[rows, tail], 0.0)
+        tails = plan.positions[rows, tail]
+        tails[tail < 0] = 0.0
         depths = unit_depths([t.predicate for t in tasks], owner, heads, tails)
         holds = depths.least >= 0.0
-        starts = np.cumsum([0, *counts[:-1]])
+        starts = np.cumsum(counts) - counts
         for j in np.flatnonzero(~holds).tolist():
             values = depths.values[starts[j]:starts[j] + counts[j]]
             worst = int(np.argmin(values))
-            why[held[j]] = (f"task {tasks[j].id} fails at the plan at t = {times[runs[j][worst]]:g} "
+            why[held[j]] = (f"task {tasks[j].id} fails at the plan at t = {times[rows[starts[j] + worst]]:g} "
                             f"(h = {values[worst]:.3g})")
-        depth = min(depth, float(np.min(depths.least)))
+        depth = min(depth, float(depths.least.min()))
         # ĥ >= 0 in floating point, and in exact (rational) arithmetic, or it is not trusted.
-        if not np.all(depths.exact[holds]):
+        if not depths.exact[holds].all():
             why.append("some task holds at the plan only up to rounding")
     reasons.extend(r for r in why if r is not None)
     used = 0.0
@@ -872,9 +880,9 @@ def _check_motion(plan: Plan, times: Array) -> tuple[float, list[str]]:
             why.append(f"agent {plan.agents[i]} moves farther than its model reaches between "
                        f"t = {ta:g} and t = {tb:g} in the plan")
         return float(ratios.max(initial=0.0)), why
-    diff = np.diff(plan.positions, axis=0)
-    moved = np.max(np.abs(diff), axis=2)  # (K-1, N)
-    dt = np.diff(times)[:, None]
+    diff = plan.positions[1:] - plan.positions[:-1]
+    moved = np.abs(diff).max(axis=2)  # (K-1, N)
+    dt = (times[1:] - times[:-1])[:, None]
     if motion is None:
         limit = np.full(N, plan.speed)
     else:
@@ -883,13 +891,16 @@ def _check_motion(plan: Plan, times: Array) -> tuple[float, list[str]]:
         if rnd.any():
             moved = np.where(rnd[None, :], np.linalg.norm(diff, axis=2), moved)
     allowed = limit[None, :] * dt
-    ratio = np.where(dt > 0, moved / np.where(dt > 0, allowed, 1.0), np.where(moved > 0, np.inf, 0.0))
+    if (dt > 0).all():
+        ratio = moved / allowed
+    else:
+        ratio = np.where(dt > 0, moved / np.where(dt > 0, allowed, 1.0), np.where(moved > 0, np.inf, 0.0))
     why = []
-    if np.any(moved > allowed):
+    if (moved > allowed).any():
         kk, ii = np.unravel_index(int(np.argmax(moved - allowed)), moved.shape)
         why.append(f"agent {plan.agents[ii]} moves faster than v = {limit[ii]:g} between "
                    f"t = {times[kk]:g} and t = {times[kk + 1]:g} in the plan")
-    return float(np.max(ratio)), why
+    return float(ratio.max()), why
 
 
 def _motion_key(motion: PlanMotion | None) -> tuple[Any, ...] | None:

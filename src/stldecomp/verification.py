@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .errors import quote
-from .exact import box_sum_in_set
+from .exact import box_sums_in_sets
 from .predicates import Box
 from .scenario import Scenario, edge_key, network_within
 from .tasks import AgentId, Always, Eventually, Task
@@ -101,7 +101,12 @@ def _oriented_chain(task: Task, chain: list[Task]) -> tuple[list[Task] | None, s
     node = i
     used: set[str] = set()
     while node != j:
-        nxt = next((t for t in (c for c in chain if c.id not in used) if t.edge and node in t.edge), None)
+        # the first sub-task, in chain order, not used yet and at the current agent
+        nxt = None
+        for t in chain:
+            if node in t.edge and t.id not in used:  # type: ignore[operator]
+                nxt = t
+                break
         if nxt is None:
             return None, f"the sub-tasks of {task.id} do not form a path from {i} to {j}"
         oriented = nxt if nxt.edge[0] == node else nxt.reversed()  # type: ignore[index]
@@ -117,16 +122,19 @@ def _oriented_chain(task: Task, chain: list[Task]) -> tuple[list[Task] | None, s
     return ordered, ""
 
 
-def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[str]:
+def _chain_structure(task: Task, chain: list[Task], decomposed: Scenario) -> tuple[list[Task] | None, list[str]]:
+    """Lemma 1 for one chain up to its Minkowski sum: the chain oriented along its path (None
+    when a failure leaves nothing to sum: no path, an edge that cannot communicate, a
+    sub-task that is no box or not on the intervals of eq. 10) and the reasons it fails."""
     reasons: list[str] = []
     ordered, why = _oriented_chain(task, chain)
     if ordered is None:
-        return [why]
+        return None, [why]
     for sub in ordered:
         r, s = sub.edge  # type: ignore[misc]
         if not decomposed.communicates(r, s):
             reasons.append(f"sub-task {sub.id} of {task.id} is on ({r}, {s}), not a communication edge")
-        if not isinstance(sub.predicate, Box):
+        if type(sub.predicate) is not Box and not isinstance(sub.predicate, Box):  # the ABC's check is slow
             reasons.append(f"sub-task {sub.id} of {task.id} is not a box predicate (eq. 9)")
     op = task.operator
     if isinstance(op, Always):
@@ -144,7 +152,7 @@ def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[st
         if len(targets) > 1:
             reasons.append(f"the sub-tasks of {task.id} do not share one instant t̄: {sorted(targets)}")
     if reasons:
-        return reasons
+        return None, reasons
     bound = decomposed.max_distance
     if bound is not None:
         for sub in ordered:
@@ -154,29 +162,53 @@ def _check_chain(task: Task, chain: list[Task], decomposed: Scenario) -> list[st
             if reach > bound:
                 reasons.append(f"sub-task {sub.id} of {task.id} reaches {reach:.6g}, beyond "
                                f"max_distance {bound:g}")
-    path = [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
+    path = _agents_along(ordered)
+    forward, backward = tuple(path), tuple(path[::-1])
     for sub in chain:
-        if sub.path is None or (list(sub.path) != path and list(sub.path) != path[::-1]):
+        if sub.path is None or (tuple(sub.path) != forward and tuple(sub.path) != backward):
             reasons.append(f"sub-task {sub.id} of {task.id} gives the path "
                            f"{quote(list(sub.path or ()))}, but its chain runs along {quote(path)}")
-    if not chain_in_set(task, ordered):
-        total = chain_sum(ordered)
-        worst = float(np.min(task.predicate.h(total.vertices())))
-        reasons.append(f"the Minkowski sum of the boxes of {task.id} leaves its set, decided in "
-                       f"exact arithmetic (min h over the 2^n vertices in floating point = "
-                       f"{worst:.3g}, Prop. 3)")
-    return reasons
+    return ordered, reasons
 
 
-def chain_in_set(task: Task, ordered: Sequence[Task]) -> bool:
-    """Whether the Minkowski sum of the oriented chain's boxes lies in the task's set, exactly.
+def _check_chains(items: Sequence[tuple[Task, list[Task]]], decomposed: Scenario
+                  ) -> list[tuple[list[str], list[object]]]:
+    """Lemma 1 for every (original task, chain of sub-tasks): per task the reasons it fails
+    and the path its chain runs along (empty when it has none).
 
-    :func:`stldecomp.exact.box_sum_in_set` on the boxes' float centres and sizes: no
-    cancellation in the sums (centres 1e17, 10.3, -1e17) can make a miss look like a fit.
+    The Minkowski sums of all chains that get that far are decided together and exactly
+    (:func:`stldecomp.exact.box_sums_in_sets`: :func:`~stldecomp.exact.box_sum_in_set` on the
+    boxes' float centres and sizes, exact arithmetic where floating point is not conclusive),
+    so no cancellation in the sums (centres 1e17, 10.3, -1e17) can make a miss look like a fit.
     """
-    centers = np.asarray([t.predicate.center for t in ordered], dtype=np.float64)  # type: ignore[attr-defined]
-    sizes = np.asarray([t.predicate.size for t in ordered], dtype=np.float64)  # type: ignore[attr-defined]
-    return box_sum_in_set(task.predicate, centers, sizes)
+    found = [_chain_structure(task, chain, decomposed) for task, chain in items]
+    summed = [k for k, (ordered, _) in enumerate(found) if ordered is not None]
+    inside: dict[int, bool] = {}
+    if summed:
+        boxes: list[list[Box]] = [[t.predicate for t in found[k][0]] for k in summed]  # type: ignore[misc, union-attr]
+        owner = [j for j, chain in enumerate(boxes) for _ in chain]
+        centers = [b.center for chain in boxes for b in chain]
+        sizes = [b.size for chain in boxes for b in chain]
+        ok = box_sums_in_sets([items[k][0].predicate for k in summed], owner, centers, sizes)
+        inside = dict(zip(summed, ok, strict=True))
+    out: list[tuple[list[str], list[object]]] = []
+    for k, ((task, _), (ordered, reasons)) in enumerate(zip(items, found, strict=True)):
+        if ordered is None:
+            out.append((reasons, []))
+            continue
+        if not inside[k]:
+            total = chain_sum(ordered)
+            worst = float(np.min(task.predicate.h(total.vertices())))
+            reasons.append(f"the Minkowski sum of the boxes of {task.id} leaves its set, decided in "
+                           f"exact arithmetic (min h over the 2^n vertices in floating point = "
+                           f"{worst:.3g}, Prop. 3)")
+        out.append((reasons, _agents_along(ordered)))
+    return out
+
+
+def _agents_along(ordered: Sequence[Task]) -> list[object]:
+    """The agents of an oriented chain, from i to j."""
+    return [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
 
 
 def verify(
@@ -238,21 +270,31 @@ def verify(
     for t in decomposed.tasks:
         if t.parent is not None and t.id not in accounted:
             children.setdefault(t.parent, []).append(t)
+    # Per original task in order: a reason found here, or its chain, checked with the others.
+    slots: list[tuple[str | None, Task | None]] = []
+    pending: list[tuple[Task, list[Task]]] = []
     for task in original.tasks:
         if task.id in accounted:
             continue
         chain = children.get(task.id)
         if not chain:
-            reasons.append(f"original task {task.id} is neither kept nor decomposed in ψ̄")
+            slots.append((f"original task {task.id} is neither kept nor decomposed in ψ̄", None))
             continue
         if task.edge is None:
-            reasons.append(f"independent task {task.id} must be kept, not decomposed")
+            slots.append((f"independent task {task.id} must be kept, not decomposed", None))
             continue
         accounted.update(t.id for t in chain)
-        task_reasons = _check_chain(task, chain, decomposed)
+        slots.append((None, task))
+        pending.append((task, chain))
+    results = iter(_check_chains(pending, decomposed))
+    for why, chained in slots:
+        if chained is None:
+            reasons.append(str(why))
+            continue
+        task_reasons, path = next(results)
         reasons.extend(task_reasons)
         if not task_reasons:
-            checked.append(f"{task.id}: path {'-'.join(str(a) for a in _path_of(task, chain))}, "
+            checked.append(f"{chained.id}: path {'-'.join(str(a) for a in path)}, "
                            f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
     unknown_parents = sorted(set(children) - {t.id for t in original.tasks})
     if unknown_parents:
@@ -379,19 +421,28 @@ def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[T
     stray = sorted({*kept, *children} - ids)
     if stray:
         reasons.append(f"tasks of ψ̄ {stray} serve no task that changed")
+    # Per parent in order: a line for checked or for reasons, or its chain (checked together).
+    slots: list[tuple[list[str], str] | Task] = []
+    pending: list[tuple[Task, list[Task]]] = []
     for task in parents:
         same = kept.get(task.id)
         chain = children.get(task.id)
         if same is not None and chain is None and _same_task(same, task):
-            checked.append(f"{task.id}: kept on its own link")
+            slots.append((checked, f"{task.id}: kept on its own link"))
+        elif same is not None or not chain or task.edge is None:
+            slots.append((reasons, f"original task {task.id} is neither kept nor decomposed in ψ̄"))
+        else:
+            slots.append(task)
+            pending.append((task, chain))
+    results = iter(_check_chains(pending, decomposed))
+    for slot in slots:
+        if not isinstance(slot, Task):
+            slot[0].append(slot[1])
             continue
-        if same is not None or not chain or task.edge is None:
-            reasons.append(f"original task {task.id} is neither kept nor decomposed in ψ̄")
-            continue
-        task_reasons = _check_chain(task, chain, decomposed)
+        task_reasons, path = next(results)
         reasons.extend(task_reasons)
         if not task_reasons:
-            checked.append(f"{task.id}: path {'-'.join(str(a) for a in _path_of(task, chain))}, "
+            checked.append(f"{slot.id}: path {'-'.join(str(a) for a in path)}, "
                            f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
     x0 = np.asarray([decomposed.agents[a] for a in decomposed.agent_ids], dtype=float)
     if tuple(plan.agents) != decomposed.agent_ids or not np.array_equal(plan.positions[0], x0):
@@ -411,12 +462,6 @@ def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[T
         if not beyond:
             checked.append("the changed sub-task boxes lie inside the range ball")
     return Verdict(not reasons, tuple(reasons), tuple(checked))
-
-
-def _path_of(task: Task, chain: list[Task]) -> list[object]:
-    ordered, _ = _oriented_chain(task, chain)
-    assert ordered is not None
-    return [ordered[0].edge[0]] + [t.edge[1] for t in ordered]  # type: ignore[index]
 
 
 def _saved_witness(decomposed: Scenario, notes: list[str]) -> dict | None:
