@@ -155,16 +155,17 @@ def test_the_decomposed_paper_example_is_the_same_in_its_parts(paper: Scenario) 
     assert all(type(v) is float for pos in d.witness.values() for x in pos.values() for v in x)
 
 
-def test_proven_tasks_of_a_derivation_still_have_their_links_and_ids_checked() -> None:
+def test_proven_tasks_of_a_derivation_are_taken_as_they_are_and_still_have_their_ids_checked() -> None:
     line = {"name": "line", "dim": 2, "agents": {1: (0, 0), 2: (1, 0), 3: (2, 0)}, "communication": ((1, 2), (2, 3))}
     s = Scenario(**line, tasks=(Task(Always(1, 5), Ball((4.0, 0.0), 1.0), edge=(1, 3), id="far"),))
     box = Box((2.0, 0.0), (0.5, 0.5))
     subs = tuple(Task(Always(1, 5), box, edge=e, id=f"far/{e[0]}-{e[1]}", parent="far", path=(1, 2, 3))
                  for e in ((1, 2), (2, 3)))
     assert s.derive(tasks=subs, proven=subs) == s.derive(tasks=subs)
-    off_graph = (Task(Always(1, 5), box, edge=(1, 3), id="far/1-3", parent="far", path=(1, 3)),)
-    with pytest.raises(ScenarioError, match=r"path step \[1, 3\] is not a communication edge"):
-        s.derive(tasks=off_graph, proven=off_graph)
     twice = (subs[0], subs[0])
     with pytest.raises(ScenarioError, match="duplicate task id"):
         s.derive(tasks=twice, proven=twice)
+    # what is not proven is checked as before
+    off_graph = (Task(Always(1, 5), box, edge=(1, 3), id="far/1-3", parent="far", path=(1, 3)),)
+    with pytest.raises(ScenarioError, match=r"path step \[1, 3\] is not a communication edge"):
+        s.derive(tasks=off_graph, proven=subs)

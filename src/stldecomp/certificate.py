@@ -47,10 +47,10 @@ def witness_to_data(witness: Witness) -> dict[str, Any]:
     index: dict[AgentId, int] = {}
     instants = []
     for t in sorted(witness):
-        parts = []
+        parts: list[str] = []  # k x_1 ... x_n of every agent, joined once per instant
         for agent, pos in witness[t].items():
-            k = index.setdefault(agent, len(index))
-            parts.append(" ".join([str(k), *(repr(float(v)) for v in pos)]))
+            parts.append(str(index.setdefault(agent, len(index))))
+            parts.extend(map(repr, map(float, pos)))
         instants.append({"t": float(t), "positions": " ".join(parts)})
     return {"agents": list(index), "instants": instants}
 

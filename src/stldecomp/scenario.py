@@ -219,9 +219,10 @@ class Scenario:
         links are always worked out anew.
 
         ``proven``: tasks of the new ``tasks`` that the caller has proven valid for this
-        scenario (their agents, the dimension of their sets and the shape of their paths),
-        taken as a task of ``known`` is: only their paths' steps are checked against E_c (the
-        sub-tasks of a decomposition, :func:`stldecomp.decomposition.assemble` says why).
+        scenario and its E_c (their agents, the dimension of their sets, the shape of their
+        paths and the paths' steps), taken as they are; only their ids are checked, as every
+        task's (the sub-tasks of a decomposition: :func:`stldecomp.decomposition._psi_bar`
+        says why they are valid).
         """
         if not changes.keys() <= _DERIVABLE:
             return replace(self, **changes)
@@ -249,11 +250,14 @@ class Scenario:
         if "tasks" in changes:
             out.__dict__["tasks"] = tuple(changes["tasks"])
             sources = [self, *known]
-            index: dict[str, Task] = {t.id: t for t in proven if t.id}
+            taken = {t.id: t for t in proven if t.id} or None
             if all(s.dim == self.dim and s.agents.keys() == self.agents.keys() for s in sources):
+                index: dict[str, Task] = {}
                 for s in reversed(sources):  # this scenario's own tasks win
                     index.update(s._index())
-            out.__dict__["tasks"] = out._checked_tasks(out.agents, index or None)
+                out.__dict__["tasks"] = out._checked_tasks(out.agents, index, taken)
+            else:
+                out.__dict__["tasks"] = out._checked_tasks(out.agents, None, taken)
         out._check_network_over_tasks()
         return out
 
@@ -395,14 +399,16 @@ class Scenario:
             edges.append((edge[0], edge[1]))
         return tuple(edges)
 
-    def _checked_tasks(self, agents: Mapping[AgentId, Any],
-                       known: Mapping[str, Task] | None = None) -> tuple[Task, ...]:
+    def _checked_tasks(self, agents: Mapping[AgentId, Any], known: Mapping[str, Task] | None = None,
+                       proven: Mapping[str, Task] | None = None) -> tuple[Task, ...]:
         """The tasks with default ids, or the first fault of the first faulty task.
 
         ``known``: validated tasks by id (:meth:`derive`); a task equal to one of them up to
-        its interval gets only its path's links checked. What a path is checked for by
-        itself (:meth:`_path_fault`) is worked out once per distinct path: the sub-tasks of
-        one chain share their parent's path.
+        its interval gets only its path's links checked. ``proven``: tasks by id that the
+        caller proved valid for this scenario (:meth:`derive`), taken as they are. What a
+        path is checked for by itself (:meth:`_path_fault`) is worked out once per distinct
+        path: the sub-tasks of one chain share their parent's path. Ids are checked for
+        every task.
         """
         comm = self._comm_keys
         given = [t.id for t in self.tasks if t.id]
@@ -418,6 +424,9 @@ class Scenario:
         faults: dict[tuple[AgentId, ...], str | None] = {}  # path -> _path_fault
         dim = self.dim
         for position, task in enumerate(self.tasks):
+            if proven is not None and proven.get(task.id) is task:
+                result.append(task)
+                continue
             source = None if known is None or not task.id else known.get(task.id)
             if source is not None and (source is task or _same_up_to_interval(source, task)):
                 path = task.path

@@ -238,8 +238,12 @@ def assemble(scenario: Scenario, problem: Problem, extracted: Extracted, result:
              ) -> tuple[Scenario, DecompositionInfo]:
     """Stage 5: ψ̄ (eq. 6) and its info record (which ψ̄'s ``decomposition:`` section holds)."""
     boxes = extracted.boxes
-    volumes = {parent: {st.id: boxes[st.id].volume for st in problem.chain(parent)}
-               for parent in problem.paths}
+    # each path's chain in path order (Problem.chain), in one pass over the sub-tasks
+    volumes: dict[str, dict[str, float]] = {parent: {} for parent in problem.paths}
+    for st in problem.subtasks:
+        chain = volumes.get(st.parent)
+        if chain is not None:
+            chain[st.id] = boxes[st.id].volume
     info = DecompositionInfo(
         status=result.status.value,
         solver=backend,
@@ -369,15 +373,15 @@ def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
     """ψ̄ of eq. 6: kept tasks as they are, each decomposed task replaced by its chain.
 
     The kept tasks are ψ's own, validated with it. The sub-tasks are valid by construction,
-    so Scenario.derive takes them as proven (only their paths' steps are checked against
-    E_c again): the path π_i^j of a sub-task is a shortest path of G_c (stage 1,
-    :func:`~stldecomp.graphs.task_paths`) or the task's own path, which Scenario validated
-    with ψ, so its agents are agents of ψ and it repeats none; the sub-task's edge (r, s) is
-    one of its steps (:func:`~.problem.build_problem`), so r and s differ; its box has the
-    dimension of the solution's p and ν, that of ψ; its id is unique (``subtask_id`` avoids
-    every id taken, and derive checks ids in any case). The independent verifier checks
-    each of these again on ψ̄ (every task on an agent or an edge of G_c, every chain a path
-    of G_c without repeats, every sub-task's path field).
+    and Scenario.derive takes them as proven (their ids are checked, as every task's): the
+    path π_i^j of a sub-task is a shortest path of G_c (stage 1,
+    :func:`~stldecomp.graphs.task_paths`, on the neighbours that Scenario's E_c gives) or
+    the task's own path, which Scenario validated with ψ, so its agents are agents of ψ, it
+    repeats none and its steps are edges of E_c; the sub-task's edge (r, s) is one of its
+    steps (:func:`~.problem.build_problem`), so r and s differ; its box has the dimension
+    of the solution's p and ν, that of ψ. The independent verifier checks each of these
+    again on ψ̄ (every task on an agent or an edge of G_c, every chain a path of G_c without
+    repeats, every sub-task's path field).
     """
     chains: dict[str, list[SubTask]] = {}
     for st in problem.subtasks:

@@ -116,8 +116,17 @@ def scale_scenario(scenario: Scenario, f: float) -> Scenario:
 
 def unscale_boxes(boxes: dict[str, Box], unit: float) -> dict[str, Box]:
     """Sub-task boxes H(p, ν) found in units of ``unit``, in the user's units (exact)."""
-    return {k: Box(tuple(c * unit for c in b.center), tuple(s * unit for s in b.size))
-            for k, b in boxes.items()}
+    out = {}
+    for k, b in boxes.items():
+        center = tuple(c * unit for c in b.center)
+        size = tuple(s * unit for s in b.size)
+        # Box's checks only where a product left floating point (overflow to inf, a side
+        # below the least float): they say which number is wrong
+        if all(map(math.isfinite, center)) and all(0.0 < v < math.inf for v in size):
+            out[k] = Box.from_checked(center, size)
+        else:
+            out[k] = Box(center, size)
+    return out
 
 
 def unscale_result(result: SolverResult, unit: float, dim: int) -> SolverResult:

@@ -72,12 +72,15 @@ class WitnessLayout:
             return out
         # One gather and one tolist for all points, instead of numpy calls per point (issue 15).
         values = x[np.concatenate(list(self.index.values()))].tolist()
+        times = self.times
         start = 0
         for (k, agent), idx in self.index.items():
             stop = start + len(idx)
-            fixed = self.pinned.get((k, agent))
-            out[self.times[k]][agent] = fixed if fixed is not None else tuple(values[start:stop])
+            out[times[k]][agent] = tuple(values[start:stop])
             start = stop
+        for (k, agent), fixed in self.pinned.items():
+            if (k, agent) in self.index:  # in place of the solver's value, in the same order
+                out[times[k]][agent] = fixed
         return out
 
 
