@@ -169,3 +169,14 @@ def test_proven_tasks_of_a_derivation_are_taken_as_they_are_and_still_have_their
     off_graph = (Task(Always(1, 5), box, edge=(1, 3), id="far/1-3", parent="far", path=(1, 3)),)
     with pytest.raises(ScenarioError, match=r"path step \[1, 3\] is not a communication edge"):
         s.derive(tasks=off_graph, proven=subs)
+
+
+@settings(deadline=None, max_examples=60)
+@given(st.sampled_from((2, 3)).flatmap(lambda dim: coordinates(dim).flatmap(
+    lambda anchor: predicates(anchor, (*SCENARIO_KINDS, "halfspace")))))
+def test_a_sets_width_is_the_largest_side_of_its_bounds_to_the_bit(pred) -> None:
+    bounds = pred.bounds()
+    if bounds is None:
+        assert pred.width() is None
+    else:
+        assert pred.width() == float(np.max(bounds[1] - bounds[0]))

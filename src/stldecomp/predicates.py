@@ -187,6 +187,15 @@ class Predicate(ABC):
             return None
         return verts.min(axis=0), verts.max(axis=0)
 
+    def width(self) -> float | None:
+        """The largest side of the bounding box (:meth:`bounds`), max_k (upper_k - lower_k);
+        None if B is unbounded."""
+        bb = self.bounds()
+        if bb is None:
+            return None
+        lo, hi = bb
+        return max(h - l for l, h in zip(np.asarray(lo).tolist(), np.asarray(hi).tolist(), strict=True))
+
     def contains_box(self, box: Box, tol: float = CONTAINMENT_TOL) -> bool:
         """Whether the hyper-rectangle ``box`` lies inside B (Prop. 3: check its 2^n vertices).
 
@@ -337,6 +346,11 @@ class Ball(Predicate):
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self._c - self.radius, self._c + self.radius
 
+    def width(self) -> float:
+        # bounds() in Python floats: the same differences, without numpy's calls on n numbers
+        r = self.radius
+        return max((c + r) - (c - r) for c in self.center)
+
     def vertices(self) -> None:
         return None
 
@@ -477,6 +491,10 @@ class Box(Predicate):
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self.lower, self.upper
+
+    def width(self) -> float:
+        # bounds() in Python floats: the same differences, without numpy's calls on n numbers
+        return max((c + s / 2.0) - (c - s / 2.0) for c, s in zip(self.center, self.size, strict=True))
 
     @property
     def is_bounded(self) -> bool:

@@ -26,8 +26,6 @@ import math
 import statistics
 from dataclasses import replace
 
-import numpy as np
-
 from ..predicates import Box, Predicate
 from ..scenario import Scenario
 from ..solvers import SolverResult
@@ -47,16 +45,6 @@ def _scalable(pred: Predicate) -> bool:
     return type(pred).scaled is not Predicate.scaled
 
 
-def _size(pred: Predicate) -> float | None:
-    bounds = pred.bounds()
-    if bounds is None:
-        return None
-    lo, hi = bounds
-    # max(hi - lo) in Python floats: the same differences and maximum as numpy's, without
-    # its calls on n numbers (issue 15)
-    return max(h - l for l, h in zip(np.asarray(lo).tolist(), np.asarray(hi).tolist(), strict=True))
-
-
 def unit_of(scenario: Scenario) -> float:
     """The length unit L (a power of two) in which eq. 12 is solved; 1.0 for no rescaling.
 
@@ -65,7 +53,7 @@ def unit_of(scenario: Scenario) -> float:
     """
     if not all(_scalable(t.predicate) for t in scenario.tasks):
         return 1.0
-    sizes = [s for t in scenario.tasks_to_decompose() if (s := _size(t.predicate)) is not None and s > 0]
+    sizes = [s for t in scenario.tasks_to_decompose() if (s := t.predicate.width()) is not None and s > 0]
     if sizes:
         # the geometric mean: sets of very unequal sizes keep the unit between them
         typical = math.exp(statistics.fmean(math.log(v) for v in sizes))
