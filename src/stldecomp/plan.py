@@ -719,14 +719,17 @@ def _join(times: Array, positions: Array, knots: NDArray[np.bool_]) -> None:
     k = np.arange(K)[:, None]
     before = np.maximum.accumulate(np.where(knots, k, 0), axis=0)
     after = np.minimum.accumulate(np.where(knots, k, K)[::-1], axis=0)[::-1]
-    kk, ii = np.nonzero(~knots & (after < K))
+    open_ = ~knots
+    held = after == K  # after the agent's last knot
+    kk, ii = np.nonzero(open_ & ~held)
     if kk.size:
         ka, kb = before[kk, ii], after[kk, ii]
         pa = positions[ka, ii]
         slope = (positions[kb, ii] - pa) / (times[kb] - times[ka])[:, None]
         positions[kk, ii] = slope * (times[kk] - times[ka])[:, None] + pa
-    kk, ii = np.nonzero(~knots & (after == K))
-    positions[kk, ii] = positions[before[kk, ii], ii]
+    kk, ii = np.nonzero(open_ & held)
+    if kk.size:
+        positions[kk, ii] = positions[before[kk, ii], ii]
 
 
 # ------------------------------------------------------------------------ checks
@@ -1529,6 +1532,11 @@ def _witness_dense(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, 
     for t, pos in witness.items():
         if t > TIME_EPS:
             k = slot[float(t)]
+            if pos.keys() <= col.keys():
+                rows.extend([k] * len(pos))
+                cols.extend([col[a] for a in pos])
+                points.extend(pos.values())
+                continue
             for a, p in pos.items():
                 i = col.get(a)
                 if i is not None:

@@ -245,10 +245,13 @@ def verify(
     reasons: list[str] = []
     checked: list[str] = []
     notes: list[str] = []
-    if dict(original.agents) != dict(decomposed.agents) or original.dim != decomposed.dim:
+    # (the same object is the same: a ψ̄ derived from ψ shares them, and skips the copies)
+    if (original.agents is not decomposed.agents and dict(original.agents) != dict(decomposed.agents)) \
+            or original.dim != decomposed.dim:
         reasons.append("the scenarios have different agents, initial states or dimension")
-    if ({edge_key(*e) for e in original.communication} != {edge_key(*e) for e in decomposed.communication}
-            or original.network != decomposed.network):
+    if (original.communication is not decomposed.communication
+            and {edge_key(*e) for e in original.communication} != {edge_key(*e) for e in decomposed.communication}) \
+            or (original.network is not decomposed.network and original.network != decomposed.network):
         reasons.append("the scenarios have different communication graphs")
     if reasons:
         return Verdict(False, tuple(reasons))
