@@ -294,7 +294,8 @@ class ConicProgram:
                 else:
                     cones.append(Cone(blk.cone, m))
             else:
-                cones.extend(Cone(blk.cone, d, blk.alpha) for d in blk.dims)
+                shared: dict[int, Cone] = {}  # a block's cones mostly share one dimension
+                cones.extend(shared.get(d) or shared.setdefault(d, Cone(blk.cone, d, blk.alpha)) for d in blk.dims)
         A = _csc(np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
                  np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64),
                  np.concatenate(val_parts) if val_parts else np.zeros(0),
@@ -326,7 +327,8 @@ def solve_standard_form(
     """
     import clarabel
 
-    cones = [_clarabel_cone(clarabel, cone) for cone in form.cones]
+    made: dict[Cone, Any] = {}  # one Clarabel object per distinct cone (a frozen value)
+    cones = [made.get(cone) or made.setdefault(cone, _clarabel_cone(clarabel, cone)) for cone in form.cones]
     n = form.num_vars
     P = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
     settings = clarabel.DefaultSettings()
