@@ -782,8 +782,16 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     index = {a: k for k, a in enumerate(plan.agents)}
     spans = _active_spans(scenario, plan.t0)
     why: list[str | None] = [None] * len(spans)  # per task, in task order
-    lo = np.asarray([s[1] for s in spans], dtype=float)
-    hi = np.asarray([s[2] for s in spans], dtype=float)
+    # per task: its span, its set, and its agents j (head) and i (tail; -1: one agent)
+    bounds: list[tuple[float, float]] = []
+    ends: list[tuple[int, int]] = []
+    preds: list[Predicate] = []
+    for task, a, b in spans:
+        bounds.append((a, b))
+        edge = task.edge
+        ends.append((index[task.agents[0]], -1) if edge is None else (index[edge[1]], index[edge[0]]))
+        preds.append(task.predicate)
+    lo, hi = np.asarray(bounds, dtype=float).reshape(-1, 2).T
     K = len(times)
     runs: list[NDArray[np.intp]] | None = None
     if K and bool((times[1:] >= times[:-1]).all()):
@@ -809,20 +817,20 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         # Every (task, instant) at once, the tasks of one kind together: z = w_j - w_i (w_i
         # alone, less 0, for one agent), ĥ per point with one evaluation per kind, the least
         # per task.
-        held = held[grouped([spans[m][0].predicate for m in held.tolist()])]
-        tasks = [spans[m][0] for m in held.tolist()]
+        held = held[grouped([preds[m] for m in held.tolist()])]
+        order = held.tolist()
+        tasks = [spans[m][0] for m in order]
         counts = counts[held]
         if runs is None:
             rows = np.repeat(k0[held] - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
         else:
-            rows = np.concatenate([runs[m] for m in held.tolist()])
+            rows = np.concatenate([runs[m] for m in order])
         owner = np.repeat(np.arange(len(held)), counts)
-        head = np.asarray([index[t.agents[-1]] for t in tasks])[owner]
-        tail = np.asarray([index[t.agents[0]] if t.edge is not None else -1 for t in tasks])[owner]
+        head, tail = np.asarray(ends, dtype=np.intp)[held[owner]].T
         heads = plan.positions[rows, head]
         tails = plan.positions[rows, tail]
         tails[tail < 0] = 0.0
-        depths = unit_depths([t.predicate for t in tasks], owner, heads, tails)
+        depths = unit_depths([preds[m] for m in order], owner, heads, tails)
         holds = depths.least >= 0.0
         starts = np.cumsum(counts) - counts
         for j in np.flatnonzero(~holds).tolist():
