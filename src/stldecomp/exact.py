@@ -7,6 +7,11 @@ real arithmetic:
   centre Σ p_k, size Σ ν_k) lie in the set B (Prop. 3)?
 * :func:`points_in_set`: do the relative states z = w_j - w_i of a witness lie in B?
 
+Both come batched for many sets at once (:func:`box_sums_in_sets`; :func:`unit_depths`, which
+also gives the float depth ĥ of every point that the plan check reports, and decides
+exactness from those same values with one threshold per set). A non-finite coordinate is in
+no set.
+
 Each is first evaluated in floating point together with a rigorous bound on its rounding
 error (:data:`ERROR_FACTOR` times the number of operations times the unit roundoff times
 the magnitudes involved, a bound of the standard form γ_k = k u / (1 - k u) with room to

@@ -81,6 +81,8 @@ def chain_sum(chain: Iterable[Task]) -> Box:
 
 def _same_task(a: Task, b: Task) -> bool:
     """Equal tasks, or a collaborative task written on [j, i] with the mirrored set (e_ji = -e_ij)."""
+    if a is b:  # a task ψ̄ kept as it is (the same object)
+        return True
     if a.operator != b.operator or a.agent != b.agent:
         return False
     if a.edge == b.edge and a.predicate == b.predicate:
