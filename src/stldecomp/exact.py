@@ -29,6 +29,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -104,15 +105,18 @@ def _box_sum_margins(pred: Predicate, C: list[list[float]], Z: list[list[float]]
         S.append(s)
         mag.append(a + s / 2.0)
     ops = m + n + 4
-    if isinstance(pred, Box):
+    kind = _kind_of(pred)
+    if kind == "box":
+        box = cast(Box, pred)
         values, bounds = [], []
-        for p, s, g, c, side in zip(P, S, mag, pred.center, pred.size):
+        for p, s, g, c, side in zip(P, S, mag, box.center, box.size):
             values.append(side / 2.0 - (abs(p - c) + s / 2.0))
             bounds.append(ERROR_FACTOR * ops * _U * (g + abs(c) + side))
         return values, bounds
-    if isinstance(pred, Polytope):
+    if kind == "halfspaces":
+        poly = cast(Polytope, pred)
         values, bounds = [], []
-        for normal, offset in zip(pred.A, pred.b):
+        for normal, offset in zip(poly.A, poly.b):
             value, size = offset, abs(offset)
             for a, p, s, g in zip(normal, P, S, mag):
                 value -= a * p + abs(a) * s / 2.0
@@ -120,11 +124,12 @@ def _box_sum_margins(pred: Predicate, C: list[list[float]], Z: list[list[float]]
             values.append(value)
             bounds.append(ERROR_FACTOR * ops * _U * size)
         return values, bounds
-    if isinstance(pred, Ball):
-        r = float(pred.radius)
+    if kind == "ball":
+        ball = cast(Ball, pred)
+        r = float(ball.radius)
         far: list[float] = []
         extent: list[float] = []
-        for p, s, g, c in zip(P, S, mag, pred.center):
+        for p, s, g, c in zip(P, S, mag, ball.center):
             far.append(abs(p - c) + s / 2.0)
             extent.append(g + abs(c))
         # math.hypot: the 2-norm within an ulp and without overflow (the bound allows ops + n)
@@ -161,11 +166,14 @@ def _box_sum_in_set(pred: Predicate, C: list[list[float]], Z: list[list[float]])
         return False
     # Not conclusive in floating point: decided in rational arithmetic.
     Pe, Se = _exact_sum(C), _exact_sum(Z)
-    if isinstance(pred, Box):
+    kind = _kind_of(pred)
+    if kind == "box":
+        box = cast(Box, pred)
         return all(abs(p - cc) + ss / 2 <= half / 2
-                   for p, ss, cc, half in zip(Pe, Se, _fr(pred.center), _fr(pred.size), strict=True))
-    if isinstance(pred, Polytope):
-        for row, b, v, bound in zip(pred.A, pred.b, values, bounds, strict=True):
+                   for p, ss, cc, half in zip(Pe, Se, _fr(box.center), _fr(box.size), strict=True))
+    if kind == "halfspaces":
+        poly = cast(Polytope, pred)
+        for row, b, v, bound in zip(poly.A, poly.b, values, bounds, strict=True):
             if v > bound:  # this row holds already
                 continue
             total = sum((a * p + abs(a) * ss / 2 for a, p, ss in zip(_fr(row), Pe, Se, strict=True)),
@@ -173,10 +181,10 @@ def _box_sum_in_set(pred: Predicate, C: list[list[float]], Z: list[list[float]])
             if total > Fraction(float(b)):
                 return False
         return True
-    assert isinstance(pred, Ball)
-    squared = sum(((abs(p - cc) + ss / 2) ** 2 for p, ss, cc in zip(Pe, Se, _fr(pred.center), strict=True)),
+    ball = cast(Ball, pred)
+    squared = sum(((abs(p - cc) + ss / 2) ** 2 for p, ss, cc in zip(Pe, Se, _fr(ball.center), strict=True)),
                   Fraction(0))
-    return squared <= Fraction(float(pred.radius)) ** 2
+    return squared <= Fraction(float(ball.radius)) ** 2
 
 
 def box_sums_in_sets(preds: Sequence[Predicate], owner: NDArray[np.intp] | Sequence[int],
@@ -186,14 +194,16 @@ def box_sums_in_sets(preds: Sequence[Predicate], owner: NDArray[np.intp] | Seque
     k``, in their order (:func:`box_sum_in_set` for many chains, with one conversion of the
     (R, n) arrays, or rows of floats, for all of them); every set owns at least one box."""
     C, Z = _box_rows(centers), _box_rows(sizes)
-    chains: list[tuple[list[list[float]], list[list[float]]]] = [([], []) for _ in preds]
-    for c, z, k in zip(C, Z, owner.tolist() if isinstance(owner, np.ndarray) else owner, strict=True):
-        rows = chains[k]
-        rows[0].append(c)
-        rows[1].append(z)
-    if not all(rows[0] for rows in chains):
+    owners = owner.tolist() if isinstance(owner, np.ndarray) else list(owner)
+    if len(owners) != len(C) or len(Z) != len(C):
+        raise ValueError(f"{len(owners)} owners for {len(C)} centres and {len(Z)} sizes")
+    rows: list[list[int]] = [[] for _ in preds]
+    for r, k in enumerate(owners):
+        rows[k].append(r)
+    if not all(rows):
         raise ValueError("every set needs at least one box")
-    return [_box_sum_in_set(pred, *rows) for pred, rows in zip(preds, chains, strict=True)]
+    return [_box_sum_in_set(pred, [C[r] for r in mine], [Z[r] for r in mine])
+            for pred, mine in zip(preds, rows, strict=True)]
 
 
 def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np.float64] | None) -> bool:
@@ -288,16 +298,22 @@ def _groups(preds: Sequence[Predicate]) -> dict[tuple[str, int], list[int]]:
     """The sets by kind (and number of rows, for polytopes): one vectorised evaluation each."""
     groups: dict[tuple[str, int], list[int]] = {}
     for k, pred in enumerate(preds):
-        kind = _KINDS.get(type(pred))  # the exact class (isinstance on the ABC is slow)
-        if kind is None:
-            kind = "box" if isinstance(pred, Box) else "halfspaces" if isinstance(pred, Polytope) \
-                else "ball" if isinstance(pred, Ball) else "other"
+        kind = _kind_of(pred)
         rows = pred.halfspaces()[0].shape[0] if kind == "halfspaces" else 0  # type: ignore[attr-defined]
         groups.setdefault((kind, rows), []).append(k)
     return groups
 
 
 _KINDS: dict[type, str] = {Box: "box", Polytope: "halfspaces", Ball: "ball"}
+
+
+def _kind_of(pred: Predicate) -> str:
+    """"box", "halfspaces", "ball" (the kinds decided exactly here) or "other"."""
+    kind = _KINDS.get(type(pred))  # the exact class (isinstance on the ABC is slow)
+    if kind is None:
+        kind = "box" if isinstance(pred, Box) else "halfspaces" if isinstance(pred, Polytope) \
+            else "ball" if isinstance(pred, Ball) else "other"
+    return kind
 
 
 def grouped(preds: Sequence[Predicate]) -> list[int]:

@@ -280,25 +280,20 @@ def _boxes(problem: Problem, x: np.ndarray) -> tuple[dict[str, Box], list[list[f
     subtasks = problem.subtasks
     if not subtasks:
         return {}, [], []
-    # All boxes at once: one gather and one tolist, then plain floats, instead of numpy calls
-    # per box or on a few numbers (issue 15).
-    values = x[np.concatenate([v for st in subtasks for v in (st.p, st.nu)])].tolist()
-    if not all(map(math.isfinite, values)):
+    # All boxes at once: one gather and one tolist (every p, then every ν), then plain
+    # floats, instead of numpy calls per box or on a few numbers (issue 15).
+    K, n = len(subtasks), problem.scenario.dim
+    values = x[np.concatenate([*(st.p for st in subtasks), *(st.nu for st in subtasks)])].tolist()
+    if len(values) != 2 * K * n or not all(map(math.isfinite, values)):
         # Box's own checks say which number is wrong
         boxes = {st.id: _safe_box(x[st.p], np.maximum(x[st.nu], 0.0)) for st in subtasks}
         return boxes, [list(b.center) for b in boxes.values()], [list(b.size) for b in boxes.values()]
-    boxes = {}
-    centers, sizes = [], []
-    start = 0
-    for st in subtasks:
-        middle = start + len(st.p)
-        stop = middle + len(st.nu)
-        c = values[start:middle]
-        s = [max(_TINY, v) for v in values[middle:stop]]  # np.maximum(ν, _TINY) on finite ν
-        boxes[st.id] = Box.from_checked(tuple(c), tuple(s))
-        centers.append(c)
-        sizes.append(s)
-        start = stop
+    cut = K * n
+    if min(values[cut:]) <= _TINY:  # ν clipped to the least positive float, as np.maximum does
+        values[cut:] = [max(_TINY, v) for v in values[cut:]]
+    centers = [values[k:k + n] for k in range(0, cut, n)]
+    sizes = [values[k:k + n] for k in range(cut, 2 * cut, n)]
+    boxes = {st.id: Box.from_checked(tuple(c), tuple(s)) for st, c, s in zip(subtasks, centers, sizes)}
     return boxes, centers, sizes
 
 
@@ -393,7 +388,7 @@ def _psi_bar(scenario: Scenario, problem: Problem, boxes: dict[str, Box],
             tasks.append(task)
             continue
         for st in chains[task.id]:
-            sub = Task.from_checked(st.operator, boxes[st.id], edge=(st.edge[0], st.edge[1]), id=st.id,
+            sub = Task.from_checked(st.operator, boxes[st.id], edge=st.edge, id=st.id,
                                     parent=st.parent, path=tuple(st.path))
             made.append(sub)
             tasks.append(sub)
