@@ -250,12 +250,10 @@ def _unique(base: str, taken: Collection[str]) -> str:
 
 
 def set_scale(pred: Predicate) -> float:
-    """A length that measures the size of a set, for relative margins."""
-    bb = pred.bounds()
-    if bb is None:
-        return 1.0
-    lo, hi = bb
-    return max(float((np.asarray(hi) - lo).max()), 1e-12)
+    """A length that measures the size of a set, for relative margins: its
+    :meth:`~stldecomp.predicates.Predicate.width` (1 for an unbounded set)."""
+    width = pred.width()
+    return 1.0 if width is None else max(float(width), 1e-12)
 
 
 def build_problem(scenario: Scenario, paths: dict[str, tuple[AgentId, ...]]) -> Problem:
