@@ -342,7 +342,7 @@ def _phases(file: dict[str, Any]) -> str:
     text = ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in cpu.items())
     ratio = parts.get("read_over_generated")
     return text + (f"; decompose of the file's scenario / of the generated one {ratio:.2f}× "
-                   f"(medians of {len(parts['decompose_read'])} rounds in turns)" if ratio else "")
+                   f"(median of {len(parts['decompose_read'])} rounds' ratios, in turns)" if ratio else "")
 
 
 def run_case(case: Case) -> dict[str, Any]:

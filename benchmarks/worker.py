@@ -151,7 +151,7 @@ def _measure_simulate(case: Case, backend: str) -> dict[str, Any]:
 
 
 #: Rounds of the interleaved comparison in :func:`_measure_file_parts`.
-FILE_ROUNDS: int = 3
+FILE_ROUNDS: int = 5
 
 
 def _measure_file_parts(case: Case) -> dict[str, Any]:
@@ -165,7 +165,10 @@ def _measure_file_parts(case: Case) -> dict[str, Any]:
     BENCH_SEED, what the in-process case measures) and the file read afresh, in turns in this
     one process: both first decompositions of new predicate objects, so that what a file's
     sets cost beyond the generator's (which carry facts over from their shapes) shows, under
-    the same load. ``case.argv`` is (scenario file, output file).
+    the same load. The two alternate which goes first, and the ratio is the median of the
+    rounds' ratios (each pair is measured a few seconds apart, so a change of the shared
+    host's speed between rounds cancels; a ratio of the medians of 3 rounds read 1.23 once
+    where paired runs gave 0.96-1.06). ``case.argv`` is (scenario file, output file).
     """
     phases: dict[str, float] = {"start-up": time.process_time()}
     last = time.process_time()
@@ -186,16 +189,19 @@ def _measure_file_parts(case: Case) -> dict[str, Any]:
     lap("decompose (cold)")
     result.save(case.argv[1])
     lap("write")
-    generated, read = [], []
-    for _ in range(FILE_ROUNDS):
-        for source, samples in ((build_scenario, generated), (lambda _: load_scenario(case.argv[0]), read)):
+    generated: list[float] = []
+    read: list[float] = []
+    pair: list[tuple[Any, list[float]]] = [(build_scenario, generated),
+                                           (lambda _: load_scenario(case.argv[0]), read)]
+    for r in range(FILE_ROUNDS):
+        for source, samples in (pair if r % 2 == 0 else pair[::-1]):
             fresh = source(case)
             c0 = time.process_time()
             decompose(fresh)
             samples.append(time.process_time() - c0)
     return {"cpu": phases, "verified": bool(result.verdict.ok),
             "decompose_generated": generated, "decompose_read": read,
-            "read_over_generated": statistics.median(read) / statistics.median(generated)}
+            "read_over_generated": statistics.median(b / a for a, b in zip(generated, read))}
 
 
 def _plain(value: Any) -> Any:
