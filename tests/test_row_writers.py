@@ -123,3 +123,42 @@ def test_every_backend_writes_rows_that_accept_exactly_the_points_the_predicate_
     assert _clarabel_accepts(problem, x0) == expected
     assert _cvxpy_accepts(problem, x0) == expected
     assert _ipopt_accepts(problem, x0) == expected
+
+
+@pytest.mark.parametrize("dynamics", [None, "unicycle"])
+@pytest.mark.parametrize("held", [False, True])
+def test_the_witness_batches_write_the_rows_of_their_relations_one_by_one(dynamics: str | None,
+                                                                          held: bool) -> None:
+    # The witness writes its relations as PointsInBoxes/PointsInSets runs; given one by one
+    # (Problem.each_relation, what cvxpy, IPOPT and the diagnosis see) they must make the
+    # same program, row for row (unicycles: the speed links as 2-norm balls).
+    from pathlib import Path
+
+    from stldecomp import load_scenario
+    from stldecomp.decomposition import plan
+    from stldecomp.decomposition.problem import PointsInBoxes, PointsInSets, build_problem
+    from stldecomp.decomposition.witness import add_witness_constraints
+    from stldecomp.scenario import DynamicsSpec
+
+    s = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml")
+    if dynamics is not None:
+        s = s.with_dynamics(DynamicsSpec(dynamics))
+    problem = build_problem(s, plan(s))
+    add_witness_constraints(problem, held=held)
+    batches = [r for r in problem.relations if isinstance(r, (PointsInBoxes, PointsInSets))]
+    singles = problem.each_relation()
+    assert batches and len(singles) == len(problem.relations) - len(batches) + sum(len(b.tags) for b in batches)
+    assert not any(isinstance(r, (PointsInBoxes, PointsInSets)) for r in singles)
+    progs = []
+    for rels in (problem.relations, singles):
+        prog = ConicProgram()
+        prog.variables(problem.num_vars)
+        clarabel_backend.add_relations(prog, rels)
+        progs.append(prog.standard_form())
+    batched, one_by_one = progs
+    assert batched.cones == one_by_one.cones
+    assert np.array_equal(batched.b, one_by_one.b)
+    assert np.array_equal(batched.A.toarray(), one_by_one.A.toarray())
+    # and their tags and tasks, in order
+    assert [r.tag for r in singles if r.tag.startswith("witness")] == \
+        [tag for b in batches for tag in b.tags if tag.startswith("witness")]
