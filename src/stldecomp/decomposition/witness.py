@@ -38,7 +38,7 @@ from ..geometry import Aff, AffBatch, add_point_in, set_depth
 from ..plan import PLAN_SPEED_MARGIN, PlanInstants, link_reach, plan_instants, speed_links
 from ..predicates import Ball, Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task
-from .problem import PointInBox, PointInSet, PointsInBoxes, PointsInSets, Problem, SubTask
+from .problem import PointsInBoxes, PointsInSets, Problem, SubTask
 
 __all__ = ["LINK_TOL", "WITNESS_MARGIN", "BlockLink", "WitnessLayout", "add_block_links", "add_witness_constraints",
            "block_links", "set_depth", "slow_links", "witness_blocks"]
@@ -202,11 +202,9 @@ def add_witness_constraints(
     start = dict(scenario.agents) if x0 is None else dict(x0)
     reach_of = link_reach(scenario, speed_margin)
     if held:
-        made: dict[tuple[float, bool], Ball | Aff] = {}
-        for (agent, m), idx in block_vars.items():
-            k = held_blocks[agent][m][0]
-            _speed_link(problem, idx, Aff.constant(start[agent]), reach_of(agent, times[k] - instants.t0),
-                        f"speed of {agent} up to t={times[k]:g} (from t0)", made)
+        _add_speed_links(problem, [(agent, idx, None, reach_of(agent, times[held_blocks[agent][m][0]] - instants.t0),
+                                    f"speed of {agent} up to t={times[held_blocks[agent][m][0]]:g} (from t0)")
+                                   for (agent, m), idx in block_vars.items()], start)
     else:
         _speed_relations(problem, index, instants, start, reach_of)
     pinned = ({key: tuple(float(v) for v in start[key[1]]) for key in index
@@ -263,11 +261,9 @@ def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends:
         P = np.stack([st.p for st in problem.subtasks])[at_sub][:, :, None]
         NU = np.stack([st.nu for st in problem.subtasks])[at_sub][:, :, None]
     is_task = item_of < kept
-    # runs of one kind: [start, stop) where is_task changes
-    cuts = [0, *(np.flatnonzero(is_task[1:] != is_task[:-1]) + 1).tolist(), R]
-    for start, stop in itertools.pairwise(cuts):
-        run = wanted[start:stop]
-        part = slice(start, stop)
+    for part in _runs(is_task.tolist()):
+        run = wanted[part]
+        start = part.start
         z = AffBatch(cols[part], vals[part], zeros[part])
         if is_task[start]:
             tasks: list[Task] = [items[item] for item, *_ in run]  # type: ignore[misc]
@@ -367,37 +363,17 @@ def add_block_links(problem: Problem, layout: WitnessLayout, links: Sequence[Blo
     """Write the speed bound of ``links`` between consecutive blocks (the linked program);
     returns the variables the new relations touch."""
     touched = []
-    made: dict[tuple[float, bool], Ball | Aff] = {}
+    written: list[SpeedLink] = []
+    assert layout.reach is not None
     for link in links:
         blocks = layout.blocks[link.agent]
         cur = layout.index[(blocks[link.block][0], link.agent)]
         prev = layout.index[(blocks[link.block - 1][0], link.agent)]
-        n = cur.size
-        assert layout.reach is not None
-        _speed_link(problem, cur, Aff(prev[:, None], np.ones((n, 1)), np.zeros(n)),
-                    layout.reach(link.agent, link.dt),
-                    f"speed of {link.agent} between blocks {link.block - 1} and {link.block}", made)
+        written.append((link.agent, cur, prev, layout.reach(link.agent, link.dt),
+                        f"speed of {link.agent} between blocks {link.block - 1} and {link.block}"))
         touched += [cur, prev]
+    _add_speed_links(problem, written, {})
     return np.concatenate(touched) if touched else np.zeros(0, np.int64)
-
-
-def _speed_link(problem: Problem, idx: np.ndarray, before: Aff, reach: tuple[float, bool], tag: str,
-                made: dict[tuple[float, bool], Ball | Aff]) -> None:
-    """||w - before|| <= radius: the ∞-norm as a box of half-size radius around ``before``, the
-    2-norm (a round reach, :func:`stldecomp.plan.link_reach`) as a ball; ``made`` keeps the
-    ball or box size of each reach, made once."""
-    n = idx.size
-    radius, round_ = reach
-    round_ = round_ and radius > 0  # a 2-norm ball of radius 0 is the point: the box of size 0
-    cur = Aff(idx[:, None], np.ones((n, 1)), np.zeros(n))
-    shape = made.get(reach)
-    if shape is None:
-        shape = made[reach] = (Ball(tuple(np.zeros(n)), radius) if round_ else
-                               Aff(np.zeros((n, 0), np.int64), np.zeros((n, 0)), np.full(n, 2.0 * radius)))
-    if isinstance(shape, Ball):
-        problem.relations.append(PointInSet(shape, cur + (-before), 0.0, tag, ()))
-    else:
-        problem.relations.append(PointInBox(cur, before, shape, 0.0, tag, ()))
 
 
 def _kept_depths(kept: list[Task], own: int | None = None) -> dict[int, float]:
@@ -431,41 +407,44 @@ def _kept_depths(kept: list[Task], own: int | None = None) -> dict[int, float]:
 def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
                      x0: Mapping[AgentId, Sequence[float]],
                      reach_of: Callable[[AgentId, float], tuple[float, bool]]) -> None:
-    """||w_{k+1} - w_k||_inf <= reach(Δt) from x0 at t0 (v Δt for single integrators; the
-    agent's model's reach, :func:`stldecomp.plan.link_reach`): a box of that half-size around
-    the last point; ||w_{k+1} - w_k||_2 <= reach(Δt) (a ball) where the model's bound is round.
+    """||w_{k+1} - w_k|| <= reach(Δt) from x0 at t0 for every link of the plan program
+    (:func:`stldecomp.plan.speed_links`), written by :func:`_add_speed_links`."""
+    labels = [f"up to t={t:g}" for t in instants.times]
+    _add_speed_links(problem, [(agent, index[(k, agent)], None if prev is None else index[(prev, agent)],
+                                reach_of(agent, dt), f"speed of {agent} {labels[k]}")
+                               for agent, prev, k, dt in speed_links(instants)], x0)
+
+
+#: A speed link: (agent, its point's variables, the variables of the point before or None for
+#: its start x0, (how far it may move, whether in the 2-norm), tag).
+SpeedLink = tuple[AgentId, np.ndarray, np.ndarray | None, tuple[float, bool], str]
+
+
+def _add_speed_links(problem: Problem, links: Sequence[SpeedLink], x0: Mapping[AgentId, Sequence[float]]) -> None:
+    """||w - w_before||_inf <= reach (v Δt for single integrators; the agent's model's reach,
+    :func:`stldecomp.plan.link_reach`) as a box of that half-size around the point before (or
+    x0); ||w - w_before||_2 <= reach (a ball) where the model's bound is round.
 
     Written as arrays, one :class:`~.problem.PointsInBoxes` or :class:`~.problem.PointsInSets`
     per run of consecutive links of one kind (the links keep their order)."""
     n = problem.scenario.dim
-    labels = [f"up to t={t:g}" for t in instants.times]
     balls: dict[float, Ball] = {}
-    # (agent, point, point before or None, radius, whether a ball) of every link
-    links: list[tuple[AgentId, np.ndarray, np.ndarray | None, float, bool, int]] = []
-    for agent, prev, k, dt in speed_links(instants):
-        radius, round_ = reach_of(agent, dt)
-        # A link of Δt = 0 (a task starting at t0) keeps the point: a 2-norm ball of radius 0
-        # is no Ball (radius > 0), and the box of size 0 is the same set.
-        links.append((agent, index[(k, agent)], None if prev is None else index[(prev, agent)],
-                      radius, bool(round_ and radius > 0), k))
-    runs: list[list[tuple[AgentId, np.ndarray, np.ndarray | None, float, bool, int]]] = []
-    for link in links:
-        if runs and runs[-1][0][4] == link[4]:
-            runs[-1].append(link)
-        else:
-            runs.append([link])
+    # A link of Δt = 0 (a task starting at t0) keeps the point: a 2-norm ball of radius 0 is no
+    # Ball (radius > 0), and the box of size 0 is the same set.
+    round_ = [bool(reach[1] and reach[0] > 0) for *_, reach, _tag in links]
     zero_n, zero_idx = np.zeros(n), np.zeros(n, np.int64)
-    for run in runs:
+    for part in _runs(round_):
+        run = links[part]
         R = len(run)
         cur = np.array([link[1] for link in run])
         before = np.array([zero_idx if link[2] is None else link[2] for link in run])
         has_before = np.asarray([link[2] is not None for link in run])
         start = np.array([np.asarray(x0[link[0]], dtype=float) if link[2] is None else zero_n for link in run])
-        tags = tuple(f"speed of {agent} {labels[k]}" for agent, *_, k in run)
+        tags = tuple(link[4] for link in run)
         tasks: tuple[tuple[str, ...], ...] = ((),) * R
-        radii = np.asarray([link[3] for link in run])
+        radii = np.asarray([link[3][0] for link in run])
         sign = np.where(has_before, 1.0, 0.0)[:, None]
-        if run[0][4]:  # z = w - (w_before or x0) in the ball of radius reach around 0
+        if round_[part.start]:  # z = w - (w_before or x0) in the ball of radius reach around 0
             cols = np.stack([cur, before], axis=2)
             vals = np.stack([np.ones((R, n)), np.broadcast_to(-sign, (R, n))], axis=2)
             if not has_before.any():
@@ -483,3 +462,13 @@ def _speed_relations(problem: Problem, index: dict, instants: PlanInstants,
             size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)),
                             np.broadcast_to(2.0 * radii[:, None], (R, n)))
             problem.relations.append(PointsInBoxes(AffBatch.var(cur), center, size, np.zeros(R), tags, tasks))
+
+
+def _runs(kinds: Sequence[bool]) -> list[slice]:
+    """The runs of consecutive equal values of ``kinds``, as slices, in order."""
+    out, start = [], 0
+    for _, group in itertools.groupby(kinds):
+        stop = start + sum(1 for _ in group)
+        out.append(slice(start, stop))
+        start = stop
+    return out
