@@ -226,8 +226,10 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
             return [_fr(heads[k]) for k in rows]
         return [[h - t for h, t in zip(_fr(heads[k]), _fr(tails_arr[k]), strict=True)] for k in rows]
 
-    if isinstance(pred, Box):
-        c, s = np.asarray(pred.center, dtype=float), np.asarray(pred.size, dtype=float)
+    kind = _kind_of(pred)
+    if kind == "box":
+        box = cast(Box, pred)
+        c, s = np.asarray(box.center, dtype=float), np.asarray(box.size, dtype=float)
         value = s / 2.0 - np.abs(z - c)
         bound = ERROR_FACTOR * 4 * _U * (mag + np.abs(c) + s)
         if np.any(value < -bound):
@@ -236,8 +238,8 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         ce, he = _fr(c), [v / 2 for v in _fr(s)]
         return all(abs(zz - cc) <= hh for point in exact_points(unsure)
                    for zz, cc, hh in zip(point, ce, he, strict=True))
-    if isinstance(pred, Polytope):
-        A, b = pred.halfspaces()
+    if kind == "halfspaces":
+        A, b = cast(Polytope, pred).halfspaces()
         value = b - z @ A.T
         bound = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + mag @ np.abs(A).T)
         if np.any(value < -bound):
@@ -249,8 +251,9 @@ def points_in_set(pred: Predicate, heads: NDArray[np.float64], tails: NDArray[np
         be = _fr(b)
         return all(sum((a * zz for a, zz in zip(row, point, strict=True)), Fraction(0)) <= bb
                    for point in exact_points(unsure) for row, bb in zip(rows, be, strict=True))
-    if isinstance(pred, Ball):
-        c, r = np.asarray(pred.center, dtype=float), float(pred.radius)
+    if kind == "ball":
+        ball = cast(Ball, pred)
+        c, r = np.asarray(ball.center, dtype=float), float(ball.radius)
         value = r - np.linalg.norm(z - c, axis=1)
         bound = ERROR_FACTOR * (2 * n + 4) * _U * (r + np.linalg.norm(mag + np.abs(c), axis=1))
         if np.any(value < -bound):
