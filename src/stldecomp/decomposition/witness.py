@@ -27,7 +27,6 @@ witness are degenerate: a controller could not hold them, and rounding could bre
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -156,15 +155,6 @@ def add_witness_constraints(
     times = list(instants.times)
     depths = _kept_depths(kept, len(kept) - len(extra))
     index: dict[tuple[int, AgentId], np.ndarray] = {}
-
-    def w(k: int, agent: AgentId) -> np.ndarray:
-        idx = index.get((k, agent))
-        if idx is None:
-            idx = np.arange(problem.num_vars, problem.num_vars + n, dtype=np.int64)
-            problem.num_vars += n
-            index[(k, agent)] = idx
-        return idx
-
     # At t0 the speed link (Δt = 0) pins the points to x0: the tasks already required then
     # (G tasks in progress when re-decomposing) need h(x0) >= 0, no room beyond it.
     pinned_start = bool(times) and abs(times[0] - t0) <= TIME_EPS
@@ -198,7 +188,7 @@ def add_witness_constraints(
             at = f"at t={t:g}"
             room = 0.0 if (k == 0 and pinned_start) else 1.0
             wanted += [(item, k, room, at) for item in instants.active[k].tolist()]
-    _add_task_relations(problem, items, ends, wanted, w, margin, depths)
+    _add_task_relations(problem, items, ends, wanted, index, margin, depths)
     start = dict(scenario.agents) if x0 is None else dict(x0)
     reach_of = link_reach(scenario, speed_margin)
     if held:
@@ -216,7 +206,7 @@ def add_witness_constraints(
 
 def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends: Sequence[tuple[AgentId, ...]],
                         wanted: Sequence[tuple[int, int, float, str]],
-                        w: Callable[[int, AgentId], np.ndarray], margin: float,
+                        index: dict[tuple[int, AgentId], np.ndarray], margin: float,
                         depths: Mapping[int, float]) -> None:
     """The relations of the tasks of ψ̄ at their witness points, for each (item, instant k,
     room, label) of ``wanted`` in that order:
@@ -227,49 +217,65 @@ def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends:
 
     Written as arrays: each run of consecutive relations of one kind is one
     :class:`~.problem.PointsInSets` or :class:`~.problem.PointsInBoxes`, so the relations keep
-    their order. The points are allocated by ``w`` on first use, the first agent before the
-    second.
+    their order. The points w_k[i] not in ``index`` yet get variables here, in the order of
+    first use (the first agent before the second), and are added to ``index``.
     """
     n = problem.scenario.dim
-    # The points first, in the order of the relations (the variables' numbering).
-    first: list[np.ndarray] = []
-    second: list[np.ndarray] = []
-    for item, k, _room, _at in wanted:
-        agents = ends[item]
-        first.append(w(k, agents[0]))
-        second.append(w(k, agents[1]) if len(agents) == 2 else first[-1])
-    kept = len(items) - len(problem.subtasks)  # items: the kept tasks, then the sub-tasks
     R = len(wanted)
     if not R:
         return
-    item_of = np.fromiter((entry[0] for entry in wanted), np.int64, R)
-    two = np.fromiter((len(ends[entry[0]]) == 2 for entry in wanted), bool, R)
+    # The points first, in the order of the relations (the variables' numbering): each point
+    # is its first variable (its n variables are consecutive).
+    first_var: dict[tuple[int, AgentId], int] = {key: int(idx[0]) for key, idx in index.items()}
+    fresh: list[tuple[int, AgentId]] = []
+    base = problem.num_vars
+    first: list[int] = []
+    second: list[int] = []
+    for item, k, _room, _at in wanted:
+        agents = ends[item]
+        for agent in agents:
+            key = (k, agent)
+            if key not in first_var:
+                first_var[key] = base + n * len(fresh)
+                fresh.append(key)
+        first.append(first_var[(k, agents[0])])
+        second.append(first_var[(k, agents[-1])])
+    if fresh:
+        points = np.arange(base, base + n * len(fresh), dtype=np.int64).reshape(len(fresh), n)
+        problem.num_vars += n * len(fresh)
+        index.update(zip(fresh, points))
+    kept = len(items) - len(problem.subtasks)  # items: the kept tasks, then the sub-tasks
+    item_of = np.array([entry[0] for entry in wanted], np.int64)
+    two = [len(ends[entry[0]]) == 2 for entry in wanted]
     # z = w_k[j] - w_k[i] (terms w_j, w_i), or w_k[i] (one term, padded with a zero term)
-    cols = np.stack([np.array(second), np.array(first)], axis=2)
-    if two.all():
-        vals: np.ndarray = np.broadcast_to(np.array([1.0, -1.0]), (R, n, 2))
+    offsets = np.arange(n, dtype=np.int64)
+    cols = np.empty((R, n, 2), np.int64)
+    cols[:, :, 0] = np.array(second, np.int64)[:, None] + offsets
+    cols[:, :, 1] = np.array(first, np.int64)[:, None] + offsets
+    vals = np.empty((R, n, 2))
+    vals[:, :, 0] = 1.0
+    if all(two):
+        vals[:, :, 1] = -1.0
     else:
-        cols[~two, :, 1] = 0
-        vals = np.zeros((R, n, 2))
-        vals[:, :, 0] = 1.0
-        vals[two, :, 1] = -1.0
-    zeros = np.broadcast_to(0.0, (R, n))
-    ones = np.broadcast_to(1.0, (R, n, 1))
-    room = np.fromiter((entry[2] for entry in wanted), float, R) * margin
-    at_sub = np.maximum(item_of - kept, 0)
+        single = ~np.array(two)
+        cols[single, :, 1] = 0
+        vals[:, :, 1] = np.where(single, 0.0, -1.0)[:, None]
+    zeros = np.zeros((R, n))
+    ones = np.ones((R, n, 1))
+    room = np.array([entry[2] for entry in wanted]) * margin
     if problem.subtasks:
-        P = np.stack([st.p for st in problem.subtasks])[at_sub][:, :, None]
-        NU = np.stack([st.nu for st in problem.subtasks])[at_sub][:, :, None]
-    is_task = item_of < kept
-    for part in _runs(is_task.tolist()):
+        at_sub = np.maximum(item_of - kept, 0)
+        P = np.array([st.p for st in problem.subtasks])[at_sub][:, :, None]
+        NU = np.array([st.nu for st in problem.subtasks])[at_sub][:, :, None]
+    is_task = (item_of < kept).tolist()
+    for part in _runs(is_task):
         run = wanted[part]
-        start = part.start
         z = AffBatch(cols[part], vals[part], zeros[part])
-        if is_task[start]:
+        if is_task[part.start]:
             tasks: list[Task] = [items[item] for item, *_ in run]  # type: ignore[misc]
             problem.relations.append(PointsInSets(
                 tuple(t.predicate for t in tasks), z,
-                room[part] * np.asarray([depths[id(t.predicate)] for t in tasks]),
+                room[part] * np.array([depths[id(t.predicate)] for t in tasks]),
                 tuple(f"witness {t.id} {at}" for t, (*_, at) in zip(tasks, run)),
                 tuple((t.id,) for t in tasks)))
         else:
@@ -431,23 +437,23 @@ def _add_speed_links(problem: Problem, links: Sequence[SpeedLink], x0: Mapping[A
     balls: dict[float, Ball] = {}
     # A link of Δt = 0 (a task starting at t0) keeps the point: a 2-norm ball of radius 0 is no
     # Ball (radius > 0), and the box of size 0 is the same set.
-    round_ = [bool(reach[1] and reach[0] > 0) for *_, reach, _tag in links]
+    round_ = [reach[1] and reach[0] > 0 for _, _, _, reach, _ in links]
     zero_n, zero_idx = np.zeros(n), np.zeros(n, np.int64)
     for part in _runs(round_):
         run = links[part]
         R = len(run)
         cur = np.array([link[1] for link in run])
-        before = np.array([zero_idx if link[2] is None else link[2] for link in run])
-        has_before = np.asarray([link[2] is not None for link in run])
-        start = np.array([np.asarray(x0[link[0]], dtype=float) if link[2] is None else zero_n for link in run])
+        has = [link[2] is not None for link in run]
+        before = np.array([link[2] if there else zero_idx for link, there in zip(run, has)])
+        start = np.array([zero_n if there else x0[link[0]] for link, there in zip(run, has)], dtype=float)
         tags = tuple(link[4] for link in run)
         tasks: tuple[tuple[str, ...], ...] = ((),) * R
-        radii = np.asarray([link[3][0] for link in run])
-        sign = np.where(has_before, 1.0, 0.0)[:, None]
+        radii = np.array([link[3][0] for link in run], dtype=float)
+        sign = np.array(has, dtype=float)[:, None]
         if round_[part.start]:  # z = w - (w_before or x0) in the ball of radius reach around 0
             cols = np.stack([cur, before], axis=2)
             vals = np.stack([np.ones((R, n)), np.broadcast_to(-sign, (R, n))], axis=2)
-            if not has_before.any():
+            if not any(has):
                 cols, vals = cols[:, :, :1], vals[:, :, :1]
             preds = []
             for radius in radii.tolist():
@@ -458,17 +464,20 @@ def _add_speed_links(problem: Problem, links: Sequence[SpeedLink], x0: Mapping[A
             problem.relations.append(PointsInSets(tuple(preds), AffBatch(cols, vals, 0.0 - start), np.zeros(R),
                                                   tags, tasks))
         else:  # w in the box of half-size reach around w_before or x0
-            center = AffBatch(before[:, :, None], np.broadcast_to(sign[:, :, None], (R, n, 1)), start)
-            size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)),
-                            np.broadcast_to(2.0 * radii[:, None], (R, n)))
+            center = AffBatch(before[:, :, None], np.repeat(sign[:, :, None], n, axis=1), start)
+            half = np.empty((R, n))
+            half[:] = 2.0 * radii[:, None]
+            size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)), half)
             problem.relations.append(PointsInBoxes(AffBatch.var(cur), center, size, np.zeros(R), tags, tasks))
 
 
 def _runs(kinds: Sequence[bool]) -> list[slice]:
     """The runs of consecutive equal values of ``kinds``, as slices, in order."""
     out, start = [], 0
-    for _, group in itertools.groupby(kinds):
-        stop = start + sum(1 for _ in group)
-        out.append(slice(start, stop))
-        start = stop
+    for i in range(1, len(kinds)):
+        if kinds[i] != kinds[i - 1]:
+            out.append(slice(start, i))
+            start = i
+    if len(kinds):
+        out.append(slice(start, len(kinds)))
     return out
