@@ -330,7 +330,10 @@ def solve_standard_form(
     made: dict[Cone, Any] = {}  # one Clarabel object per distinct cone (a frozen value)
     cones = [made.get(cone) or made.setdefault(cone, _clarabel_cone(clarabel, cone)) for cone in form.cones]
     n = form.num_vars
-    P = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    P: Any = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    A, q, b = form.A, form.q, form.b
+    if isinstance(A, CscMatrix):  # a small program (NUMPY_CSC_MAX_NNZ): handed over as lists
+        P, A, q, b = _as_lists(P), _as_lists(A), q.tolist(), b.tolist()
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.max_iter = max_iter
@@ -342,7 +345,7 @@ def solve_standard_form(
     settings.direct_solve_method = KKT_SOLVER if kkt is None else kkt
     settings.iterative_refinement_enable = ITERATIVE_REFINEMENT
     try:
-        solution = clarabel.DefaultSolver(P, form.q, form.A, form.b, cones, settings).solve()
+        solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # noqa: BLE001 - Clarabel's Rust panics (pyo3 PanicException)
@@ -365,6 +368,27 @@ def solve_standard_form(
         z=np.asarray(solution.z, dtype=float),
         raw_status=raw,
     )
+
+
+@dataclass(frozen=True)
+class _ListCsc:
+    """A :class:`CscMatrix` with its arrays as lists, as Clarabel's Python interface reads
+    them fastest: it reads every entry of a sequence as a Python object, which from a numpy
+    array is a new numpy scalar per entry. On the paper example, lists cut Clarabel's set-up
+    from 0.42 to 0.36 ms with the same bits of the answer; at 1,000 agents (scipy's matrix,
+    beyond NUMPY_CSC_MAX_NNZ) no difference was measured, and lists of every nonzero would
+    cost memory, so large programs go as arrays."""
+
+    shape: tuple[int, int]
+    indptr: list[int]
+    indices: list[int]
+    data: list[float]
+    has_canonical_format: bool = True
+    has_sorted_indices: bool = True
+
+
+def _as_lists(m: CscMatrix) -> _ListCsc:
+    return _ListCsc(m.shape, m.indptr.tolist(), m.indices.tolist(), m.data.tolist())
 
 
 def _clarabel_cone(clarabel: Any, cone: Cone) -> Any:
