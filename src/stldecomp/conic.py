@@ -17,8 +17,10 @@ row numbers: :meth:`ConicProgram.add_le` for ``M x <= d``, :meth:`ConicProgram.a
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,21 +93,34 @@ class CscMatrix:
     @staticmethod
     def from_coo(rows: NDArray[np.int64], cols: NDArray[np.int64], vals: NDArray[np.float64],
                  shape: tuple[int, int]) -> CscMatrix:
-        """The matrix with entries vals at (rows, cols), duplicates added."""
+        """The matrix with entries vals at (rows, cols), duplicates added (in the order given).
+
+        The entries are put in column-major order by the key col * m + row, stably: with the
+        entry's position packed into the low bits of its key (when it fits into 63 bits),
+        one sort of plain integers, about twice as fast as a stable argsort of the keys."""
         m, n = shape
-        key = cols.astype(np.int64) * max(m, 1) + rows
-        order = np.argsort(key, kind="stable")
-        key, vals = key[order], vals[order]
-        if key.size:
-            first = np.empty(key.size, dtype=bool)
+        m = max(m, 1)
+        key = np.asarray(cols, dtype=np.int64) * m + rows
+        count = key.size
+        bits = count.bit_length()
+        if m * n < 2 ** (62 - bits):
+            packed = (key << bits) | np.arange(count)
+            packed.sort()
+            order = packed & ((1 << bits) - 1)
+            key = packed >> bits
+        else:
+            order = np.argsort(key, kind="stable")
+            key = key[order]
+        vals = vals[order]
+        if count > 1:
+            first = np.empty(count, dtype=bool)
             first[0] = True
             np.not_equal(key[1:], key[:-1], out=first[1:])
-            starts = np.flatnonzero(first)
-            vals, key = np.add.reduceat(vals, starts), key[starts]
-        col = key // max(m, 1)
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(col, minlength=n), out=indptr[1:])
-        return CscMatrix((m, n), indptr, (key - col * max(m, 1)).astype(np.int64), vals)
+            if not first.all():  # duplicates: summed in their order (what reduceat does)
+                starts = np.flatnonzero(first)
+                vals, key = np.add.reduceat(vals, starts), key[starts]
+        indptr = np.searchsorted(key, np.arange(0, (n + 1) * m, m)).astype(np.int64, copy=False)
+        return CscMatrix(shape, indptr, key % m, vals)
 
     def toarray(self) -> NDArray[np.float64]:
         out = np.zeros(self.shape)
@@ -135,8 +150,15 @@ class ConicSolution:
     iterations: int
     solve_time: float
     build_time: float
-    z: NDArray[np.float64] = field(repr=False)
+    #: Clarabel's dual point z as it returned it (a list), read as an array by :attr:`z`:
+    #: converting it costs more than a small program's whole reading back, and few ask.
+    z_values: Any = field(repr=False)
     raw_status: str = ""
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        """The dual point (Clarabel's z, one entry per row of A)."""
+        return np.asarray(self.z_values, dtype=float)
 
     @property
     def solved(self) -> bool:
@@ -261,7 +283,21 @@ class ConicProgram:
             raise ValueError("rows, cols and vals must have one shape")
         if r.size and (r.max() >= b.size or r.min() < 0):
             raise ValueError("row index out of range of the right-hand side")
-        self._blocks.append(_Block(r, c, v, b, cone, dims, alpha, tag))
+        return self.add_block(r, c, v, b, cone, dims, alpha, tag)
+
+    def add_block(self, rows: NDArray[np.int64], cols: NDArray[np.int64], vals: NDArray[np.float64],
+                  b: NDArray[np.float64], cone: str, dims: tuple[int, ...] = (), alpha: tuple[float, ...] = (),
+                  tag: str = "") -> int:
+        """Add rows ``A x + s = b``, s in the cone, as they are stored: ``rows``, ``cols``
+        (int64, 1-D, rows block-local in 0..len(b)-1) and ``vals`` (float, 1-D) are the entries
+        of A itself, i.e. already negated for a cone on ``M x + c`` (A = -M, b = c).
+
+        Nothing is converted or checked: this is for the batched writers of
+        :mod:`stldecomp.geometry` and of the objective, which make their index arrays by
+        construction (their programs are compared row for row with the one-relation-at-a-time
+        writers in the tests); the ``add_*`` methods above check what they are given.
+        """
+        self._blocks.append(_Block(rows, cols, vals, b, cone, dims, alpha, tag))
         return len(self._blocks) - 1
 
     @property
@@ -294,16 +330,24 @@ class ConicProgram:
                 else:
                     cones.append(Cone(blk.cone, m))
             else:
-                shared: dict[int, Cone] = {}  # a block's cones mostly share one dimension
-                cones.extend(shared.get(d) or shared.setdefault(d, Cone(blk.cone, d, blk.alpha)) for d in blk.dims)
+                dims = blk.dims
+                if dims and dims.count(dims[0]) == len(dims):  # one dimension: one Cone object
+                    cones.extend([Cone(blk.cone, dims[0], blk.alpha)] * len(dims))
+                else:
+                    shared: dict[int, Cone] = {}  # a block's cones mostly share one dimension
+                    cones.extend(shared.get(d) or shared.setdefault(d, Cone(blk.cone, d, blk.alpha)) for d in dims)
         A = _csc(np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
                  np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64),
                  np.concatenate(val_parts) if val_parts else np.zeros(0),
                  (offset, self.n))
         b = np.concatenate(b_parts) if b_parts else np.zeros(0)
-        q = np.zeros(self.n)
-        for cols, vals in self._q:
-            np.add.at(q, cols, vals)
+        if len(self._q) == 1:
+            cols, vals = self._q[0]
+        else:
+            cols = np.concatenate([c for c, _ in self._q]) if self._q else np.zeros(0, np.int64)
+            vals = np.concatenate([v for _, v in self._q]) if self._q else np.zeros(0)
+        # the terms added in order into zeros, as np.add.at would (bincount is one pass)
+        q = np.bincount(cols, weights=vals, minlength=self.n).astype(float, copy=False)
         return StandardForm(q, A, b, tuple(cones), tuple(tags))
 
     def solve(self, max_iter: int = 200, tol: float = SOLVER_TOL, time_limit: float = float("inf")) -> ConicSolution:
@@ -327,8 +371,7 @@ def solve_standard_form(
     """
     import clarabel
 
-    made: dict[Cone, Any] = {}  # one Clarabel object per distinct cone (a frozen value)
-    cones = [made.get(cone) or made.setdefault(cone, _clarabel_cone(clarabel, cone)) for cone in form.cones]
+    cones = _clarabel_cones(clarabel, form.cones)
     n = form.num_vars
     P: Any = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
     A, q, b = form.A, form.q, form.b
@@ -354,7 +397,7 @@ def solve_standard_form(
         return ConicSolution(
             status=SolverStatus.NUMERICAL_ERROR, x=nan, objective=float("nan"),
             dual_objective=float("nan"), iterations=0, solve_time=0.0, build_time=build_time,
-            z=np.full(len(form.b), np.nan), raw_status=f"panic: {' '.join(str(exc).split())[:120]}",
+            z_values=np.full(len(form.b), np.nan), raw_status=f"panic: {' '.join(str(exc).split())[:120]}",
         )
     raw = str(solution.status)
     return ConicSolution(
@@ -365,7 +408,7 @@ def solve_standard_form(
         iterations=int(solution.iterations),
         solve_time=float(solution.solve_time),
         build_time=build_time,
-        z=np.asarray(solution.z, dtype=float),
+        z_values=solution.z,
         raw_status=raw,
     )
 
@@ -389,6 +432,25 @@ class _ListCsc:
 
 def _as_lists(m: CscMatrix) -> _ListCsc:
     return _ListCsc(m.shape, m.indptr.tolist(), m.indices.tolist(), m.data.tolist())
+
+
+def _clarabel_cones(clarabel: Any, cones: Sequence[Cone]) -> list[Any]:
+    """One Clarabel object per distinct cone (a frozen value), repeated for each of its cones.
+
+    :meth:`ConicProgram.standard_form` gives the cones of one block as one object: each run
+    of one object is converted once (the paper example's 55 cones are three runs)."""
+    made: dict[Cone, Any] = {}
+    out: list[Any] = []
+    start = 0
+    for _, run in itertools.groupby(cones, key=id):
+        count = sum(1 for _ in run)
+        cone = cones[start]
+        obj = made.get(cone)
+        if obj is None:
+            obj = made[cone] = _clarabel_cone(clarabel, cone)
+        out.extend([obj] * count)
+        start += count
+    return out
 
 
 def _clarabel_cone(clarabel: Any, cone: Cone) -> Any:

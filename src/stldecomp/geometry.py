@@ -186,18 +186,20 @@ class AffBatch:
         at the end of each row's terms, as :meth:`of` pads)."""
         if len(parts) == 1:
             return parts[0]
-        width = max(p.cols.shape[2] for p in parts)
-
-        def padded(a: NDArray[Any], dtype: Any) -> NDArray[Any]:
-            if a.shape[2] == width:
-                return a
-            out = np.zeros(a.shape[:2] + (width,), dtype)
-            out[:, :, : a.shape[2]] = a
-            return out
-
-        return AffBatch(np.concatenate([padded(p.cols, np.int64) for p in parts]),
-                        np.concatenate([padded(p.vals, float) for p in parts]),
-                        np.concatenate([p.const for p in parts]))
+        widths = [p.cols.shape[2] for p in parts]
+        width = max(widths)
+        const = np.concatenate([p.const for p in parts])
+        if min(widths) == width:
+            return AffBatch(np.concatenate([p.cols for p in parts]), np.concatenate([p.vals for p in parts]), const)
+        cols = np.zeros((const.shape[0], const.shape[1], width), np.int64)
+        vals = np.zeros(cols.shape)
+        start = 0
+        for p, k in zip(parts, widths):
+            end = start + p.const.shape[0]
+            cols[start:end, :, :k] = p.cols
+            vals[start:end, :, :k] = p.vals
+            start = end
+        return AffBatch(cols, vals, const)
 
     def row(self, r: int) -> Aff:
         """The r-th affine vector, without padding terms."""
@@ -256,9 +258,9 @@ def _add_rows_le(prog: ConicProgram, cols: NDArray[np.int64], vals: NDArray[np.f
     M = rhs.size
     cols = cols.reshape(M, -1)
     vals = vals.reshape(M, -1)
-    rows = np.broadcast_to(np.arange(M)[:, None], cols.shape)
     keep = vals != 0.0
-    prog.add_le(rows[keep], cols[keep], vals[keep], rhs, tag=tag)
+    prog.add_block(keep.nonzero()[0], cols[keep].astype(np.int64, copy=False), vals[keep].astype(float, copy=False),
+                   np.asarray(rhs, dtype=float).reshape(-1), "nonneg", tag=tag)
 
 
 def _with_vars(cols: NDArray[np.int64], vals: NDArray[np.float64], var: NDArray[np.int64] | None,
@@ -360,7 +362,7 @@ def _norm_socs(prog: ConicProgram, forms: Sequence[NormForm], z: AffBatch, margi
         r_all = np.concatenate([r_all, np.arange(R) * (n + 1)])
         c_all = np.concatenate([c_all, tvars])
         v_all = np.concatenate([v_all, -np.ones(R)])
-    prog.add_soc(r_all, c_all, v_all, const.reshape(-1), n + 1, tag=tag)
+    prog.add_block(r_all, c_all, -v_all, const.reshape(-1), "soc", (n + 1,) * R, tag=tag)
 
 
 def add_boxes_in(
@@ -402,11 +404,13 @@ def add_boxes_in(
         Pd, Sd = _pick(P, diagonal), _pick(S, diagonal)
         D, n = len(diagonal), P.dim
         w = prog.variables(D, n)
-        centres = np.stack([f.c for f in forms])
-        for sign in (1.0, -1.0):  # sign (P - c) - w <= 0
-            cols = np.concatenate([Pd.cols, w[:, :, None]], axis=2)
-            vals = np.concatenate([sign * Pd.vals, -np.ones((D, n, 1))], axis=2)
-            _add_rows_le(prog, cols, vals, (sign * (centres - Pd.const)).reshape(-1), tag)
+        centres = np.array([f.c for f in forms], dtype=float)
+        # sign (P - c) - w <= 0, the rows of sign +1 then those of sign -1 (one block)
+        sign = np.array([1.0, -1.0])[:, None, None, None]
+        cols = np.concatenate([Pd.cols, w[:, :, None]], axis=2)
+        vals = np.concatenate([sign * Pd.vals, np.broadcast_to(-1.0, (2, D, n, 1))], axis=3)
+        _add_rows_le(prog, np.broadcast_to(cols, (2, *cols.shape)), vals,
+                     (sign[..., 0] * (centres - Pd.const)).reshape(-1), tag)
         tips = AffBatch.var(w) + Sd.scaled(0.5)
         _norm_socs(prog, forms, tips, margins[di], None if tvars is None else tvars[di], tag, centred=True)
     if general:
@@ -434,16 +438,19 @@ def add_points_in_boxes(
     R, n = zb.size, zb.dim
     f = np.broadcast_to(0.5 * (1.0 - np.asarray(fraction, dtype=float)), (R,))[:, None]
     svars = _vars(slack_var, R)
-    cols = np.concatenate([zb.cols, cb.cols, sb.cols], axis=2)
+    cols = [zb.cols, cb.cols, sb.cols]
     if svars is not None:
-        cols = np.concatenate([cols, np.broadcast_to(svars[:, None, None], (R, n, 1))], axis=2)
-    for sign in (1.0, -1.0):
-        parts = [sign * zb.vals, -sign * cb.vals, -f[:, :, None] * sb.vals]
-        if svars is not None:
-            parts.append(-np.ones((R, n, 1)))
-        vals = np.concatenate(parts, axis=2)
-        const = sign * zb.const - sign * cb.const - f * sb.const
-        _add_rows_le(prog, cols, vals, -const.reshape(-1), tag)
+        cols.append(np.broadcast_to(svars[:, None, None], (R, n, 1)))
+    # the rows of sign +1 (all r), then those of sign -1: one block
+    sign = np.array([1.0, -1.0])[:, None, None, None]
+    parts = [sign * zb.vals, -sign * cb.vals, np.broadcast_to(-f[:, :, None] * sb.vals, (2, *sb.vals.shape))]
+    if svars is not None:
+        parts.append(np.broadcast_to(-1.0, (2, R, n, 1)))
+    vals = np.concatenate(parts, axis=3)
+    const = sign[..., 0] * zb.const - sign[..., 0] * cb.const - f * sb.const
+    width = vals.shape[3]
+    _add_rows_le(prog, np.broadcast_to(np.concatenate(cols, axis=2), (2, R, n, width)), vals,
+                 -const.reshape(-1), tag)
 
 
 def add_point_in(

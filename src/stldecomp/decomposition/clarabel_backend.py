@@ -70,13 +70,17 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
 
 
 def _add_soc_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau: np.ndarray) -> None:
-    """τ_k · Π ν_k >= 1 as a tree of rotated second-order cones (see the module docstring)."""
+    """τ_k · Π ν_k >= 1 as a tree of rotated second-order cones (see the module docstring).
+
+    The tree's nodes are written level by level, node by node (the inner nodes' variables
+    m allocated in that order), all of them as one block of K cones per node."""
     K, n = nu.shape
     level: list[np.ndarray | None] = [tau, *(nu[:, i] for i in range(n))]  # None: the constant 1
     width = 1
     while width < len(level):
         width *= 2
     level += [None] * (width - len(level))
+    nodes: list[tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]] = []
     while len(level) > 2:
         parents: list[np.ndarray | None] = []
         for x, y in zip(level[0::2], level[1::2]):
@@ -84,28 +88,34 @@ def _add_soc_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau
                 parents.append(None)
                 continue
             m = prog.variables(K)
-            _add_rotated_cones(prog, x, y, m, K)
+            nodes.append((x, y, m))
             parents.append(m)
         level = parents
-    _add_rotated_cones(prog, level[0], level[1], None, K)
+    nodes.append((level[0], level[1], None))
+    _add_rotated_cones(prog, nodes, K)
     prog.minimise(tau, 1.0 / objective_scale(problem))
 
 
-def _add_rotated_cones(prog: ConicProgram, x: np.ndarray | None, y: np.ndarray | None,
-                       m: np.ndarray | None, K: int) -> None:
-    """K cones m_k² <= x_k y_k (x, y >= 0) as (x + y, 2 m, x - y) in SOC; None is the constant 1."""
-    rows, cols, vals = [], [], []
-    const = np.zeros((K, 3))
-    base = np.arange(K) * 3
-    for item, row, coef in ((x, 0, 1.0), (y, 0, 1.0), (m, 1, 2.0), (x, 2, 1.0), (y, 2, -1.0)):
-        if item is None:
-            const[:, row] += coef
-        else:
-            rows.append(base + row)
-            cols.append(item)
-            vals.append(np.full(K, coef))
-    prog.add_soc(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), const.reshape(-1), 3,
-                 tag="objective")
+def _add_rotated_cones(prog: ConicProgram,
+                       nodes: list[tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]], K: int) -> None:
+    """For every node (x, y, m), K cones m_k² <= x_k y_k (x, y >= 0) as (x + y, 2 m, x - y) in
+    SOC, node after node in one block; None is the constant 1 (or no m)."""
+    cols: list[np.ndarray] = []
+    first: list[int] = []  # per term: its first row (node j, component) of the K rows 3 (j K + k) + row
+    coefs: list[float] = []
+    const = np.zeros((len(nodes), K, 3))
+    for j, (x, y, m) in enumerate(nodes):
+        for item, row, coef in ((x, 0, 1.0), (y, 0, 1.0), (m, 1, 2.0), (x, 2, 1.0), (y, 2, -1.0)):
+            if item is None:
+                const[j, :, row] += coef
+            else:
+                cols.append(item)
+                first.append(3 * j * K + row)
+                coefs.append(coef)
+    rows = (np.asarray(first)[:, None] + 3 * np.arange(K)[None, :]).reshape(-1)
+    vals = np.repeat(-np.asarray(coefs), K)  # A = -M for the cone on M x + c
+    prog.add_block(rows, np.concatenate(cols).astype(np.int64, copy=False), vals, const.reshape(-1), "soc",
+                   (3,) * (len(nodes) * K), tag="objective")
 
 
 def _add_split_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau: np.ndarray) -> None:

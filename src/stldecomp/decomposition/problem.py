@@ -180,7 +180,7 @@ class Problem:
         """(K, n) indices of every sub-task's ν: the objective Σ_k (Π ν_k)^-1."""
         if not self.subtasks:
             return np.zeros((0, self.scenario.dim), np.int64)
-        return np.stack([st.nu for st in self.subtasks])
+        return np.array([st.nu for st in self.subtasks], dtype=np.int64)  # np.stack, faster
 
     def chain(self, parent: str) -> list[SubTask]:
         """The sub-tasks of ``parent`` in path order."""
