@@ -34,6 +34,14 @@ IPOPT_MAX_SUBTASKS: int = 300
 #: IPOPT on generated cases with at least this many agents gets one measured run, after a
 #: warm-up on the paper example, instead of the case's warm-up and repeats.
 IPOPT_SINGLE_RUN_AGENTS: int = 100
+#: Rounds of the paper example's runs (:attr:`Case.rounds`) and the pause between rounds. The
+#: 21 runs of one round take about 0.1 s; on the shared host the median of each second moved
+#: from 4 ms to 8 ms for 1-2 s at a time, several times a minute, while other work ran
+#: (docs/performance.md, "Issue 15, sixth pass"). Seven rounds a second apart span 7 s, so
+#: that such a second decides at most a minority of the rounds; a slow spell of minutes
+#: still shows in full.
+PAPER_ROUNDS: int = 7
+ROUND_PAUSE_S: float = 1.0
 #: Wall-clock limit of one IPOPT measurement (warm-up and repeats); beyond it the case is
 #: reported as timed out, not as a number.
 IPOPT_TIMEOUT: float = 240.0
@@ -58,6 +66,10 @@ class Case:
     ``agents`` is None for the paper example. ``warmup`` runs of the case itself are made
     and discarded before ``repeats`` measured runs; when ``warmup`` is 0 the process is warmed
     up on the paper example instead (for cases too large to run twice in the time budget).
+    A decomposition case with ``rounds`` > 1 makes its ``repeats`` runs that many times,
+    :data:`ROUND_PAUSE_S` apart, and reports the median of the rounds' medians (every
+    round's median is kept): the cases of a few milliseconds, whose runs would otherwise all
+    fall into one second of the shared host.
     """
 
     name: str
@@ -73,6 +85,7 @@ class Case:
     t_end: float | None = None
     dt: float | None = None
     tags: tuple[str, ...] = field(default=())
+    rounds: int = 1
 
     def runs(self, backend: str) -> tuple[int, int]:
         """(warm-up runs, measured runs) of this case on ``backend``.
@@ -93,7 +106,7 @@ class Case:
         return {"name": self.name, "kind": self.kind, "agents": self.agents, "dim": self.dim,
                 "cycles": self.cycles, "conflicts": self.conflicts, "backends": list(self.backends),
                 "repeats": self.repeats, "warmup": self.warmup, "argv": list(self.argv),
-                "t_end": self.t_end, "dt": self.dt, "tags": list(self.tags)}
+                "t_end": self.t_end, "dt": self.dt, "tags": list(self.tags), "rounds": self.rounds}
 
     @staticmethod
     def from_dict(data: dict[str, object]) -> Case:
@@ -117,7 +130,7 @@ def quick_cases() -> tuple[Case, ...]:
 def full_cases() -> tuple[Case, ...]:
     """Every case of the suite, in the order they are run and printed."""
     cases: list[Case] = [
-        Case("paper", "decompose", repeats=21, warmup=3),
+        Case("paper", "decompose", repeats=21, warmup=3, rounds=PAPER_ROUNDS),
         Case("paper-lemmas", "decompose", conflicts="lemmas", repeats=21, warmup=3),
         Case("paper-none", "decompose", conflicts="none", repeats=21, warmup=3),
     ]

@@ -31,6 +31,7 @@ from .cases import (
     IPOPT_MAX_SUBTASKS,
     IPOPT_TIMEOUT,
     PAPER_EXAMPLE,
+    ROUND_PAUSE_S,
     Case,
     full_cases,
     quick_cases,
@@ -711,6 +712,14 @@ def markdown_report(report: dict[str, Any]) -> str:
                 f"{_md_ms(med['solve'])} | {_md_ms(med['verify'])} | **{_md_ms(med['total'])}** | "
                 f"{_md_ms(med.get('cpu'))} | {res['peak_rss_mib']:.0f} | {res['objective']:.6g} | "
                 f"{f'{ratio:.1f}×' if ratio else ''} |")
+    for rec in report["cases"]:
+        for backend, res in rec.get("backends", {}).items():
+            rounds = res.get("round_medians") or []
+            if res.get("ok") and len(rounds) > 1:
+                totals = ", ".join(_md_ms(r.get("total")) for r in rounds)
+                lines += ["", (f"{rec['case']['name']} on {backend}: the median of {len(rounds)} rounds' "
+                               f"medians ({rec['case']['repeats']} runs each, rounds "
+                               f"{ROUND_PAUSE_S:g} s apart); the rounds' totals in ms: {totals}.")]
     lines += ["", ("Fitted exponents k of time ≈ c·K^k against the number of sub-tasks K "
                    "(log-log least squares):"), ""]
     lines += ["- " + line.strip() for line in format_fit(report["fit"]).splitlines()]

@@ -19,7 +19,7 @@ import time
 import traceback
 from typing import Any
 
-from .cases import BENCH_SEED, PAPER_EXAMPLE, Case
+from .cases import BENCH_SEED, PAPER_EXAMPLE, ROUND_PAUSE_S, Case
 
 __all__ = ["build_scenario", "measure", "peak_rss_mib"]
 
@@ -73,14 +73,24 @@ def _measure_decompose(case: Case, backend: str) -> dict[str, Any]:
     for _ in range(warmup):
         _decompose_once(scenario, case, backend)
     samples, d = [], None
-    for _ in range(repeats):
-        sample, d = _decompose_once(scenario, case, backend)
-        samples.append(sample)
+    rounds: list[dict[str, float]] = []
+    for r in range(max(case.rounds, 1)):
+        if r:
+            time.sleep(ROUND_PAUSE_S)
+        chunk = []
+        for _ in range(repeats):
+            sample, d = _decompose_once(scenario, case, backend)
+            chunk.append(sample)
+        samples += chunk
+        rounds.append(_median(chunk))
     assert d is not None
     info = d.info
+    # one round: the median of its runs; several: the median of the rounds' medians
+    median = rounds[0] if len(rounds) == 1 else {k: statistics.median(rd[k] for rd in rounds) for k in rounds[0]}
     return {
         "samples": samples,
-        "median": _median(samples),
+        "median": median,
+        "round_medians": rounds,
         "objective": float(d.objective),
         "status": str(d.status),
         "duality_gap": float(info.get("duality_gap", float("nan"))),

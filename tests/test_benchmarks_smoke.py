@@ -85,3 +85,18 @@ def test_the_dynamics_tables_have_one_writer_and_a_cell_per_column() -> None:
         head, rule, line = table({"runs": [row]}, columns).splitlines()
         assert head.count("|") == rule.count("|") == line.count("|") == len(columns) + 1
         assert [c.strip() for c in line.split("|")[1:-1]][:len(cells)] == cells
+
+
+def test_a_case_in_rounds_reports_the_median_of_its_rounds_medians(monkeypatch) -> None:
+    import statistics
+
+    from benchmarks import worker
+    from benchmarks.cases import Case
+
+    monkeypatch.setattr(worker, "ROUND_PAUSE_S", 0.0)
+    out = worker.measure(Case("paper", "decompose", repeats=2, warmup=0, rounds=3), "clarabel")
+    assert out["ok"], out.get("error")
+    assert len(out["samples"]) == 6 and len(out["round_medians"]) == 3
+    for r, medians in enumerate(out["round_medians"]):
+        assert medians["total"] == statistics.median(s["total"] for s in out["samples"][2 * r:2 * r + 2])
+    assert out["median"]["total"] == statistics.median(m["total"] for m in out["round_medians"])
