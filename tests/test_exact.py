@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stldecomp.exact import points_in_set, points_in_sets, unit_depths, unit_h_each
+from stldecomp.exact import points_in_set, points_in_sets, reduce_last, unit_depths, unit_h_each
 from stldecomp.plan import unit_h
 from stldecomp.predicates import Ball, Box, Polytope
 
@@ -91,3 +91,14 @@ def test_the_stacked_check_decides_every_set_as_the_one_set_check(points, nudge)
     items = [(sets[k], heads[owner == k], tails[owner == k]) for k in sorted(set(owner.tolist()))]
     assert points_in_sets(items) == bool(np.all(found.exact))
 
+
+
+def test_reduce_last_gives_numpy_s_reduction_bit_for_bit():
+    # The chain of elementwise calls stands in for op.reduce(x, axis=-1) in the plan check: the
+    # same values, also for sums (numpy adds fewer than 8 terms of a row left to right).
+    rng = np.random.default_rng(3)
+    for m in range(1, 11):
+        x = rng.normal(size=(300, 4, m)) * 10.0 ** rng.integers(-12, 12, size=(300, 4, m))
+        for op in (np.minimum, np.maximum, np.add):
+            assert np.array_equal(reduce_last(op, x), op.reduce(x, axis=-1))
+            assert np.array_equal(reduce_last(op, x[:, 0]), op.reduce(x[:, 0], axis=-1))

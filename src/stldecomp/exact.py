@@ -37,14 +37,17 @@ from numpy.typing import NDArray
 from .predicates import Ball, Box, Polytope, Predicate
 
 __all__ = [
+    "CHAIN_BELOW",
     "ERROR_FACTOR",
     "EXACT_KINDS",
     "SetDepths",
     "box_sum_in_set",
     "box_sums_in_sets",
+    "group_key",
     "grouped",
     "points_in_set",
     "points_in_sets",
+    "reduce_last",
     "unit_depths",
     "unit_h_each",
 ]
@@ -54,8 +57,30 @@ ERROR_FACTOR: float = 8.0
 #: Predicate kinds decided exactly.
 EXACT_KINDS: tuple[str, ...] = ("ball", "box", "halfspaces")
 
+#: Below this many terms :func:`reduce_last` is a chain of elementwise calls (numpy adds fewer
+#: than 8 terms of a row left to right; from 8 on it sums in blocks, in another order).
+CHAIN_BELOW: int = 8
+
 _U = float(np.finfo(float).eps)
 _BOX: float = ERROR_FACTOR * 4 * _U  # the box's bound per unit of magnitude
+
+
+def reduce_last(op: np.ufunc, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``op.reduce(x, axis=-1)`` for ``op`` np.minimum, np.maximum or np.add, with the same values.
+
+    On a short last axis (the coordinates of points, the rows of a small polytope) it is a
+    chain of elementwise calls from the left, a fraction of the cost of numpy's row-by-row
+    reduction loop on small arrays (issue 15). Min and max are exact in any order; numpy
+    adds fewer than :data:`CHAIN_BELOW` terms of a row left to right, as the chain does (a
+    test compares the bits). With one term the result is a view of ``x``.
+    """
+    m = x.shape[-1]
+    if m == 0 or m >= CHAIN_BELOW:
+        return op.reduce(x, axis=-1)  # type: ignore[no-any-return]
+    out = x[..., 0]
+    for j in range(1, m):
+        out = op(out, x[..., j])
+    return out
 
 
 def _fr(values: Sequence[float] | NDArray[np.float64]) -> list[Fraction]:
@@ -297,13 +322,20 @@ class SetDepths:
     exact: NDArray[np.bool_]
 
 
-def _groups(preds: Sequence[Predicate]) -> dict[tuple[str, int], list[int]]:
-    """The sets by kind (and number of rows, for polytopes): one vectorised evaluation each."""
+def group_key(pred: Predicate) -> tuple[str, int]:
+    """The group of a set in the batched evaluation: its kind (:func:`_kind_of`) and, for a
+    polytope, its number of rows; one vectorised evaluation per group."""
+    kind = _kind_of(pred)
+    return kind, (pred.halfspaces()[0].shape[0] if kind == "halfspaces" else 0)  # type: ignore[attr-defined]
+
+
+def _groups(preds: Sequence[Predicate], keys: Sequence[tuple[str, int]] | None = None,
+            ) -> dict[tuple[str, int], list[int]]:
+    """The sets by :func:`group_key` (``keys``, when the caller has them), in order of first
+    appearance."""
     groups: dict[tuple[str, int], list[int]] = {}
-    for k, pred in enumerate(preds):
-        kind = _kind_of(pred)
-        rows = pred.halfspaces()[0].shape[0] if kind == "halfspaces" else 0  # type: ignore[attr-defined]
-        groups.setdefault((kind, rows), []).append(k)
+    for k, key in enumerate(map(group_key, preds) if keys is None else keys):
+        groups.setdefault(key, []).append(k)
     return groups
 
 
@@ -327,18 +359,20 @@ def grouped(preds: Sequence[Predicate]) -> list[int]:
 
 def _evaluate(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np.float64],
               scale: NDArray[np.float64] | None, starts: NDArray[np.intp] | None = None,
+              keys: Sequence[tuple[str, int]] | None = None,
               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """ĥ at every point and, with ``scale`` (per set, the largest |heads| + |tails| of its
     points), the threshold τ per set above which ĥ decides membership exactly (inf: never).
     ``starts`` (T + 1,): where each set's points begin when ``owner`` is non-decreasing; a
-    group of consecutive sets is then one slice of the points (:func:`grouped`)."""
+    group of consecutive sets is then one slice of the points (:func:`grouped`); ``keys``: the
+    sets' :func:`group_key`, when the caller has them."""
     T = len(preds)
     values = np.empty(len(z))
     tau = np.full(T, np.inf)
     if len(z) == 0:
         return values, tau
     n = z.shape[1]
-    groups = _groups(preds)
+    groups = _groups(preds, keys)
     point_group: NDArray[np.intp] | None = None
     for g, ((kind, _), members) in enumerate(groups.items()):
         if kind == "other":
@@ -370,26 +404,26 @@ def _evaluate(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[np
             s = np.array([preds[k].size for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             # Box.h's operations: min over the coordinates of ν/2 - |z - p|
             d = zg - c[at]
-            values[mine] = ((s / 2.0)[at] - np.abs(d, out=d)).min(axis=1)
+            values[mine] = reduce_last(np.minimum, (s / 2.0)[at] - np.abs(d, out=d))
             if scale is not None:
-                tau[sets] = _BOX * (scale[sets] + (np.abs(c) + s).max(axis=1))
+                tau[sets] = _BOX * (scale[sets] + reduce_last(np.maximum, np.abs(c) + s))
         elif kind == "ball":
             c = np.array([preds[k].center for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             r = np.array([preds[k].radius for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             # Ball.h's operations: r - ||z - c|| (np.linalg.norm's: the root of Σ d_i d_i)
             d = zg - c[at]
-            values[mine] = r[at] - np.sqrt((d * d).sum(axis=1))
+            values[mine] = r[at] - np.sqrt(reduce_last(np.add, d * d))
             if scale is not None:
                 tau[sets] = ERROR_FACTOR * (2 * n + 4) * _U * (
-                    r + math.sqrt(n) * (scale[sets] + np.abs(c).max(axis=1)))
+                    r + math.sqrt(n) * (scale[sets] + reduce_last(np.maximum, np.abs(c))))
         else:
             A = np.array([preds[k].halfspaces()[0] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
             b = np.array([preds[k].halfspaces()[1] for k in members], dtype=np.float64)  # type: ignore[attr-defined]
-            norms = np.sqrt((A * A).sum(axis=2))
-            values[mine] = ((b[at] - np.einsum("pmn,pn->pm", A[at], zg)) / norms[at]).min(axis=1)
+            norms = np.sqrt(reduce_last(np.add, A * A))
+            values[mine] = reduce_last(np.minimum, (b[at] - np.einsum("pmn,pn->pm", A[at], zg)) / norms[at])
             if scale is not None:
-                rows = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + np.abs(A).sum(axis=2) * scale[sets, None])
-                tau[sets] = (1.0 + _U) * (rows / norms).max(axis=1)
+                rows = ERROR_FACTOR * (n + 3) * _U * (np.abs(b) + reduce_last(np.add, np.abs(A)) * scale[sets, None])
+                tau[sets] = (1.0 + _U) * reduce_last(np.maximum, rows / norms)
     return values, tau
 
 
@@ -407,7 +441,8 @@ def unit_h_each(preds: Sequence[Predicate], owner: NDArray[np.intp], z: NDArray[
 
 
 def unit_depths(preds: Sequence[Predicate], owner: NDArray[np.intp], heads: NDArray[np.float64],
-                tails: NDArray[np.float64] | None) -> SetDepths:
+                tails: NDArray[np.float64] | None, *, starts: Sequence[int] | None = None,
+                keys: Sequence[tuple[str, int]] | None = None) -> SetDepths:
     """ĥ at every z_p = heads[p] - tails[p] against its set ``preds[owner[p]]`` (:func:`unit_h_each`),
     its least per set, and per set whether all of its points lie in it, exactly.
 
@@ -427,31 +462,41 @@ def unit_depths(preds: Sequence[Predicate], owner: NDArray[np.intp], heads: NDAr
     for τ_k = (1 + u) max_i β_i / ν_i. The sets left inconclusive (a point at or below τ_k, a
     NaN, another kind) go through :func:`points_in_set` on their own points (its bound per
     point, then rational arithmetic); a non-finite coordinate is in no set.
+
+    A caller that has them may give ``starts`` (T + 1 numbers: where each set's points begin,
+    and the end) and ``keys`` (the sets' :func:`group_key`).
     """
     owner = np.asarray(owner, dtype=np.intp)
     T = len(preds)
     h = _rows(heads)
     t = None if tails is None else _rows(tails)
     z = h if t is None else h - t
-    counts = np.bincount(owner, minlength=T) if len(owner) else np.zeros(T, dtype=np.intp)
-    begin = np.zeros(T + 1, dtype=np.intp)
-    np.cumsum(counts, out=begin[1:])
+    if starts is None:
+        counts = np.bincount(owner, minlength=T) if len(owner) else np.zeros(T, dtype=np.intp)
+        begin = np.zeros(T + 1, dtype=np.intp)
+        np.cumsum(counts, out=begin[1:])
+    else:
+        begin = np.asarray(starts, dtype=np.intp)
+        counts = begin[1:] - begin[:-1]
+    full = bool(counts.all())  # every set has points
+    present = None if full else np.flatnonzero(counts)
     scale = np.zeros(T)
     least = np.full(T, np.inf)
     if len(h):
-        mag = (np.abs(h) if t is None else np.abs(h) + np.abs(t)).max(axis=1)
-        if counts.all():
-            scale[:] = np.maximum.reduceat(mag, begin[:-1])
+        mag = reduce_last(np.maximum, np.abs(h) if t is None else np.abs(h) + np.abs(t))
+        if full:
+            scale = np.maximum.reduceat(mag, begin[:-1])
         else:
-            present = np.flatnonzero(counts)
             scale[present] = np.maximum.reduceat(mag, begin[present])
-    values, tau = _evaluate(preds, owner, z, scale, begin)
+    values, tau = _evaluate(preds, owner, z, scale, begin, keys)
     if len(h):
-        if counts.all():
-            least[:] = np.minimum.reduceat(values, begin[:-1])
+        if full:
+            least = np.minimum.reduceat(values, begin[:-1])
         else:
             least[present] = np.minimum.reduceat(values, begin[present])
     exact = least > tau
+    if exact.all():
+        return SetDepths(values, least, exact)
     for k in np.flatnonzero(~exact).tolist():
         if counts[k] == 0:
             exact[k] = True

@@ -55,11 +55,12 @@ impossible.
 
 from __future__ import annotations
 
-import copy
 import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,7 @@ from numpy.typing import NDArray
 
 from .conic import ConicProgram
 from .errors import InfeasibleError, ScenarioError
-from .exact import grouped, unit_depths, unit_h_each
+from .exact import group_key, reduce_last, unit_depths, unit_h_each
 from .geometry import Aff, add_point_in
 from .predicates import Box, Polytope, Predicate
 from .scenario import Scenario
@@ -480,8 +481,9 @@ class Plan:
     def with_depth(self, depth: float) -> Plan:
         """The same plan with its certified depth δ (a copy that shares the arrays: nothing of
         the plan depends on δ, so nothing is made again)."""
-        made = copy.copy(self)
-        object.__setattr__(made, "depth", float(depth))
+        made = object.__new__(type(self))  # copy.copy's result, without its protocol
+        made.__dict__.update(self.__dict__)
+        made.__dict__["depth"] = float(depth)
         return made
 
     @property
@@ -744,13 +746,11 @@ class PlanCheck:
 
 
 def _active_spans(scenario: Scenario, t0: float) -> list[tuple[Task, float, float]]:
-    out = []
-    for task in scenario.tasks:
-        lo, hi = task.active_interval
-        if hi < t0 - TIME_EPS:
-            continue
-        out.append((task, max(lo, t0), hi))
-    return out
+    """Every task whose active span [lo, hi] does not end before t0, with the span from t0
+    (a task running at t0 counts from t0)."""
+    floor = t0 - TIME_EPS
+    return [(task, max(lo, t0), hi) for task in scenario.tasks
+            for lo, hi in (task.active_interval,) if not hi < floor]
 
 
 def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
@@ -771,10 +771,10 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
                                                                               scenario.dim):
         return PlanCheck(False, -np.inf, ("the plan's agents or dimension differ from the scenario's",))
     times = plan.times
-    if speed and abs(plan.t0) <= TIME_EPS:
-        x0 = np.asarray([scenario.agents[a] for a in scenario.agent_ids], dtype=float)
-        if not (plan.positions[0] == x0).all():  # shapes: checked above
-            reasons.append("the plan does not start at the initial states")
+    # (the same comparisons as numpy's == on plain floats; shapes: checked above)
+    if speed and abs(plan.t0) <= TIME_EPS \
+            and plan.positions[0].tolist() != [list(x) for x in scenario.agents.values()]:
+        reasons.append("the plan does not start at the initial states")
     if not (np.isfinite(times).all() and np.isfinite(plan.positions).all()):
         # a NaN compares false with every bound: no check below could fail on it
         return PlanCheck(False, -np.inf, (*reasons, "the plan has times or positions that are not finite"))
@@ -782,62 +782,79 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     index = {a: k for k, a in enumerate(plan.agents)}
     spans = _active_spans(scenario, plan.t0)
     why: list[str | None] = [None] * len(spans)  # per task, in task order
-    # per task: its span, its set, and its agents j (head) and i (tail; -1: one agent)
-    bounds: list[tuple[float, float]] = []
-    ends: list[tuple[int, int]] = []
-    preds: list[Predicate] = []
-    for task, a, b in spans:
-        bounds.append((a, b))
+    # One pass over the tasks (plain Python: on a few dozen tasks numpy's calls cost more than
+    # the work, issue 15): per task that has its ends among the plan's instants, the run of
+    # instants it is checked at, its agents j (head) and i (tail; -1: one agent), and its
+    # group (exact.group_key), so that each group's tasks come out consecutive.
+    tl: list[float] = times.tolist()
+    ordered = all(a <= b for a, b in pairwise(tl))
+    runs: list[range | list[int]] = []
+    heads_of: list[int] = []
+    tails_of: list[int] = []
+    groups: dict[tuple[str, int], list[int]] = {}
+    eps = TIME_EPS
+    for m, (task, a, b) in enumerate(spans):
+        if ordered:
+            # a task's instants are one run of the sorted times, found by bisection
+            k0, k1 = bisect_left(tl, a - eps), bisect_right(tl, b + eps)
+            run: range | list[int] = range(k0, k1)
+            found = k1 > k0 and abs(tl[k0] - a) <= eps and abs(tl[k1 - 1] - b) <= eps
+        else:  # a plan file's times need not be sorted
+            run = np.flatnonzero((times >= a - eps) & (times <= b + eps)).tolist()
+            found = bool(run) and abs(tl[run[0]] - a) <= eps and abs(tl[run[-1]] - b) <= eps
+        runs.append(run)
         edge = task.edge
-        ends.append((index[task.agents[0]], -1) if edge is None else (index[edge[1]], index[edge[0]]))
-        preds.append(task.predicate)
-    lo, hi = np.asarray(bounds, dtype=float).reshape(-1, 2).T
-    K = len(times)
-    runs: list[NDArray[np.intp]] | None = None
-    if K and bool((times[1:] >= times[:-1]).all()):
-        # Sorted times (every plan made here; a plan file need not be): a task's instants are
-        # one run of them, found by bisection for all tasks at once (issue 15).
-        k0 = np.searchsorted(times, lo - TIME_EPS, side="left")
-        k1 = np.searchsorted(times, hi + TIME_EPS, side="right")
-        found = (k1 > k0) & (np.abs(times[np.minimum(k0, K - 1)] - lo) <= TIME_EPS) \
-            & (np.abs(times[np.maximum(k1 - 1, 0)] - hi) <= TIME_EPS)
-        counts = k1 - k0
-    else:
-        runs = [np.flatnonzero((times >= a - TIME_EPS) & (times <= b + TIME_EPS)) for a, b in zip(lo, hi)]
-        found = np.array([bool(r.size) and abs(times[r[0]] - a) <= TIME_EPS and abs(times[r[-1]] - b) <= TIME_EPS
-                          for r, a, b in zip(runs, lo, hi)], dtype=bool)
-        counts = np.array([len(r) for r in runs], dtype=np.intp)
-    if not found.all():
-        for m in np.flatnonzero(~found).tolist():
-            task, a, b = spans[m]
+        if edge is None:
+            heads_of.append(index[task.agent])  # type: ignore[index]  # one agent: not None
+            tails_of.append(-1)
+        else:
+            heads_of.append(index[edge[1]])
+            tails_of.append(index[edge[0]])
+        if found:
+            groups.setdefault(group_key(task.predicate), []).append(m)
+        else:
             why[m] = f"task {task.id}: the plan has no point at the ends of [{a:g}, {b:g}]"
             depth = -np.inf
-    held = np.flatnonzero(found)
-    if held.size:
-        # Every (task, instant) at once, the tasks of one kind together: z = w_j - w_i (w_i
-        # alone, less 0, for one agent), ĥ per point with one evaluation per kind, the least
+    if groups:
+        # Every (task, instant) at once, the tasks of one group together: z = w_j - w_i (w_i
+        # alone, less 0, for one agent), ĥ per point with one evaluation per group, the least
         # per task.
-        held = held[grouped([preds[m] for m in held.tolist()])]
-        order = held.tolist()
+        order = [m for members in groups.values() for m in members]
+        keys = [key for key, members in groups.items() for _ in members]
+        # The points' rows in the positions seen as rows (k N + agent, one gather for heads
+        # and tails); a tail of -1 (one agent) is a row of zeros appended after them.
+        K, N, n = plan.positions.shape
+        flat = plan.positions.reshape(K * N, n)
+        at_head: list[int] = []
+        at_tail: list[int] = []
+        owner: list[int] = []
+        starts = [0]
+        for slot, m in enumerate(order):
+            run = runs[m]
+            owner.extend([slot] * len(run))
+            j, i = heads_of[m], tails_of[m]
+            if isinstance(run, range):
+                at_head.extend(range(run.start * N + j, run.stop * N + j, N))
+                at_tail.extend(range(run.start * N + i, run.stop * N + i, N) if i >= 0 else [K * N] * len(run))
+            else:
+                at_head.extend(k * N + j for k in run)
+                at_tail.extend(k * N + i if i >= 0 else K * N for k in run)
+            starts.append(len(at_head))
+        if min(tails_of) < 0:
+            flat = np.concatenate((flat, np.zeros((1, n))))
+        P = len(at_head)
+        picked = flat[at_head + at_tail]
+        heads, tails = picked[:P], picked[P:]
         tasks = [spans[m][0] for m in order]
-        counts = counts[held]
-        if runs is None:
-            rows = np.repeat(k0[held] - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
-        else:
-            rows = np.concatenate([runs[m] for m in order])
-        owner = np.repeat(np.arange(len(held)), counts)
-        head, tail = np.asarray(ends, dtype=np.intp)[held[owner]].T
-        heads = plan.positions[rows, head]
-        tails = plan.positions[rows, tail]
-        tails[tail < 0] = 0.0
-        depths = unit_depths([preds[m] for m in order], owner, heads, tails)
+        depths = unit_depths([t.predicate for t in tasks], np.asarray(owner), heads, tails,
+                             starts=starts, keys=keys)
         holds = depths.least >= 0.0
-        starts = np.cumsum(counts) - counts
-        for j in np.flatnonzero(~holds).tolist():
-            values = depths.values[starts[j]:starts[j] + counts[j]]
-            worst = int(np.argmin(values))
-            why[held[j]] = (f"task {tasks[j].id} fails at the plan at t = {times[rows[starts[j] + worst]]:g} "
-                            f"(h = {values[worst]:.3g})")
+        if not holds.all():
+            for j in np.flatnonzero(~holds).tolist():
+                values = depths.values[starts[j]:starts[j + 1]]
+                worst = int(np.argmin(values))
+                why[order[j]] = (f"task {tasks[j].id} fails at the plan at t = {tl[at_head[starts[j] + worst] // N]:g} "
+                                 f"(h = {values[worst]:.3g})")
         depth = min(depth, float(depths.least.min()))
         # ĥ >= 0 in floating point, and in exact (rational) arithmetic, or it is not trusted.
         if not depths.exact[holds].all():
@@ -858,7 +875,7 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         reasons.extend(moves)
         if plan.profiled:
             reasons.extend(_check_links(scenario, plan))
-    depth = float(depth) if np.isfinite(depth) else (DEPTH_CAP if depth > 0 else depth)
+    depth = float(depth) if math.isfinite(depth) else (DEPTH_CAP if depth > 0 else depth)
     return PlanCheck(not reasons, depth, tuple(reasons), used)
 
 
@@ -892,24 +909,26 @@ def _check_motion(plan: Plan, times: Array) -> tuple[float, list[str]]:
                        f"t = {ta:g} and t = {tb:g} in the plan")
         return float(ratios.max(initial=0.0)), why
     diff = plan.positions[1:] - plan.positions[:-1]
-    moved = np.abs(diff).max(axis=2)  # (K-1, N)
+    moved = reduce_last(np.maximum, np.abs(diff))  # (K-1, N)
     dt = (times[1:] - times[:-1])[:, None]
+    limit: Array | None = None  # per agent; None: every agent at the plan's v
     if motion is None:
-        limit = np.full(N, plan.speed)
+        allowed = dt * plan.speed  # (K-1, 1), the same products as v_i Δt per agent
     else:
         limit = np.asarray(motion.speed, dtype=float)
         rnd = np.asarray(motion.round, dtype=bool) if motion.round else np.zeros(N, dtype=bool)
         if rnd.any():
             moved = np.where(rnd[None, :], np.linalg.norm(diff, axis=2), moved)
-    allowed = limit[None, :] * dt
-    if (dt > 0).all():
+        allowed = limit[None, :] * dt
+    if dt.min() > 0:
         ratio = moved / allowed
     else:
         ratio = np.where(dt > 0, moved / np.where(dt > 0, allowed, 1.0), np.where(moved > 0, np.inf, 0.0))
     why = []
     if (moved > allowed).any():
         kk, ii = np.unravel_index(int(np.argmax(moved - allowed)), moved.shape)
-        why.append(f"agent {plan.agents[ii]} moves faster than v = {limit[ii]:g} between "
+        v = plan.speed if limit is None else limit[ii]
+        why.append(f"agent {plan.agents[ii]} moves faster than v = {v:g} between "
                    f"t = {times[kk]:g} and t = {times[kk + 1]:g} in the plan")
     return float(ratio.max()), why
 
@@ -1531,37 +1550,37 @@ def _witness_dense(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, 
     in one pass, not agent by agent. Points of agents the scenario does not have are left out."""
     instants = sorted({0.0, *(float(t) for t in witness if t > TIME_EPS)})
     ids = scenario.agent_ids
-    N, n = len(ids), scenario.dim
+    K, N, n = len(instants), len(ids), scenario.dim
     slot = {t: k for k, t in enumerate(instants)}
     col = {a: i for i, a in enumerate(ids)}
-    rows: list[int] = []
-    cols: list[int] = []
+    at: list[int] = []  # k N + i of every point: one scatter into the positions seen as rows
     points: list[Sequence[float]] = []
     for t, pos in witness.items():
         if t > TIME_EPS:
-            k = slot[float(t)]
+            base = slot[float(t)] * N
             if pos.keys() <= col.keys():
-                rows.extend([k] * len(pos))
-                cols.extend([col[a] for a in pos])
+                at.extend([base + col[a] for a in pos])
                 points.extend(pos.values())
                 continue
             for a, p in pos.items():
                 i = col.get(a)
                 if i is not None:
-                    rows.append(k)
-                    cols.append(i)
+                    at.append(base + i)
                     points.append(p)
     times = np.asarray(instants)
-    positions = np.empty((len(times), N, n))
-    positions[0] = np.asarray([scenario.agents[a] for a in ids], dtype=float).reshape(N, n)
-    knots = np.zeros((len(times), N), dtype=bool)
-    knots[0] = True
+    positions = np.empty((K, N, n))
+    knots = np.zeros((K, N), dtype=bool)
+    rows = positions.reshape(K * N, n)  # views: agent i at instant k is row k N + i
+    marks = knots.reshape(K * N)
+    rows[:N] = np.asarray([scenario.agents[a] for a in ids], dtype=float).reshape(N, n)
+    marks[:N] = True
     if points:
         values = np.asarray(points, dtype=float)
         if values.shape != (len(points), n):
             raise ValueError(f"witness positions must have {n} coordinates (dim), got shape "
                              f"{values.shape[1:]}")
-        positions[rows, cols] = values
-        knots[rows, cols] = True
+        where = np.asarray(at)
+        rows[where] = values
+        marks[where] = True
     _join(times, positions, knots)
     return times, positions, knots
