@@ -325,8 +325,14 @@ class SetDepths:
 def group_key(pred: Predicate) -> tuple[str, int]:
     """The group of a set in the batched evaluation: its kind (:func:`_kind_of`) and, for a
     polytope, its number of rows; one vectorised evaluation per group."""
+    key = _FIXED_KEYS.get(type(pred))  # a box or a ball, by its exact class
+    if key is not None:
+        return key
     kind = _kind_of(pred)
     return kind, (pred.halfspaces()[0].shape[0] if kind == "halfspaces" else 0)  # type: ignore[attr-defined]
+
+
+_FIXED_KEYS: dict[type, tuple[str, int]] = {Box: ("box", 0), Ball: ("ball", 0)}
 
 
 def _groups(preds: Sequence[Predicate], keys: Sequence[tuple[str, int]] | None = None,

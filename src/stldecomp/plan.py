@@ -433,10 +433,13 @@ class Plan:
     def __post_init__(self) -> None:
         K = len(self.times)
         N = len(self.agents)
-        knots = np.ones((K, N), dtype=bool) if self.knots is None else np.asarray(self.knots, dtype=bool).copy()
-        if K:
-            knots[0] = True
-            knots[-1] = True
+        if self.knots is None:
+            knots = np.ones((K, N), dtype=bool)
+        else:
+            knots = np.asarray(self.knots, dtype=bool).copy()
+            if K:
+                knots[0] = True
+                knots[-1] = True
         object.__setattr__(self, "knots", knots)
         object.__setattr__(self, "_all", np.arange(N))
         if not self.profiled or K < 2:
@@ -719,17 +722,17 @@ def _join(times: Array, positions: Array, knots: NDArray[np.bool_]) -> None:
     if K < 2 or knots.all():
         return
     k = np.arange(K)[:, None]
-    before = np.maximum.accumulate(np.where(knots, k, 0), axis=0)
-    after = np.minimum.accumulate(np.where(knots, k, K)[::-1], axis=0)[::-1]
-    open_ = ~knots
-    held = after == K  # after the agent's last knot
-    kk, ii = np.nonzero(open_ & ~held)
-    if kk.size:
+    before = np.maximum.accumulate(np.where(knots, k, 0), axis=0)  # the last knot at or before k
+    held = k > before[-1]  # after the agent's last knot
+    inner = ~(knots | held)  # between two knots
+    if inner.any():
+        after = np.minimum.accumulate(np.where(knots, k, K)[::-1], axis=0)[::-1]
+        kk, ii = np.nonzero(inner)
         ka, kb = before[kk, ii], after[kk, ii]
         pa = positions[ka, ii]
         slope = (positions[kb, ii] - pa) / (times[kb] - times[ka])[:, None]
         positions[kk, ii] = slope * (times[kk] - times[ka])[:, None] + pa
-    kk, ii = np.nonzero(open_ & held)
+    kk, ii = np.nonzero(held)
     if kk.size:
         positions[kk, ii] = positions[before[kk, ii], ii]
 
