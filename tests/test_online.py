@@ -246,6 +246,23 @@ def losses(draw):
     return scenario, d, (i, j), t
 
 
+def test_a_loss_just_before_an_eventually_task_keeps_its_instant_inside_its_window():
+    # Found by the test below: at the loss, t = t̄ - 1.8e-15, the remaining F task's window is
+    # [1.8e-15, 1.8e-15] and the plan's first instant 0.0 lies within TIME_EPS of it; the new
+    # chain's t̄ was that 0.0, which Eventually refused (an internal error).
+    t_bar = 11.08631580507845
+    s = Scenario(name="edge", dim=3, agents={i: (0.0, 0.0, 0.0) for i in range(1, 7)},
+                 communication=((1, 2), (1, 3), (1, 4), (1, 5), (1, 6), (2, 3), (2, 4), (2, 5), (2, 6)),
+                 tasks=(Task(Eventually(t_bar, t_bar, at=t_bar), Ball((0.0, 0.0, 0.0), 1.0), edge=(3, 4)),),
+                 max_speed=46.666666666666664)
+    d = decompose(s)
+    t = 11.086315805078447
+    lost = replace(s, network=Communication(edges=s.communication, events=(LinkEvent(t, drop=((1, 4),)),)))
+    red = redecompose(lost, d.scenario, t, _on_plan(d, t), plan=d.plan)
+    assert red.verified and not red.failed
+    assert not any(sub.edge is not None and frozenset(sub.edge) == {1, 4} for sub in red.scenario.tasks)
+
+
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(losses(), st.booleans())
 def test_random_link_losses_verify_or_name_the_impossible_task(case, on_plan):

@@ -501,7 +501,9 @@ def _new_chains(psi_rest: Scenario, affected: Sequence[str], plan: Plan,
             aimed = np.flatnonzero(np.abs(times[window] - op.target) <= TIME_EPS)
             best = aimed[0] if aimed.size and depth[aimed[0]] > 0.0 else int(np.argmax(depth))
             pick = int(window[best])
-            task = replace(task, operator=Eventually(op.a, op.b, at=float(times[pick])))
+            # the instant picked, within TIME_EPS of the window, kept inside it (an instant
+            # 1.8e-15 before a window [a, a] made Eventually refuse at = 0.0)
+            task = replace(task, operator=Eventually(op.a, op.b, at=min(max(float(times[pick]), op.a), op.b)))
             ks = np.asarray([pick])
         else:
             found = _span_indices(times, *task.active_interval)
