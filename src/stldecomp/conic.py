@@ -17,10 +17,9 @@ row numbers: :meth:`ConicProgram.add_le` for ``M x <= d``, :meth:`ConicProgram.a
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -150,15 +149,16 @@ class ConicSolution:
     iterations: int
     solve_time: float
     build_time: float
-    #: Clarabel's dual point z as it returned it (a list), read as an array by :attr:`z`:
-    #: converting it costs more than a small program's whole reading back, and few ask.
-    z_values: Any = field(repr=False)
+    #: Clarabel's dual point z, read when :attr:`z` is asked for: reading it (a list made
+    #: from Clarabel's vector, then an array) costs more than the rest of a small program's
+    #: reading back, and nothing in the package reads it on the way of a decomposition.
+    dual: Callable[[], Any] = field(repr=False)
     raw_status: str = ""
 
     @property
     def z(self) -> NDArray[np.float64]:
         """The dual point (Clarabel's z, one entry per row of A)."""
-        return np.asarray(self.z_values, dtype=float)
+        return np.asarray(self.dual(), dtype=float)
 
     @property
     def solved(self) -> bool:
@@ -219,7 +219,8 @@ class ConicProgram:
     def minimise(self, cols: ArrayLike, vals: ArrayLike) -> None:
         """Add ``sum(vals * x[cols])`` to the objective."""
         c = np.asarray(cols, dtype=np.int64).reshape(-1)
-        v = np.broadcast_to(np.asarray(vals, dtype=float), c.shape).copy()
+        v = np.asarray(vals, dtype=float)
+        v = np.full(c.shape, v) if v.ndim == 0 else np.broadcast_to(v, c.shape).copy()
         self._q.append((c, v))
 
     # ---------------------------------------------------------------- constraints
@@ -310,37 +311,46 @@ class ConicProgram:
         (stable within a kind), adjacent linear blocks of one kind merged into one cone."""
         order = {"zero": 0, "nonneg": 1, "soc": 2, "power": 3}
         blocks = sorted(self._blocks, key=lambda blk: order[blk.cone])  # stable within a kind
-        row_parts, col_parts, val_parts, b_parts = [], [], [], []
         cones: list[Cone] = []
         tags: list[tuple[int, int, str]] = []
+        starts: list[int] = []  # the first row of each block
         offset = 0
+        linear, linear_dim = "", 0  # the linear cone being merged (kind, dimension so far)
         for blk in blocks:
-            row_parts.append(blk.rows + offset)
-            col_parts.append(blk.cols)
-            val_parts.append(blk.vals)
-            b_parts.append(blk.b)
             m = blk.b.size
+            starts.append(offset)
             tags.append((offset, offset + m, blk.tag))
             offset += m
             if blk.cone in ("zero", "nonneg"):
                 if m == 0:
                     continue
-                if cones and cones[-1].kind == blk.cone:
-                    cones[-1] = Cone(blk.cone, cones[-1].dim + m)
-                else:
-                    cones.append(Cone(blk.cone, m))
+                if blk.cone == linear:
+                    linear_dim += m
+                    continue
+                if linear:
+                    cones.append(Cone(linear, linear_dim))
+                linear, linear_dim = blk.cone, m
+                continue
+            if linear:
+                cones.append(Cone(linear, linear_dim))
+                linear = ""
+            dims = blk.dims
+            if dims and dims.count(dims[0]) == len(dims):  # one dimension: one Cone object
+                cones.extend([Cone(blk.cone, dims[0], blk.alpha)] * len(dims))
             else:
-                dims = blk.dims
-                if dims and dims.count(dims[0]) == len(dims):  # one dimension: one Cone object
-                    cones.extend([Cone(blk.cone, dims[0], blk.alpha)] * len(dims))
-                else:
-                    shared: dict[int, Cone] = {}  # a block's cones mostly share one dimension
-                    cones.extend(shared.get(d) or shared.setdefault(d, Cone(blk.cone, d, blk.alpha)) for d in dims)
-        A = _csc(np.concatenate(row_parts) if row_parts else np.zeros(0, np.int64),
-                 np.concatenate(col_parts) if col_parts else np.zeros(0, np.int64),
-                 np.concatenate(val_parts) if val_parts else np.zeros(0),
-                 (offset, self.n))
-        b = np.concatenate(b_parts) if b_parts else np.zeros(0)
+                shared: dict[int, Cone] = {}  # a block's cones mostly share one dimension
+                cones.extend(shared.get(d) or shared.setdefault(d, Cone(blk.cone, d, blk.alpha)) for d in dims)
+        if linear:
+            cones.append(Cone(linear, linear_dim))
+        if blocks:
+            rows = np.concatenate([blk.rows for blk in blocks])
+            rows += np.repeat(np.asarray(starts, dtype=np.int64), [blk.rows.size for blk in blocks])
+            A = _csc(rows, np.concatenate([blk.cols for blk in blocks]), np.concatenate([blk.vals for blk in blocks]),
+                     (offset, self.n))
+            b = np.concatenate([blk.b for blk in blocks])
+        else:
+            A = _csc(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), (0, self.n))
+            b = np.zeros(0)
         if len(self._q) == 1:
             cols, vals = self._q[0]
         else:
@@ -373,10 +383,12 @@ def solve_standard_form(
 
     cones = _clarabel_cones(clarabel, form.cones)
     n = form.num_vars
-    P: Any = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
     A, q, b = form.A, form.q, form.b
+    P: Any
     if isinstance(A, CscMatrix):  # a small program (NUMPY_CSC_MAX_NNZ): handed over as lists
-        P, A, q, b = _as_lists(P), _as_lists(A), q.tolist(), b.tolist()
+        P, A, q, b = _ListCsc((n, n), [0] * (n + 1), [], []), _as_lists(A), q.tolist(), b.tolist()
+    else:
+        P = CscMatrix((n, n), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.max_iter = max_iter
@@ -397,7 +409,7 @@ def solve_standard_form(
         return ConicSolution(
             status=SolverStatus.NUMERICAL_ERROR, x=nan, objective=float("nan"),
             dual_objective=float("nan"), iterations=0, solve_time=0.0, build_time=build_time,
-            z_values=np.full(len(form.b), np.nan), raw_status=f"panic: {' '.join(str(exc).split())[:120]}",
+            dual=lambda: np.full(len(form.b), np.nan), raw_status=f"panic: {' '.join(str(exc).split())[:120]}",
         )
     raw = str(solution.status)
     return ConicSolution(
@@ -408,7 +420,7 @@ def solve_standard_form(
         iterations=int(solution.iterations),
         solve_time=float(solution.solve_time),
         build_time=build_time,
-        z_values=solution.z,
+        dual=lambda: solution.z,
         raw_status=raw,
     )
 
@@ -441,15 +453,13 @@ def _clarabel_cones(clarabel: Any, cones: Sequence[Cone]) -> list[Any]:
     of one object is converted once (the paper example's 55 cones are three runs)."""
     made: dict[Cone, Any] = {}
     out: list[Any] = []
-    start = 0
-    for _, run in itertools.groupby(cones, key=id):
-        count = sum(1 for _ in run)
-        cone = cones[start]
-        obj = made.get(cone)
-        if obj is None:
-            obj = made[cone] = _clarabel_cone(clarabel, cone)
-        out.extend([obj] * count)
-        start += count
+    previous, obj = None, None
+    for cone in cones:
+        if cone is not previous:
+            previous, obj = cone, made.get(cone)
+            if obj is None:
+                obj = made[cone] = _clarabel_cone(clarabel, cone)
+        out.append(obj)
     return out
 
 

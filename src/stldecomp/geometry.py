@@ -194,11 +194,16 @@ class AffBatch:
         cols = np.zeros((const.shape[0], const.shape[1], width), np.int64)
         vals = np.zeros(cols.shape)
         start = 0
-        for p, k in zip(parts, widths):
-            end = start + p.const.shape[0]
-            cols[start:end, :, :k] = p.cols
-            vals[start:end, :, :k] = p.vals
-            start = end
+        first = 0
+        for j in range(1, len(parts) + 1):  # runs of parts of one width: one assignment each
+            if j < len(parts) and widths[j] == widths[first]:
+                continue
+            run, k = parts[first:j], widths[first]
+            end = start + sum(p.const.shape[0] for p in run)
+            if k:
+                cols[start:end, :, :k] = run[0].cols if len(run) == 1 else np.concatenate([p.cols for p in run])
+                vals[start:end, :, :k] = run[0].vals if len(run) == 1 else np.concatenate([p.vals for p in run])
+            start, first = end, j
         return AffBatch(cols, vals, const)
 
     def row(self, r: int) -> Aff:
@@ -272,13 +277,13 @@ def _with_vars(cols: NDArray[np.int64], vals: NDArray[np.float64], var: NDArray[
             np.hstack([vals, np.full((var.size, 1), coef)]))
 
 
-def _groups(preds: Sequence[Predicate]) -> tuple[list[int], list[int]]:
-    """Indices of the polyhedral and of the norm-form predicates."""
-    poly: list[int] = []
-    norm: list[int] = []
-    for r, pred in enumerate(preds):
-        (poly if isinstance(pred.conic_form(), PolyhedralForm) else norm).append(r)
-    return poly, norm
+def _forms(preds: Sequence[Predicate]) -> tuple[list[Any], list[int], list[int]]:
+    """The predicates' conic forms, with the indices of the polyhedral and of the norm-form ones."""
+    forms = [pred.conic_form() for pred in preds]
+    poly = [r for r, form in enumerate(forms) if isinstance(form, PolyhedralForm)]
+    if len(poly) == len(forms):
+        return forms, poly, []
+    return forms, poly, [r for r, form in enumerate(forms) if not isinstance(form, PolyhedralForm)]
 
 
 def _pick(batch: AffBatch, idx: list[int]) -> AffBatch:
@@ -288,19 +293,19 @@ def _pick(batch: AffBatch, idx: list[int]) -> AffBatch:
     return AffBatch(batch.cols[i], batch.vals[i], batch.const[i])
 
 
-def _stacked_halfspaces(preds: Sequence[Predicate]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """All rows (A, b) of polyhedral predicates stacked, with the index of the predicate of each row."""
-    cache: dict[int, PolyhedralForm] = {}
-    A_parts, b_parts, owner = [], [], []
-    for r, pred in enumerate(preds):
-        form = cache.get(id(pred))
-        if form is None:
-            form = cache[id(pred)] = pred.conic_form()  # type: ignore[assignment]
-        assert isinstance(form, PolyhedralForm)
-        A_parts.append(form.A)
-        b_parts.append(form.b)
-        owner.append(np.full(len(form.b), r))
-    return np.vstack(A_parts), np.concatenate(b_parts), np.concatenate(owner)
+def _stacked_halfspaces(forms: Sequence[PolyhedralForm]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """All rows (A, b) of polyhedral forms stacked, with the index of the form of each row."""
+    counts = [len(form.b) for form in forms]
+    return (np.concatenate([form.A for form in forms]), np.concatenate([form.b for form in forms]),
+            np.repeat(np.arange(len(forms)), counts))
+
+
+def _numbers(value: ArrayLike, count: int) -> NDArray[np.float64]:
+    """A number per relation: ``value`` (a scalar, or one per relation) as ``count`` floats."""
+    a = np.asarray(value, dtype=float)
+    if a.shape == (count,):
+        return a
+    return np.full(count, a) if a.ndim == 0 else np.broadcast_to(a, (count,))
 
 
 def _vars(margin_var: ArrayLike | None, count: int) -> NDArray[np.int64] | None:
@@ -323,18 +328,18 @@ def add_points_in(
     """
     zs = _batch(z)
     R = zs.size
-    margins = np.broadcast_to(np.asarray(margin, dtype=float), (R,))
+    margins = _numbers(margin, R)
     tvars = _vars(margin_var, R)
-    poly, norm = _groups(preds)
+    forms, poly, norm = _forms(preds)
     if poly:
-        part = _pick(zs, poly)
-        A, b, owner = _stacked_halfspaces([preds[r] for r in poly])
-        cols, vals, const = part.times(A, owner)
-        cols, vals = _with_vars(cols, vals, None if tvars is None else tvars[np.asarray(poly)][owner], 1.0)
-        _add_rows_le(prog, cols, vals, b - const - margins[np.asarray(poly)][owner], tag)
+        A, b, owner = _stacked_halfspaces([forms[r] for r in poly])
+        pi = owner if len(poly) == R else np.asarray(poly)[owner]  # the relation of each row
+        cols, vals, const = zs.times(A, pi)
+        cols, vals = _with_vars(cols, vals, None if tvars is None else tvars[pi], 1.0)
+        _add_rows_le(prog, cols, vals, b - const - margins[pi], tag)
     if norm:
         idx = np.asarray(norm)
-        _norm_socs(prog, [preds[r].conic_form() for r in norm], _pick(zs, norm), margins[idx],  # type: ignore[misc]
+        _norm_socs(prog, [forms[r] for r in norm], _pick(zs, norm), margins[idx],
                    None if tvars is None else tvars[idx], tag)
 
 
@@ -342,27 +347,25 @@ def _norm_socs(prog: ConicProgram, forms: Sequence[NormForm], z: AffBatch, margi
                tvars: NDArray[np.int64] | None, tag: str, centred: bool = False) -> None:
     """(s - δ - t, M (z - c)) in SOC for every r (``centred``: c = 0)."""
     R, n, K = z.cols.shape
-    s = np.asarray([f.s for f in forms])
+    s = np.array([f.s for f in forms], dtype=float)
     if all(f.identity for f in forms):  # a ball: M = I, the rows of z themselves
         cols, vals = z.cols, z.vals
-        centres = np.zeros((R, n)) if centred else np.stack([f.c for f in forms])
-        mz_const = z.const - centres
-        rows = (np.arange(R)[:, None, None] * (n + 1) + 1 + np.arange(n)[None, :, None]) + np.zeros((1, 1, K), np.int64)
+        mz_const = z.const if centred else z.const - np.array([f.c for f in forms], dtype=float)
     else:
-        M = np.stack([f.M for f in forms])  # (R, n, n)
-        centres = np.zeros((R, n)) if centred else np.stack([f.c for f in forms])
+        M = np.array([f.M for f in forms], dtype=float)  # (R, n, n)
         cols = np.broadcast_to(z.cols[:, None, :, :], (R, n, n, K)).reshape(R, n, n * K)
         vals = (M[:, :, :, None] * z.vals[:, None, :, :]).reshape(R, n, n * K)
-        mz_const = np.einsum("rij,rj->ri", M, z.const - centres)
-        rows = (np.arange(R)[:, None, None] * (n + 1) + 1 + np.arange(n)[None, :, None]) + np.zeros((1, 1, n * K), np.int64)
+        mz_const = np.einsum("rij,rj->ri", M, z.const if centred else z.const - np.array([f.c for f in forms], dtype=float))
     const = np.concatenate([(s - margins)[:, None], mz_const], axis=1)
     keep = vals != 0.0
-    r_all, c_all, v_all = rows[keep], cols[keep], vals[keep]
+    r_at, i_at, _ = keep.nonzero()
+    r_all, c_all, v_all = r_at * (n + 1) + (i_at + 1), cols[keep], vals[keep]  # row 1 + i of cone r
     if tvars is not None:
         r_all = np.concatenate([r_all, np.arange(R) * (n + 1)])
         c_all = np.concatenate([c_all, tvars])
         v_all = np.concatenate([v_all, -np.ones(R)])
-    prog.add_block(r_all, c_all, -v_all, const.reshape(-1), "soc", (n + 1,) * R, tag=tag)
+    prog.add_block(r_all, c_all.astype(np.int64, copy=False), -v_all, const.reshape(-1), "soc", (n + 1,) * R,
+                   tag=tag)
 
 
 def add_boxes_in(
@@ -384,35 +387,37 @@ def add_boxes_in(
     """
     P, S = _batch(center), _batch(size)
     R = P.size
-    margins = np.broadcast_to(np.asarray(margin, dtype=float), (R,))
+    margins = _numbers(margin, R)
     tvars = _vars(margin_var, R)
-    poly, norm = _groups(preds)
+    forms, poly, norm = _forms(preds)
     if poly:
-        pi = np.asarray(poly)
-        Pp, Sp = _pick(P, poly), _pick(S, poly)
-        A, b, owner = _stacked_halfspaces([preds[r] for r in poly])
-        c1, v1, k1 = Pp.times(A, owner)
-        c2, v2, k2 = Sp.times(np.abs(A) / 2.0, owner)
+        A, b, owner = _stacked_halfspaces([forms[r] for r in poly])
+        pi = owner if len(poly) == R else np.asarray(poly)[owner]  # the relation of each row
+        c1, v1, k1 = P.times(A, pi)
+        c2, v2, k2 = S.times(np.abs(A) / 2.0, pi)
         cols, vals = _with_vars(np.hstack([c1, c2]), np.hstack([v1, v2]),
-                                None if tvars is None else tvars[pi][owner], 1.0)
-        _add_rows_le(prog, cols, vals, b - k1 - k2 - margins[pi][owner], tag)
-    diagonal = [r for r in norm if preds[r].conic_form().diagonal]  # type: ignore[union-attr]
-    general = [r for r in norm if not preds[r].conic_form().diagonal]  # type: ignore[union-attr]
+                                None if tvars is None else tvars[pi], 1.0)
+        _add_rows_le(prog, cols, vals, b - k1 - k2 - margins[pi], tag)
+    diagonal = [r for r in norm if forms[r].diagonal]
+    general = [r for r in norm if not forms[r].diagonal]
     if diagonal:
         di = np.asarray(diagonal)
-        forms: list[NormForm] = [preds[r].conic_form() for r in diagonal]  # type: ignore[misc]
+        diag_forms: list[NormForm] = [forms[r] for r in diagonal]
         Pd, Sd = _pick(P, diagonal), _pick(S, diagonal)
         D, n = len(diagonal), P.dim
         w = prog.variables(D, n)
-        centres = np.array([f.c for f in forms], dtype=float)
+        centres = np.array([f.c for f in diag_forms], dtype=float)
         # sign (P - c) - w <= 0, the rows of sign +1 then those of sign -1 (one block)
-        sign = np.array([1.0, -1.0])[:, None, None, None]
         cols = np.concatenate([Pd.cols, w[:, :, None]], axis=2)
-        vals = np.concatenate([sign * Pd.vals, np.broadcast_to(-1.0, (2, D, n, 1))], axis=3)
-        _add_rows_le(prog, np.broadcast_to(cols, (2, *cols.shape)), vals,
-                     (sign[..., 0] * (centres - Pd.const)).reshape(-1), tag)
-        tips = AffBatch.var(w) + Sd.scaled(0.5)
-        _norm_socs(prog, forms, tips, margins[di], None if tvars is None else tvars[di], tag, centred=True)
+        minus_one = np.full((D, n, 1), -1.0)
+        vals = np.concatenate([np.concatenate([Pd.vals, minus_one], axis=2),
+                               np.concatenate([-Pd.vals, minus_one], axis=2)])
+        offset = centres - Pd.const
+        _add_rows_le(prog, np.concatenate([cols, cols]), vals, np.concatenate([offset, -offset]).reshape(-1), tag)
+        # the tips w + S/2 (AffBatch.var(w) + Sd.scaled(0.5): the constant 0 + S/2, never -0.0)
+        tips = AffBatch(np.concatenate([w[:, :, None], Sd.cols], axis=2),
+                        np.concatenate([np.ones((D, n, 1)), Sd.vals * 0.5], axis=2), Sd.const * 0.5 + 0.0)
+        _norm_socs(prog, diag_forms, tips, margins[di], None if tvars is None else tvars[di], tag, centred=True)
     if general:
         gi = np.asarray(general)
         Pg, Sg = _pick(P, general), _pick(S, general)
@@ -436,20 +441,23 @@ def add_points_in_boxes(
     ``slack_var[r]``, or 0): z - P - h - σ <= 0 and -z + P - h - σ <= 0, h = (1 - f) S / 2."""
     zb, cb, sb = _batch(z), _batch(center), _batch(size)
     R, n = zb.size, zb.dim
-    f = np.broadcast_to(0.5 * (1.0 - np.asarray(fraction, dtype=float)), (R,))[:, None]
+    f = (0.5 * (1.0 - _numbers(fraction, R)))[:, None]
     svars = _vars(slack_var, R)
     cols = [zb.cols, cb.cols, sb.cols]
     if svars is not None:
         cols.append(np.broadcast_to(svars[:, None, None], (R, n, 1)))
     # the rows of sign +1 (all r), then those of sign -1: one block
-    sign = np.array([1.0, -1.0])[:, None, None, None]
-    parts = [sign * zb.vals, -sign * cb.vals, np.broadcast_to(-f[:, :, None] * sb.vals, (2, *sb.vals.shape))]
+    room = -f[:, :, None] * sb.vals
+    plus = [zb.vals, -cb.vals, room]
+    minus = [-zb.vals, cb.vals, room]
     if svars is not None:
-        parts.append(np.broadcast_to(-1.0, (2, R, n, 1)))
-    vals = np.concatenate(parts, axis=3)
-    const = sign[..., 0] * zb.const - sign[..., 0] * cb.const - f * sb.const
-    width = vals.shape[3]
-    _add_rows_le(prog, np.broadcast_to(np.concatenate(cols, axis=2), (2, R, n, width)), vals,
+        plus.append(np.full((R, n, 1), -1.0))
+        minus.append(plus[-1])
+    sign = np.array([1.0, -1.0])[:, None, None]
+    const = sign * zb.const - sign * cb.const - f * sb.const
+    joined = np.concatenate(cols, axis=2)
+    _add_rows_le(prog, np.concatenate([joined, joined]),
+                 np.concatenate([np.concatenate(plus, axis=2), np.concatenate(minus, axis=2)]),
                  -const.reshape(-1), tag)
 
 
