@@ -191,20 +191,18 @@ class AffBatch:
         const = np.concatenate([p.const for p in parts])
         if min(widths) == width:
             return AffBatch(np.concatenate([p.cols for p in parts]), np.concatenate([p.vals for p in parts]), const)
-        cols = np.zeros((const.shape[0], const.shape[1], width), np.int64)
-        vals = np.zeros(cols.shape)
-        start = 0
-        first = 0
-        for j in range(1, len(parts) + 1):  # runs of parts of one width: one assignment each
-            if j < len(parts) and widths[j] == widths[first]:
-                continue
-            run, k = parts[first:j], widths[first]
-            end = start + sum(p.const.shape[0] for p in run)
+
+        def padded(a: NDArray[Any], k: int) -> NDArray[Any]:
+            if k == width:
+                return a
+            out = np.zeros((*a.shape[:2], width), a.dtype)
             if k:
-                cols[start:end, :, :k] = run[0].cols if len(run) == 1 else np.concatenate([p.cols for p in run])
-                vals[start:end, :, :k] = run[0].vals if len(run) == 1 else np.concatenate([p.vals for p in run])
-            start, first = end, j
-        return AffBatch(cols, vals, const)
+                out[:, :, :k] = a
+            return out
+
+        return AffBatch(np.concatenate([padded(p.cols, k) for p, k in zip(parts, widths)]).astype(np.int64, copy=False),
+                        np.concatenate([padded(p.vals, k) for p, k in zip(parts, widths)]).astype(float, copy=False),
+                        const)
 
     def row(self, r: int) -> Aff:
         """The r-th affine vector, without padding terms."""

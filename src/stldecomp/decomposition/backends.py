@@ -21,6 +21,7 @@ maps the solver's statuses to :class:`~stldecomp.solvers.SolverStatus`; add its 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import import_module
@@ -65,5 +66,8 @@ def get_backend(name: str) -> SolverBackend:
     if module is None:
         known = ", ".join(repr(n) for n in BACKEND_MODULES)
         raise ValueError(f"unknown backend {name!r}: expected one of {known}")
-    backend: SolverBackend = import_module(f"{__package__}.{module}").BACKEND
+    qualified = f"{__package__}.{module}"
+    # the module once imported is in sys.modules: a dict lookup instead of importlib's machinery
+    # (which is a noticeable part of a small program's solve stage)
+    backend: SolverBackend = (sys.modules.get(qualified) or import_module(qualified)).BACKEND
     return backend

@@ -72,49 +72,62 @@ def to_conic(problem: Problem, split_objective: bool = False) -> tuple[ConicProg
 def _add_soc_objective(prog: ConicProgram, problem: Problem, nu: np.ndarray, tau: np.ndarray) -> None:
     """τ_k · Π ν_k >= 1 as a tree of rotated second-order cones (see the module docstring).
 
-    The tree's nodes are written level by level, node by node (the inner nodes' variables
-    m allocated in that order), all of them as one block of K cones per node."""
+    The tree depends on n only (:func:`_cone_tree`); its inner nodes' variables m are
+    allocated level by level, node by node, and all its cones written as one block."""
     K, n = nu.shape
-    level: list[np.ndarray | None] = [tau, *(nu[:, i] for i in range(n))]  # None: the constant 1
+    nodes, inner = _cone_tree(n)
+    m = prog.variables(inner, K)
+    # the K-vectors the nodes name: 0 is τ, 1..n the ν[:, i], n + 1 + j the j-th inner node
+    vectors = np.concatenate([tau[None, :], nu.T, m])
+    _add_rotated_cones(prog, nodes, vectors, K)
+    prog.minimise(tau, 1.0 / objective_scale(problem))
+
+
+def _cone_tree(n: int) -> tuple[list[tuple[int | None, int | None, int | None]], int]:
+    """The nodes (x, y, m) of the tree over (τ, ν_1..ν_n) padded with ones to 2^L leaves, in
+    the order written, as numbers of vectors (0 τ, 1..n ν, n + 1 + j the j-th inner node;
+    None the constant 1, or no m at the root), and the number of inner nodes."""
+    level: list[int | None] = list(range(n + 1))
     width = 1
     while width < len(level):
         width *= 2
     level += [None] * (width - len(level))
-    nodes: list[tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]] = []
+    nodes: list[tuple[int | None, int | None, int | None]] = []
+    inner = 0
     while len(level) > 2:
-        parents: list[np.ndarray | None] = []
+        parents: list[int | None] = []
         for x, y in zip(level[0::2], level[1::2]):
             if x is None and y is None:
                 parents.append(None)
                 continue
-            m = prog.variables(K)
-            nodes.append((x, y, m))
-            parents.append(m)
+            nodes.append((x, y, n + 1 + inner))
+            parents.append(n + 1 + inner)
+            inner += 1
         level = parents
     nodes.append((level[0], level[1], None))
-    _add_rotated_cones(prog, nodes, K)
-    prog.minimise(tau, 1.0 / objective_scale(problem))
+    return nodes, inner
 
 
-def _add_rotated_cones(prog: ConicProgram,
-                       nodes: list[tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]], K: int) -> None:
+def _add_rotated_cones(prog: ConicProgram, nodes: Sequence[tuple[int | None, int | None, int | None]],
+                       vectors: np.ndarray, K: int) -> None:
     """For every node (x, y, m), K cones m_k² <= x_k y_k (x, y >= 0) as (x + y, 2 m, x - y) in
-    SOC, node after node in one block; None is the constant 1 (or no m)."""
-    cols: list[np.ndarray] = []
-    first: list[int] = []  # per term: its first row (node j, component) of the K rows 3 (j K + k) + row
+    SOC, node after node in one block; x, y, m are rows of ``vectors`` (K columns each), None
+    the constant 1."""
+    picked: list[int] = []  # per term: its vector
+    first: list[int] = []  # per term: its first row; its K rows are 3 (j K + k) + row
     coefs: list[float] = []
-    const = np.zeros((len(nodes), K, 3))
+    const = [[0.0, 0.0, 0.0] for _ in nodes]
     for j, (x, y, m) in enumerate(nodes):
         for item, row, coef in ((x, 0, 1.0), (y, 0, 1.0), (m, 1, 2.0), (x, 2, 1.0), (y, 2, -1.0)):
             if item is None:
-                const[j, :, row] += coef
+                const[j][row] += coef
             else:
-                cols.append(item)
+                picked.append(item)
                 first.append(3 * j * K + row)
-                coefs.append(coef)
-    rows = (np.asarray(first)[:, None] + 3 * np.arange(K)[None, :]).reshape(-1)
-    vals = np.repeat(-np.asarray(coefs), K)  # A = -M for the cone on M x + c
-    prog.add_block(rows, np.concatenate(cols).astype(np.int64, copy=False), vals, const.reshape(-1), "soc",
+                coefs.append(-coef)  # A = -M for the cone on M x + c
+    rows = (np.asarray(first)[:, None] + np.arange(0, 3 * K, 3)[None, :]).reshape(-1)
+    b = np.repeat(np.asarray(const), K, axis=0).reshape(-1)  # node j's (3,) for each of its K cones
+    prog.add_block(rows, vectors[picked].reshape(-1), np.repeat(np.asarray(coefs), K), b, "soc",
                    (3,) * (len(nodes) * K), tag="objective")
 
 
@@ -210,10 +223,13 @@ def add_relations(prog: ConicProgram, relations: Sequence[Relation | RelationBat
     place: the rows are those of its relations given one by one."""
     groups: dict[tuple[type, int], list[Relation | RelationBatch]] = {}
     for rel in relations:
-        kind: type = (PointInBox if isinstance(rel, PointsInBoxes) else
-                      PointInSet if isinstance(rel, PointsInSets) else type(rel))
-        dim = rel.center.dim if isinstance(rel, BoxInSet) else rel.z.dim
-        groups.setdefault((kind, dim), []).append(rel)
+        kind = _KIND.get(type(rel)) or _kind_of(rel)
+        dim = rel.center.dim if kind is BoxInSet else rel.z.dim  # type: ignore[union-attr]
+        group = groups.get((kind, dim))
+        if group is None:
+            groups[kind, dim] = [rel]
+        else:
+            group.append(rel)
     for (kind, _), rels in sorted(groups.items(), key=lambda item: _ORDER[item[0][0]]):
         if kind is PointInBox:
             z, center, size, fraction = _joined(rels, ("z", "center", "size"), "fraction")
@@ -251,14 +267,14 @@ def _joined(rels: Sequence[Relation | RelationBatch], fields: tuple[str, ...], n
             flush()
             for part, name in zip(parts, fields):
                 part.append(getattr(rel, name))
-            numbers.append(np.asarray(getattr(rel, number), dtype=float))
+            numbers.append(getattr(rel, number))  # an array of floats already
             if with_preds:
                 preds.extend(rel.preds)  # type: ignore[union-attr]
         else:
             run.append(rel)
     flush()
     joined = tuple(AffBatch.concat(part) for part in parts)
-    value = numbers[0] if len(numbers) == 1 else np.concatenate(numbers)
+    value = np.asarray(numbers[0] if len(numbers) == 1 else np.concatenate(numbers), dtype=float)
     if with_preds:
         return joined, preds, value
     return (*joined, value)
@@ -266,3 +282,15 @@ def _joined(rels: Sequence[Relation | RelationBatch], fields: tuple[str, ...], n
 
 #: The order in which relation kinds are written (stable within a kind and dimension).
 _ORDER: dict[type, int] = {PointInBox: 0, PointInSet: 1, BoxInSet: 2}
+
+#: The kind of each relation type: a batch is of the kind of the relations it holds.
+_KIND: dict[type, type] = {PointInBox: PointInBox, PointsInBoxes: PointInBox, PointInSet: PointInSet,
+                           PointsInSets: PointInSet, BoxInSet: BoxInSet}
+
+
+def _kind_of(rel: Relation | RelationBatch) -> type:
+    """The kind of a relation whose type is not in _KIND (a subclass of one that is)."""
+    for cls, kind in _KIND.items():
+        if isinstance(rel, cls):
+            return kind
+    raise TypeError(f"not a relation of eq. 12: {type(rel).__name__}")

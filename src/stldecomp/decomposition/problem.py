@@ -334,5 +334,5 @@ def objective_scale(problem: Problem) -> float:
     boxes, e.g. a half-space bounded only by ``max_distance``) would otherwise be solved
     only to that absolute accuracy, i.e. not at all relative to its value.
     """
-    total = float(np.sum(subtask_scales(problem)))
+    total = float(subtask_scales(problem).sum())
     return total if 0.0 < total < float("inf") else 1.0
