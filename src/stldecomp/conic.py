@@ -118,7 +118,7 @@ class CscMatrix:
             if not first.all():  # duplicates: summed in their order (what reduceat does)
                 starts = np.flatnonzero(first)
                 vals, key = np.add.reduceat(vals, starts), key[starts]
-        indptr = np.searchsorted(key, np.arange(0, (n + 1) * m, m)).astype(np.int64, copy=False)
+        indptr = key.searchsorted(np.arange(0, (n + 1) * m, m)).astype(np.int64, copy=False)
         return CscMatrix(shape, indptr, key % m, vals)
 
     def toarray(self) -> NDArray[np.float64]:
@@ -344,7 +344,7 @@ class ConicProgram:
             cones.append(Cone(linear, linear_dim))
         if blocks:
             rows = np.concatenate([blk.rows for blk in blocks])
-            rows += np.repeat(np.asarray(starts, dtype=np.int64), [blk.rows.size for blk in blocks])
+            rows += np.asarray(starts, dtype=np.int64).repeat([blk.rows.size for blk in blocks])
             A = _csc(rows, np.concatenate([blk.cols for blk in blocks]), np.concatenate([blk.vals for blk in blocks]),
                      (offset, self.n))
             b = np.concatenate([blk.b for blk in blocks])

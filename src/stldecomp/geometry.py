@@ -295,7 +295,7 @@ def _stacked_halfspaces(forms: Sequence[PolyhedralForm]) -> tuple[NDArray[np.flo
     """All rows (A, b) of polyhedral forms stacked, with the index of the form of each row."""
     counts = [len(form.b) for form in forms]
     return (np.concatenate([form.A for form in forms]), np.concatenate([form.b for form in forms]),
-            np.repeat(np.arange(len(forms)), counts))
+            np.arange(len(forms)).repeat(counts))
 
 
 def _numbers(value: ArrayLike, count: int) -> NDArray[np.float64]:

@@ -694,8 +694,12 @@ class Polytope(Predicate):
 
     FILE_FIELDS: ClassVar[dict[str, str]] = {"A": "matrix", "b": "vector"}
 
-    def conic_form(self) -> PolyhedralForm:
+    @cached_property
+    def _form(self) -> PolyhedralForm:
         return PolyhedralForm(self._A, self._b)
+
+    def conic_form(self) -> PolyhedralForm:
+        return self._form  # one object (its arrays were shared already): the writers read it per relation
 
     def extent(self) -> float:
         # the distance of its facets from the origin (also for an unbounded polytope)

@@ -126,8 +126,8 @@ def _add_rotated_cones(prog: ConicProgram, nodes: Sequence[tuple[int | None, int
                 first.append(3 * j * K + row)
                 coefs.append(-coef)  # A = -M for the cone on M x + c
     rows = (np.asarray(first)[:, None] + np.arange(0, 3 * K, 3)[None, :]).reshape(-1)
-    b = np.repeat(np.asarray(const), K, axis=0).reshape(-1)  # node j's (3,) for each of its K cones
-    prog.add_block(rows, vectors[picked].reshape(-1), np.repeat(np.asarray(coefs), K), b, "soc",
+    b = np.asarray(const).repeat(K, axis=0).reshape(-1)  # node j's (3,) for each of its K cones
+    prog.add_block(rows, vectors[picked].reshape(-1), np.asarray(coefs).repeat(K), b, "soc",
                    (3,) * (len(nodes) * K), tag="objective")
 
 

@@ -334,5 +334,10 @@ def objective_scale(problem: Problem) -> float:
     boxes, e.g. a half-space bounded only by ``max_distance``) would otherwise be solved
     only to that absolute accuracy, i.e. not at all relative to its value.
     """
+    cached = problem.__dict__.get("_objective_scale")  # as subtask_scales: fixed once they exist
+    if cached is not None and cached[0] == len(problem.subtasks):
+        return float(cached[1])
     total = float(subtask_scales(problem).sum())
-    return total if 0.0 < total < float("inf") else 1.0
+    scale = total if 0.0 < total < float("inf") else 1.0
+    problem.__dict__["_objective_scale"] = (len(problem.subtasks), scale)
+    return scale
