@@ -4,7 +4,6 @@ with the same optimum (issue 3: "the two backends agree on the optimum"; issue 5
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +21,6 @@ from stldecomp import (
     Task,
     UnboundedError,
     decompose,
-    load_scenario,
     verify,
 )
 from stldecomp.decomposition import solve
@@ -32,7 +30,6 @@ from stldecomp.graphs import task_paths
 from stldecomp.solvers import SolverResult, SolverStatus
 from strategies import scenarios
 
-PAPER_FILE = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
 BACKENDS = backend_names()
 
 #: Relative agreement of the optimal objective Σ (Π ν)^-1 across backends. Each solver stops
@@ -49,11 +46,6 @@ BACKEND_RTOL: float = 1e-4
 CLOSED_FORM_RTOL: float = 1e-6
 #: Random scenarios per hypothesis test: each runs all three backends.
 RANDOM_EXAMPLES: int = 12
-
-
-@pytest.fixture(scope="module")
-def paper() -> Scenario:
-    return load_scenario(PAPER_FILE)
 
 
 def half_plane(a: float, max_distance: float | None) -> Scenario:

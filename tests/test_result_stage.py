@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,17 +23,9 @@ from stldecomp import (
     ScenarioError,
     Task,
     decompose,
-    load_scenario,
 )
 from stldecomp.exact import box_sum_in_set, box_sums_in_sets
 from strategies import SCENARIO_KINDS, coordinates, predicates
-
-PAPER_FILE = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
-
-
-@pytest.fixture(scope="module")
-def paper() -> Scenario:
-    return load_scenario(PAPER_FILE)
 
 
 def _split(draw: st.DrawFn, center: np.ndarray, size: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:

@@ -4,12 +4,11 @@
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from stldecomp import Always, Ball, DecompositionError, Scenario, Task, decompose, load_scenario
+from stldecomp import Always, Ball, DecompositionError, Scenario, Task, decompose
 from stldecomp.decomposition import (
     DecompositionInfo,
     assemble,
@@ -23,13 +22,6 @@ from stldecomp.decomposition import (
 from stldecomp.errors import InfeasibleError, UnboundedError
 from stldecomp.predicates import Box, Polytope
 from stldecomp.solvers import SolverResult, SolverStatus
-
-PAPER = Path(__file__).resolve().parents[1] / "examples" / "paper_8_agents.yaml"
-
-
-@pytest.fixture(scope="module")
-def paper() -> Scenario:
-    return load_scenario(PAPER)
 
 
 def test_the_stages_called_one_by_one_give_what_decompose_gives(paper: Scenario) -> None:
