@@ -118,14 +118,13 @@ def _box_sum_margins(pred: Predicate, C: list[list[float]], Z: list[list[float]]
                          f"got {len(Z)} sizes and a set in R^{pred.dim}")
     # per coordinate: P = Σ p, S = Σ ν, mag = Σ |p| + S / 2 (the magnitude of the box's corners)
     P, S, mag = [], [], []
-    for d in range(n):
+    for column, widths in zip(zip(*C), zip(*Z), strict=True):  # coordinate by coordinate
         p = a = s = 0.0
-        for row in C:
-            v = row[d]
+        for v in column:
             p += v
             a += abs(v)
-        for row in Z:
-            s += row[d]
+        for v in widths:
+            s += v
         P.append(p)
         S.append(s)
         mag.append(a + s / 2.0)
@@ -185,10 +184,13 @@ def _box_sum_in_set(pred: Predicate, C: list[list[float]], Z: list[list[float]])
         S = np.array([math.fsum(col) for col in zip(*Z, strict=True)])
         return bool(pred.contains_box(Box(P, np.maximum(S, np.finfo(float).tiny)), tol=0.0))
     values, bounds = margins
-    if all(v > b for v, b in zip(values, bounds, strict=True)):
+    clear = True  # every value beyond its bound (bounds are >= 0: a value is not both)
+    for v, b in zip(values, bounds, strict=True):
+        if v < -b:
+            return False
+        clear = clear and v > b
+    if clear:
         return True
-    if any(v < -b for v, b in zip(values, bounds, strict=True)):
-        return False
     # Not conclusive in floating point: decided in rational arithmetic.
     Pe, Se = _exact_sum(C), _exact_sum(Z)
     kind = _kind_of(pred)

@@ -852,7 +852,8 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
         depths = unit_depths([t.predicate for t in tasks], np.asarray(owner), heads, tails,
                              starts=starts, keys=keys)
         holds = depths.least >= 0.0
-        if not holds.all():
+        every = bool(holds.all())
+        if not every:
             for j in np.flatnonzero(~holds).tolist():
                 values = depths.values[starts[j]:starts[j + 1]]
                 worst = int(np.argmin(values))
@@ -860,7 +861,7 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
                                  f"(h = {values[worst]:.3g})")
         depth = min(depth, float(depths.least.min()))
         # ĥ >= 0 in floating point, and in exact (rational) arithmetic, or it is not trusted.
-        if not depths.exact[holds].all():
+        if not (depths.exact.all() if every else depths.exact[holds].all()):
             why.append("some task holds at the plan only up to rounding")
     reasons.extend(r for r in why if r is not None)
     used = 0.0

@@ -510,8 +510,11 @@ class Scenario:
         return tuple(self.agents)
 
     def communicates(self, i: AgentId, j: AgentId) -> bool:
-        """Whether (i, j) is in E_c, or i == j (every agent talks to itself)."""
-        return i == j or edge_key(i, j) in self._comm_keys
+        """Whether (i, j) is in E_c, or i == j (every agent talks to itself).
+
+        (:func:`edge_key` and :attr:`_comm_keys` without their calls: verify asks once per
+        task and sub-task.)"""
+        return i == j or pair_key(i, j) in self._comm_key_set  # type: ignore[attr-defined]
 
     @property
     def _comm_keys(self) -> frozenset[frozenset[AgentId]]:

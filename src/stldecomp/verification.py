@@ -141,7 +141,8 @@ def _chain_structure(task: Task, chain: list[Task], decomposed: Scenario) -> tup
     op = task.operator
     if isinstance(op, Always):
         for sub in ordered:
-            if not (isinstance(sub.operator, Always) and sub.interval == task.interval):
+            sop = sub.operator
+            if not (isinstance(sop, Always) and sop.a == op.a and sop.b == op.b):  # the same interval
                 reasons.append(f"sub-task {sub.id} of {task.id} must be G{list(task.interval)} (eq. 10b)")
     else:
         targets = set()
@@ -187,10 +188,15 @@ def _check_chains(items: Sequence[tuple[Task, list[Task]]], decomposed: Scenario
     summed = [k for k, (ordered, _) in enumerate(found) if ordered is not None]
     inside: dict[int, bool] = {}
     if summed:
-        boxes: list[list[Box]] = [[t.predicate for t in found[k][0]] for k in summed]  # type: ignore[misc, union-attr]
-        owner = [j for j, chain in enumerate(boxes) for _ in chain]
-        centers = [b.center for chain in boxes for b in chain]
-        sizes = [b.size for chain in boxes for b in chain]
+        owner: list[int] = []
+        centers: list[tuple[float, ...]] = []
+        sizes: list[tuple[float, ...]] = []
+        for j, k in enumerate(summed):
+            for sub in found[k][0]:  # type: ignore[union-attr]
+                box: Box = sub.predicate  # type: ignore[assignment]  # a box: _chain_structure
+                owner.append(j)
+                centers.append(box.center)
+                sizes.append(box.size)
         ok = box_sums_in_sets([items[k][0].predicate for k in summed], owner, centers, sizes)
         inside = dict(zip(summed, ok, strict=True))
     out: list[tuple[list[str], list[object]]] = []
@@ -299,7 +305,7 @@ def verify(
         task_reasons, path = next(results)
         reasons.extend(task_reasons)
         if not task_reasons:
-            checked.append(f"{chained.id}: path {'-'.join(str(a) for a in path)}, "
+            checked.append(f"{chained.id}: path {'-'.join(map(str, path))}, "
                            f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
     unknown_parents = sorted(set(children) - {t.id for t in original.tasks})
     if unknown_parents:
@@ -447,7 +453,7 @@ def verify_changed(original: Scenario, decomposed: Scenario, parents: Sequence[T
         task_reasons, path = next(results)
         reasons.extend(task_reasons)
         if not task_reasons:
-            checked.append(f"{slot.id}: path {'-'.join(str(a) for a in path)}, "
+            checked.append(f"{slot.id}: path {'-'.join(map(str, path))}, "
                            f"intervals per eq. 10, Minkowski sum inside its set (Lemma 1)")
     x0 = np.asarray([decomposed.agents[a] for a in decomposed.agent_ids], dtype=float)
     if tuple(plan.agents) != decomposed.agent_ids or not np.array_equal(plan.positions[0], x0):
