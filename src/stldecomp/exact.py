@@ -29,6 +29,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from itertools import pairwise
 from typing import cast
 
 import numpy as np
@@ -483,24 +484,25 @@ def unit_depths(preds: Sequence[Predicate], owner: NDArray[np.intp], heads: NDAr
         counts = np.bincount(owner, minlength=T) if len(owner) else np.zeros(T, dtype=np.intp)
         begin = np.zeros(T + 1, dtype=np.intp)
         np.cumsum(counts, out=begin[1:])
+        full = bool(counts.all())  # every set has points
     else:
+        full = all(a < b for a, b in pairwise(starts))  # (plain Python: a few numbers)
         begin = np.asarray(starts, dtype=np.intp)
         counts = begin[1:] - begin[:-1]
-    full = bool(counts.all())  # every set has points
-    present = None if full else np.flatnonzero(counts)
-    scale = np.zeros(T)
-    least = np.full(T, np.inf)
-    if len(h):
+    if full and len(h):
         mag = reduce_last(np.maximum, np.abs(h) if t is None else np.abs(h) + np.abs(t))
-        if full:
-            scale = np.maximum.reduceat(mag, begin[:-1])
-        else:
+        scale = np.maximum.reduceat(mag, begin[:-1])
+        values, tau = _evaluate(preds, owner, z, scale, begin, keys)
+        least = np.minimum.reduceat(values, begin[:-1])
+    else:
+        present = np.flatnonzero(counts)
+        scale = np.zeros(T)
+        least = np.full(T, np.inf)
+        if len(h):
+            mag = reduce_last(np.maximum, np.abs(h) if t is None else np.abs(h) + np.abs(t))
             scale[present] = np.maximum.reduceat(mag, begin[present])
-    values, tau = _evaluate(preds, owner, z, scale, begin, keys)
-    if len(h):
-        if full:
-            least = np.minimum.reduceat(values, begin[:-1])
-        else:
+        values, tau = _evaluate(preds, owner, z, scale, begin, keys)
+        if len(h):
             least[present] = np.minimum.reduceat(values, begin[present])
     exact = least > tau
     if exact.all():

@@ -778,7 +778,8 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     if speed and abs(plan.t0) <= TIME_EPS \
             and plan.positions[0].tolist() != [list(x) for x in scenario.agents.values()]:
         reasons.append("the plan does not start at the initial states")
-    if not (np.isfinite(times).all() and np.isfinite(plan.positions).all()):
+    tl: list[float] = times.tolist()
+    if not (all(map(math.isfinite, tl)) and np.isfinite(plan.positions).all()):
         # a NaN compares false with every bound: no check below could fail on it
         return PlanCheck(False, -np.inf, (*reasons, "the plan has times or positions that are not finite"))
     depth = np.inf
@@ -789,7 +790,6 @@ def check_plan(scenario: Scenario, plan: Plan, speed: bool = True,
     # the work, issue 15): per task that has its ends among the plan's instants, the run of
     # instants it is checked at, its agents j (head) and i (tail; -1: one agent), and its
     # group (exact.group_key), so that each group's tasks come out consecutive.
-    tl: list[float] = times.tolist()
     ordered = all(a <= b for a, b in pairwise(tl))
     runs: list[range | list[int]] = []
     heads_of: list[int] = []
