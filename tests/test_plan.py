@@ -244,6 +244,26 @@ def test_the_witness_plan_joins_each_agents_points_as_np_interp_does(paper_decom
             assert np.array_equal(plan.positions[:, k, i], np.interp(times, ts, ps[:, i]))
 
 
+def test_a_witness_with_a_gap_between_points_is_joined_as_np_interp_does(paper_decomposition) -> None:
+    # without gaps only holds after the last points are filled (one gather); an agent without
+    # a point between two of its points takes the straight line there, as np.interp gives it
+    from stldecomp.plan import _witness_dense
+
+    d = paper_decomposition
+    first = min(d.witness)
+    gap = sorted(d.witness)[1]
+    agent = next(a for a in d.witness[gap] if all(a in d.witness[t] for t in sorted(d.witness)[:3]))
+    for cut in ({}, {gap: agent}, {first: agent}):
+        witness = {t: {a: p for a, p in pos.items() if cut.get(t) != a} for t, pos in d.witness.items()}
+        times, positions, knots = _witness_dense(d.scenario, witness)
+        for k, a in enumerate(d.scenario.agent_ids):
+            ts = [0.0] + [t for t in sorted(witness) if a in witness[t]]
+            ps = np.array([d.scenario.agents[a]] + [witness[t][a] for t in ts[1:]], dtype=float)
+            assert knots[:, k].tolist() == [t in ts for t in times.tolist()]
+            for i in range(d.scenario.dim):
+                assert np.array_equal(positions[:, k, i], np.interp(times, ts, ps[:, i]))
+
+
 def test_a_plan_or_witness_with_a_nan_position_certifies_nothing(paper_decomposition) -> None:
     # A NaN compares false with every bound: every check passed it (the witness of the paper
     # example with one NaN coordinate verified, common depth 0.981).

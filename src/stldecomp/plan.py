@@ -1586,5 +1586,21 @@ def _witness_dense(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, 
         where = np.asarray(at)
         rows[where] = values
         marks[where] = True
-    _join(times, positions, knots)
+    # Each agent's number of points and last instant (x0 at instant 0 counts): when no agent
+    # has a gap between two of its points, only the holds after the last points are left of
+    # _join's work, done here with one gather (on a few dozen points a plain pass over them
+    # costs less than _join's numpy calls).
+    count = [1] * N
+    last = [0] * N
+    for r in at:
+        k, i = divmod(r, N)
+        count[i] += 1
+        if k > last[i]:
+            last[i] = k
+    if count == [k + 1 for k in last]:
+        held_to = [k * N + i for i in range(N) for k in range(last[i] + 1, K)]
+        if held_to:
+            rows[held_to] = rows[[last[i] * N + i for i in range(N) for _ in range(last[i] + 1, K)]]
+    else:
+        _join(times, positions, knots)
     return times, positions, knots
