@@ -1595,8 +1595,7 @@ def _witness_dense(scenario: Scenario, witness: Mapping[float, Mapping[AgentId, 
     for r in at:
         k, i = divmod(r, N)
         count[i] += 1
-        if k > last[i]:
-            last[i] = k
+        last[i] = max(last[i], k)
     if count == [k + 1 for k in last]:
         held_to = [k * N + i for i in range(N) for k in range(last[i] + 1, K)]
         if held_to:
