@@ -136,7 +136,7 @@ def test_the_witness_batches_write_the_rows_of_their_relations_one_by_one(dynami
 
     from stldecomp import load_scenario
     from stldecomp.decomposition import plan
-    from stldecomp.decomposition.problem import PointsInBoxes, PointsInSets, build_problem
+    from stldecomp.decomposition.problem import InterleavedBatches, PointsInBoxes, PointsInSets, build_problem
     from stldecomp.decomposition.witness import add_witness_constraints
     from stldecomp.scenario import DynamicsSpec
 
@@ -145,10 +145,12 @@ def test_the_witness_batches_write_the_rows_of_their_relations_one_by_one(dynami
         s = s.with_dynamics(DynamicsSpec(dynamics))
     problem = build_problem(s, plan(s))
     add_witness_constraints(problem, held=held)
-    batches = [r for r in problem.relations if isinstance(r, (PointsInBoxes, PointsInSets))]
+    kinds = (PointsInBoxes, PointsInSets, InterleavedBatches)
+    batches = [r for r in problem.relations if isinstance(r, kinds)]
+    assert any(isinstance(r, InterleavedBatches) for r in batches)
     singles = problem.each_relation()
-    assert batches and len(singles) == len(problem.relations) - len(batches) + sum(len(b.tags) for b in batches)
-    assert not any(isinstance(r, (PointsInBoxes, PointsInSets)) for r in singles)
+    assert batches and len(singles) == len(problem.relations) - len(batches) + sum(len(b.relations()) for b in batches)
+    assert not any(isinstance(r, kinds) for r in singles)
     progs = []
     for rels in (problem.relations, singles):
         prog = ConicProgram()
@@ -159,6 +161,12 @@ def test_the_witness_batches_write_the_rows_of_their_relations_one_by_one(dynami
     assert batched.cones == one_by_one.cones
     assert np.array_equal(batched.b, one_by_one.b)
     assert np.array_equal(batched.A.toarray(), one_by_one.A.toarray())
-    # and their tags and tasks, in order
-    assert [r.tag for r in singles if r.tag.startswith("witness")] == \
-        [tag for b in batches for tag in b.tags if tag.startswith("witness")]
+    # and their tags: every witness relation once; with a point per instant, in the order the
+    # witness documents (instant by instant, the kept tasks' before the sub-tasks')
+    tags = [r.tag for r in singles if r.tag.startswith("witness")]
+    held_tags = [tag for b in batches for part in getattr(b, "batches", (b,)) for tag in part.tags
+                 if tag.startswith("witness")]
+    assert sorted(tags) == sorted(held_tags) and len(set(tags)) == len(tags)
+    if not held:
+        keys = [(float(tag.rsplit("t=", 1)[1]), "/" in tag.split()[1]) for tag in tags]
+        assert keys == sorted(keys)

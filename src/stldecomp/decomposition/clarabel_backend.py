@@ -33,6 +33,7 @@ from .backends import SolverBackend
 from .blocks import BlockSolution
 from .problem import (
     BoxInSet,
+    InterleavedBatches,
     PointInBox,
     PointInSet,
     PointsInBoxes,
@@ -222,7 +223,7 @@ def add_relations(prog: ConicProgram, relations: Sequence[Relation | RelationBat
     A :data:`~.problem.RelationBatch` joins its kind's batch as the relations it holds, in its
     place: the rows are those of its relations given one by one."""
     groups: dict[tuple[type, int], list[Relation | RelationBatch]] = {}
-    for rel in relations:
+    for rel in _flat(relations):
         kind = _KIND.get(type(rel)) or _kind_of(rel)
         dim = rel.center.dim if kind is BoxInSet else rel.z.dim  # type: ignore[union-attr]
         group = groups.get((kind, dim))
@@ -241,6 +242,18 @@ def add_relations(prog: ConicProgram, relations: Sequence[Relation | RelationBat
             bis: list[BoxInSet] = rels  # type: ignore[assignment]
             add_boxes_in(prog, [r.pred for r in bis], [r.center for r in bis], [r.size for r in bis],
                          [r.margin for r in bis], tag="box in set")
+
+
+def _flat(relations: Sequence[Relation | RelationBatch]) -> list[Relation | PointsInBoxes | PointsInSets]:
+    """The relations with every :class:`~.problem.InterleavedBatches` as its batches (each
+    kind's relations keep their order, which is all the rows of a kind depend on)."""
+    out: list[Relation | PointsInBoxes | PointsInSets] = []
+    for rel in relations:
+        if isinstance(rel, InterleavedBatches):
+            out.extend(rel.batches)
+        else:
+            out.append(rel)
+    return out
 
 
 def _joined(rels: Sequence[Relation | RelationBatch], fields: tuple[str, ...], number: str,

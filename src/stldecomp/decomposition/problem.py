@@ -37,6 +37,7 @@ from ..tasks import AgentId, Always, Eventually, Task, TemporalOperator
 __all__ = [
     "SOUNDNESS_MARGIN",
     "BoxInSet",
+    "InterleavedBatches",
     "PointInBox",
     "PointInSet",
     "PointsInBoxes",
@@ -143,8 +144,26 @@ class PointsInSets:
                 for r in range(len(self.tags))]
 
 
-#: Many relations of one kind at once (what the witness adds); the same as its ``relations()``.
-RelationBatch = PointsInBoxes | PointsInSets
+@dataclass(frozen=True)
+class InterleavedBatches:
+    """Relations of several kinds in an order that alternates between them, held as one
+    batch per kind: the i-th relation in order is the next one of ``batches[which[i]]``.
+
+    The witness's task relations are so: at each instant the kept tasks' (points in sets),
+    then the sub-tasks' (points in boxes). The conic backend writes each batch with its kind
+    (the rows of a kind are in the order of its relations either way); :meth:`relations`
+    gives the relations one by one in their order, for the backends that take them so."""
+
+    batches: tuple[PointsInBoxes | PointsInSets, ...]
+    which: NDArray[np.int64]
+
+    def relations(self) -> list[Relation]:
+        each = [iter(batch.relations()) for batch in self.batches]
+        return [next(each[k]) for k in self.which.tolist()]
+
+
+#: Many relations at once (what the witness adds); the same as its ``relations()``.
+RelationBatch = PointsInBoxes | PointsInSets | InterleavedBatches
 
 
 @dataclass
@@ -163,7 +182,7 @@ class Problem:
         """Every relation one by one, in order (a batch as its relations)."""
         out: list[Relation] = []
         for rel in self.relations:
-            if isinstance(rel, (PointsInBoxes, PointsInSets)):
+            if isinstance(rel, (PointsInBoxes, PointsInSets, InterleavedBatches)):
                 out.extend(rel.relations())
             else:
                 out.append(rel)

@@ -37,7 +37,7 @@ from ..geometry import Aff, AffBatch, add_point_in, set_depth
 from ..plan import PLAN_SPEED_MARGIN, PlanInstants, link_reach, plan_instants, speed_links
 from ..predicates import Ball, Predicate
 from ..tasks import TIME_EPS, AgentId, Eventually, Task
-from .problem import PointsInBoxes, PointsInSets, Problem, SubTask
+from .problem import InterleavedBatches, PointsInBoxes, PointsInSets, Problem, SubTask
 
 __all__ = ["LINK_TOL", "WITNESS_MARGIN", "BlockLink", "WitnessLayout", "add_block_links", "add_witness_constraints",
            "block_links", "set_depth", "slow_links", "witness_blocks"]
@@ -215,9 +215,9 @@ def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends:
       (δ_B the depth of its set, ``depths``);
     * a sub-task on e_rs: z = w_k[s] - w_k[r] in H(p_rs, ν_rs) with room · margin · ν_rs / 2.
 
-    Written as arrays: each run of consecutive relations of one kind is one
-    :class:`~.problem.PointsInSets` or :class:`~.problem.PointsInBoxes`, so the relations keep
-    their order. The points w_k[i] not in ``index`` yet get variables here, in the order of
+    Written as arrays: the kept tasks' relations as one :class:`~.problem.PointsInSets`, the
+    sub-tasks' as one :class:`~.problem.PointsInBoxes`, joined by an
+    :class:`~.problem.InterleavedBatches` that keeps the order of ``wanted``. The points w_k[i] not in ``index`` yet get variables here, in the order of
     first use (the first agent before the second), and are added to ``index``.
     """
     n = problem.scenario.dim
@@ -267,24 +267,28 @@ def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends:
         at_sub = np.maximum(item_of - kept, 0)
         P = np.array([st.p for st in problem.subtasks])[at_sub][:, :, None]
         NU = np.array([st.nu for st in problem.subtasks])[at_sub][:, :, None]
-    is_task = (item_of < kept).tolist()
-    for part in _runs(is_task):
-        run = wanted[part]
-        z = AffBatch(cols[part], vals[part], zeros[part])
-        if is_task[part.start]:
-            tasks: list[Task] = [items[item] for item, *_ in run]  # type: ignore[misc]
-            problem.relations.append(PointsInSets(
-                tuple(t.predicate for t in tasks), z,
-                room[part] * np.array([depths[id(t.predicate)] for t in tasks]),
-                tuple(f"witness {t.id} {at}" for t, (*_, at) in zip(tasks, run)),
-                tuple((t.id,) for t in tasks)))
-        else:
-            subs: list[SubTask] = [items[item] for item, *_ in run]  # type: ignore[misc]
-            problem.relations.append(PointsInBoxes(
-                z, AffBatch(P[part], ones[part], zeros[part]), AffBatch(NU[part], ones[part], zeros[part]),
-                room[part],
-                tuple(f"witness {st.id} {at}" for st, (*_, at) in zip(subs, run)),
-                tuple((st.parent,) for st in subs)))
+    is_task = item_of < kept
+    batches: list[PointsInSets | PointsInBoxes] = []
+    task_at, sub_at = np.flatnonzero(is_task), np.flatnonzero(~is_task)
+    if task_at.size:
+        tasks: list[Task] = [items[item] for item in item_of[task_at].tolist()]  # type: ignore[misc]
+        batches.append(PointsInSets(
+            tuple(t.predicate for t in tasks), AffBatch(cols[task_at], vals[task_at], zeros[task_at]),
+            room[task_at] * np.array([depths[id(t.predicate)] for t in tasks]),
+            tuple(f"witness {t.id} {wanted[r][3]}" for t, r in zip(tasks, task_at.tolist())),
+            tuple((t.id,) for t in tasks)))
+    if sub_at.size:
+        subs: list[SubTask] = [items[item] for item in item_of[sub_at].tolist()]  # type: ignore[misc]
+        batches.append(PointsInBoxes(
+            AffBatch(cols[sub_at], vals[sub_at], zeros[sub_at]),
+            AffBatch(P[sub_at], ones[sub_at], zeros[sub_at]), AffBatch(NU[sub_at], ones[sub_at], zeros[sub_at]),
+            room[sub_at],
+            tuple(f"witness {st.id} {wanted[r][3]}" for st, r in zip(subs, sub_at.tolist())),
+            tuple((st.parent,) for st in subs)))
+    if len(batches) == 1:
+        problem.relations.append(batches[0])
+    else:  # the kept tasks' relations (batch 0) and the sub-tasks' (batch 1), in their order
+        problem.relations.append(InterleavedBatches(tuple(batches), (~is_task).astype(np.int64)))
 
 
 def witness_blocks(instants: PlanInstants, ends: Sequence[tuple[AgentId, ...]],
