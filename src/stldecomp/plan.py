@@ -136,25 +136,35 @@ def plan_instants(spans: Sequence[tuple[float, float]], agents: Sequence[tuple[A
     """Instants and activity of items with active spans [lo, hi] on ``agents`` (1 or 2 each).
 
     Spans ending before t0 are dropped; a span running at t0 counts from t0.
+
+    In plain Python, on each span's bounds as floats: an item is active at the instants from
+    the first at or after lo - TIME_EPS to the last at or before hi + TIME_EPS, found by
+    bisection (the comparisons of a vectorised test per instant, without its numpy calls per
+    instant, issue 15).
     """
-    lo = np.asarray([s[0] for s in spans], dtype=float).reshape(-1)
-    hi = np.asarray([s[1] for s in spans], dtype=float).reshape(-1)
-    alive = hi >= t0 - TIME_EPS
-    lo = np.where(alive, np.maximum(lo, t0), np.inf)
-    hi = np.where(alive, hi, -np.inf)
-    raw = sorted({float(v) for v in np.concatenate([lo[alive], hi[alive]])})
+    floor = t0 - TIME_EPS
+    live: list[tuple[int, float, float]] = []  # (item, lo, hi) of the spans not over before t0
+    for m, (lo, hi) in enumerate(spans):
+        lo, hi = float(lo), float(hi)
+        if hi >= floor:
+            live.append((m, max(lo, t0), hi))
+    raw = sorted({v for _, lo, hi in live for v in (lo, hi)})
     times: list[float] = []
     for v in raw:
         if not times or v - times[-1] > TIME_EPS:
             times.append(v)
-    active = tuple(np.flatnonzero((lo - TIME_EPS <= t) & (t <= hi + TIME_EPS)) for t in times)
+    members: list[list[int]] = [[] for _ in times]
+    for m, lo, hi in live:  # in item order, so each instant's items come out increasing
+        for k in range(bisect_left(times, lo - TIME_EPS), bisect_right(times, hi + TIME_EPS)):
+            members[k].append(m)
     points: dict[AgentId, list[int]] = {}
-    for k, items in enumerate(active):
+    for k, items in enumerate(members):
         for item in items:
-            for agent in agents[int(item)]:
+            for agent in agents[item]:
                 ks = points.setdefault(agent, [])
                 if not ks or ks[-1] != k:
                     ks.append(k)
+    active = tuple(np.array(items, dtype=np.intp) for items in members)
     return PlanInstants(t0, tuple(times), active, {a: tuple(ks) for a, ks in points.items()})
 
 
