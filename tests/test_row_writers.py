@@ -136,7 +136,12 @@ def test_the_witness_batches_write_the_rows_of_their_relations_one_by_one(dynami
 
     from stldecomp import load_scenario
     from stldecomp.decomposition import plan
-    from stldecomp.decomposition.problem import InterleavedBatches, PointsInBoxes, PointsInSets, build_problem
+    from stldecomp.decomposition.problem import (
+        InterleavedBatches,
+        PointsInBoxes,
+        PointsInSets,
+        build_problem,
+    )
     from stldecomp.decomposition.witness import add_witness_constraints
     from stldecomp.scenario import DynamicsSpec
 

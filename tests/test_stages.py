@@ -129,3 +129,30 @@ def test_the_info_record_is_typed_frozen_and_what_the_file_stores(paper: Scenari
     assert d.scenario.decomposition["timings"]["verify"] > 0.0
     with pytest.raises(AttributeError):
         d.info.objective = 0.0  # type: ignore[misc]
+
+
+def test_decompose_shrinks_the_solvers_boxes_that_miss_and_returns_them_verified(monkeypatch) -> None:
+    # decompose first verifies ψ̄ on the solver's boxes as they are; a chain that leaves its
+    # set fails that verdict, and the result is then made again from extract's shrunk boxes.
+    import dataclasses
+
+    import stldecomp.decomposition as stages
+
+    s = Scenario("line", 2, {1: (0, 0), 2: (1, 0), 3: (2, 0)}, ((1, 2), (2, 3)),
+                 (Task(Always(1, 2), Ball((4.0, 0.0), 1.0), edge=(1, 3), id="far"),))
+    solve_as_is = stages.solve
+
+    def solve_too_large(problem, backend="clarabel"):  # the sum of the boxes leaves the ball
+        result = solve_as_is(problem, backend)
+        x = result.x.copy()
+        for st in problem.subtasks:
+            x[st.nu] *= 1.0 + 1e-6
+        return dataclasses.replace(result, x=x)
+
+    monkeypatch.setattr(stages, "solve", solve_too_large)
+    d = decompose(s, conflicts="none")
+    assert d.verdict.ok and any("shrunk" in note for note in d.info.notes)
+    chain = [t.predicate for t in d.scenario.tasks if t.parent == "far"]
+    assert s.task("far").predicate.contains_box(chain[0].minkowski_sum(chain[1]))
+    monkeypatch.setattr(stages, "solve", solve_as_is)
+    assert not any("shrunk" in note for note in decompose(s, conflicts="none").info.notes)
