@@ -494,23 +494,19 @@ def decompose(
     # verifier decides every chain with the exact test that extract applies (Prop. 3), so a
     # chain that misses fails the verdict. Only then are they run again on extract's boxes,
     # shrunk where they miss, as they were always run before (the same ψ̄, record and error
-    # in every case). Either way what is returned passed the independent verifier.
+    # in every case; the first attempt's time counts as result time). Either way what is
+    # returned passed the independent verifier.
     t_boxes = time.perf_counter()
-    first = _verified(scenario, problem, Extracted(_boxes(problem, result.x)[0]), result, backend, conflicts,
-                      staged, unit, plan, max_cycle_length, witness, final=False)
     spent = [t_boxes - t_solve, 0.0, 0.0]  # result, plan, verify
-    if first is not None and first[3].ok:
-        psi_bar, draft, reference, verdict, parts = first
-    else:
-        t_extract = time.perf_counter()
-        extracted = extract(problem, result)
-        spent[0] += time.perf_counter() - t_extract
-        final = _verified(scenario, problem, extracted, result, backend, conflicts, staged, unit, plan,
-                          max_cycle_length, witness, final=True)
-        assert final is not None  # the final attempt raises instead
-        psi_bar, draft, reference, verdict, parts = final
-        if first is not None:
-            spent = [a + b for a, b in zip(spent, first[4])]
+    try:
+        psi_bar, draft, reference, verdict, parts = _verified(
+            scenario, problem, Extracted(_boxes(problem, result.x)[0]), result, backend, conflicts, staged,
+            unit, plan, max_cycle_length, witness)
+    except DecompositionError:
+        spent[0] += time.perf_counter() - t_boxes
+        psi_bar, draft, reference, verdict, parts = _verified(
+            scenario, problem, extract(problem, result), result, backend, conflicts, staged, unit, plan,
+            max_cycle_length, witness)
     spent = [a + b for a, b in zip(spent, parts)]
     t_verify = time.perf_counter()
     timings = Timings(build=t_build - started, solve=t_solve - t_build, result=spent[0], plan=spent[1],
@@ -533,20 +529,17 @@ def decompose(
 def _verified(scenario: Scenario, problem: Problem, extracted: Extracted, result: SolverResult, backend: Backend,
               conflicts: ConflictMode, staged: TwoStage | None, unit: float, plan: PlanChoice,
               max_cycle_length: int | None, witness: dict[float, dict[AgentId, tuple[float, ...]]] | None,
-              final: bool) -> tuple[Scenario, DecompositionInfo, Plan | None, Verdict, tuple[float, float, float]] | None:
+              ) -> tuple[Scenario, DecompositionInfo, Plan | None, Verdict, tuple[float, float, float]]:
     """Stages 5-6 of :func:`decompose` on the boxes of ``extracted`` (in the program's units):
-    ψ̄ and its draft record, the plan asked for, the verdict, and the seconds of the result,
-    the plan and the verification. ``final``: the last attempt, which raises where the
-    result is not valid (:func:`certify`); otherwise None for boxes without volume and the
-    verdict as it is."""
+    ψ̄ and its draft record, the plan asked for, the verdict (:func:`certify`), and the
+    seconds of the result, the plan and the verification. Raises :class:`DecompositionError`
+    for boxes without volume and for a ψ̄ that fails the verifier."""
     t0 = time.perf_counter()
     if unit != 1.0:
         extracted = replace(extracted, boxes=unscale_boxes(extracted.boxes, unit))
     flat = [st.parent for st in problem.subtasks
             if not 0.0 < extracted.boxes[st.id].volume < math.inf]
     if flat:
-        if not final:
-            return None
         names = tuple(dict.fromkeys(flat))
         raise DecompositionError(f"the solver returned boxes without volume (a side of 0 or a "
                                  f"product beyond floating point) for tasks {', '.join(names)}; "
@@ -556,12 +549,7 @@ def _verified(scenario: Scenario, problem: Problem, extracted: Extracted, result
     t1 = time.perf_counter()
     reference = reference_plan(psi_bar, conflicts, unit) if plan == "deepest" else None
     t2 = time.perf_counter()
-    given = reference if reference is not None else witness
-    if final:
-        verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, given)
-    else:
-        verdict = verify(scenario, psi_bar, conflicts=conflicts != "none", max_cycle_length=max_cycle_length,
-                         witness=given)
+    verdict = certify(scenario, psi_bar, conflicts, max_cycle_length, reference if reference is not None else witness)
     return psi_bar, draft, reference, verdict, (t1 - t0, t2 - t1, time.perf_counter() - t2)
 
 
