@@ -217,8 +217,9 @@ def _add_task_relations(problem: Problem, items: Sequence[Task | SubTask], ends:
 
     Written as arrays: the kept tasks' relations as one :class:`~.problem.PointsInSets`, the
     sub-tasks' as one :class:`~.problem.PointsInBoxes`, joined by an
-    :class:`~.problem.InterleavedBatches` that keeps the order of ``wanted``. The points w_k[i] not in ``index`` yet get variables here, in the order of
-    first use (the first agent before the second), and are added to ``index``.
+    :class:`~.problem.InterleavedBatches` that keeps the order of ``wanted``. The points
+    w_k[i] not in ``index`` yet get variables here, in the order of first use (the first
+    agent before the second), and are added to ``index``.
     """
     n = problem.scenario.dim
     R = len(wanted)
