@@ -470,9 +470,9 @@ def _add_speed_links(problem: Problem, links: Sequence[SpeedLink], x0: Mapping[A
                                                   tags, tasks))
         else:  # w in the box of half-size reach around w_before or x0
             center = AffBatch(before[:, :, None], np.repeat(sign[:, :, None], n, axis=1), start)
-            half = np.empty((R, n))
-            half[:] = 2.0 * radii[:, None]
-            size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)), half)
+            sides = np.empty((R, n))  # the box's size: twice the reach
+            sides[:] = 2.0 * radii[:, None]
+            size = AffBatch(np.zeros((R, n, 0), np.int64), np.zeros((R, n, 0)), sides)
             problem.relations.append(PointsInBoxes(AffBatch.var(cur), center, size, np.zeros(R), tags, tasks))
 
 
